@@ -1,0 +1,330 @@
+//! Triangle meshes: CAD parts, grippers, bins.
+//!
+//! Faces are counter-clockwise seen from outside, so the face normal `(b − a) × (c − a)`
+//! points out of the part. Surface sampling draws faces with probability proportional to
+//! their area and a uniform point in each (the square-root-free reflection trick), with a
+//! seeded ChaCha8 generator: the same seed gives the same samples on every platform.
+//!
+//! [`Mesh::diameter`] is exact (the largest distance between two vertices) without the
+//! O(n²) scan: a kd-tree over the vertices and a branch-and-bound search over pairs of boxes,
+//! seeded with the double-sweep lower bound, so that only box pairs that could beat the best
+//! pair so far are opened. On CAD parts it visits a few thousand leaf pairs.
+
+use rand::{RngExt, SeedableRng};
+
+use crate::cloud::{Aabb, OrientedCloud};
+use crate::error::{CoreError, Result};
+use crate::math::{Point3, Pose, Real, Vector3};
+
+/// A triangle mesh, metres.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Mesh {
+    vertices: Vec<Point3>,
+    faces: Vec<[u32; 3]>,
+    normals: Option<Vec<Vector3>>,
+}
+
+impl Mesh {
+    /// A mesh from vertices and counter-clockwise triangles.
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] for a NaN or infinite vertex, [`CoreError::InvalidParameter`]
+    /// for a face index beyond the vertices.
+    pub fn new(vertices: Vec<Point3>, faces: Vec<[u32; 3]>) -> Result<Self> {
+        if vertices.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+            return Err(CoreError::NonFinite { what: "mesh vertex" });
+        }
+        if let Some(&bad) = faces.iter().flatten().find(|&&i| i as usize >= vertices.len()) {
+            return Err(CoreError::InvalidParameter {
+                name: "face index",
+                value: bad as f64,
+                reason: "beyond the vertex count",
+            });
+        }
+        Ok(Self { vertices, faces, normals: None })
+    }
+
+    /// Attaches per-vertex normals (normalised here).
+    ///
+    /// # Errors
+    /// [`CoreError::LengthMismatch`] when the count differs from the vertex count,
+    /// [`CoreError::NonFinite`] for a NaN normal.
+    pub fn with_vertex_normals(mut self, mut normals: Vec<Vector3>) -> Result<Self> {
+        if normals.len() != self.vertices.len() {
+            return Err(CoreError::LengthMismatch { what: "mesh normals", left: self.vertices.len(), right: normals.len() });
+        }
+        for n in &mut normals {
+            if !n.iter().all(|v| v.is_finite()) {
+                return Err(CoreError::NonFinite { what: "mesh normal" });
+            }
+            if let Some(u) = n.try_normalize(1e-300) {
+                *n = u;
+            }
+        }
+        self.normals = Some(normals);
+        Ok(self)
+    }
+
+    /// The vertices.
+    pub fn vertices(&self) -> &[Point3] {
+        &self.vertices
+    }
+
+    /// The triangles, as vertex indices.
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+
+    /// Per-vertex normals, if the mesh has them.
+    pub fn vertex_normals(&self) -> Option<&[Vector3]> {
+        self.normals.as_deref()
+    }
+
+    /// Whether the mesh has no triangle.
+    pub fn is_empty(&self) -> bool {
+        self.faces.is_empty()
+    }
+
+    /// The corners of face `i`.
+    pub fn triangle(&self, i: usize) -> [Point3; 3] {
+        self.faces[i].map(|k| self.vertices[k as usize])
+    }
+
+    /// The unit normal of face `i`; `None` for a degenerate (zero-area) face.
+    pub fn face_normal(&self, i: usize) -> Option<Vector3> {
+        let [a, b, c] = self.triangle(i);
+        (b - a).cross(&(c - a)).try_normalize(1e-300)
+    }
+
+    /// The area of face `i`.
+    pub fn face_area(&self, i: usize) -> Real {
+        let [a, b, c] = self.triangle(i);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> Real {
+        (0..self.faces.len()).map(|i| self.face_area(i)).sum()
+    }
+
+    /// Area-weighted vertex normals computed from the faces (zero-area faces ignored).
+    pub fn computed_vertex_normals(&self) -> Vec<Vector3> {
+        let mut acc = vec![Vector3::zeros(); self.vertices.len()];
+        for (i, f) in self.faces.iter().enumerate() {
+            let [a, b, c] = self.triangle(i);
+            let n = (b - a).cross(&(c - a));
+            for &k in f {
+                acc[k as usize] += n;
+            }
+        }
+        acc.into_iter().map(|n| n.try_normalize(1e-300).unwrap_or_else(Vector3::z)).collect()
+    }
+
+    /// The bounding box of the vertices; `None` without vertices.
+    pub fn bounds(&self) -> Option<Aabb> {
+        Aabb::from_points(&self.vertices)
+    }
+
+    /// The mesh with every vertex (and normal) moved by `pose`.
+    pub fn transformed(&self, pose: &Pose) -> Mesh {
+        Mesh {
+            vertices: self.vertices.iter().map(|p| pose * p).collect(),
+            faces: self.faces.clone(),
+            normals: self.normals.as_ref().map(|ns| ns.iter().map(|n| pose.rotation * n).collect()),
+        }
+    }
+
+    /// The largest distance between two vertices (exact; see the module docs). 0 for fewer
+    /// than two vertices.
+    pub fn diameter(&self) -> Real {
+        farthest_pair(&self.vertices).map_or(0.0, |(_, _, d)| d)
+    }
+
+    /// `n` points drawn uniformly on the surface, with their faces' normals.
+    ///
+    /// # Errors
+    /// [`CoreError::Degenerate`] when the mesh has no area to sample.
+    pub fn sample_surface(&self, n: usize, seed: u64) -> Result<OrientedCloud> {
+        let mut cumulative = Vec::with_capacity(self.faces.len());
+        let mut total = 0.0;
+        for i in 0..self.faces.len() {
+            total += self.face_area(i);
+            cumulative.push(total);
+        }
+        if !(total > 0.0) {
+            return Err(CoreError::Degenerate { what: "surface sampling", why: "the mesh has zero area".into() });
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut points = Vec::with_capacity(n);
+        let mut normals = Vec::with_capacity(n);
+        for _ in 0..n {
+            let r = rng.random::<Real>() * total;
+            let f = cumulative.partition_point(|&c| c <= r).min(self.faces.len() - 1);
+            let (mut u, mut v) = (rng.random::<Real>(), rng.random::<Real>());
+            if u + v > 1.0 {
+                u = 1.0 - u;
+                v = 1.0 - v;
+            }
+            let [a, b, c] = self.triangle(f);
+            points.push(a + (b - a) * u + (c - a) * v);
+            // A face drawn with probability > 0 has positive area, hence a normal.
+            normals.push(self.face_normal(f).unwrap_or_else(Vector3::z));
+        }
+        Ok(OrientedCloud::from_parts_unchecked(points, normals, None))
+    }
+}
+
+/// A node of the kd-tree used by [`farthest_pair`].
+struct Node {
+    bounds: Aabb,
+    start: usize,
+    end: usize,
+    children: Option<(usize, usize)>,
+}
+
+const LEAF: usize = 16;
+
+fn build(points: &mut [Point3], offset: usize, nodes: &mut Vec<Node>) -> usize {
+    let bounds = Aabb::from_points(points.iter()).unwrap_or(Aabb { min: Point3::origin(), max: Point3::origin() });
+    let id = nodes.len();
+    nodes.push(Node { bounds, start: offset, end: offset + points.len(), children: None });
+    if points.len() > LEAF {
+        let e = bounds.extent();
+        let axis = if e.x >= e.y && e.x >= e.z { 0 } else if e.y >= e.z { 1 } else { 2 };
+        let mid = points.len() / 2;
+        points.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
+        let (lo, hi) = points.split_at_mut(mid);
+        let l = build(lo, offset, nodes);
+        let r = build(hi, offset + mid, nodes);
+        nodes[id].children = Some((l, r));
+    }
+    id
+}
+
+/// The two points farthest apart and their distance; `None` for fewer than two points.
+pub fn farthest_pair(points: &[Point3]) -> Option<(Point3, Point3, Real)> {
+    if points.len() < 2 {
+        return None;
+    }
+    // Double sweep: a good lower bound to prune with.
+    let far = |from: &Point3| {
+        *points
+            .iter()
+            .max_by(|a, b| (*a - from).norm_squared().total_cmp(&(*b - from).norm_squared()))
+            .unwrap_or(from)
+    };
+    let p = far(&points[0]);
+    let q = far(&p);
+    let mut best = ((q - p).norm_squared(), p, q);
+    let mut pts = points.to_vec();
+    let mut nodes = Vec::new();
+    let root = build(&mut pts, 0, &mut nodes);
+    let mut stack = vec![(root, root)];
+    while let Some((i, j)) = stack.pop() {
+        let (a, b) = (&nodes[i], &nodes[j]);
+        if a.bounds.max_distance_squared(&b.bounds) <= best.0 {
+            continue;
+        }
+        match (a.children, b.children) {
+            (None, None) => {
+                for s in a.start..a.end {
+                    let t0 = if i == j { s + 1 } else { b.start };
+                    for t in t0..b.end {
+                        let d = (pts[s] - pts[t]).norm_squared();
+                        if d > best.0 {
+                            best = (d, pts[s], pts[t]);
+                        }
+                    }
+                }
+            }
+            _ if i == j => {
+                let (l, r) = a.children.unwrap_or((i, i));
+                stack.extend([(l, l), (l, r), (r, r)]);
+            }
+            (Some((l, r)), _) if b.children.is_none() || a.end - a.start >= b.end - b.start => {
+                stack.extend([(l, j), (r, j)]);
+            }
+            (_, Some((l, r))) => stack.extend([(i, l), (i, r)]),
+            (Some((l, r)), None) => stack.extend([(l, j), (r, j)]),
+        }
+    }
+    Some((best.1, best.2, best.0.sqrt()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A unit cube centred at the origin, outward-facing triangles.
+    pub(crate) fn cube(side: Real) -> Mesh {
+        let h = side / 2.0;
+        let v: Vec<Point3> = (0..8)
+            .map(|i| Point3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h }))
+            .collect();
+        let f = vec![
+            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], // z = -h, z = +h
+            [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7], // y = -h, y = +h
+            [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5], // x = -h, x = +h
+        ];
+        Mesh::new(v, f).unwrap()
+    }
+
+    #[test]
+    fn cube_geometry() {
+        let m = cube(2.0);
+        assert!((m.area() - 24.0).abs() < 1e-12);
+        assert!((m.diameter() - 12f64.sqrt()).abs() < 1e-12);
+        let b = m.bounds().unwrap();
+        assert_eq!(b.min, Point3::new(-1.0, -1.0, -1.0));
+        for i in 0..12 {
+            let n = m.face_normal(i).unwrap();
+            let [a, _, _] = m.triangle(i);
+            // Outward: the normal points away from the centre.
+            assert!(n.dot(&a.coords) > 0.0, "face {i}");
+        }
+    }
+
+    #[test]
+    fn sampling_is_uniform_seeded_and_on_surface() {
+        let m = cube(1.0);
+        let s = m.sample_surface(6000, 7).unwrap();
+        assert_eq!(s, m.sample_surface(6000, 7).unwrap());
+        assert_ne!(s, m.sample_surface(6000, 8).unwrap());
+        let mut per_face = [0usize; 6];
+        for (p, n) in s.points().iter().zip(s.normals()) {
+            // On the face the normal names.
+            let axis = (0..3).find(|&k| n[k].abs() > 0.5).unwrap();
+            assert!((p[axis] - 0.5 * n[axis].signum()).abs() < 1e-12);
+            assert!(p.coords.amax() <= 0.5 + 1e-12);
+            per_face[axis * 2 + (n[axis] > 0.0) as usize] += 1;
+        }
+        // 1000 expected per face; 4 sigma ≈ 130.
+        for c in per_face {
+            assert!((c as i64 - 1000).abs() < 130, "{per_face:?}");
+        }
+        assert!(Mesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]).unwrap().sample_surface(3, 0).is_err());
+    }
+
+    #[test]
+    fn bad_meshes() {
+        assert!(Mesh::new(vec![Point3::origin()], vec![[0, 0, 1]]).is_err());
+        assert!(Mesh::new(vec![Point3::new(f64::NAN, 0.0, 0.0)], vec![]).is_err());
+        assert_eq!(Mesh::default().diameter(), 0.0);
+    }
+
+    proptest! {
+        #[test]
+        fn diameter_matches_brute_force(pts in proptest::collection::vec(proptest::array::uniform3(-1.0f64..1.0), 2..300)) {
+            let pts: Vec<Point3> = pts.into_iter().map(Point3::from).collect();
+            let mut brute: Real = 0.0;
+            for i in 0..pts.len() {
+                for j in i + 1..pts.len() {
+                    brute = brute.max((pts[i] - pts[j]).norm());
+                }
+            }
+            let (_, _, d) = farthest_pair(&pts).unwrap();
+            prop_assert!((d - brute).abs() < 1e-12, "{} vs {}", d, brute);
+        }
+    }
+}
