@@ -10,7 +10,7 @@ fn scene(cam: &CameraIntrinsics) -> DepthImage {
     let mut data = vec![0.0f32; (w * h) as usize];
     for v in 0..h {
         for u in 0..w {
-            let (x, y) = ((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy);
+            let y = (v as f64 - cam.cy) / cam.fy;
             // Floor: 1.2 m away, tilted 5° about x.
             let t = 5f64.to_radians();
             let mut z = 1.2 / (t.cos() - y * t.sin());
@@ -35,8 +35,10 @@ fn bench(c: &mut Criterion) {
     let rays = RayTable::new(&cam);
     let opts = GridNormalOptions::default();
     let mut g = c.benchmark_group("backproject_1032x772");
+    // Criterion calls this closure once per sample: the buffers live outside it, as they do in
+    // a sensor loop, so that only the first call pays for fresh pages.
+    let mut buf = binpick_core::depth::CloudBuffers::default();
     g.bench_function("oriented_cloud_reused_buffers", |b| {
-        let mut buf = binpick_core::depth::CloudBuffers::default();
         b.iter(|| {
             depth.to_oriented_cloud_into(&rays, &opts, &mut buf).expect("ok");
             black_box(buf.points.len())

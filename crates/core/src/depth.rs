@@ -194,60 +194,85 @@ impl DepthImage {
         out.index.clear();
         out.width = self.width;
         out.height = self.height;
-        let (w, h) = (self.width as usize, self.height as usize);
-        let jump = options.max_depth_jump as f32;
-        let d = &self.data;
-        let point = |u: usize, v: usize, z: f32| -> Option<Vector3> {
-            let r = rays.ray(u as u32, v as u32)?;
-            let z = z as Real;
-            Some(Vector3::new(r[0] * z, r[1] * z, z))
-        };
-        for v in 0..h {
-            let row = v * w;
-            for u in 0..w {
-                let z = d[row + u];
-                if z <= 0.0 {
-                    continue;
-                }
-                let Some(p) = point(u, v, z) else { continue };
-                let lim = jump * z;
-                let near = |zn: f32| zn > 0.0 && (zn - z).abs() <= lim;
-                // Derivative along the row (u direction).
-                let zl = if u > 0 { d[row + u - 1] } else { 0.0 };
-                let zr = if u + 1 < w { d[row + u + 1] } else { 0.0 };
-                let du = match (near(zl), near(zr)) {
-                    (true, true) => point(u + 1, v, zr).zip(point(u - 1, v, zl)).map(|(a, b)| a - b),
-                    (false, true) => point(u + 1, v, zr).map(|a| a - p),
-                    (true, false) => point(u - 1, v, zl).map(|b| p - b),
-                    (false, false) => None,
-                };
-                let Some(du) = du else { continue };
-                // Derivative along the column (v direction).
-                let zu = if v > 0 { d[row - w + u] } else { 0.0 };
-                let zd = if v + 1 < h { d[row + w + u] } else { 0.0 };
-                let dv = match (near(zu), near(zd)) {
-                    (true, true) => point(u, v + 1, zd).zip(point(u, v - 1, zu)).map(|(a, b)| a - b),
-                    (false, true) => point(u, v + 1, zd).map(|a| a - p),
-                    (true, false) => point(u, v - 1, zu).map(|b| p - b),
-                    (false, false) => None,
-                };
-                let Some(dv) = dv else { continue };
-                // x right, y down, z forward: dv × du points towards the camera.
-                let n = dv.cross(&du);
-                let len2 = n.norm_squared();
-                if !(len2 > 0.0) {
-                    continue;
-                }
-                let mut n = n / len2.sqrt();
-                if n.dot(&p) > 0.0 {
-                    n = -n;
-                }
-                out.points.push(Point3::from(p));
-                out.normals.push(n);
-                out.index.push((row + u) as u32);
+        match &rays.rays {
+            Rays::Separable { xs, ys } => grid_normals(self, options, out, |u, v| (xs[u], ys[v])),
+            Rays::PerPixel(r) => {
+                let w = self.width as usize;
+                grid_normals(self, options, out, |u, v| {
+                    let [x, y] = r[v * w + u];
+                    (x, y)
+                })
             }
         }
         Ok(())
+    }
+}
+
+/// The loop of [`DepthImage::to_oriented_cloud_into`], monomorphised per ray layout.
+///
+/// Each derivative is `p(next) − p(prev)` where `next`/`prev` is the neighbour if it is valid
+/// and continuous and the pixel itself otherwise: central differences, one-sided ones and "no
+/// derivative" (both fall back to the pixel) without a branch per case. Rays that could not be
+/// undistorted are NaN and make the normal NaN, which the final length test rejects.
+#[inline(always)]
+fn grid_normals<R: Fn(usize, usize) -> (Real, Real)>(
+    depth: &DepthImage,
+    options: &GridNormalOptions,
+    out: &mut CloudBuffers,
+    ray: R,
+) {
+    let (w, h) = (depth.width as usize, depth.height as usize);
+    let jump = options.max_depth_jump as f32;
+    let d = &depth.data;
+    out.points.reserve(d.len());
+    out.normals.reserve(d.len());
+    out.index.reserve(d.len());
+    let pt = |u: usize, v: usize, z: f32| {
+        let (x, y) = ray(u, v);
+        let z = z as Real;
+        Vector3::new(x * z, y * z, z)
+    };
+    for v in 0..h {
+        let row = v * w;
+        for u in 0..w {
+            let z = d[row + u];
+            if z <= 0.0 {
+                continue;
+            }
+            let lim = jump * z;
+            let near = |zn: f32| zn > 0.0 && (zn - z).abs() <= lim;
+            // Along the row.
+            let zl = if u > 0 { d[row + u - 1] } else { 0.0 };
+            let zr = if u + 1 < w { d[row + u + 1] } else { 0.0 };
+            let (ul, zl) = if near(zl) { (u - 1, zl) } else { (u, z) };
+            let (ur, zr) = if near(zr) { (u + 1, zr) } else { (u, z) };
+            if ul == ur {
+                continue;
+            }
+            // Along the column.
+            let zu = if v > 0 { d[row - w + u] } else { 0.0 };
+            let zd = if v + 1 < h { d[row + w + u] } else { 0.0 };
+            let (vu, zu) = if near(zu) { (v - 1, zu) } else { (v, z) };
+            let (vd, zd) = if near(zd) { (v + 1, zd) } else { (v, z) };
+            if vu == vd {
+                continue;
+            }
+            let p = pt(u, v, z);
+            let du = pt(ur, v, zr) - pt(ul, v, zl);
+            let dv = pt(u, vd, zd) - pt(u, vu, zu);
+            // x right, y down, z forward: dv × du points towards the camera.
+            let n = dv.cross(&du);
+            let len2 = n.norm_squared();
+            if !(len2 > 0.0) || !p.x.is_finite() {
+                continue;
+            }
+            // One division for the three components; flip towards the camera if needed.
+            let inv = 1.0 / len2.sqrt();
+            let n = if n.dot(&p) > 0.0 { n * -inv } else { n * inv };
+            out.points.push(Point3::from(p));
+            out.normals.push(n);
+            out.index.push((row + u) as u32);
+        }
     }
 }
 
