@@ -1,1 +1,53 @@
-fn main(){}
+//! The `binpick` command-line tool: argument parsing and glue. Each subcommand is a thin call
+//! into a library crate; this file maps errors onto exit codes (0 ok, 1 failure, 2 bad usage
+//! or bad input).
+
+mod cli;
+mod info;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+/// An error caused by what the user gave: a missing, malformed or out-of-range input (exit 2).
+#[derive(Debug)]
+pub struct BadInput(pub anyhow::Error);
+
+impl std::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.0)
+    }
+}
+
+impl std::error::Error for BadInput {}
+
+/// Marks a library error as the user's input being at fault.
+pub fn bad_input<E: Into<anyhow::Error>>(e: E) -> anyhow::Error {
+    anyhow::Error::new(BadInput(e.into()))
+}
+
+fn run(args: cli::Args) -> anyhow::Result<()> {
+    match args.command {
+        cli::Command::Info(a) => info::run(&a),
+    }
+}
+
+fn main() -> ExitCode {
+    let args = match cli::Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            // --help and --version print and succeed; usage errors exit 2.
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let code = if e.downcast_ref::<BadInput>().is_some() { 2 } else { 1 };
+            eprintln!("binpick: error: {e:#}");
+            ExitCode::from(code)
+        }
+    }
+}

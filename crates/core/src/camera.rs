@@ -117,7 +117,15 @@ impl CameraIntrinsics {
     /// [`CoreError::InvalidParameter`] for a non-finite or non-positive focal length, a
     /// non-finite principal point or a zero image size.
     pub fn new(fx: Real, fy: Real, cx: Real, cy: Real, width: u32, height: u32) -> Result<Self> {
-        let cam = Self { fx, fy, cx, cy, width, height, distortion: None };
+        let cam = Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+            distortion: None,
+        };
         cam.validate()?;
         Ok(cam)
     }
@@ -181,10 +189,7 @@ impl CameraIntrinsics {
 
     /// Whether a pixel position lies on the image (pixel centres at integers).
     pub fn contains(&self, pixel: &Point2) -> bool {
-        pixel.x >= -0.5
-            && pixel.y >= -0.5
-            && pixel.x < self.width as Real - 0.5
-            && pixel.y < self.height as Real - 0.5
+        pixel.x >= -0.5 && pixel.y >= -0.5 && pixel.x < self.width as Real - 0.5 && pixel.y < self.height as Real - 0.5
     }
 
     /// Projects a point in the camera frame to a pixel, through the lens distortion.
@@ -239,7 +244,10 @@ impl CameraIntrinsics {
 
     /// The same camera without its lens distortion.
     pub fn pinhole(&self) -> Self {
-        Self { distortion: None, ..*self }
+        Self {
+            distortion: None,
+            ..*self
+        }
     }
 }
 
@@ -253,7 +261,13 @@ mod tests {
     }
 
     fn distorted_cam() -> CameraIntrinsics {
-        cam().with_distortion(Some(BrownConrady { k1: -0.28, k2: 0.09, p1: 0.0012, p2: -0.0007, k3: -0.01 }))
+        cam().with_distortion(Some(BrownConrady {
+            k1: -0.28,
+            k2: 0.09,
+            p1: 0.0012,
+            p2: -0.0007,
+            k3: -0.01,
+        }))
     }
 
     #[test]
@@ -275,7 +289,13 @@ mod tests {
 
     #[test]
     fn distortion_matches_hand_computation() {
-        let d = BrownConrady { k1: 0.1, k2: 0.01, p1: 0.001, p2: 0.002, k3: 0.001 };
+        let d = BrownConrady {
+            k1: 0.1,
+            k2: 0.01,
+            p1: 0.001,
+            p2: 0.002,
+            k3: 0.001,
+        };
         let (x, y) = (0.3_f64, -0.2_f64);
         let r2 = x * x + y * y;
         let rad = 1.0 + 0.1 * r2 + 0.01 * r2 * r2 + 0.001 * r2 * r2 * r2;

@@ -55,7 +55,9 @@ impl Aabb {
     pub fn max_distance_squared(&self, other: &Aabb) -> Real {
         (0..3)
             .map(|i| {
-                let d = (self.max[i] - other.min[i]).abs().max((other.max[i] - self.min[i]).abs());
+                let d = (self.max[i] - other.min[i])
+                    .abs()
+                    .max((other.max[i] - self.min[i]).abs());
                 d * d
             })
             .sum()
@@ -92,7 +94,11 @@ pub struct PointCloud {
 impl PointCloud {
     /// A cloud of bare points.
     pub fn new(points: Vec<Point3>) -> Self {
-        Self { points, normals: None, grid: None }
+        Self {
+            points,
+            normals: None,
+            grid: None,
+        }
     }
 
     /// Attaches one normal per point (normalised here; zero normals are rejected).
@@ -223,11 +229,7 @@ impl OrientedCloud {
     }
 
     /// Builds from parts known to be consistent and unit length (crate-internal fast path).
-    pub(crate) fn from_parts_unchecked(
-        points: Vec<Point3>,
-        normals: Vec<Vector3>,
-        grid: Option<PixelGrid>,
-    ) -> Self {
+    pub(crate) fn from_parts_unchecked(points: Vec<Point3>, normals: Vec<Vector3>, grid: Option<PixelGrid>) -> Self {
         debug_assert_eq!(points.len(), normals.len());
         Self(PointCloud::from_parts_unchecked(points, Some(normals), grid))
     }
@@ -292,7 +294,9 @@ mod tests {
         assert_eq!(b.min, Point3::new(-1.0, -2.0, 0.5));
         assert_eq!(b.max, Point3::new(1.0, 2.0, 3.0));
         assert_eq!(c.grid().unwrap().pixel(1), (3, 2));
-        assert!(PointCloud::new(vec![Point3::origin()]).with_pixels(4, 3, vec![12]).is_err());
+        assert!(PointCloud::new(vec![Point3::origin()])
+            .with_pixels(4, 3, vec![12])
+            .is_err());
         assert!(PointCloud::default().bounds().is_none());
     }
 }

@@ -59,8 +59,7 @@ pub fn pose_from_rows(rows: &[[Real; 4]; 4]) -> crate::error::Result<Pose> {
     }
     let tol = 1e-6;
     let last = rows[3];
-    if last[0].abs() > tol || last[1].abs() > tol || last[2].abs() > tol || (last[3] - 1.0).abs() > tol
-    {
+    if last[0].abs() > tol || last[1].abs() > tol || last[2].abs() > tol || (last[3] - 1.0).abs() > tol {
         return Err(crate::CoreError::Degenerate {
             what: "pose matrix",
             why: format!("last row is {last:?}, expected [0, 0, 0, 1]"),
@@ -72,9 +71,7 @@ pub fn pose_from_rows(rows: &[[Real; 4]; 4]) -> crate::error::Result<Pose> {
     if err > tol || (det - 1.0).abs() > tol {
         return Err(crate::CoreError::Degenerate {
             what: "pose matrix",
-            why: format!(
-                "rotation block is not a rotation (|RᵀR − I| = {err:.2e}, det = {det:.6})"
-            ),
+            why: format!("rotation block is not a rotation (|RᵀR − I| = {err:.2e}, det = {det:.6})"),
         });
     }
     let rot = Rotation3::from_matrix_unchecked(r);

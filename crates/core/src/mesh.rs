@@ -41,7 +41,11 @@ impl Mesh {
                 reason: "beyond the vertex count",
             });
         }
-        Ok(Self { vertices, faces, normals: None })
+        Ok(Self {
+            vertices,
+            faces,
+            normals: None,
+        })
     }
 
     /// Attaches per-vertex normals (normalised here).
@@ -51,7 +55,11 @@ impl Mesh {
     /// [`CoreError::NonFinite`] for a NaN normal.
     pub fn with_vertex_normals(mut self, mut normals: Vec<Vector3>) -> Result<Self> {
         if normals.len() != self.vertices.len() {
-            return Err(CoreError::LengthMismatch { what: "mesh normals", left: self.vertices.len(), right: normals.len() });
+            return Err(CoreError::LengthMismatch {
+                what: "mesh normals",
+                left: self.vertices.len(),
+                right: normals.len(),
+            });
         }
         for n in &mut normals {
             if !n.iter().all(|v| v.is_finite()) {
@@ -117,7 +125,9 @@ impl Mesh {
                 acc[k as usize] += n;
             }
         }
-        acc.into_iter().map(|n| n.try_normalize(1e-300).unwrap_or_else(Vector3::z)).collect()
+        acc.into_iter()
+            .map(|n| n.try_normalize(1e-300).unwrap_or_else(Vector3::z))
+            .collect()
     }
 
     /// The bounding box of the vertices; `None` without vertices.
@@ -130,7 +140,10 @@ impl Mesh {
         Mesh {
             vertices: self.vertices.iter().map(|p| pose * p).collect(),
             faces: self.faces.clone(),
-            normals: self.normals.as_ref().map(|ns| ns.iter().map(|n| pose.rotation * n).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| ns.iter().map(|n| pose.rotation * n).collect()),
         }
     }
 
@@ -152,7 +165,10 @@ impl Mesh {
             cumulative.push(total);
         }
         if !(total > 0.0) {
-            return Err(CoreError::Degenerate { what: "surface sampling", why: "the mesh has zero area".into() });
+            return Err(CoreError::Degenerate {
+                what: "surface sampling",
+                why: "the mesh has zero area".into(),
+            });
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut points = Vec::with_capacity(n);
@@ -185,12 +201,26 @@ struct Node {
 const LEAF: usize = 16;
 
 fn build(points: &mut [Point3], offset: usize, nodes: &mut Vec<Node>) -> usize {
-    let bounds = Aabb::from_points(points.iter()).unwrap_or(Aabb { min: Point3::origin(), max: Point3::origin() });
+    let bounds = Aabb::from_points(points.iter()).unwrap_or(Aabb {
+        min: Point3::origin(),
+        max: Point3::origin(),
+    });
     let id = nodes.len();
-    nodes.push(Node { bounds, start: offset, end: offset + points.len(), children: None });
+    nodes.push(Node {
+        bounds,
+        start: offset,
+        end: offset + points.len(),
+        children: None,
+    });
     if points.len() > LEAF {
         let e = bounds.extent();
-        let axis = if e.x >= e.y && e.x >= e.z { 0 } else if e.y >= e.z { 1 } else { 2 };
+        let axis = if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        };
         let mid = points.len() / 2;
         points.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
         let (lo, hi) = points.split_at_mut(mid);
@@ -260,12 +290,27 @@ mod tests {
     pub(crate) fn cube(side: Real) -> Mesh {
         let h = side / 2.0;
         let v: Vec<Point3> = (0..8)
-            .map(|i| Point3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h }))
+            .map(|i| {
+                Point3::new(
+                    if i & 1 == 0 { -h } else { h },
+                    if i & 2 == 0 { -h } else { h },
+                    if i & 4 == 0 { -h } else { h },
+                )
+            })
             .collect();
         let f = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], // z = -h, z = +h
-            [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7], // y = -h, y = +h
-            [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5], // x = -h, x = +h
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6], // z = -h, z = +h
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7], // y = -h, y = +h
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5], // x = -h, x = +h
         ];
         Mesh::new(v, f).unwrap()
     }
@@ -303,7 +348,10 @@ mod tests {
         for c in per_face {
             assert!((c as i64 - 1000).abs() < 130, "{per_face:?}");
         }
-        assert!(Mesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]).unwrap().sample_surface(3, 0).is_err());
+        assert!(Mesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]])
+            .unwrap()
+            .sample_surface(3, 0)
+            .is_err());
     }
 
     #[test]

@@ -7,13 +7,12 @@ use std::path::{Path, PathBuf};
 #[non_exhaustive]
 pub enum IoError {
     /// The operating system refused (missing file, permissions, disk full, ...).
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
+        /// The OS error (shown in the message, so not repeated as a source).
+        error: std::io::Error,
     },
     /// The file is not in the expected format, or is truncated or corrupt.
     #[error("{}: {detail}", path.display())]
@@ -70,19 +69,38 @@ impl IoError {
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        IoError::Io { path: path.to_path_buf(), source }
+        IoError::Io {
+            path: path.to_path_buf(),
+            error: source,
+        }
     }
 
     pub(crate) fn format(path: &Path, detail: impl Into<String>) -> Self {
-        IoError::Format { path: path.to_path_buf(), detail: detail.into() }
+        IoError::Format {
+            path: path.to_path_buf(),
+            detail: detail.into(),
+        }
     }
 
-    pub(crate) fn field(path: &Path, field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
-        IoError::Field { path: path.to_path_buf(), field: field.into(), value: value.to_string(), reason: reason.into() }
+    pub(crate) fn field(
+        path: &Path,
+        field: impl Into<String>,
+        value: impl ToString,
+        reason: impl Into<String>,
+    ) -> Self {
+        IoError::Field {
+            path: path.to_path_buf(),
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
     }
 
     pub(crate) fn unsupported(path: &Path, what: impl Into<String>) -> Self {
-        IoError::Unsupported { path: path.to_path_buf(), what: what.into() }
+        IoError::Unsupported {
+            path: path.to_path_buf(),
+            what: what.into(),
+        }
     }
 }
 
@@ -96,5 +114,8 @@ pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 
 /// The lower-case extension of a path ("" if none).
 pub(crate) fn extension(path: &Path) -> String {
-    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
 }

@@ -21,6 +21,7 @@ pub mod config;
 pub mod depth;
 pub mod error;
 pub mod image;
+pub mod inspect;
 pub mod json;
 pub mod mesh;
 pub mod obj;

@@ -40,12 +40,16 @@ pub fn read_stl(path: &Path) -> Result<Mesh> {
     let exact_binary = binary_count(&bytes).is_some_and(|n| bytes.len() as u64 == 84 + 50 * n as u64);
     let looks_ascii = bytes.starts_with(b"solid") && !exact_binary;
     if !looks_ascii {
-        let n = binary_count(&bytes).ok_or_else(|| IoError::format(path, "too short for a binary STL (84-byte header)"))?;
+        let n =
+            binary_count(&bytes).ok_or_else(|| IoError::format(path, "too short for a binary STL (84-byte header)"))?;
         let need = 84 + 50 * n as u64;
         if (bytes.len() as u64) < need {
             return Err(IoError::format(
                 path,
-                format!("truncated binary STL: {n} triangles need {need} bytes, the file has {}", bytes.len()),
+                format!(
+                    "truncated binary STL: {n} triangles need {need} bytes, the file has {}",
+                    bytes.len()
+                ),
             ));
         }
         // A binary header that starts with "solid" would send stl_io's probe to the ascii parser.
@@ -55,7 +59,11 @@ pub fn read_stl(path: &Path) -> Result<Mesh> {
     }
     let m = stl_io::read_stl(&mut Cursor::new(&bytes))
         .map_err(|e| IoError::format(path, format!("cannot parse STL: {e}")))?;
-    let vertices: Vec<Point3> = m.vertices.iter().map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
+    let vertices: Vec<Point3> = m
+        .vertices
+        .iter()
+        .map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
     let mut faces = Vec::with_capacity(m.faces.len());
     for t in &m.faces {
         faces.push(t.vertices.map(|k| k as u32));

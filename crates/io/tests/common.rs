@@ -16,9 +16,18 @@ pub fn skewed_box() -> Mesh {
         Point3::new(0.11, 0.05, 0.03),
     ];
     let f = vec![
-        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6],
-        [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7],
-        [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
     ];
     Mesh::new(v, f).unwrap()
 }
@@ -46,7 +55,11 @@ pub fn depth() -> DepthImage {
 }
 
 pub fn cloud_points(n: usize) -> (Vec<Point3>, Vec<Vector3>) {
-    let p = (0..n).map(|i| Point3::new(i as f64 * 0.001, -(i as f64) * 0.002, 0.5 + i as f64 * 1e-4)).collect();
-    let nr = (0..n).map(|i| Vector3::new((i as f64).sin(), (i as f64).cos(), 1.0).normalize()).collect();
+    let p = (0..n)
+        .map(|i| Point3::new(i as f64 * 0.001, -(i as f64) * 0.002, 0.5 + i as f64 * 1e-4))
+        .collect();
+    let nr = (0..n)
+        .map(|i| Vector3::new((i as f64).sin(), (i as f64).cos(), 1.0).normalize())
+        .collect();
     (p, nr)
 }

@@ -1,0 +1,92 @@
+//! The `binpick` binary as a user runs it: outputs, JSON shapes and exit codes.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn binpick() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_binpick"))
+}
+
+fn samples() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples")
+}
+
+#[test]
+fn version_and_help_exit_zero() {
+    let out = binpick().arg("--version").output().unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("binpick "));
+    assert!(binpick().arg("--help").output().unwrap().status.success());
+}
+
+#[test]
+fn info_on_the_shipped_samples() {
+    let s = samples();
+    let out = binpick()
+        .args(["info", "--json"])
+        .arg(s.join("scan/depth.png"))
+        .arg(s.join("scan/cloud.ply"))
+        .arg(s.join("part.stl"))
+        .arg(s.join("scan/camera.json"))
+        .arg(s.join("scan/truth.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let files = v["files"].as_array().unwrap();
+    assert_eq!(files[0]["kind"], "depth");
+    // The unit comes from the scene's camera.json (0.1 mm), so depths are in metres.
+    assert_eq!(files[0]["depth_unit_m"], 0.0001);
+    let range = files[0]["range_m"].as_array().unwrap();
+    assert!(range[0].as_f64().unwrap() > 0.8 && range[1].as_f64().unwrap() < 1.2);
+    assert_eq!(files[1]["kind"], "cloud");
+    assert_eq!(files[1]["normals"], true);
+    assert_eq!(files[2]["kind"], "mesh");
+    assert_eq!(files[2]["faces"], 12);
+    // The part is a 120 x 80 x 50 mm box: its diameter is the space diagonal.
+    let diag = (0.12f64.powi(2) + 0.08f64.powi(2) + 0.05f64.powi(2)).sqrt();
+    assert!((files[2]["diameter"].as_f64().unwrap() - diag).abs() < 1e-6);
+    assert_eq!(files[3]["kind"], "camera");
+    assert_eq!(files[4]["kind"], "poses");
+}
+
+#[test]
+fn bad_input_exits_two_with_the_file_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let garbage = dir.path().join("broken.ply");
+    std::fs::write(
+        &garbage,
+        b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n",
+    )
+    .unwrap();
+    for args in [
+        vec!["info".to_string(), "/nonexistent/scan.png".into()],
+        vec!["info".into(), garbage.to_string_lossy().into()],
+        vec![
+            "info".into(),
+            "--depth-unit".into(),
+            "NaN".into(),
+            samples().join("scan/depth.png").to_string_lossy().into(),
+        ],
+        vec![
+            "info".into(),
+            "--depth-unit".into(),
+            "-1".into(),
+            samples().join("scan/depth.png").to_string_lossy().into(),
+        ],
+        vec!["info".into()],
+        vec!["no-such-command".into()],
+    ] {
+        let out = binpick().args(&args).output().unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let out = binpick().arg("info").arg(&garbage).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("broken.ply"));
+}
