@@ -1,0 +1,166 @@
+//! Dropping parts into a bin and letting them settle, with rapier.
+//!
+//! Each part is one rigid body whose collider is the convex hull of its mesh (a non-convex part
+//! such as a piston then stacks as its hull does; piles stay realistic for picking because the
+//! hull's contacts are where the real part's outer surface touches). The bin is static: one
+//! cuboid collider per slab, exactly the geometry that is rendered. Parts start above the bin
+//! in a jittered grid of layers with random orientations, so large counts make piles, and the
+//! simulation runs until every body sleeps or a time limit passes. Single-threaded rapier is
+//! deterministic: the same parameters and seed give the same poses bit for bit.
+
+use binpick_core::{Mesh, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rapier3d_f64::glamx::{DQuat, DVec3};
+use rapier3d_f64::prelude::{
+    ColliderBuilder, PhysicsWorld, Pose as RPose, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
+};
+
+use crate::error::{Result, SimError};
+use crate::shapes::BinParams;
+
+/// Options of [`settle_in_bin`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DropOptions {
+    /// Number of parts.
+    pub count: usize,
+    /// Seed of the start poses.
+    pub seed: u64,
+    /// Simulated time limit, seconds.
+    pub max_time: Real,
+    /// Time step, seconds.
+    pub dt: Real,
+    /// Coulomb friction coefficient (part–part and part–bin).
+    pub friction: Real,
+}
+
+impl Default for DropOptions {
+    fn default() -> Self {
+        Self {
+            count: 10,
+            seed: 0,
+            max_time: 6.0,
+            dt: 1.0 / 240.0,
+            friction: 0.5,
+        }
+    }
+}
+
+/// The settled parts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settled {
+    /// `T_bin_part` of every part.
+    pub poses: Vec<Pose>,
+    /// Simulated time until everything slept (or the limit), seconds.
+    pub time: Real,
+    /// Whether every part came to rest before the limit.
+    pub at_rest: bool,
+}
+
+fn to_rapier(p: &Pose) -> RPose {
+    let q = p.rotation.quaternion();
+    let t = p.translation.vector;
+    RPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))
+}
+
+fn from_rapier(p: &RPose) -> Pose {
+    let (t, q) = (p.translation, p.rotation);
+    let uq = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z));
+    Pose::from_parts(Translation3::new(t.x, t.y, t.z), uq)
+}
+
+use binpick_core::nalgebra;
+
+/// A uniformly random rotation (Shoemake's method).
+pub fn random_rotation(rng: &mut impl rand::Rng) -> UnitQuaternion {
+    let (u1, u2, u3): (Real, Real, Real) = (rng.random(), rng.random(), rng.random());
+    let tau = std::f64::consts::TAU;
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+        b * (tau * u3).cos(),
+        a * (tau * u2).sin(),
+        a * (tau * u2).cos(),
+        b * (tau * u3).sin(),
+    ))
+}
+
+/// Drops `options.count` copies of `part` into the bin and lets them settle.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for a zero count or bad times, [`SimError::Mesh`] when the
+/// part has no convex hull (fewer than 4 non-coplanar vertices).
+pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Result<Settled> {
+    bin.validate()?;
+    if options.count == 0 {
+        return Err(SimError::param("count", 0.0, "must be >= 1"));
+    }
+    if !(options.dt > 0.0 && options.dt <= 0.05) {
+        return Err(SimError::param("dt", options.dt, "must be in (0, 0.05] s"));
+    }
+    if !(options.max_time > 0.0 && options.max_time.is_finite()) {
+        return Err(SimError::param("max_time", options.max_time, "must be finite and > 0"));
+    }
+    let extent = part.bounds().map(|b| b.extent()).unwrap_or_default();
+    if extent.min() <= 1e-6 * extent.max() {
+        return Err(SimError::Mesh("the part is flat (no volume for a rigid body)".into()));
+    }
+    let pts: Vec<RVector> = part.vertices().iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
+    let hull = ColliderBuilder::convex_hull(&pts)
+        .ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))?;
+    let size = part.diameter();
+    let mut world = PhysicsWorld::new();
+    world.gravity = RVector::new(0.0, 0.0, -9.81);
+    world.integration_parameters.dt = options.dt;
+    // Tolerances scale with the length unit: parts are centimetres, not metres.
+    world.integration_parameters.length_unit = (size / 2.0).clamp(0.005, 1.0);
+    // Piles need a converged solver: with rapier's default 4 iterations, stacked parts rest
+    // with millimetres of overlap.
+    world.integration_parameters.num_solver_iterations = 8;
+    let ground = world.insert_body(RigidBodyBuilder::fixed());
+    for (he, pose) in bin.slabs() {
+        world.insert_collider(
+            ColliderBuilder::cuboid(he.x, he.y, he.z)
+                .position(to_rapier(&pose))
+                .friction(options.friction),
+            Some(ground),
+        );
+    }
+    // Start poses: a jittered grid over the floor, layer above layer.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed);
+    let cell = size * 1.05;
+    let nx = ((bin.length - size * 0.5) / cell).floor().max(1.0) as usize;
+    let ny = ((bin.width - size * 0.5) / cell).floor().max(1.0) as usize;
+    let mut handles: Vec<RigidBodyHandle> = Vec::with_capacity(options.count);
+    for k in 0..options.count {
+        let layer = k / (nx * ny);
+        let (ix, iy) = ((k % (nx * ny)) % nx, (k % (nx * ny)) / nx);
+        let jitter = |r: &mut rand_chacha::ChaCha8Rng| (r.random::<Real>() - 0.5) * 0.1 * size;
+        let x = (ix as Real + 0.5 - nx as Real / 2.0) * cell + jitter(&mut rng);
+        let y = (iy as Real + 0.5 - ny as Real / 2.0) * cell + jitter(&mut rng);
+        let z = bin.height * 0.5 + size * 0.6 + layer as Real * cell;
+        // Centre the hull on the start point so that the grid spacing is honoured.
+        let c = part.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
+        let rot = random_rotation(&mut rng);
+        let pose = Pose::from_parts(Translation3::from(Vector3::new(x, y, z) - rot * c.coords), rot);
+        let (h, _) = world.insert(
+            RigidBodyBuilder::dynamic().pose(to_rapier(&pose)).can_sleep(true),
+            hull.clone().friction(options.friction).density(2700.0),
+        );
+        handles.push(h);
+    }
+    let steps = (options.max_time / options.dt).ceil() as usize;
+    let mut time = 0.0;
+    let mut at_rest = false;
+    for _ in 0..steps {
+        world.step();
+        time += options.dt;
+        if handles.iter().all(|h| world.bodies[*h].is_sleeping()) {
+            at_rest = true;
+            break;
+        }
+    }
+    let poses = handles
+        .iter()
+        .map(|h| from_rapier(world.bodies[*h].position()))
+        .collect();
+    Ok(Settled { poses, time, at_rest })
+}

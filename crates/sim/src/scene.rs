@@ -1,0 +1,288 @@
+//! Bin scenes: parts settled in a bin, seen from above by a depth camera, with ground truth.
+//!
+//! Frames: the world frame is the bin frame (origin at the centre of the floor's top face, +z
+//! up). The camera looks straight down from `camera_height` above the floor, its x axis along
+//! the bin's x; `T_world_cam` is stored in the ground truth, and every part's `T_cam_part`.
+//!
+//! A scene folder holds `depth.png` (uint16, unit in `camera.json`), `intensity.png`,
+//! `image.png` (8-bit gray camera image), `camera.json`, `cloud.ply` (the depth image
+//! back-projected, with normals from the pixel grid), `truth.json` and the part mesh
+//! `part.stl`. Ground truth per instance: `pose` (`T_cam_part`, 4x4 row-major), the number of
+//! pixels where it is visible and the fraction of its unoccluded silhouette that is visible.
+
+use std::path::Path;
+
+use binpick_core::{
+    pose_to_rows, CameraIntrinsics, GridNormalOptions, Mesh, Pose, RayTable, Real, Rotation3, Translation3,
+    UnitQuaternion, Vector3,
+};
+use image::GrayImage;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+use crate::error::{Result, SimError};
+use crate::physics::{settle_in_bin, DropOptions};
+use crate::render::{render, render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::sensor::{sense, DepthSensorModel, SensorFrame};
+use crate::shapes::BinParams;
+
+/// The instance id of the bin in the render buffers.
+pub const BIN_INSTANCE: u32 = u32::MAX - 1;
+
+/// Everything that defines a bin scene.
+#[derive(Debug, Clone)]
+pub struct BinSceneOptions {
+    /// The part, metres, in its own frame.
+    pub part: Mesh,
+    /// Whether the part is metallic (specular: the sensor loses some returns on it).
+    pub metallic: bool,
+    /// The bin.
+    pub bin: BinParams,
+    /// Number of parts.
+    pub count: usize,
+    /// Seed of the drop and of the sensor noise.
+    pub seed: u64,
+    /// The depth camera.
+    pub camera: CameraIntrinsics,
+    /// Height of the camera's centre above the bin floor, metres.
+    pub camera_height: Real,
+    /// The sensor model.
+    pub sensor: DepthSensorModel,
+}
+
+impl BinSceneOptions {
+    /// A 1032x772 depth camera 0.9 m above a default bin, with the default sensor.
+    pub fn new(part: Mesh, count: usize, seed: u64) -> Self {
+        Self {
+            part,
+            metallic: false,
+            bin: BinParams::default(),
+            count,
+            seed,
+            camera: default_camera(),
+            camera_height: 0.9,
+            sensor: DepthSensorModel::default(),
+        }
+    }
+}
+
+/// The depth camera of bin scenes: 1032x772 pixels, 55° horizontal field of view.
+pub fn default_camera() -> CameraIntrinsics {
+    CameraIntrinsics {
+        fx: 990.0,
+        fy: 990.0,
+        cx: 515.5,
+        cy: 385.5,
+        width: 1032,
+        height: 772,
+        distortion: None,
+    }
+}
+
+/// Ground truth of one part instance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InstanceTruth {
+    /// Instance id (its value in the render's instance buffer).
+    pub id: u32,
+    /// `T_cam_part`, 4x4 row-major, metres.
+    pub pose: [[Real; 4]; 4],
+    /// Pixels where the part is visible.
+    pub visible_pixels: usize,
+    /// Visible pixels over the pixels of its unoccluded silhouette (0 when out of view).
+    pub visible_fraction: Real,
+}
+
+/// Ground truth of a bin scene (`truth.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BinTruth {
+    /// Seed the scene was made with.
+    pub seed: u64,
+    /// `T_world_cam` (world = bin frame), 4x4 row-major.
+    pub t_world_cam: [[Real; 4]; 4],
+    /// `T_cam_bin`, 4x4 row-major.
+    pub t_cam_bin: [[Real; 4]; 4],
+    /// The bin's dimensions.
+    pub bin: BinParams,
+    /// Simulated settling time, seconds.
+    pub settle_time_s: Real,
+    /// Whether every part came to rest.
+    pub at_rest: bool,
+    /// The parts, by id.
+    pub instances: Vec<InstanceTruth>,
+}
+
+/// A generated bin scene.
+#[derive(Debug, Clone)]
+pub struct BinScene {
+    /// The camera.
+    pub camera: CameraIntrinsics,
+    /// `T_world_cam`.
+    pub t_world_cam: Pose,
+    /// `T_world_part` of every part.
+    pub parts: Vec<Pose>,
+    /// The ideal render.
+    pub render: RenderBuffers,
+    /// What the sensor delivered.
+    pub frame: SensorFrame,
+    /// A gray camera image of the scene.
+    pub image: GrayImage,
+    /// Ground truth.
+    pub truth: BinTruth,
+}
+
+/// The pose of a camera `height` above the world origin, looking down -z, x along world x.
+pub fn camera_above(height: Real) -> Pose {
+    // Camera axes in the world: x = +x, y = -y, z = -z.
+    let r = Rotation3::from_matrix_unchecked(binpick_core::Matrix3::new(
+        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
+    ));
+    Pose::from_parts(
+        Translation3::new(0.0, 0.0, height),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// Makes a bin scene: settle, render, sense, and record the ground truth.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for bad options, and the physics' errors.
+pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
+    o.camera.validate()?;
+    if !(o.camera_height > o.bin.height && o.camera_height.is_finite()) {
+        return Err(SimError::param(
+            "camera_height",
+            o.camera_height,
+            "must be above the bin's walls",
+        ));
+    }
+    if o.part.is_empty() {
+        return Err(SimError::Mesh("the part mesh has no triangles".into()));
+    }
+    let settled = settle_in_bin(
+        &o.part,
+        &o.bin,
+        &DropOptions {
+            count: o.count,
+            seed: o.seed,
+            ..Default::default()
+        },
+    )?;
+    let t_world_cam = camera_above(o.camera_height);
+    let t_cam_world = t_world_cam.inverse();
+    let bin_mesh = o.bin.mesh();
+    let ropt = RenderOptions::default();
+    let mut items: Vec<RenderItem> = settled
+        .poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| RenderItem {
+            mesh: &o.part,
+            pose: t_cam_world * p,
+            id: i as u32,
+        })
+        .collect();
+    items.push(RenderItem {
+        mesh: &bin_mesh,
+        pose: t_cam_world,
+        id: BIN_INSTANCE,
+    });
+    let buffers = render(&o.camera, &items, &ropt);
+    let metallic = o.metallic;
+    let frame = sense(
+        &o.camera,
+        &buffers,
+        &o.sensor,
+        |id| metallic && id != BIN_INSTANCE,
+        |id| if id == BIN_INSTANCE { 0.35 } else { 0.75 },
+        o.seed ^ 0x5e75_0000,
+    )?;
+    let image = shaded_image(&o.camera, &buffers, o.seed ^ 0x1a9e);
+    // Visible fraction: each part's silhouette rendered alone.
+    let mut alone = RenderBuffers::new(&o.camera);
+    let mut instances = Vec::with_capacity(items.len() - 1);
+    for item in &items[..items.len() - 1] {
+        alone.depth.fill(Real::INFINITY);
+        alone.instance.fill(NO_INSTANCE);
+        render_into(&o.camera, item, &ropt, &mut alone);
+        let full = alone.count(item.id);
+        let visible = buffers.count(item.id);
+        instances.push(InstanceTruth {
+            id: item.id,
+            pose: pose_to_rows(&item.pose),
+            visible_pixels: visible,
+            visible_fraction: if full > 0 { visible as Real / full as Real } else { 0.0 },
+        });
+    }
+    let truth = BinTruth {
+        seed: o.seed,
+        t_world_cam: pose_to_rows(&t_world_cam),
+        t_cam_bin: pose_to_rows(&t_cam_world),
+        bin: o.bin,
+        settle_time_s: settled.time,
+        at_rest: settled.at_rest,
+        instances,
+    };
+    Ok(BinScene {
+        camera: o.camera,
+        t_world_cam,
+        parts: settled.poses,
+        render: buffers,
+        frame,
+        image,
+        truth,
+    })
+}
+
+/// A gray camera image of a render: Lambertian shading under a light above and to the side of
+/// the camera, a brightness gradient across the image (lighting variation), Gaussian noise.
+pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64) -> GrayImage {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let light = Vector3::new(0.3, -0.4, -1.0).normalize();
+    let gain = 0.85 + 0.3 * rng.random::<Real>();
+    let mut img = GrayImage::new(render.width, render.height);
+    let w = render.width as usize;
+    for (i, px) in img.as_mut().iter_mut().enumerate() {
+        let (u, v) = ((i % w) as Real, (i / w) as Real);
+        let id = render.instance[i];
+        let base = if id == NO_INSTANCE {
+            20.0
+        } else {
+            let n = render.normal[i];
+            let cos = -(n[0] as Real * light.x + n[1] as Real * light.y + n[2] as Real * light.z);
+            let albedo = if id == BIN_INSTANCE { 110.0 } else { 200.0 };
+            albedo * (0.25 + 0.75 * cos.max(0.0))
+        };
+        let gradient = 1.0 + 0.15 * (u / camera.width as Real - 0.5) - 0.1 * (v / camera.height as Real - 0.5);
+        let noise: Real = StandardNormal.sample(&mut rng);
+        *px = (base * gain * gradient + 3.0 * noise).round().clamp(0.0, 255.0) as u8;
+    }
+    img
+}
+
+/// Writes a scene folder (see the module docs); the folder is created if needed.
+///
+/// # Errors
+/// [`SimError::Io`] when a file cannot be written.
+pub fn write_bin_scene(dir: &Path, scene: &BinScene, part: &Mesh, depth_unit_m: Real) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io {
+        path: dir.to_path_buf(),
+        error: e,
+    })?;
+    binpick_io::depth::write_depth(&dir.join("depth.png"), &scene.frame.depth, depth_unit_m)?;
+    binpick_io::image::write_gray8(&dir.join("intensity.png"), &scene.frame.intensity)?;
+    binpick_io::image::write_gray8(&dir.join("image.png"), &scene.image)?;
+    binpick_io::json::write_camera(&dir.join("camera.json"), &scene.camera, Some(depth_unit_m))?;
+    let cloud = scene
+        .frame
+        .depth
+        .to_oriented_cloud(&RayTable::new(&scene.camera), &GridNormalOptions::default())?;
+    binpick_io::ply::write_ply_oriented(
+        &dir.join("cloud.ply"),
+        &cloud,
+        binpick_io::ply::PlyEncoding::BinaryLittleEndian,
+    )?;
+    binpick_io::stl::write_stl(&dir.join("part.stl"), part, binpick_io::stl::StlEncoding::Binary)?;
+    binpick_io::json::write_json(&dir.join("truth.json"), &scene.truth)?;
+    Ok(())
+}

@@ -1,0 +1,423 @@
+//! Procedural parts and fixtures: pistons, bins, conveyor planes, spheres.
+//!
+//! Every mesh is closed (where the shape is a solid) with counter-clockwise faces seen from
+//! outside, in metres, in the part's own frame:
+//! - **piston**: a solid of revolution about +z. The open end of the inner cavity lies in the
+//!   plane z = 0 with its centre at the origin; the crown (closed end) is at z = `height`.
+//!   "Facing up" on a belt means the cavity opens towards the camera. The pin hole through the
+//!   skirt is a horizontal bore along +x; it is described by the parameters (the camera
+//!   renderer cuts it exactly) but not cut into the mesh, which needs boolean operations binpick
+//!   does not have yet — the depth renderer therefore shows the skirt without the bore.
+//! - **bin**: a floor slab and four wall slabs (optionally sloped outwards), each a cuboid; the
+//!   bin frame has its origin at the centre of the floor's top face and +z up. The same cuboids
+//!   serve as the physics colliders.
+
+use binpick_core::{Mesh, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+
+use crate::error::{Result, SimError};
+
+/// Parameters of a piston, metres.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PistonParams {
+    /// Outer radius of the skirt.
+    pub radius: Real,
+    /// Overall height (open end to crown).
+    pub height: Real,
+    /// Height of the crown band at the closed end, whose radius is `radius - crown_step`.
+    pub crown_height: Real,
+    /// How much narrower the crown band is than the skirt.
+    pub crown_step: Real,
+    /// Radius of the inner cavity.
+    pub cavity_radius: Real,
+    /// Depth of the inner cavity from the open end.
+    pub cavity_depth: Real,
+    /// Radius of the pin hole through the skirt.
+    pub pin_hole_radius: Real,
+    /// Height of the pin-hole axis above the open end.
+    pub pin_hole_height: Real,
+    /// Segments around the axis.
+    pub segments: u32,
+}
+
+impl Default for PistonParams {
+    /// An 84 mm automotive piston.
+    fn default() -> Self {
+        Self {
+            radius: 0.042,
+            height: 0.070,
+            crown_height: 0.012,
+            crown_step: 0.0015,
+            cavity_radius: 0.034,
+            cavity_depth: 0.055,
+            pin_hole_radius: 0.011,
+            pin_hole_height: 0.035,
+            segments: 256,
+        }
+    }
+}
+
+impl PistonParams {
+    /// Checks that every size is positive and the parts fit inside each other.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] naming the first bad parameter.
+    pub fn validate(&self) -> Result<()> {
+        let pos = [
+            ("radius", self.radius),
+            ("height", self.height),
+            ("cavity_radius", self.cavity_radius),
+            ("cavity_depth", self.cavity_depth),
+            ("pin_hole_radius", self.pin_hole_radius),
+        ];
+        for (name, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        for (name, v) in [("crown_height", self.crown_height), ("crown_step", self.crown_step)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::param(name, v, "must be finite and >= 0"));
+            }
+        }
+        if self.cavity_radius >= self.radius - self.crown_step.max(0.0) {
+            return Err(SimError::param(
+                "cavity_radius",
+                self.cavity_radius,
+                "must be smaller than the radius",
+            ));
+        }
+        if self.cavity_depth >= self.height - 1e-4 {
+            return Err(SimError::param(
+                "cavity_depth",
+                self.cavity_depth,
+                "must be smaller than the height",
+            ));
+        }
+        if self.crown_height >= self.height {
+            return Err(SimError::param(
+                "crown_height",
+                self.crown_height,
+                "must be smaller than the height",
+            ));
+        }
+        if self.pin_hole_height - self.pin_hole_radius <= 0.0
+            || self.pin_hole_height + self.pin_hole_radius >= self.cavity_depth
+        {
+            return Err(SimError::param(
+                "pin_hole_height",
+                self.pin_hole_height,
+                "the pin hole must lie within the skirt",
+            ));
+        }
+        if self.segments < 8 {
+            return Err(SimError::param("segments", self.segments as f64, "must be >= 8"));
+        }
+        Ok(())
+    }
+}
+
+/// Revolves a closed (r, z) profile about +z. Profile points with r = 0 close the surface on
+/// the axis. Faces are oriented outwards (by the sign of the enclosed volume).
+pub fn revolve(profile: &[(Real, Real)], segments: u32) -> Mesh {
+    let n = profile.len();
+    let seg = segments as usize;
+    let mut vertices = Vec::new();
+    // Index of each profile point's ring (a single vertex on the axis).
+    let mut ring_start = Vec::with_capacity(n);
+    for &(r, z) in profile {
+        ring_start.push(vertices.len() as u32);
+        if r <= 0.0 {
+            vertices.push(Point3::new(0.0, 0.0, z));
+        } else {
+            for k in 0..seg {
+                let a = std::f64::consts::TAU * k as Real / seg as Real;
+                vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+            }
+        }
+    }
+    let at = |i: usize, k: usize| -> u32 {
+        if profile[i].0 <= 0.0 {
+            ring_start[i]
+        } else {
+            ring_start[i] + (k % seg) as u32
+        }
+    };
+    let mut faces = Vec::new();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        for k in 0..seg {
+            let (a, b, c, d) = (at(i, k), at(i, k + 1), at(j, k + 1), at(j, k));
+            if a != b {
+                faces.push([a, b, c]);
+            }
+            if c != d {
+                faces.push([a, c, d]);
+            }
+        }
+    }
+    faces.retain(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2]);
+    let mut mesh = Mesh::new(vertices, faces).unwrap_or_default();
+    if signed_volume(&mesh) < 0.0 {
+        let flipped = mesh.faces().iter().map(|f| [f[0], f[2], f[1]]).collect();
+        mesh = Mesh::new(mesh.vertices().to_vec(), flipped).unwrap_or_default();
+    }
+    mesh
+}
+
+/// The signed volume enclosed by a closed mesh (positive for outward faces).
+pub fn signed_volume(mesh: &Mesh) -> Real {
+    (0..mesh.faces().len())
+        .map(|i| {
+            let [a, b, c] = mesh.triangle(i);
+            a.coords.dot(&b.coords.cross(&c.coords)) / 6.0
+        })
+        .sum()
+}
+
+/// The piston mesh (see the module docs for its frame).
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for inconsistent parameters.
+pub fn piston(p: &PistonParams) -> Result<Mesh> {
+    p.validate()?;
+    let crown_r = p.radius - p.crown_step;
+    let profile = [
+        (0.0, p.height),
+        (crown_r, p.height),
+        (crown_r, p.height - p.crown_height),
+        (p.radius, p.height - p.crown_height),
+        (p.radius, 0.0),
+        (p.cavity_radius, 0.0),
+        (p.cavity_radius, p.cavity_depth),
+        (0.0, p.cavity_depth),
+    ];
+    Ok(revolve(&profile, p.segments))
+}
+
+/// A UV sphere of `radius` centred at the origin with `rings` latitude bands and `2 * rings`
+/// meridians.
+pub fn sphere(radius: Real, rings: u32) -> Mesh {
+    let rings = rings.max(3);
+    let profile: Vec<(Real, Real)> = (0..=rings)
+        .map(|i| {
+            let t = std::f64::consts::PI * i as Real / rings as Real;
+            (radius * t.sin(), -radius * t.cos())
+        })
+        .map(|(r, z)| if r.abs() < 1e-15 { (0.0, z) } else { (r, z) })
+        .collect();
+    revolve(&profile, 2 * rings)
+}
+
+/// An axis-aligned cuboid with half extents `h`, centred at the origin.
+pub fn cuboid(h: Vector3) -> Mesh {
+    let v = (0..8)
+        .map(|i| {
+            Point3::new(
+                if i & 1 == 0 { -h.x } else { h.x },
+                if i & 2 == 0 { -h.y } else { h.y },
+                if i & 4 == 0 { -h.z } else { h.z },
+            )
+        })
+        .collect();
+    let f = vec![
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    Mesh::new(v, f).unwrap_or_default()
+}
+
+/// A square plane of half size `half` in z = 0, facing +z (two triangles).
+pub fn plane(half: Real) -> Mesh {
+    let v = vec![
+        Point3::new(-half, -half, 0.0),
+        Point3::new(half, -half, 0.0),
+        Point3::new(half, half, 0.0),
+        Point3::new(-half, half, 0.0),
+    ];
+    Mesh::new(v, vec![[0, 1, 2], [0, 2, 3]]).unwrap_or_default()
+}
+
+/// Parameters of a bin (a tray with walls), metres and radians.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BinParams {
+    /// Inner length of the floor (x).
+    pub length: Real,
+    /// Inner width of the floor (y).
+    pub width: Real,
+    /// Wall height above the floor.
+    pub height: Real,
+    /// Wall and floor thickness.
+    pub wall_thickness: Real,
+    /// Outward slope of the walls from vertical, radians (0 = box).
+    pub wall_slope: Real,
+}
+
+impl Default for BinParams {
+    /// A 40 x 30 x 20 cm bin with 1 cm walls.
+    fn default() -> Self {
+        Self {
+            length: 0.40,
+            width: 0.30,
+            height: 0.20,
+            wall_thickness: 0.01,
+            wall_slope: 0.0,
+        }
+    }
+}
+
+impl BinParams {
+    /// Checks the sizes.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] naming the first bad parameter.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("length", self.length),
+            ("width", self.width),
+            ("height", self.height),
+            ("wall_thickness", self.wall_thickness),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        if !(self.wall_slope.is_finite() && (0.0..1.2).contains(&self.wall_slope)) {
+            return Err(SimError::param(
+                "wall_slope",
+                self.wall_slope,
+                "must be in [0, 1.2) radians",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The bin's slabs as (half extents, pose in the bin frame).
+    pub fn slabs(&self) -> Vec<(Vector3, Pose)> {
+        let t = self.wall_thickness;
+        let (l, w, h) = (self.length / 2.0, self.width / 2.0, self.height);
+        let s = self.wall_slope;
+        // The wall's slanted length, so that it reaches height h.
+        let wall_len = h / s.cos();
+        let mut out = vec![(
+            Vector3::new(l + t * 2.0 + h * s.tan(), w + t * 2.0 + h * s.tan(), t / 2.0),
+            Pose::from_parts(Translation3::new(0.0, 0.0, -t / 2.0), UnitQuaternion::identity()),
+        )];
+        // Each wall in its own frame: x along the wall, y outwards through its thickness, z up
+        // the slope; its inner face starts at the floor's edge and leans out by the slope.
+        let lean = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -s);
+        let walls = [
+            (Vector3::new(0.0, w, 0.0), 0.0, l),
+            (Vector3::new(0.0, -w, 0.0), std::f64::consts::PI, l),
+            (Vector3::new(l, 0.0, 0.0), -std::f64::consts::FRAC_PI_2, w),
+            (Vector3::new(-l, 0.0, 0.0), std::f64::consts::FRAC_PI_2, w),
+        ];
+        for (edge, yaw, half_inner) in walls {
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * lean;
+            let he = Vector3::new(half_inner + 2.0 * t + wall_len * s.sin(), t / 2.0, wall_len / 2.0);
+            let centre = edge + rot * Vector3::new(0.0, t / 2.0, wall_len / 2.0);
+            out.push((he, Pose::from_parts(Translation3::from(centre), rot)));
+        }
+        out
+    }
+
+    /// The bin as one mesh (its slabs' cuboids together), in the bin frame.
+    pub fn mesh(&self) -> Mesh {
+        let mut vertices = Vec::new();
+        let mut faces = Vec::new();
+        for (he, pose) in self.slabs() {
+            let c = cuboid(he).transformed(&pose);
+            let base = vertices.len() as u32;
+            vertices.extend_from_slice(c.vertices());
+            faces.extend(c.faces().iter().map(|f| f.map(|k| k + base)));
+        }
+        Mesh::new(vertices, faces).unwrap_or_default()
+    }
+
+    /// Whether a point (bin frame) is inside the bin's inner volume, with a tolerance.
+    pub fn contains(&self, p: &Point3, tol: Real) -> bool {
+        let grow = p.z.max(0.0) * self.wall_slope.tan();
+        p.z >= -tol
+            && p.z <= self.height + tol
+            && p.x.abs() <= self.length / 2.0 + grow + tol
+            && p.y.abs() <= self.width / 2.0 + grow + tol
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn piston_volume_matches_closed_form() {
+        let p = PistonParams {
+            segments: 1024,
+            ..Default::default()
+        };
+        let m = piston(&p).unwrap();
+        let cr = p.radius - p.crown_step;
+        let exact = std::f64::consts::PI
+            * (p.radius.powi(2) * (p.height - p.crown_height) + cr.powi(2) * p.crown_height
+                - p.cavity_radius.powi(2) * p.cavity_depth);
+        let v = signed_volume(&m);
+        // A 1024-gon loses (2π/1024)²/6 of each disc's area.
+        assert!((v - exact).abs() / exact < 1e-5, "{v} vs {exact}");
+        assert!(piston(&PistonParams {
+            cavity_radius: 0.05,
+            ..p
+        })
+        .is_err());
+        assert!(piston(&PistonParams { radius: -1.0, ..p }).is_err());
+    }
+
+    #[test]
+    fn sphere_and_cuboid_volumes() {
+        let s = sphere(0.05, 200);
+        let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.05f64.powi(3);
+        assert!((signed_volume(&s) - exact).abs() / exact < 1e-3);
+        assert!((signed_volume(&cuboid(Vector3::new(0.1, 0.2, 0.3))) - 0.048).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bin_walls_enclose_the_floor() {
+        for slope in [0.0, 0.2] {
+            let b = BinParams {
+                wall_slope: slope,
+                ..Default::default()
+            };
+            b.validate().unwrap();
+            let slabs = b.slabs();
+            assert_eq!(slabs.len(), 5);
+            // Each wall's inner face touches the floor edge and its top reaches the wall height.
+            for (he, pose) in &slabs[1..] {
+                let top = pose * Point3::new(0.0, -he.y, he.z);
+                assert!((top.z - b.height).abs() < 1e-9, "{top}");
+                let foot = pose * Point3::new(0.0, -he.y, -he.z);
+                assert!(foot.z.abs() < 1e-9);
+                let inner = (foot.x.abs() - b.length / 2.0)
+                    .abs()
+                    .min((foot.y.abs() - b.width / 2.0).abs());
+                assert!(inner < 1e-9, "foot {foot}");
+            }
+            assert!(b.contains(&Point3::new(0.0, 0.0, 0.05), 0.0));
+            assert!(!b.contains(&Point3::new(0.3, 0.0, 0.05), 0.0));
+        }
+        assert!(BinParams {
+            wall_slope: 2.0,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+    }
+}
