@@ -25,22 +25,15 @@ struct Report<'a> {
 fn fmt_bounds(b: &Option<Bounds>) -> String {
     match b {
         None => "no points".into(),
-        Some([lo, hi]) => format!(
-            "x {:.4}..{:.4}, y {:.4}..{:.4}, z {:.4}..{:.4} m",
-            lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
-        ),
+        Some([lo, hi]) => {
+            format!("x {:.4}..{:.4}, y {:.4}..{:.4}, z {:.4}..{:.4} m", lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+        }
     }
 }
 
 fn describe(info: &FileInfo, unit_source: &str) -> String {
     match info {
-        FileInfo::Image {
-            format,
-            width,
-            height,
-            channels,
-            bits,
-        } => {
+        FileInfo::Image { format, width, height, channels, bits } => {
             let kind = match channels {
                 1 => "gray",
                 2 => "gray+alpha",
@@ -49,15 +42,7 @@ fn describe(info: &FileInfo, unit_source: &str) -> String {
             };
             format!("image, {format} {width}x{height}, {bits}-bit {kind}")
         }
-        FileInfo::Depth {
-            format,
-            width,
-            height,
-            depth_unit_m,
-            unit_assumed,
-            range_m,
-            valid_fraction,
-        } => {
+        FileInfo::Depth { format, width, height, depth_unit_m, unit_assumed, range_m, valid_fraction } => {
             let unit = if *unit_assumed {
                 format!("{depth_unit_m} m (assumed; pass --camera or --depth-unit)")
             } else {
@@ -69,37 +54,17 @@ fn describe(info: &FileInfo, unit_source: &str) -> String {
                 valid_fraction * 100.0
             )
         }
-        FileInfo::Cloud {
-            points,
-            bounds,
-            normals,
-            encoding,
-        } => format!(
+        FileInfo::Cloud { points, bounds, normals, encoding } => format!(
             "point cloud, PLY {encoding}, {points} points{}, {}",
             if *normals { " with normals" } else { "" },
             fmt_bounds(bounds)
         ),
-        FileInfo::Mesh {
-            vertices,
-            faces,
-            bounds,
-            diameter,
-            area,
-            normals,
-        } => format!(
+        FileInfo::Mesh { vertices, faces, bounds, diameter, area, normals } => format!(
             "mesh, {vertices} vertices, {faces} triangles{}, {}, diameter {diameter:.4} m, area {area:.6} m²",
             if *normals { " with vertex normals" } else { "" },
             fmt_bounds(bounds)
         ),
-        FileInfo::Camera {
-            width,
-            height,
-            focal,
-            principal_point,
-            fov_deg,
-            distortion,
-            depth_unit_m,
-        } => format!(
+        FileInfo::Camera { width, height, focal, principal_point, fov_deg, distortion, depth_unit_m } => format!(
             "camera, {width}x{height}, f {:.2}/{:.2} px, c ({:.2}, {:.2}), field of view {:.1}°x{:.1}°{}{}",
             focal[0],
             focal[1],
@@ -111,10 +76,7 @@ fn describe(info: &FileInfo, unit_source: &str) -> String {
             depth_unit_m.map_or(String::new(), |u| format!(", depth unit {u} m"))
         ),
         FileInfo::Poses { count, best_score } => {
-            format!(
-                "poses, {count}{}",
-                best_score.map_or(String::new(), |s| format!(", best score {s:.3}"))
-            )
+            format!("poses, {count}{}", best_score.map_or(String::new(), |s| format!(", best score {s:.3}")))
         }
         FileInfo::Ellipses { count } => format!("ellipses, {count}"),
         _ => "unknown".into(),
@@ -150,9 +112,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     for f in &args.files {
         let (u, s) = match unit {
             Some(u) => (Some(u), source.clone()),
-            None => sibling_unit(f).map_or((None, String::new()), |(u, p)| {
-                (Some(u), format!("from {}", p.display()))
-            }),
+            None => sibling_unit(f).map_or((None, String::new()), |(u, p)| (Some(u), format!("from {}", p.display()))),
         };
         infos.push(inspect(f, u).map_err(bad_input)?);
         sources.push(s);
@@ -160,14 +120,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     if args.json {
-        let report = Report {
-            files: args
-                .files
-                .iter()
-                .zip(&infos)
-                .map(|(p, i)| Entry { path: p, info: i })
-                .collect(),
-        };
+        let report = Report { files: args.files.iter().zip(&infos).map(|(p, i)| Entry { path: p, info: i }).collect() };
         serde_json::to_writer_pretty(&mut out, &report).context("writing JSON")?;
         writeln!(out)?;
     } else {

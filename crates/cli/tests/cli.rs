@@ -54,11 +54,7 @@ fn info_on_the_shipped_samples() {
 fn bad_input_exits_two_with_the_file_named() {
     let dir = tempfile::tempdir().unwrap();
     let garbage = dir.path().join("broken.ply");
-    std::fs::write(
-        &garbage,
-        b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n",
-    )
-    .unwrap();
+    std::fs::write(&garbage, b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n").unwrap();
     for args in [
         vec!["info".to_string(), "/nonexistent/scan.png".into()],
         vec!["info".into(), garbage.to_string_lossy().into()],
@@ -78,12 +74,7 @@ fn bad_input_exits_two_with_the_file_named() {
         vec!["no-such-command".into()],
     ] {
         let out = binpick().args(&args).output().unwrap();
-        assert_eq!(
-            out.status.code(),
-            Some(2),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!err.contains("panicked"), "{err}");
     }

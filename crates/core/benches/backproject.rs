@@ -47,9 +47,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("oriented_cloud_fresh", |b| {
         b.iter(|| black_box(depth.to_oriented_cloud(&rays, &opts).expect("ok").len()))
     });
-    g.bench_function("cloud_without_normals", |b| {
-        b.iter(|| black_box(depth.to_cloud(&rays).expect("ok").len()))
-    });
+    g.bench_function("cloud_without_normals", |b| b.iter(|| black_box(depth.to_cloud(&rays).expect("ok").len())));
     g.finish();
 }
 

@@ -117,15 +117,7 @@ impl CameraIntrinsics {
     /// [`CoreError::InvalidParameter`] for a non-finite or non-positive focal length, a
     /// non-finite principal point or a zero image size.
     pub fn new(fx: Real, fy: Real, cx: Real, cy: Real, width: u32, height: u32) -> Result<Self> {
-        let cam = Self {
-            fx,
-            fy,
-            cx,
-            cy,
-            width,
-            height,
-            distortion: None,
-        };
+        let cam = Self { fx, fy, cx, cy, width, height, distortion: None };
         cam.validate()?;
         Ok(cam)
     }
@@ -152,20 +144,12 @@ impl CameraIntrinsics {
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
             if !v.is_finite() {
-                return Err(CoreError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "principal point must be finite",
-                });
+                return Err(CoreError::InvalidParameter { name, value: v, reason: "principal point must be finite" });
             }
         }
         for (name, v) in [("width", self.width), ("height", self.height)] {
             if v == 0 {
-                return Err(CoreError::InvalidParameter {
-                    name,
-                    value: 0.0,
-                    reason: "image size must be > 0",
-                });
+                return Err(CoreError::InvalidParameter { name, value: 0.0, reason: "image size must be > 0" });
             }
         }
         if let Some(d) = &self.distortion {
@@ -244,10 +228,7 @@ impl CameraIntrinsics {
 
     /// The same camera without its lens distortion.
     pub fn pinhole(&self) -> Self {
-        Self {
-            distortion: None,
-            ..*self
-        }
+        Self { distortion: None, ..*self }
     }
 }
 
@@ -261,13 +242,7 @@ mod tests {
     }
 
     fn distorted_cam() -> CameraIntrinsics {
-        cam().with_distortion(Some(BrownConrady {
-            k1: -0.28,
-            k2: 0.09,
-            p1: 0.0012,
-            p2: -0.0007,
-            k3: -0.01,
-        }))
+        cam().with_distortion(Some(BrownConrady { k1: -0.28, k2: 0.09, p1: 0.0012, p2: -0.0007, k3: -0.01 }))
     }
 
     #[test]
@@ -289,13 +264,7 @@ mod tests {
 
     #[test]
     fn distortion_matches_hand_computation() {
-        let d = BrownConrady {
-            k1: 0.1,
-            k2: 0.01,
-            p1: 0.001,
-            p2: 0.002,
-            k3: 0.001,
-        };
+        let d = BrownConrady { k1: 0.1, k2: 0.01, p1: 0.001, p2: 0.002, k3: 0.001 };
         let (x, y) = (0.3_f64, -0.2_f64);
         let r2 = x * x + y * y;
         let rad = 1.0 + 0.1 * r2 + 0.01 * r2 * r2 + 0.001 * r2 * r2 * r2;

@@ -55,9 +55,7 @@ impl Aabb {
     pub fn max_distance_squared(&self, other: &Aabb) -> Real {
         (0..3)
             .map(|i| {
-                let d = (self.max[i] - other.min[i])
-                    .abs()
-                    .max((other.max[i] - self.min[i]).abs());
+                let d = (self.max[i] - other.min[i]).abs().max((other.max[i] - self.min[i]).abs());
                 d * d
             })
             .sum()
@@ -94,11 +92,7 @@ pub struct PointCloud {
 impl PointCloud {
     /// A cloud of bare points.
     pub fn new(points: Vec<Point3>) -> Self {
-        Self {
-            points,
-            normals: None,
-            grid: None,
-        }
+        Self { points, normals: None, grid: None }
     }
 
     /// Attaches one normal per point (normalised here; zero normals are rejected).
@@ -201,10 +195,7 @@ impl PointCloud {
     /// [`CoreError::Degenerate`] when the cloud has no normals.
     pub fn into_oriented(self) -> Result<OrientedCloud> {
         if self.normals.is_none() {
-            return Err(CoreError::Degenerate {
-                what: "oriented cloud",
-                why: "the cloud has no normals".into(),
-            });
+            return Err(CoreError::Degenerate { what: "oriented cloud", why: "the cloud has no normals".into() });
         }
         Ok(OrientedCloud(self))
     }
@@ -278,9 +269,7 @@ mod tests {
     fn normals_are_checked_and_normalised() {
         let pts = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)];
         assert!(PointCloud::new(pts.clone()).with_normals(vec![Vector3::z()]).is_err());
-        assert!(PointCloud::new(pts.clone())
-            .with_normals(vec![Vector3::z(), Vector3::zeros()])
-            .is_err());
+        assert!(PointCloud::new(pts.clone()).with_normals(vec![Vector3::z(), Vector3::zeros()]).is_err());
         let c = OrientedCloud::new(pts.clone(), vec![Vector3::new(0.0, 0.0, 2.0), Vector3::x()]).unwrap();
         assert_eq!(c.normals()[0], Vector3::z());
         assert!(PointCloud::new(pts).into_oriented().is_err());
@@ -294,9 +283,7 @@ mod tests {
         assert_eq!(b.min, Point3::new(-1.0, -2.0, 0.5));
         assert_eq!(b.max, Point3::new(1.0, 2.0, 3.0));
         assert_eq!(c.grid().unwrap().pixel(1), (3, 2));
-        assert!(PointCloud::new(vec![Point3::origin()])
-            .with_pixels(4, 3, vec![12])
-            .is_err());
+        assert!(PointCloud::new(vec![Point3::origin()]).with_pixels(4, 3, vec![12]).is_err());
         assert!(PointCloud::default().bounds().is_none());
     }
 }

@@ -48,11 +48,7 @@ impl DepthImage {
         }
         let n = width as usize * height as usize;
         if data.len() != n {
-            return Err(CoreError::LengthMismatch {
-                what: "depth image data",
-                left: n,
-                right: data.len(),
-            });
+            return Err(CoreError::LengthMismatch { what: "depth image data", left: n, right: data.len() });
         }
         if let Some(&bad) = data.iter().find(|d| !(d.is_finite() && **d >= 0.0)) {
             return Err(CoreError::InvalidParameter {
@@ -66,11 +62,7 @@ impl DepthImage {
 
     /// An image of the given size with no valid pixel.
     pub fn empty(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0.0; width as usize * height as usize],
-        }
+        Self { width, height, data: vec![0.0; width as usize * height as usize] }
     }
 
     /// Width, pixels.
@@ -170,11 +162,7 @@ impl DepthImage {
                 }
             }
         }
-        let grid = PixelGrid {
-            width: self.width,
-            height: self.height,
-            index,
-        };
+        let grid = PixelGrid { width: self.width, height: self.height, index };
         Ok(PointCloud::from_parts_unchecked(points, None, Some(grid)))
     }
 
@@ -306,11 +294,7 @@ pub struct CloudBuffers {
 impl CloudBuffers {
     /// Moves the buffers out as an oriented, organised cloud (leaving them empty).
     pub fn take(&mut self) -> OrientedCloud {
-        let grid = PixelGrid {
-            width: self.width,
-            height: self.height,
-            index: std::mem::take(&mut self.index),
-        };
+        let grid = PixelGrid { width: self.width, height: self.height, index: std::mem::take(&mut self.index) };
         OrientedCloud::from_parts_unchecked(
             std::mem::take(&mut self.points),
             std::mem::take(&mut self.normals),
@@ -387,11 +371,7 @@ impl RayTable {
                 Rays::PerPixel(rays)
             }
         };
-        Self {
-            width: w,
-            height: h,
-            rays,
-        }
+        Self { width: w, height: h, rays }
     }
 
     /// The normalised ray of pixel `(u, v)`; `None` where the lens model cannot be inverted.
@@ -448,9 +428,7 @@ mod tests {
         let c = cam(64, 48);
         let n = Vector3::new(0.2, -0.3, -1.0).normalize();
         let img = plane_depth(&c, n, -0.8);
-        let cloud = img
-            .to_oriented_cloud(&RayTable::new(&c), &GridNormalOptions::default())
-            .unwrap();
+        let cloud = img.to_oriented_cloud(&RayTable::new(&c), &GridNormalOptions::default()).unwrap();
         assert_eq!(cloud.len(), 64 * 48);
         for (p, m) in cloud.points().iter().zip(cloud.normals()) {
             // points lie on the plane to f32 precision of the stored depth
@@ -468,9 +446,7 @@ mod tests {
         let c = cam(64, 8);
         let data: Vec<f32> = (0..8 * 64).map(|i| if i % 64 < 32 { 1.0 } else { 1.5 }).collect();
         let img = DepthImage::new(64, 8, data).unwrap();
-        let cloud = img
-            .to_oriented_cloud(&RayTable::new(&c), &GridNormalOptions::default())
-            .unwrap();
+        let cloud = img.to_oriented_cloud(&RayTable::new(&c), &GridNormalOptions::default()).unwrap();
         for m in cloud.normals() {
             assert!((m - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-6);
         }
@@ -478,20 +454,13 @@ mod tests {
         let mut img = DepthImage::empty(64, 8);
         img.set(10, 4, 1.0).unwrap();
         let rays = RayTable::new(&c);
-        assert!(img
-            .to_oriented_cloud(&rays, &GridNormalOptions::default())
-            .unwrap()
-            .is_empty());
+        assert!(img.to_oriented_cloud(&rays, &GridNormalOptions::default()).unwrap().is_empty());
         assert_eq!(img.to_cloud(&rays).unwrap().len(), 1);
     }
 
     #[test]
     fn distorted_rays_match_unproject() {
-        let c = cam(40, 30).with_distortion(Some(BrownConrady {
-            k1: -0.2,
-            k2: 0.05,
-            ..Default::default()
-        }));
+        let c = cam(40, 30).with_distortion(Some(BrownConrady { k1: -0.2, k2: 0.05, ..Default::default() }));
         let rays = RayTable::new(&c);
         let p = c.unproject(&Point2::new(3.0, 7.0), 2.0).unwrap();
         let r = rays.ray(3, 7).unwrap();

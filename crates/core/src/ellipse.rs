@@ -65,24 +65,14 @@ impl Ellipse {
     /// a semi-axis ≤ 0.
     pub fn new(cx: Real, cy: Real, a: Real, b: Real, angle: Real) -> Result<Self> {
         if ![cx, cy, a, b, angle].iter().all(|v| v.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "ellipse parameter",
-            });
+            return Err(CoreError::NonFinite { what: "ellipse parameter" });
         }
         for (name, v) in [("a", a), ("b", b)] {
             if v <= 0.0 {
-                return Err(CoreError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "semi-axes must be > 0",
-                });
+                return Err(CoreError::InvalidParameter { name, value: v, reason: "semi-axes must be > 0" });
             }
         }
-        let (a, b, angle) = if a >= b {
-            (a, b, angle)
-        } else {
-            (b, a, angle + FRAC_PI_2)
-        };
+        let (a, b, angle) = if a >= b { (a, b, angle) } else { (b, a, angle + FRAC_PI_2) };
         let angle = if a == b { 0.0 } else { normalize_axis_angle(angle) };
         Ok(Self { cx, cy, a, b, angle })
     }
@@ -193,14 +183,7 @@ impl Conic {
     /// The conic of a symmetric 3x3 matrix.
     pub fn from_matrix(q: &Matrix3) -> Self {
         let s = (q + q.transpose()) / 2.0;
-        Self::new([
-            s[(0, 0)],
-            2.0 * s[(0, 1)],
-            s[(1, 1)],
-            2.0 * s[(0, 2)],
-            2.0 * s[(1, 2)],
-            s[(2, 2)],
-        ])
+        Self::new([s[(0, 0)], 2.0 * s[(0, 1)], s[(1, 1)], 2.0 * s[(0, 2)], 2.0 * s[(1, 2)], s[(2, 2)]])
     }
 
     /// The same conic with unit-norm coefficients (unchanged if all are zero).
@@ -244,17 +227,13 @@ impl Conic {
     /// [`CoreError::NonFinite`] for NaN coefficients.
     pub fn to_ellipse(&self) -> Result<Ellipse> {
         if self.coeffs.iter().any(|c| !c.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "conic coefficient",
-            });
+            return Err(CoreError::NonFinite { what: "conic coefficient" });
         }
         let [a, b, c, d, e, f] = self.normalized().coeffs;
         let det = 4.0 * a * c - b * b;
         // Relative test: the quadratic part must be definite, not merely by rounding.
         if !(det > 1e-14 * (a * a + b * b + c * c)) {
-            return Err(CoreError::NotAnEllipse {
-                why: "quadratic part is not definite (B² − 4AC ≥ 0)",
-            });
+            return Err(CoreError::NotAnEllipse { why: "quadratic part is not definite (B² − 4AC ≥ 0)" });
         }
         let x0 = (b * e - 2.0 * c * d) / det;
         let y0 = (b * d - 2.0 * a * e) / det;
@@ -264,25 +243,15 @@ impl Conic {
         let diff = (((a - c) / 2.0).powi(2) + (b / 2.0).powi(2)).sqrt();
         let (l_small, l_big) = (mean - diff, mean + diff);
         // Both eigenvalues share the sign of `mean` (definite); real points need −f0 of that sign.
-        let (l_small, l_big, f0) = if mean < 0.0 {
-            (-l_big, -l_small, -f0)
-        } else {
-            (l_small, l_big, f0)
-        };
+        let (l_small, l_big, f0) = if mean < 0.0 { (-l_big, -l_small, -f0) } else { (l_small, l_big, f0) };
         if !(f0 < 0.0) {
-            return Err(CoreError::NotAnEllipse {
-                why: "no real points (imaginary or point ellipse)",
-            });
+            return Err(CoreError::NotAnEllipse { why: "no real points (imaginary or point ellipse)" });
         }
         let semi_a = (-f0 / l_small).sqrt();
         let semi_b = (-f0 / l_big).sqrt();
         // The eigenvector of the larger eigenvalue of the quadratic form points along the minor
         // axis (for `mean > 0`; the sign flip above swapped the roles otherwise).
-        let minor = if mean < 0.0 {
-            0.5 * (-b).atan2(c - a)
-        } else {
-            0.5 * b.atan2(a - c)
-        };
+        let minor = if mean < 0.0 { 0.5 * (-b).atan2(c - a) } else { 0.5 * b.atan2(a - c) };
         Ellipse::new(x0, y0, semi_a, semi_b, minor + FRAC_PI_2)
     }
 }
@@ -323,11 +292,7 @@ fn intersection_area(e1: &Ellipse, e2: &Ellipse) -> Real {
             return e1.area();
         }
         // No crossing: e2 inside e1, or disjoint.
-        return if e1.contains(&e2.point_at(0.0)) && e1.contains(&e2.center()) {
-            e2.area()
-        } else {
-            0.0
-        };
+        return if e1.contains(&e2.point_at(0.0)) && e1.contains(&e2.center()) { e2.area() } else { 0.0 };
     }
     let points: Vec<Point2> = roots.iter().map(|&t| e1.point_at(t)).collect();
     let mut t2: Vec<Real> = points.iter().map(|p| e2.parameter_of(p)).collect();
@@ -375,33 +340,23 @@ fn arc_integral(e: &Ellipse, t0: Real, t1: Real) -> Real {
 /// normal or a circle whose plane passes through the camera centre (it images as a segment).
 pub fn circle_image_conic(camera: &CameraIntrinsics, center: &Point3, normal: &Vector3, radius: Real) -> Result<Conic> {
     if !(radius.is_finite() && radius > 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "radius",
-            value: radius,
-            reason: "must be finite and > 0",
-        });
+        return Err(CoreError::InvalidParameter { name: "radius", value: radius, reason: "must be finite and > 0" });
     }
     if !center.coords.iter().chain(normal.iter()).all(|v| v.is_finite()) {
-        return Err(CoreError::NonFinite {
-            what: "circle centre or normal",
-        });
+        return Err(CoreError::NonFinite { what: "circle centre or normal" });
     }
-    let n = normal.try_normalize(1e-12).ok_or_else(|| CoreError::Degenerate {
-        what: "circle image",
-        why: "zero normal".into(),
-    })?;
+    let n = normal
+        .try_normalize(1e-12)
+        .ok_or_else(|| CoreError::Degenerate { what: "circle image", why: "zero normal".into() })?;
     // Any unit vector perpendicular to n, then the third by the cross product.
     let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let e1 = n.cross(&helper).normalize();
     let e2 = n.cross(&e1);
     let h = camera.k_matrix() * Matrix3::from_columns(&[e1, e2, center.coords]);
-    let h_inv = h
-        .try_inverse()
-        .filter(|m| m.iter().all(|v| v.is_finite()))
-        .ok_or_else(|| CoreError::Degenerate {
-            what: "circle image",
-            why: "the circle's plane passes through the camera centre".into(),
-        })?;
+    let h_inv = h.try_inverse().filter(|m| m.iter().all(|v| v.is_finite())).ok_or_else(|| CoreError::Degenerate {
+        what: "circle image",
+        why: "the circle's plane passes through the camera centre".into(),
+    })?;
     let q = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -radius * radius));
     Ok(Conic::from_matrix(&(h_inv.transpose() * q * h_inv)).normalized())
 }
@@ -419,9 +374,7 @@ pub fn circle_image(camera: &CameraIntrinsics, center: &Point3, normal: &Vector3
     let n = normal.normalize();
     let nz_perp = (1.0 - n.z * n.z).max(0.0).sqrt();
     if center.z - radius * nz_perp <= 0.0 {
-        return Err(CoreError::NotAnEllipse {
-            why: "the circle is not wholly in front of the camera",
-        });
+        return Err(CoreError::NotAnEllipse { why: "the circle is not wholly in front of the camera" });
     }
     conic.to_ellipse()
 }
@@ -490,33 +443,21 @@ mod tests {
 
     #[test]
     fn iou_of_circles_matches_closed_form() {
-        for &(r, s, d) in &[
-            (10.0, 10.0, 5.0),
-            (10.0, 4.0, 8.0),
-            (3.0, 7.0, 9.5),
-            (5.0, 5.0, 0.0),
-            (5.0, 2.0, 1.0),
-            (4.0, 4.0, 9.0),
-        ] {
+        for &(r, s, d) in
+            &[(10.0, 10.0, 5.0), (10.0, 4.0, 8.0), (3.0, 7.0, 9.5), (5.0, 5.0, 0.0), (5.0, 2.0, 1.0), (4.0, 4.0, 9.0)]
+        {
             let a = Ellipse::circle(0.0, 0.0, r).unwrap();
             let b = Ellipse::circle(d * 0.6, d * 0.8, s).unwrap();
             let got = a.intersection_area(&b);
             let want = lens_area(r, s, d);
-            assert!(
-                (got - want).abs() < 1e-9 * PI * r * s,
-                "r {r} s {s} d {d}: {got} vs {want}"
-            );
+            assert!((got - want).abs() < 1e-9 * PI * r * s, "r {r} s {s} d {d}: {got} vs {want}");
             assert!((a.iou(&b) - b.iou(&a)).abs() < 1e-12);
         }
     }
 
     /// Reference: area of the intersection by dense polygon clipping (Sutherland–Hodgman).
     fn polygon_intersection(e1: &Ellipse, e2: &Ellipse, n: usize) -> Real {
-        let poly = |e: &Ellipse| {
-            (0..n)
-                .map(|k| e.point_at(TAU * k as Real / n as Real))
-                .collect::<Vec<_>>()
-        };
+        let poly = |e: &Ellipse| (0..n).map(|k| e.point_at(TAU * k as Real / n as Real)).collect::<Vec<_>>();
         let mut out = poly(e1);
         let clip = poly(e2);
         for i in 0..n {
@@ -539,9 +480,7 @@ mod tests {
             }
         }
         let m = out.len();
-        0.5 * (0..m)
-            .map(|i| out[i].x * out[(i + 1) % m].y - out[(i + 1) % m].x * out[i].y)
-            .sum::<Real>()
+        0.5 * (0..m).map(|i| out[i].x * out[(i + 1) % m].y - out[(i + 1) % m].x * out[i].y).sum::<Real>()
     }
 
     proptest! {

@@ -23,10 +23,7 @@ fn normalizer(points: &[Point2]) -> Result<Matrix3> {
     let c = points.iter().fold(nalgebra::Vector2::zeros(), |acc, p| acc + p.coords) / n;
     let mean = points.iter().map(|p| (p.coords - c).norm()).sum::<Real>() / n;
     if !(mean > 1e-300) || !mean.is_finite() {
-        return Err(CoreError::Degenerate {
-            what: "homography",
-            why: "all points coincide".into(),
-        });
+        return Err(CoreError::Degenerate { what: "homography", why: "all points coincide".into() });
     }
     let s = std::f64::consts::SQRT_2 / mean;
     Ok(Matrix3::new(s, 0.0, -s * c.x, 0.0, s, -s * c.y, 0.0, 0.0, 1.0))
@@ -40,9 +37,7 @@ fn apply(m: &Matrix3, p: &Point2) -> Point2 {
 impl Homography {
     /// The identity map.
     pub fn identity() -> Self {
-        Self {
-            matrix: Matrix3::identity(),
-        }
+        Self { matrix: Matrix3::identity() }
     }
 
     /// Estimates the homography mapping each `src[i]` to `dst[i]` (least squares in the
@@ -54,23 +49,13 @@ impl Homography {
     /// either set are collinear so that no unique homography exists.
     pub fn from_correspondences(src: &[Point2], dst: &[Point2]) -> Result<Self> {
         if src.len() != dst.len() {
-            return Err(CoreError::LengthMismatch {
-                what: "homography",
-                left: src.len(),
-                right: dst.len(),
-            });
+            return Err(CoreError::LengthMismatch { what: "homography", left: src.len(), right: dst.len() });
         }
         if src.len() < 4 {
-            return Err(CoreError::NotEnoughPoints {
-                what: "homography",
-                needed: 4,
-                got: src.len(),
-            });
+            return Err(CoreError::NotEnoughPoints { what: "homography", needed: 4, got: src.len() });
         }
         if src.iter().chain(dst).any(|p| !p.x.is_finite() || !p.y.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "homography point",
-            });
+            return Err(CoreError::NonFinite { what: "homography point" });
         }
         let ts = normalizer(src)?;
         let td = normalizer(dst)?;
@@ -81,16 +66,11 @@ impl Homography {
             let d = apply(&td, d);
             let (x, y, u, v) = (s.x, s.y, d.x, d.y);
             let r = 2 * i;
-            a.row_mut(r)
-                .copy_from_slice(&[0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v]);
-            a.row_mut(r + 1)
-                .copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u]);
+            a.row_mut(r).copy_from_slice(&[0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v]);
+            a.row_mut(r + 1).copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u]);
         }
         let svd = a.svd(false, true);
-        let vt = svd.v_t.ok_or_else(|| CoreError::Degenerate {
-            what: "homography",
-            why: "SVD failed".into(),
-        })?;
+        let vt = svd.v_t.ok_or_else(|| CoreError::Degenerate { what: "homography", why: "SVD failed".into() })?;
         let sv = &svd.singular_values;
         // nalgebra sorts singular values in decreasing order; a second null vector means the
         // correspondences do not fix the map.
@@ -102,10 +82,9 @@ impl Homography {
         }
         let h = vt.row(8);
         let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
-        let td_inv = td.try_inverse().ok_or_else(|| CoreError::Degenerate {
-            what: "homography",
-            why: "normalisation".into(),
-        })?;
+        let td_inv = td
+            .try_inverse()
+            .ok_or_else(|| CoreError::Degenerate { what: "homography", why: "normalisation".into() })?;
         let m = td_inv * hn * ts;
         let hom = Self::from_matrix(m)?;
         // A homography that sends a source point to infinity cannot map it to a finite target.
@@ -126,23 +105,15 @@ impl Homography {
     /// [`CoreError::NonFinite`] or [`CoreError::Degenerate`] for a singular matrix.
     pub fn from_matrix(m: Matrix3) -> Result<Self> {
         if m.iter().any(|v| !v.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "homography matrix",
-            });
+            return Err(CoreError::NonFinite { what: "homography matrix" });
         }
         let norm = m.norm();
         if !(norm > 0.0) {
-            return Err(CoreError::Degenerate {
-                what: "homography",
-                why: "zero matrix".into(),
-            });
+            return Err(CoreError::Degenerate { what: "homography", why: "zero matrix".into() });
         }
         let m = m / norm;
         if m.determinant().abs() < 1e-12 {
-            return Err(CoreError::Degenerate {
-                what: "homography",
-                why: "singular matrix".into(),
-            });
+            return Err(CoreError::Degenerate { what: "homography", why: "singular matrix".into() });
         }
         let m = if m[(2, 2)].abs() > 1e-8 { m / m[(2, 2)] } else { m };
         Ok(Self { matrix: m })
@@ -184,17 +155,7 @@ mod tests {
         let den = dx1 * dy2 - dx2 * dy1;
         let g = (sx * dy2 - dx2 * sy) / den;
         let h = (dx1 * sy - sx * dy1) / den;
-        Matrix3::new(
-            x1 - x0 + g * x1,
-            x3 - x0 + h * x3,
-            x0,
-            y1 - y0 + g * y1,
-            y3 - y0 + h * y3,
-            y0,
-            g,
-            h,
-            1.0,
-        )
+        Matrix3::new(x1 - x0 + g * x1, x3 - x0 + h * x3, x0, y1 - y0 + g * y1, y3 - y0 + h * y3, y0, g, h, 1.0)
     }
 
     fn convex_quad() -> impl Strategy<Value = [Point2; 4]> {

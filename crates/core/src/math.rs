@@ -77,10 +77,7 @@ pub fn pose_from_rows(rows: &[[Real; 4]; 4]) -> crate::error::Result<Pose> {
     let rot = Rotation3::from_matrix_unchecked(r);
     // Re-orthonormalise to remove the tolerated rounding.
     let q = UnitQuaternion::from_rotation_matrix(&rot);
-    Ok(Pose::from_parts(
-        Translation3::new(rows[0][3], rows[1][3], rows[2][3]),
-        q,
-    ))
+    Ok(Pose::from_parts(Translation3::new(rows[0][3], rows[1][3], rows[2][3]), q))
 }
 
 #[cfg(test)]

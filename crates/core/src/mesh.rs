@@ -41,11 +41,7 @@ impl Mesh {
                 reason: "beyond the vertex count",
             });
         }
-        Ok(Self {
-            vertices,
-            faces,
-            normals: None,
-        })
+        Ok(Self { vertices, faces, normals: None })
     }
 
     /// Attaches per-vertex normals (normalised here).
@@ -125,9 +121,7 @@ impl Mesh {
                 acc[k as usize] += n;
             }
         }
-        acc.into_iter()
-            .map(|n| n.try_normalize(1e-300).unwrap_or_else(Vector3::z))
-            .collect()
+        acc.into_iter().map(|n| n.try_normalize(1e-300).unwrap_or_else(Vector3::z)).collect()
     }
 
     /// The bounding box of the vertices; `None` without vertices.
@@ -140,10 +134,7 @@ impl Mesh {
         Mesh {
             vertices: self.vertices.iter().map(|p| pose * p).collect(),
             faces: self.faces.clone(),
-            normals: self
-                .normals
-                .as_ref()
-                .map(|ns| ns.iter().map(|n| pose.rotation * n).collect()),
+            normals: self.normals.as_ref().map(|ns| ns.iter().map(|n| pose.rotation * n).collect()),
         }
     }
 
@@ -165,10 +156,7 @@ impl Mesh {
             cumulative.push(total);
         }
         if !(total > 0.0) {
-            return Err(CoreError::Degenerate {
-                what: "surface sampling",
-                why: "the mesh has zero area".into(),
-            });
+            return Err(CoreError::Degenerate { what: "surface sampling", why: "the mesh has zero area".into() });
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut points = Vec::with_capacity(n);
@@ -201,17 +189,9 @@ struct Node {
 const LEAF: usize = 16;
 
 fn build(points: &mut [Point3], offset: usize, nodes: &mut Vec<Node>) -> usize {
-    let bounds = Aabb::from_points(points.iter()).unwrap_or(Aabb {
-        min: Point3::origin(),
-        max: Point3::origin(),
-    });
+    let bounds = Aabb::from_points(points.iter()).unwrap_or(Aabb { min: Point3::origin(), max: Point3::origin() });
     let id = nodes.len();
-    nodes.push(Node {
-        bounds,
-        start: offset,
-        end: offset + points.len(),
-        children: None,
-    });
+    nodes.push(Node { bounds, start: offset, end: offset + points.len(), children: None });
     if points.len() > LEAF {
         let e = bounds.extent();
         let axis = if e.x >= e.y && e.x >= e.z {
@@ -238,10 +218,7 @@ pub fn farthest_pair(points: &[Point3]) -> Option<(Point3, Point3, Real)> {
     }
     // Double sweep: a good lower bound to prune with.
     let far = |from: &Point3| {
-        *points
-            .iter()
-            .max_by(|a, b| (*a - from).norm_squared().total_cmp(&(*b - from).norm_squared()))
-            .unwrap_or(from)
+        *points.iter().max_by(|a, b| (*a - from).norm_squared().total_cmp(&(*b - from).norm_squared())).unwrap_or(from)
     };
     let p = far(&points[0]);
     let q = far(&p);
@@ -348,10 +325,7 @@ mod tests {
         for c in per_face {
             assert!((c as i64 - 1000).abs() < 130, "{per_face:?}");
         }
-        assert!(Mesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]])
-            .unwrap()
-            .sample_surface(3, 0)
-            .is_err());
+        assert!(Mesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]).unwrap().sample_surface(3, 0).is_err());
     }
 
     #[test]

@@ -26,19 +26,11 @@ pub struct RigidFit {
 /// rotation about their line is not determined.
 pub fn rigid_fit(src: &[Point3], dst: &[Point3], weights: Option<&[Real]>) -> Result<RigidFit> {
     if src.len() != dst.len() {
-        return Err(CoreError::LengthMismatch {
-            what: "rigid fit",
-            left: src.len(),
-            right: dst.len(),
-        });
+        return Err(CoreError::LengthMismatch { what: "rigid fit", left: src.len(), right: dst.len() });
     }
     if let Some(w) = weights {
         if w.len() != src.len() {
-            return Err(CoreError::LengthMismatch {
-                what: "rigid fit weights",
-                left: src.len(),
-                right: w.len(),
-            });
+            return Err(CoreError::LengthMismatch { what: "rigid fit weights", left: src.len(), right: w.len() });
         }
         if let Some(&bad) = w.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
             return Err(CoreError::InvalidParameter {
@@ -49,25 +41,15 @@ pub fn rigid_fit(src: &[Point3], dst: &[Point3], weights: Option<&[Real]>) -> Re
         }
     }
     if src.len() < 3 {
-        return Err(CoreError::NotEnoughPoints {
-            what: "rigid fit",
-            needed: 3,
-            got: src.len(),
-        });
+        return Err(CoreError::NotEnoughPoints { what: "rigid fit", needed: 3, got: src.len() });
     }
     if src.iter().chain(dst).any(|p| !p.coords.iter().all(|v| v.is_finite())) {
-        return Err(CoreError::NonFinite {
-            what: "rigid fit point",
-        });
+        return Err(CoreError::NonFinite { what: "rigid fit point" });
     }
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let total: Real = (0..src.len()).map(w).sum();
     if !(total > 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "total weight",
-            value: total,
-            reason: "must be > 0",
-        });
+        return Err(CoreError::InvalidParameter { name: "total weight", value: total, reason: "must be > 0" });
     }
     let mut cs = Vector3::zeros();
     let mut cd = Vector3::zeros();
@@ -94,33 +76,20 @@ pub fn rigid_fit(src: &[Point3], dst: &[Point3], weights: Option<&[Real]>) -> Re
     let mut ev: Vec<Real> = ev.iter().copied().collect();
     ev.sort_by(Real::total_cmp);
     if !(spread > 0.0) || ev[1] <= 1e-12 * ev[2] {
-        return Err(CoreError::Degenerate {
-            what: "rigid fit",
-            why: "source points are collinear or coincide".into(),
-        });
+        return Err(CoreError::Degenerate { what: "rigid fit", why: "source points are collinear or coincide".into() });
     }
     let svd = h.svd(true, true);
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
-        _ => {
-            return Err(CoreError::Degenerate {
-                what: "rigid fit",
-                why: "SVD failed".into(),
-            })
-        }
+        _ => return Err(CoreError::Degenerate { what: "rigid fit", why: "SVD failed".into() }),
     };
     let d = (u * vt).determinant().signum();
     let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
     let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     let t = cd - rot * cs;
     let pose = Pose::from_parts(Translation3::from(t), rot);
-    let sse: Real = (0..src.len())
-        .map(|i| w(i) * (pose * src[i] - dst[i]).norm_squared())
-        .sum();
-    Ok(RigidFit {
-        pose,
-        rmse: (sse / total).sqrt(),
-    })
+    let sse: Real = (0..src.len()).map(|i| w(i) * (pose * src[i] - dst[i]).norm_squared()).sum();
+    Ok(RigidFit { pose, rmse: (sse / total).sqrt() })
 }
 
 /// The centroid of points; `None` for an empty slice.
@@ -139,10 +108,7 @@ mod tests {
     use rand::{RngExt, SeedableRng};
 
     fn pose_strategy() -> impl Strategy<Value = Pose> {
-        (
-            proptest::array::uniform3(-1.0f64..1.0),
-            proptest::array::uniform3(-3.0f64..3.0),
-        )
+        (proptest::array::uniform3(-1.0f64..1.0), proptest::array::uniform3(-3.0f64..3.0))
             .prop_map(|(t, r)| Pose::new(Vector3::from(t), Vector3::from(r)))
     }
 
@@ -150,11 +116,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         (0..n)
             .map(|_| {
-                Point3::new(
-                    rng.random_range(-0.1..0.1),
-                    rng.random_range(-0.1..0.1),
-                    rng.random_range(-0.05..0.05),
-                )
+                Point3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.05..0.05))
             })
             .collect()
     }
@@ -202,10 +164,7 @@ mod tests {
     #[test]
     fn bad_inputs() {
         let line: Vec<_> = (0..5).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
-        assert!(matches!(
-            rigid_fit(&line, &line, None),
-            Err(CoreError::Degenerate { .. })
-        ));
+        assert!(matches!(rigid_fit(&line, &line, None), Err(CoreError::Degenerate { .. })));
         let pts = cloud(1, 4);
         assert!(rigid_fit(&pts[..2], &pts[..2], None).is_err());
         assert!(rigid_fit(&pts, &pts[..3], None).is_err());

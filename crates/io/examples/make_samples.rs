@@ -108,11 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             intensity.put_pixel(u, v, image::Luma([(shade * 255.0).round() as u8]));
         }
     }
-    binpick_io::stl::write_stl(
-        &out.join("part.stl"),
-        &part_mesh(),
-        binpick_io::stl::StlEncoding::Binary,
-    )?;
+    binpick_io::stl::write_stl(&out.join("part.stl"), &part_mesh(), binpick_io::stl::StlEncoding::Binary)?;
     binpick_io::json::write_camera(&scan.join("camera.json"), &cam, Some(0.0001))?;
     binpick_io::depth::write_depth(&scan.join("depth.png"), &depth, 0.0001)?;
     binpick_io::image::write_gray8(&scan.join("intensity.png"), &intensity)?;
@@ -136,11 +132,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     binpick_io::json::write_poses(
         &scan.join("truth.json"),
-        &[PoseRecord {
-            pose: t_cam_part,
-            score: 1.0,
-            inliers: None,
-        }],
+        &[PoseRecord { pose: t_cam_part, score: 1.0, inliers: None }],
     )?;
     println!("wrote {}", out.display());
     Ok(())

@@ -23,12 +23,7 @@ pub fn read_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
             let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
             (line, Some(col))
         });
-        IoError::Parse {
-            path: path.to_path_buf(),
-            line,
-            column,
-            detail: e.message().to_string(),
-        }
+        IoError::Parse { path: path.to_path_buf(), line, column, detail: e.message().to_string() }
     })
 }
 
@@ -38,7 +33,5 @@ pub fn read_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
 /// [`IoError::Format`] when the value has no TOML form, [`IoError::Io`].
 pub fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = toml::to_string_pretty(value).map_err(|e| IoError::format(path, e.to_string()))?;
-    atomic_write(path, |w| {
-        std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e))
-    })
+    atomic_write(path, |w| std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e)))
 }

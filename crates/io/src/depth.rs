@@ -51,10 +51,7 @@ pub fn write_depth(path: &Path, depth: &DepthImage, unit_m: f64) -> Result<()> {
     check_unit(path, unit_m)?;
     let ext = extension(path);
     if !matches!(ext.as_str(), "png" | "tif" | "tiff") {
-        return Err(IoError::unsupported(
-            path,
-            format!("depth extension `.{ext}` (use .png or .tif)"),
-        ));
+        return Err(IoError::unsupported(path, format!("depth extension `.{ext}` (use .png or .tif)")));
     }
     let mut counts = Vec::with_capacity(depth.data().len());
     for (i, &d) in depth.data().iter().enumerate() {
@@ -65,10 +62,7 @@ pub fn write_depth(path: &Path, depth: &DepthImage, unit_m: f64) -> Result<()> {
                 path,
                 format!("depth at pixel ({u}, {v})"),
                 format!("{d} m"),
-                format!(
-                    "exceeds the 16-bit range of {} m at a unit of {unit_m} m",
-                    u16::MAX as f64 * unit_m
-                ),
+                format!("exceeds the 16-bit range of {} m at a unit of {unit_m} m", u16::MAX as f64 * unit_m),
             ));
         }
         counts.push(c as u16);

@@ -69,17 +69,11 @@ impl IoError {
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        IoError::Io {
-            path: path.to_path_buf(),
-            error: source,
-        }
+        IoError::Io { path: path.to_path_buf(), error: source }
     }
 
     pub(crate) fn format(path: &Path, detail: impl Into<String>) -> Self {
-        IoError::Format {
-            path: path.to_path_buf(),
-            detail: detail.into(),
-        }
+        IoError::Format { path: path.to_path_buf(), detail: detail.into() }
     }
 
     pub(crate) fn field(
@@ -97,10 +91,7 @@ impl IoError {
     }
 
     pub(crate) fn unsupported(path: &Path, what: impl Into<String>) -> Self {
-        IoError::Unsupported {
-            path: path.to_path_buf(),
-            what: what.into(),
-        }
+        IoError::Unsupported { path: path.to_path_buf(), what: what.into() }
     }
 }
 
@@ -114,8 +105,5 @@ pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 
 /// The lower-case extension of a path ("" if none).
 pub(crate) fn extension(path: &Path) -> String {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase()
+    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
 }

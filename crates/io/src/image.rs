@@ -48,12 +48,8 @@ pub fn read_image(path: &Path) -> Result<(DynamicImage, ImageInfo)> {
     if bytes.is_empty() {
         return Err(IoError::format(path, "empty file"));
     }
-    let reader = ImageReader::new(Cursor::new(&bytes))
-        .with_guessed_format()
-        .map_err(|e| IoError::io(path, e))?;
-    let format = reader
-        .format()
-        .ok_or_else(|| IoError::format(path, "not a PNG, PGM/PPM, JPEG or TIFF image"))?;
+    let reader = ImageReader::new(Cursor::new(&bytes)).with_guessed_format().map_err(|e| IoError::io(path, e))?;
+    let format = reader.format().ok_or_else(|| IoError::format(path, "not a PNG, PGM/PPM, JPEG or TIFF image"))?;
     let img = reader
         .decode()
         .map_err(|e| IoError::format(path, format!("cannot decode {} image: {e}", format_name(format))))?;
@@ -90,10 +86,7 @@ fn output_format(path: &Path) -> Result<ImageFormat> {
         "pgm" | "ppm" | "pnm" => Ok(ImageFormat::Pnm),
         "jpg" | "jpeg" => Ok(ImageFormat::Jpeg),
         "tif" | "tiff" => Ok(ImageFormat::Tiff),
-        other => Err(IoError::unsupported(
-            path,
-            format!("image extension `.{other}` (use .png, .pgm, .jpg or .tif)"),
-        )),
+        other => Err(IoError::unsupported(path, format!("image extension `.{other}` (use .png, .pgm, .jpg or .tif)"))),
     }
 }
 
@@ -105,15 +98,9 @@ fn output_format(path: &Path) -> Result<ImageFormat> {
 pub fn write_image(path: &Path, img: &DynamicImage) -> Result<()> {
     let format = output_format(path)?;
     let mut buf = Vec::new();
-    img.write_to(&mut Cursor::new(&mut buf), format).map_err(|e| {
-        IoError::unsupported(
-            path,
-            format!("cannot encode this image as {}: {e}", format_name(format)),
-        )
-    })?;
-    atomic_write(path, |w| {
-        std::io::Write::write_all(w, &buf).map_err(|e| IoError::io(path, e))
-    })
+    img.write_to(&mut Cursor::new(&mut buf), format)
+        .map_err(|e| IoError::unsupported(path, format!("cannot encode this image as {}: {e}", format_name(format))))?;
+    atomic_write(path, |w| std::io::Write::write_all(w, &buf).map_err(|e| IoError::io(path, e)))
 }
 
 /// Writes an 8-bit gray image (see [`write_image`]).

@@ -203,18 +203,10 @@ fn json_info(path: &Path) -> Result<FileInfo> {
     }
     if has("poses") {
         let p = crate::json::read_poses(path)?;
-        return Ok(FileInfo::Poses {
-            count: p.len(),
-            best_score: p.iter().map(|r| r.score).reduce(f64::max),
-        });
+        return Ok(FileInfo::Poses { count: p.len(), best_score: p.iter().map(|r| r.score).reduce(f64::max) });
     }
     if value.is_array() {
-        return Ok(FileInfo::Ellipses {
-            count: crate::json::read_ellipses(path)?.len(),
-        });
+        return Ok(FileInfo::Ellipses { count: crate::json::read_ellipses(path)?.len() });
     }
-    Err(IoError::unsupported(
-        path,
-        "JSON that is not a camera, poses or ellipses file",
-    ))
+    Err(IoError::unsupported(path, "JSON that is not a camera, poses or ellipses file"))
 }

@@ -42,9 +42,7 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let mut text = serde_json::to_string_pretty(value).map_err(|e| IoError::format(path, e.to_string()))?;
     text.push('\n');
-    atomic_write(path, |w| {
-        std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e))
-    })
+    atomic_write(path, |w| std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e)))
 }
 
 /// The camera file as stored.
@@ -126,13 +124,7 @@ pub fn read_camera(path: &Path) -> Result<CameraFile> {
         cy: j.cy,
         width: j.width,
         height: j.height,
-        distortion: j.distortion.map(|d| BrownConrady {
-            k1: d.k1,
-            k2: d.k2,
-            p1: d.p1,
-            p2: d.p2,
-            k3: d.k3,
-        }),
+        distortion: j.distortion.map(|d| BrownConrady { k1: d.k1, k2: d.k2, p1: d.p1, p2: d.p2, k3: d.k3 }),
     };
     if let Err(binpick_core::CoreError::InvalidParameter { name, value, reason }) = intrinsics.validate() {
         let field = if ["k1", "k2", "p1", "p2", "k3"].contains(&name) {
@@ -147,10 +139,7 @@ pub fn read_camera(path: &Path) -> Result<CameraFile> {
             return Err(IoError::field(path, "depth_unit_m", u, "must be in (0, 1] metres"));
         }
     }
-    Ok(CameraFile {
-        intrinsics: intrinsics.with_distortion(intrinsics.distortion),
-        depth_unit_m: j.depth_unit_m,
-    })
+    Ok(CameraFile { intrinsics: intrinsics.with_distortion(intrinsics.distortion), depth_unit_m: j.depth_unit_m })
 }
 
 /// Writes a camera file.
@@ -166,13 +155,7 @@ pub fn write_camera(path: &Path, camera: &CameraIntrinsics, depth_unit_m: Option
         width: camera.width,
         height: camera.height,
         depth_unit_m,
-        distortion: camera.distortion.map(|d| DistortionJson {
-            k1: d.k1,
-            k2: d.k2,
-            p1: d.p1,
-            p2: d.p2,
-            k3: d.k3,
-        }),
+        distortion: camera.distortion.map(|d| DistortionJson { k1: d.k1, k2: d.k2, p1: d.p1, p2: d.p2, k3: d.k3 }),
     };
     write_json(path, &j)
 }
@@ -217,18 +200,9 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseRecord>> {
                 IoError::field(path, format!("poses[{i}].pose"), format!("{:?}", p.pose), e.to_string())
             })?;
             if !p.score.is_finite() {
-                return Err(IoError::field(
-                    path,
-                    format!("poses[{i}].score"),
-                    p.score,
-                    "must be finite",
-                ));
+                return Err(IoError::field(path, format!("poses[{i}].score"), p.score, "must be finite"));
             }
-            Ok(PoseRecord {
-                pose,
-                score: p.score,
-                inliers: p.inliers,
-            })
+            Ok(PoseRecord { pose, score: p.score, inliers: p.inliers })
         })
         .collect()
 }
@@ -241,11 +215,7 @@ pub fn write_poses(path: &Path, poses: &[PoseRecord]) -> Result<()> {
     let j = PosesJson {
         poses: poses
             .iter()
-            .map(|p| PoseJson {
-                pose: pose_to_rows(&p.pose),
-                score: p.score,
-                inliers: p.inliers,
-            })
+            .map(|p| PoseJson { pose: pose_to_rows(&p.pose), score: p.score, inliers: p.inliers })
             .collect(),
     };
     write_json(path, &j)
@@ -272,14 +242,7 @@ pub struct EllipseJson {
 impl EllipseJson {
     /// The record of an ellipse and its score.
     pub fn new(e: &Ellipse, score: f64) -> Self {
-        Self {
-            cx: e.cx,
-            cy: e.cy,
-            a: e.a,
-            b: e.b,
-            angle: e.angle,
-            score,
-        }
+        Self { cx: e.cx, cy: e.cy, a: e.a, b: e.b, angle: e.angle, score }
     }
 }
 

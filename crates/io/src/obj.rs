@@ -26,15 +26,10 @@ pub fn read_obj(path: &Path) -> Result<Mesh> {
     if std::str::from_utf8(&bytes).is_err() {
         return Err(IoError::format(path, "not an OBJ file (not text)"));
     }
-    let opts = tobj::LoadOptions {
-        triangulate: true,
-        single_index: true,
-        ..Default::default()
-    };
-    let (models, _materials) = tobj::load_obj_buf(&mut BufReader::new(Cursor::new(&bytes)), &opts, |_| {
-        Err(tobj::LoadError::OpenFileFailed)
-    })
-    .map_err(|e| IoError::format(path, format!("cannot parse OBJ: {e}")))?;
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut BufReader::new(Cursor::new(&bytes)), &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+            .map_err(|e| IoError::format(path, format!("cannot parse OBJ: {e}")))?;
     let mut vertices = Vec::new();
     let mut normals: Vec<Vector3> = Vec::new();
     let mut all_have_normals = true;
@@ -53,10 +48,7 @@ pub fn read_obj(path: &Path) -> Result<Mesh> {
         }
         for (k, f) in mesh.indices.chunks(3).enumerate() {
             if f.len() != 3 {
-                return Err(IoError::format(
-                    path,
-                    format!("object `{}`: face {k} is not a triangle", m.name),
-                ));
+                return Err(IoError::format(path, format!("object `{}`: face {k} is not a triangle", m.name)));
             }
             if let Some(&bad) = f.iter().find(|&&i| i as usize >= nv) {
                 return Err(IoError::format(
@@ -71,13 +63,9 @@ pub fn read_obj(path: &Path) -> Result<Mesh> {
         return Err(IoError::format(path, "no faces"));
     }
     let mesh = Mesh::new(vertices, faces).map_err(|e| IoError::format(path, e.to_string()))?;
-    let usable = all_have_normals
-        && normals
-            .iter()
-            .all(|n| n.iter().all(|v| v.is_finite()) && n.norm() > 1e-12);
+    let usable = all_have_normals && normals.iter().all(|n| n.iter().all(|v| v.is_finite()) && n.norm() > 1e-12);
     if usable {
-        mesh.with_vertex_normals(normals)
-            .map_err(|e| IoError::format(path, e.to_string()))
+        mesh.with_vertex_normals(normals).map_err(|e| IoError::format(path, e.to_string()))
     } else {
         Ok(mesh)
     }

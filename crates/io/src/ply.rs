@@ -139,20 +139,12 @@ pub fn read_ply(path: &Path) -> Result<PlyContent> {
         return Err(IoError::format(path, "not a PLY file (it must start with `ply`)"));
     }
     let perr = |e: ply_rs_bw::parser::ParseError| match e.line() {
-        Some(line) => IoError::Parse {
-            path: path.to_path_buf(),
-            line,
-            column: None,
-            detail: e.to_string(),
-        },
+        Some(line) => IoError::Parse { path: path.to_path_buf(), line, column: None, detail: e.to_string() },
         None => IoError::format(path, e.to_string()),
     };
     let mut reader = Reader::new(BufReader::new(Cursor::new(&bytes)));
     let header = Parser::<Ignore>::new().read_header(&mut reader).map_err(perr)?;
-    let vdef = header
-        .elements
-        .get("vertex")
-        .ok_or_else(|| IoError::format(path, "no `vertex` element"))?;
+    let vdef = header.elements.get("vertex").ok_or_else(|| IoError::format(path, "no `vertex` element"))?;
     let has = |n: &str| vdef.properties.contains_key(n);
     if !(has("x") && has("y") && has("z")) {
         return Err(IoError::format(path, "the `vertex` element lacks `x`, `y` or `z`"));
@@ -163,19 +155,14 @@ pub fn read_ply(path: &Path) -> Result<PlyContent> {
     for (name, def) in &header.elements {
         match name.as_str() {
             "vertex" => {
-                vertices = Parser::<VertexIn>::new()
-                    .read_payload_for_element(&mut reader, def, &header)
-                    .map_err(perr)?
+                vertices =
+                    Parser::<VertexIn>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?
             }
             "face" => {
-                faces_in = Parser::<FaceIn>::new()
-                    .read_payload_for_element(&mut reader, def, &header)
-                    .map_err(perr)?
+                faces_in = Parser::<FaceIn>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?
             }
             _ => {
-                Parser::<Ignore>::new()
-                    .read_payload_for_element(&mut reader, def, &header)
-                    .map_err(perr)?;
+                Parser::<Ignore>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?;
             }
         }
     }
@@ -183,20 +170,14 @@ pub fn read_ply(path: &Path) -> Result<PlyContent> {
     let mut normals = Vec::with_capacity(if with_normals { vertices.len() } else { 0 });
     for (i, v) in vertices.iter().enumerate() {
         if !v.v[..3].iter().all(|c| c.is_finite()) {
-            return Err(IoError::format(
-                path,
-                format!("vertex {i} has a non-finite coordinate {:?}", &v.v[..3]),
-            ));
+            return Err(IoError::format(path, format!("vertex {i} has a non-finite coordinate {:?}", &v.v[..3])));
         }
         points.push(Point3::new(v.v[0], v.v[1], v.v[2]));
         if with_normals {
             let n = Vector3::new(v.v[3], v.v[4], v.v[5]);
             let len = n.norm();
             if !(len.is_finite() && len > 1e-12) {
-                return Err(IoError::format(
-                    path,
-                    format!("vertex {i} has an invalid normal {:?}", &v.v[3..]),
-                ));
+                return Err(IoError::format(path, format!("vertex {i} has an invalid normal {:?}", &v.v[3..])));
             }
             normals.push(n / len);
         }
@@ -204,18 +185,12 @@ pub fn read_ply(path: &Path) -> Result<PlyContent> {
     let mut faces = Vec::with_capacity(faces_in.len());
     for (i, f) in faces_in.iter().enumerate() {
         if f.idx.len() < 3 {
-            return Err(IoError::format(
-                path,
-                format!("face {i} has {} corners, needs at least 3", f.idx.len()),
-            ));
+            return Err(IoError::format(path, format!("face {i} has {} corners, needs at least 3", f.idx.len())));
         }
         if let Some(&bad) = f.idx.iter().find(|&&k| k < 0 || k as usize >= points.len()) {
             return Err(IoError::format(
                 path,
-                format!(
-                    "face {i} refers to vertex {bad}, but there are {} vertices",
-                    points.len()
-                ),
+                format!("face {i} refers to vertex {bad}, but there are {} vertices", points.len()),
             ));
         }
         for k in 1..f.idx.len() - 1 {
@@ -227,12 +202,7 @@ pub fn read_ply(path: &Path) -> Result<PlyContent> {
         Encoding::BinaryLittleEndian => "binary_little_endian",
         Encoding::BinaryBigEndian => "binary_big_endian",
     };
-    Ok(PlyContent {
-        points,
-        normals: with_normals.then_some(normals),
-        faces,
-        encoding,
-    })
+    Ok(PlyContent { points, normals: with_normals.then_some(normals), faces, encoding })
 }
 
 /// Reads a PLY file's vertices as a point cloud (with normals when present).
@@ -255,16 +225,11 @@ pub fn read_ply_cloud(path: &Path) -> Result<PointCloud> {
 pub fn read_ply_mesh(path: &Path) -> Result<Mesh> {
     let c = read_ply(path)?;
     if c.faces.is_empty() {
-        return Err(IoError::format(
-            path,
-            "the PLY file has no faces: it is a point cloud, not a mesh",
-        ));
+        return Err(IoError::format(path, "the PLY file has no faces: it is a point cloud, not a mesh"));
     }
     let mesh = Mesh::new(c.points, c.faces).map_err(|e| IoError::format(path, e.to_string()))?;
     match c.normals {
-        Some(n) => mesh
-            .with_vertex_normals(n)
-            .map_err(|e| IoError::format(path, e.to_string())),
+        Some(n) => mesh.with_vertex_normals(n).map_err(|e| IoError::format(path, e.to_string())),
         None => Ok(mesh),
     }
 }
@@ -309,21 +274,11 @@ pub fn write_ply(
 ) -> Result<()> {
     if let Some(n) = normals {
         if n.len() != points.len() {
-            return Err(IoError::format(
-                path,
-                format!("{} normals for {} points", n.len(), points.len()),
-            ));
+            return Err(IoError::format(path, format!("{} normals for {} points", n.len(), points.len())));
         }
     }
-    if let Some(&bad) = faces
-        .iter()
-        .flatten()
-        .find(|&&k| k as usize >= points.len() || k > i32::MAX as u32)
-    {
-        return Err(IoError::format(
-            path,
-            format!("face index {bad} beyond {} points", points.len()),
-        ));
+    if let Some(&bad) = faces.iter().flatten().find(|&&k| k as usize >= points.len() || k > i32::MAX as u32) {
+        return Err(IoError::format(path, format!("face index {bad} beyond {} points", points.len())));
     }
     let mut header = Header::new();
     header.encoding = match encoding {
@@ -333,23 +288,16 @@ pub fn write_ply(
     header.comments.push("written by binpick".into());
     let mut vdef = ElementDef::new("vertex".into());
     vdef.count = points.len();
-    let names: &[&str] = if normals.is_some() {
-        &["x", "y", "z", "nx", "ny", "nz"]
-    } else {
-        &["x", "y", "z"]
-    };
+    let names: &[&str] = if normals.is_some() { &["x", "y", "z", "nx", "ny", "nz"] } else { &["x", "y", "z"] };
     for n in names {
-        vdef.properties
-            .add(PropertyDef::new((*n).into(), PropertyType::Scalar(ScalarType::Float)));
+        vdef.properties.add(PropertyDef::new((*n).into(), PropertyType::Scalar(ScalarType::Float)));
     }
     header.elements.add(vdef);
     if !faces.is_empty() {
         let mut fdef = ElementDef::new("face".into());
         fdef.count = faces.len();
-        fdef.properties.add(PropertyDef::new(
-            "vertex_indices".into(),
-            PropertyType::List(ScalarType::UChar, ScalarType::Int),
-        ));
+        fdef.properties
+            .add(PropertyDef::new("vertex_indices".into(), PropertyType::List(ScalarType::UChar, ScalarType::Int)));
         header.elements.add(fdef);
     }
     let verts: Vec<VertexOut> = points
@@ -357,27 +305,17 @@ pub fn write_ply(
         .enumerate()
         .map(|(i, p)| {
             let n = normals.map_or(Vector3::zeros(), |n| n[i]);
-            VertexOut {
-                v: [p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32],
-            }
+            VertexOut { v: [p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32] }
         })
         .collect();
-    let faces_out: Vec<FaceOut> = faces
-        .iter()
-        .map(|f| FaceOut {
-            idx: f.map(|k| k as i32),
-        })
-        .collect();
+    let faces_out: Vec<FaceOut> = faces.iter().map(|f| FaceOut { idx: f.map(|k| k as i32) }).collect();
     let fmt = |e: std::io::Error| IoError::io(path, e);
     atomic_write(path, |w| {
         let vw = Writer::<VertexOut>::new();
         vw.write_header(w, &header).map_err(fmt)?;
-        vw.write_payload_of_element(w, &verts, &header.elements["vertex"], &header)
-            .map_err(fmt)?;
+        vw.write_payload_of_element(w, &verts, &header.elements["vertex"], &header).map_err(fmt)?;
         if let Some(fdef) = header.elements.get("face") {
-            Writer::<FaceOut>::new()
-                .write_payload_of_element(w, &faces_out, fdef, &header)
-                .map_err(fmt)?;
+            Writer::<FaceOut>::new().write_payload_of_element(w, &faces_out, fdef, &header).map_err(fmt)?;
         }
         w.flush().map_err(werr(path))
     })

@@ -46,10 +46,7 @@ pub fn read_stl(path: &Path) -> Result<Mesh> {
         if (bytes.len() as u64) < need {
             return Err(IoError::format(
                 path,
-                format!(
-                    "truncated binary STL: {n} triangles need {need} bytes, the file has {}",
-                    bytes.len()
-                ),
+                format!("truncated binary STL: {n} triangles need {need} bytes, the file has {}", bytes.len()),
             ));
         }
         // A binary header that starts with "solid" would send stl_io's probe to the ascii parser.
@@ -59,11 +56,7 @@ pub fn read_stl(path: &Path) -> Result<Mesh> {
     }
     let m = stl_io::read_stl(&mut Cursor::new(&bytes))
         .map_err(|e| IoError::format(path, format!("cannot parse STL: {e}")))?;
-    let vertices: Vec<Point3> = m
-        .vertices
-        .iter()
-        .map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-        .collect();
+    let vertices: Vec<Point3> = m.vertices.iter().map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
     let mut faces = Vec::with_capacity(m.faces.len());
     for t in &m.faces {
         faces.push(t.vertices.map(|k| k as u32));

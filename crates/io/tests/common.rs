@@ -55,11 +55,7 @@ pub fn depth() -> DepthImage {
 }
 
 pub fn cloud_points(n: usize) -> (Vec<Point3>, Vec<Vector3>) {
-    let p = (0..n)
-        .map(|i| Point3::new(i as f64 * 0.001, -(i as f64) * 0.002, 0.5 + i as f64 * 1e-4))
-        .collect();
-    let nr = (0..n)
-        .map(|i| Vector3::new((i as f64).sin(), (i as f64).cos(), 1.0).normalize())
-        .collect();
+    let p = (0..n).map(|i| Point3::new(i as f64 * 0.001, -(i as f64) * 0.002, 0.5 + i as f64 * 1e-4)).collect();
+    let nr = (0..n).map(|i| Vector3::new((i as f64).sin(), (i as f64).cos(), 1.0).normalize()).collect();
     (p, nr)
 }

@@ -18,21 +18,10 @@ fn originals(dir: &Path) -> Vec<(&'static str, Reader)> {
     let (pts, nrm) = cloud_points(200);
     let m = skewed_box();
     write_ply(&dir.join("ascii.ply"), &pts, Some(&nrm), m.faces(), PlyEncoding::Ascii).unwrap();
-    write_ply(
-        &dir.join("binary.ply"),
-        &pts,
-        Some(&nrm),
-        m.faces(),
-        PlyEncoding::BinaryLittleEndian,
-    )
-    .unwrap();
+    write_ply(&dir.join("binary.ply"), &pts, Some(&nrm), m.faces(), PlyEncoding::BinaryLittleEndian).unwrap();
     write_stl(&dir.join("ascii.stl"), &m, StlEncoding::Ascii).unwrap();
     write_stl(&dir.join("binary.stl"), &m, StlEncoding::Binary).unwrap();
-    obj::write_obj(
-        &dir.join("m.obj"),
-        &m.clone().with_vertex_normals(m.computed_vertex_normals()).unwrap(),
-    )
-    .unwrap();
+    obj::write_obj(&dir.join("m.obj"), &m.clone().with_vertex_normals(m.computed_vertex_normals()).unwrap()).unwrap();
     depth::write_depth(&dir.join("depth.png"), &depth(), 0.001).unwrap();
     depth::write_depth(&dir.join("depth.tif"), &depth(), 0.001).unwrap();
     let g = image::GrayImage::from_fn(40, 30, |x, y| ::image::Luma([(x ^ y) as u8]));
@@ -42,18 +31,11 @@ fn originals(dir: &Path) -> Vec<(&'static str, Reader)> {
     json::write_camera(&dir.join("camera.json"), &camera(), Some(0.001)).unwrap();
     json::write_poses(
         &dir.join("poses.json"),
-        &[json::PoseRecord {
-            pose: Pose::identity(),
-            score: 1.0,
-            inliers: Some(3),
-        }],
+        &[json::PoseRecord { pose: Pose::identity(), score: 1.0, inliers: Some(3) }],
     )
     .unwrap();
-    json::write_ellipses(
-        &dir.join("ellipses.json"),
-        &[(binpick_core::Ellipse::circle(5.0, 5.0, 2.0).unwrap(), 1.0)],
-    )
-    .unwrap();
+    json::write_ellipses(&dir.join("ellipses.json"), &[(binpick_core::Ellipse::circle(5.0, 5.0, 2.0).unwrap(), 1.0)])
+        .unwrap();
     vec![
         ("ascii.ply", |p| ply::read_ply(p).map(drop)),
         ("binary.ply", |p| ply::read_ply(p).map(drop)),
@@ -90,10 +72,7 @@ fn truncations_and_flips_never_panic() {
             let r = r.unwrap_or_else(|_| panic!("{name} truncated to {cut} bytes panicked"));
             if cut == 0 {
                 let e = r.expect_err("an empty file is an error");
-                assert!(
-                    e.to_string().contains(bad.to_str().unwrap()),
-                    "error names the file: {e}"
-                );
+                assert!(e.to_string().contains(bad.to_str().unwrap()), "error names the file: {e}");
             }
         }
         // Random byte flips: 1 to 8 bytes changed per trial.
@@ -146,18 +125,11 @@ fn absurd_ply_counts_do_not_allocate_the_world() {
 fn bad_fields_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("camera.json");
-    std::fs::write(
-        &p,
-        r#"{"fx": -5, "fy": 600, "cx": 1, "cy": 1, "width": 10, "height": 10}"#,
-    )
-    .unwrap();
+    std::fs::write(&p, r#"{"fx": -5, "fy": 600, "cx": 1, "cy": 1, "width": 10, "height": 10}"#).unwrap();
     let e = json::read_camera(&p).unwrap_err().to_string();
     assert!(e.contains("fx") && e.contains("-5"), "{e}");
-    std::fs::write(
-        &p,
-        r#"{"fx": 5, "fy": 600, "cx": 1, "cy": 1, "width": 10, "height": 10, "depth_unit": 0.001}"#,
-    )
-    .unwrap();
+    std::fs::write(&p, r#"{"fx": 5, "fy": 600, "cx": 1, "cy": 1, "width": 10, "height": 10, "depth_unit": 0.001}"#)
+        .unwrap();
     let e = json::read_camera(&p).unwrap_err().to_string();
     assert!(e.contains("depth_unit"), "unknown key named: {e}");
     std::fs::write(
@@ -167,11 +139,7 @@ fn bad_fields_are_named() {
     .unwrap();
     assert!(json::read_camera(&p).is_err());
     let q = dir.path().join("poses.json");
-    std::fs::write(
-        &q,
-        r#"{"poses": [{"pose": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "score": 1}]}"#,
-    )
-    .unwrap();
+    std::fs::write(&q, r#"{"poses": [{"pose": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "score": 1}]}"#).unwrap();
     let e = json::read_poses(&q).unwrap_err().to_string();
     assert!(e.contains("poses[0].pose"), "{e}");
 }

@@ -15,12 +15,7 @@ fn same_triangles(a: &Mesh, b: &Mesh, tol: f64) {
         let ta = a.triangle(i);
         let tb = b.triangle(i);
         for k in 0..3 {
-            assert!(
-                (ta[k] - tb[k]).norm() <= tol,
-                "face {i} corner {k}: {} vs {}",
-                ta[k],
-                tb[k]
-            );
+            assert!((ta[k] - tb[k]).norm() <= tol, "face {i} corner {k}: {} vs {}", ta[k], tb[k]);
         }
     }
 }
@@ -33,14 +28,7 @@ fn ply_cloud_both_encodings() {
         let p = dir.path().join(format!("c-{enc:?}.ply"));
         write_ply(&p, &pts, Some(&nrm), &[], enc).unwrap();
         let back = read_ply(&p).unwrap();
-        assert_eq!(
-            back.encoding,
-            if enc == PlyEncoding::Ascii {
-                "ascii"
-            } else {
-                "binary_little_endian"
-            }
-        );
+        assert_eq!(back.encoding, if enc == PlyEncoding::Ascii { "ascii" } else { "binary_little_endian" });
         assert_eq!(back.points.len(), 500);
         for (a, b) in pts.iter().zip(&back.points) {
             assert!((a - b).norm() < 1e-6, "{a} {b}");
@@ -194,12 +182,7 @@ fn gray_and_rgb_images() {
     let p = dir.path().join("g.jpg");
     image::write_gray8(&p, &g).unwrap();
     let j = image::read_gray8(&p).unwrap();
-    let err: f64 = g
-        .iter()
-        .zip(j.iter())
-        .map(|(a, b)| (*a as f64 - *b as f64).abs())
-        .sum::<f64>()
-        / g.len() as f64;
+    let err: f64 = g.iter().zip(j.iter()).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / g.len() as f64;
     assert!(err < 4.0, "jpeg mean abs error {err}");
     let rgb = image::RgbImage::from_fn(8, 5, |x, y| ::image::Rgb([x as u8 * 30, y as u8 * 40, 200]));
     let p = dir.path().join("c.png");
@@ -211,13 +194,7 @@ fn gray_and_rgb_images() {
 fn camera_poses_ellipses_json() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("camera.json");
-    let cam = camera().with_distortion(Some(BrownConrady {
-        k1: -0.1,
-        k2: 0.02,
-        p1: 0.001,
-        p2: 0.0,
-        k3: 0.0,
-    }));
+    let cam = camera().with_distortion(Some(BrownConrady { k1: -0.1, k2: 0.02, p1: 0.001, p2: 0.0, k3: 0.0 }));
     json::write_camera(&p, &cam, Some(0.0005)).unwrap();
     let back = json::read_camera(&p).unwrap();
     assert_eq!(back.intrinsics, cam);
@@ -230,11 +207,7 @@ fn camera_poses_ellipses_json() {
             score: 0.93,
             inliers: Some(812),
         },
-        json::PoseRecord {
-            pose: Pose::identity(),
-            score: 0.5,
-            inliers: None,
-        },
+        json::PoseRecord { pose: Pose::identity(), score: 0.5, inliers: None },
     ];
     json::write_poses(&p, &poses).unwrap();
     let back = json::read_poses(&p).unwrap();
@@ -262,22 +235,9 @@ fn toml_config_with_defaults_and_errors() {
     }
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.toml");
-    binpick_io::config::write_toml(
-        &p,
-        &Opts {
-            radius_m: 0.04,
-            count: 3,
-        },
-    )
-    .unwrap();
+    binpick_io::config::write_toml(&p, &Opts { radius_m: 0.04, count: 3 }).unwrap();
     let o: Opts = binpick_io::config::read_toml(&p).unwrap();
-    assert_eq!(
-        o,
-        Opts {
-            radius_m: 0.04,
-            count: 3
-        }
-    );
+    assert_eq!(o, Opts { radius_m: 0.04, count: 3 });
     std::fs::write(&p, "radius_m = 0.04\n\nradius = 2\n").unwrap();
     let err = binpick_io::config::read_toml::<Opts>(&p).unwrap_err();
     assert!(matches!(err, binpick_io::IoError::Parse { line: 3, .. }), "{err}");

@@ -27,11 +27,7 @@ pub enum SimError {
 
 impl SimError {
     pub(crate) fn param(name: &str, value: f64, reason: &str) -> Self {
-        SimError::InvalidParameter {
-            name: name.into(),
-            value,
-            reason: reason.into(),
-        }
+        SimError::InvalidParameter { name: name.into(), value, reason: reason.into() }
     }
 }
 

@@ -1,11 +1,13 @@
 //! Dropping parts into a bin and letting them settle, with rapier.
 //!
-//! Each part is one rigid body whose collider is the convex hull of its mesh (a non-convex part
+//! Each part is one rigid body whose collider is the convex hull of its mesh's extreme
+//! vertices in 400 directions ([`support_points`]; a non-convex part
 //! such as a piston then stacks as its hull does; piles stay realistic for picking because the
 //! hull's contacts are where the real part's outer surface touches). The bin is static: one
 //! cuboid collider per slab, exactly the geometry that is rendered. Parts start above the bin
 //! in a jittered grid of layers with random orientations, so large counts make piles, and the
-//! simulation runs until every body sleeps or a time limit passes. Single-threaded rapier is
+//! simulation runs until no part has moved more than 0.5 mm or 0.5° in 0.25 s, or a time
+//! limit passes. Single-threaded rapier is
 //! deterministic: the same parameters and seed give the same poses bit for bit.
 
 use binpick_core::{Mesh, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
@@ -31,17 +33,31 @@ pub struct DropOptions {
     pub dt: Real,
     /// Coulomb friction coefficient (part–part and part–bin).
     pub friction: Real,
+    /// The parts' collision shape.
+    pub collider: PartCollider,
+}
+
+/// The collision shape of a part.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum PartCollider {
+    /// The convex hull of the mesh's extreme vertices ([`support_points`]).
+    #[default]
+    Hull,
+    /// A cylinder about the part's +z axis (exact, and far steadier in piles than a
+    /// many-faced hull, for round parts such as pistons).
+    Cylinder {
+        /// Radius, metres.
+        radius: Real,
+        /// Half the height, metres.
+        half_height: Real,
+        /// Height of the cylinder's centre on the part's z axis, metres.
+        center_z: Real,
+    },
 }
 
 impl Default for DropOptions {
     fn default() -> Self {
-        Self {
-            count: 10,
-            seed: 0,
-            max_time: 6.0,
-            dt: 1.0 / 240.0,
-            friction: 0.5,
-        }
+        Self { count: 10, seed: 0, max_time: 10.0, dt: 1.0 / 240.0, friction: 0.5, collider: PartCollider::Hull }
     }
 }
 
@@ -83,6 +99,35 @@ pub fn random_rotation(rng: &mut impl rand::Rng) -> UnitQuaternion {
     ))
 }
 
+/// Steps of the gravity-free relaxation after settling.
+const RELAX_STEPS: usize = 120;
+
+/// Directions sampled for the collision hull (see [`support_points`]).
+pub const HULL_DIRECTIONS: usize = 400;
+
+/// The mesh's extreme vertices in `n` directions spread evenly over the sphere (a Fibonacci
+/// lattice), deduplicated: the vertices of an inner approximation of the convex hull. A
+/// 12k-triangle piston's hull has 6k vertices, which makes every contact test slow; 400
+/// directions give at most 400 vertices and lose under 0.3 % of the radius on a cylinder.
+pub fn support_points(mesh: &Mesh, n: usize) -> Vec<Point3> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut picked: Vec<usize> = (0..n)
+        .filter_map(|i| {
+            let z = 1.0 - 2.0 * (i as Real + 0.5) / n as Real;
+            let r = (1.0 - z * z).sqrt();
+            let d = Vector3::new(r * (golden * i as Real).cos(), r * (golden * i as Real).sin(), z);
+            mesh.vertices()
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.coords.dot(&d).total_cmp(&b.1.coords.dot(&d)))
+                .map(|(k, _)| k)
+        })
+        .collect();
+    picked.sort_unstable();
+    picked.dedup();
+    picked.into_iter().map(|k| mesh.vertices()[k]).collect()
+}
+
 /// Drops `options.count` copies of `part` into the bin and lets them settle.
 ///
 /// # Errors
@@ -103,9 +148,22 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
     if extent.min() <= 1e-6 * extent.max() {
         return Err(SimError::Mesh("the part is flat (no volume for a rigid body)".into()));
     }
-    let pts: Vec<RVector> = part.vertices().iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
-    let hull = ColliderBuilder::convex_hull(&pts)
-        .ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))?;
+    let pts: Vec<RVector> = support_points(part, HULL_DIRECTIONS).iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
+    let hull = match options.collider {
+        PartCollider::Cylinder { radius, half_height, center_z } => {
+            if !(radius > 0.0 && half_height > 0.0) {
+                return Err(SimError::param("cylinder collider", radius.min(half_height), "sizes must be > 0"));
+            }
+            // Rapier's cylinders run along y; turn it onto the part's z.
+            let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+            Some(
+                ColliderBuilder::cylinder(half_height, radius)
+                    .position(to_rapier(&Pose::from_parts(Translation3::new(0.0, 0.0, center_z), turn))),
+            )
+        }
+        PartCollider::Hull => ColliderBuilder::convex_hull(&pts),
+    };
+    let hull = hull.ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))?;
     let size = part.diameter();
     let mut world = PhysicsWorld::new();
     world.gravity = RVector::new(0.0, 0.0, -9.81);
@@ -115,12 +173,14 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
     // Piles need a converged solver: with rapier's default 4 iterations, stacked parts rest
     // with millimetres of overlap.
     world.integration_parameters.num_solver_iterations = 8;
+    world.integration_parameters.num_internal_stabilization_iterations = 4;
+    world.integration_parameters.normalized_allowed_linear_error = 0.001;
     let ground = world.insert_body(RigidBodyBuilder::fixed());
-    for (he, pose) in bin.slabs() {
+    // Colliders at least a part thick, grown outwards: a part falling 4 mm per step cannot
+    // tunnel through a 1 cm wall between two steps.
+    for (he, pose) in bin.slabs_of_thickness(bin.wall_thickness.max(size)) {
         world.insert_collider(
-            ColliderBuilder::cuboid(he.x, he.y, he.z)
-                .position(to_rapier(&pose))
-                .friction(options.friction),
+            ColliderBuilder::cuboid(he.x, he.y, he.z).position(to_rapier(&pose)).friction(options.friction),
             Some(ground),
         );
     }
@@ -142,7 +202,13 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
         let rot = random_rotation(&mut rng);
         let pose = Pose::from_parts(Translation3::from(Vector3::new(x, y, z) - rot * c.coords), rot);
         let (h, _) = world.insert(
-            RigidBodyBuilder::dynamic().pose(to_rapier(&pose)).can_sleep(true),
+            RigidBodyBuilder::dynamic()
+                .pose(to_rapier(&pose))
+                .can_sleep(true)
+                // Rapier has no rolling resistance: without damping a piston on its side rolls
+                // to and fro between the walls long after the pile has settled.
+                .angular_damping(5.0)
+                .linear_damping(0.5),
             hull.clone().friction(options.friction).density(2700.0),
         );
         handles.push(h);
@@ -150,17 +216,39 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
     let steps = (options.max_time / options.dt).ceil() as usize;
     let mut time = 0.0;
     let mut at_rest = false;
-    for _ in 0..steps {
+    // At rest: over the last 0.25 s no part moved more than 0.5 mm or turned more than 0.5°.
+    // (Velocities are a poor test: parts wedged in a pile jitter in place at rad/s rates while
+    // going nowhere.)
+    let window = (0.25 / options.dt).round().max(1.0) as usize;
+    let snapshot = |w: &PhysicsWorld| handles.iter().map(|h| from_rapier(w.bodies[*h].position())).collect::<Vec<_>>();
+    let mut last = snapshot(&world);
+    for step in 1..=steps {
         world.step();
         time += options.dt;
-        if handles.iter().all(|h| world.bodies[*h].is_sleeping()) {
-            at_rest = true;
-            break;
+        if step % window == 0 {
+            let now = snapshot(&world);
+            let moved = last.iter().zip(&now).any(|(a, b)| {
+                let d = a.inverse() * b;
+                d.translation.vector.norm() > 5e-4 || d.rotation.angle() > 0.5f64.to_radians()
+            });
+            last = now;
+            if !moved {
+                at_rest = true;
+                break;
+            }
         }
     }
-    let poses = handles
-        .iter()
-        .map(|h| from_rapier(world.bodies[*h].position()))
-        .collect();
+    // Relax: without gravity and with velocities zeroed, a few steps of rapier's position
+    // correction push apart what the soft contacts let sink in under the pile's weight.
+    world.gravity = RVector::new(0.0, 0.0, 0.0);
+    for _ in 0..RELAX_STEPS {
+        for h in &handles {
+            let b = &mut world.bodies[*h];
+            b.set_linvel(RVector::new(0.0, 0.0, 0.0), false);
+            b.set_angvel(RVector::new(0.0, 0.0, 0.0), false);
+        }
+        world.step();
+    }
+    let poses = handles.iter().map(|h| from_rapier(world.bodies[*h].position())).collect();
     Ok(Settled { poses, time, at_rest })
 }

@@ -38,10 +38,7 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self {
-            near: 0.01,
-            cull_back_faces: true,
-        }
+        Self { near: 0.01, cull_back_faces: true }
     }
 }
 
@@ -73,9 +70,39 @@ impl RenderBuffers {
         }
     }
 
+    /// Resets every pixel to "nothing hit", keeping the allocation.
+    pub fn clear(&mut self) {
+        self.depth.fill(Real::INFINITY);
+        self.instance.fill(NO_INSTANCE);
+        self.normal.fill([0.0; 3]);
+    }
+
     /// Number of pixels showing instance `id`.
     pub fn count(&self, id: u32) -> usize {
         self.instance.iter().filter(|&&i| i == id).count()
+    }
+}
+
+/// ⌊x⌋ for the pixel range, without a libm call (x86-64's baseline has no rounding
+/// instruction); saturates far outside the image, which the callers clamp anyway.
+#[inline(always)]
+fn floor(x: Real) -> i64 {
+    let t = x as i64;
+    if (t as Real) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// ⌈x⌉, as [`floor`].
+#[inline(always)]
+fn ceil(x: Real) -> i64 {
+    let t = x as i64;
+    if (t as Real) < x {
+        t + 1
+    } else {
+        t
     }
 }
 
@@ -89,50 +116,86 @@ pub fn render(camera: &CameraIntrinsics, items: &[RenderItem<'_>], options: &Ren
 }
 
 /// Renders one mesh into existing buffers (z-tested against what is there).
+///
+/// Each triangle is scanned line by line, along its longer extent, over the exact span where
+/// its three edge functions are non-negative, so long thin triangles (the bands of a revolved
+/// part) cost their area, not their bounding box.
 pub fn render_into(camera: &CameraIntrinsics, item: &RenderItem<'_>, options: &RenderOptions, buf: &mut RenderBuffers) {
     let (w, h) = (buf.width as i64, buf.height as i64);
     let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
     let cam_pts: Vec<Point3> = item.mesh.vertices().iter().map(|p| item.pose * p).collect();
+    // Image position and 1/z of every vertex, once.
+    let proj: Vec<[Real; 3]> = cam_pts.iter().map(|p| [fx * p.x / p.z + cx, fy * p.y / p.z + cy, 1.0 / p.z]).collect();
     for f in item.mesh.faces() {
-        let [a, b, c] = f.map(|k| cam_pts[k as usize]);
-        if a.z < options.near || b.z < options.near || c.z < options.near {
+        let [ia, ib, ic] = f.map(|k| k as usize);
+        if cam_pts[ia].z < options.near || cam_pts[ib].z < options.near || cam_pts[ic].z < options.near {
             continue;
         }
+        let [x0, y0, iz0] = proj[ia];
+        let [x1, y1, iz1] = proj[ib];
+        let [x2, y2, iz2] = proj[ic];
+        // With every corner in front of the camera, the projected signed area has the sign of
+        // n · a: negative for a face towards the camera. Culling and the empty-span test come
+        // before any 3-D work, since most triangles of a detailed part cover no pixel centre.
+        let area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
+        if area == 0.0 || !area.is_finite() || (options.cull_back_faces && area > 0.0) {
+            continue;
+        }
+        let vmin = ceil(y0.min(y1).min(y2)).max(0);
+        let vmax = floor(y0.max(y1).max(y2)).min(h - 1);
+        let xmin = ceil(x0.min(x1).min(x2)).max(0);
+        let xmax = floor(x0.max(x1).max(x2)).min(w - 1);
+        if vmin > vmax || xmin > xmax {
+            continue;
+        }
+        let (a, b, c) = (&cam_pts[ia], &cam_pts[ib], &cam_pts[ic]);
         let n = (b - a).cross(&(c - a));
-        // Facing the camera when the normal points against the viewing ray.
-        let facing = n.dot(&a.coords);
-        if options.cull_back_faces && facing >= 0.0 {
-            continue;
-        }
         let len = n.norm();
         if len == 0.0 {
             continue;
         }
-        let nn: Vector3 = if facing > 0.0 { -n / len } else { n / len };
-        let proj = |p: &Point3| (fx * p.x / p.z + cx, fy * p.y / p.z + cy, 1.0 / p.z);
-        let (x0, y0, iz0) = proj(&a);
-        let (x1, y1, iz1) = proj(&b);
-        let (x2, y2, iz2) = proj(&c);
-        let area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
-        if area == 0.0 || !area.is_finite() {
-            continue;
-        }
-        let umin = x0.min(x1).min(x2).ceil().max(0.0) as i64;
-        let umax = (x0.max(x1).max(x2).floor() as i64).min(w - 1);
-        let vmin = y0.min(y1).min(y2).ceil().max(0.0) as i64;
-        let vmax = (y0.max(y1).max(y2).floor() as i64).min(h - 1);
-        if umin > umax || vmin > vmax {
-            continue;
-        }
+        let nn: Vector3 = if area > 0.0 { -n / len } else { n / len };
         let inv_area = 1.0 / area;
         let normal = [nn.x as f32, nn.y as f32, nn.z as f32];
-        for v in vmin..=vmax {
-            let py = v as Real;
-            for u in umin..=umax {
-                let px = u as Real;
-                // Barycentric weights from edge functions, normalised by the signed area.
-                let w0 = ((x1 - px) * (y2 - py) - (x2 - px) * (y1 - py)) * inv_area;
-                let w1 = ((x2 - px) * (y0 - py) - (x0 - px) * (y2 - py)) * inv_area;
+        // Barycentric weight k as an affine function of (px, py): wk = ak px + bk py + ck.
+        let coef = |xa: Real, ya: Real, xb: Real, yb: Real| {
+            // ((xa - px)(yb - py) - (xb - px)(ya - py)) / area
+            let ak = (ya - yb) * inv_area;
+            let bk = (xb - xa) * inv_area;
+            let ck = (xa * yb - xb * ya) * inv_area;
+            (ak, bk, ck)
+        };
+        let e = [coef(x1, y1, x2, y2), coef(x2, y2, x0, y0), coef(x0, y0, x1, y1)];
+        // Scan along the triangle's longer extent, one line of the shorter at a time, so a
+        // sliver costs few lines. Along a line `t` the span in `s` is bounded by each edge:
+        // w_k = p_k s + q_k t + r_k >= 0  ⇔  s >= or <= (−q_k t − r_k) / p_k.
+        let tall = vmax - vmin > xmax - xmin;
+        let (t_lo, t_hi, s_lo, s_hi) = if tall { (xmin, xmax, vmin, vmax) } else { (vmin, vmax, xmin, xmax) };
+        let bounds = e.map(|(ak, bk, ck)| {
+            let (pk, qk) = if tall { (bk, ak) } else { (ak, bk) };
+            if pk != 0.0 {
+                (pk.signum(), -qk / pk, -ck / pk)
+            } else {
+                (0.0, qk, ck)
+            }
+        });
+        for t in t_lo..=t_hi {
+            let tf = t as Real;
+            let (mut lo, mut hi) = (s_lo, s_hi);
+            for &(sign, m, c0) in &bounds {
+                if sign > 0.0 {
+                    lo = lo.max(ceil(m * tf + c0 - 1e-9));
+                } else if sign < 0.0 {
+                    hi = hi.min(floor(m * tf + c0 + 1e-9));
+                } else if m * tf + c0 < 0.0 {
+                    hi = lo - 1;
+                }
+            }
+            for s_ in lo..=hi {
+                let (u, v) = if tall { (t, s_) } else { (s_, t) };
+                let (px, py) = (u as Real, v as Real);
+                let w0 = e[0].0 * px + e[0].1 * py + e[0].2;
+                let w1 = e[1].0 * px + e[1].1 * py + e[1].2;
                 let w2 = 1.0 - w0 - w1;
                 if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
                     continue;

@@ -52,7 +52,7 @@ pub struct BinSceneOptions {
 }
 
 impl BinSceneOptions {
-    /// A 1032x772 depth camera 0.9 m above a default bin, with the default sensor.
+    /// A 1032x772 depth camera 1.1 m above a default bin, with the default sensor.
     pub fn new(part: Mesh, count: usize, seed: u64) -> Self {
         Self {
             part,
@@ -61,7 +61,7 @@ impl BinSceneOptions {
             count,
             seed,
             camera: default_camera(),
-            camera_height: 0.9,
+            camera_height: 1.1,
             sensor: DepthSensorModel::default(),
         }
     }
@@ -69,15 +69,7 @@ impl BinSceneOptions {
 
 /// The depth camera of bin scenes: 1032x772 pixels, 55° horizontal field of view.
 pub fn default_camera() -> CameraIntrinsics {
-    CameraIntrinsics {
-        fx: 990.0,
-        fy: 990.0,
-        cx: 515.5,
-        cy: 385.5,
-        width: 1032,
-        height: 772,
-        distortion: None,
-    }
+    CameraIntrinsics { fx: 990.0, fy: 990.0, cx: 515.5, cy: 385.5, width: 1032, height: 772, distortion: None }
 }
 
 /// Ground truth of one part instance.
@@ -134,13 +126,8 @@ pub struct BinScene {
 /// The pose of a camera `height` above the world origin, looking down -z, x along world x.
 pub fn camera_above(height: Real) -> Pose {
     // Camera axes in the world: x = +x, y = -y, z = -z.
-    let r = Rotation3::from_matrix_unchecked(binpick_core::Matrix3::new(
-        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
-    ));
-    Pose::from_parts(
-        Translation3::new(0.0, 0.0, height),
-        UnitQuaternion::from_rotation_matrix(&r),
-    )
+    let r = Rotation3::from_matrix_unchecked(binpick_core::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0));
+    Pose::from_parts(Translation3::new(0.0, 0.0, height), UnitQuaternion::from_rotation_matrix(&r))
 }
 
 /// Makes a bin scene: settle, render, sense, and record the ground truth.
@@ -150,24 +137,12 @@ pub fn camera_above(height: Real) -> Pose {
 pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
     o.camera.validate()?;
     if !(o.camera_height > o.bin.height && o.camera_height.is_finite()) {
-        return Err(SimError::param(
-            "camera_height",
-            o.camera_height,
-            "must be above the bin's walls",
-        ));
+        return Err(SimError::param("camera_height", o.camera_height, "must be above the bin's walls"));
     }
     if o.part.is_empty() {
         return Err(SimError::Mesh("the part mesh has no triangles".into()));
     }
-    let settled = settle_in_bin(
-        &o.part,
-        &o.bin,
-        &DropOptions {
-            count: o.count,
-            seed: o.seed,
-            ..Default::default()
-        },
-    )?;
+    let settled = settle_in_bin(&o.part, &o.bin, &DropOptions { count: o.count, seed: o.seed, ..Default::default() })?;
     let t_world_cam = camera_above(o.camera_height);
     let t_cam_world = t_world_cam.inverse();
     let bin_mesh = o.bin.mesh();
@@ -176,17 +151,9 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
         .poses
         .iter()
         .enumerate()
-        .map(|(i, p)| RenderItem {
-            mesh: &o.part,
-            pose: t_cam_world * p,
-            id: i as u32,
-        })
+        .map(|(i, p)| RenderItem { mesh: &o.part, pose: t_cam_world * p, id: i as u32 })
         .collect();
-    items.push(RenderItem {
-        mesh: &bin_mesh,
-        pose: t_cam_world,
-        id: BIN_INSTANCE,
-    });
+    items.push(RenderItem { mesh: &bin_mesh, pose: t_cam_world, id: BIN_INSTANCE });
     let buffers = render(&o.camera, &items, &ropt);
     let metallic = o.metallic;
     let frame = sense(
@@ -202,8 +169,7 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
     let mut alone = RenderBuffers::new(&o.camera);
     let mut instances = Vec::with_capacity(items.len() - 1);
     for item in &items[..items.len() - 1] {
-        alone.depth.fill(Real::INFINITY);
-        alone.instance.fill(NO_INSTANCE);
+        alone.clear();
         render_into(&o.camera, item, &ropt, &mut alone);
         let full = alone.count(item.id);
         let visible = buffers.count(item.id);
@@ -223,15 +189,7 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
         at_rest: settled.at_rest,
         instances,
     };
-    Ok(BinScene {
-        camera: o.camera,
-        t_world_cam,
-        parts: settled.poses,
-        render: buffers,
-        frame,
-        image,
-        truth,
-    })
+    Ok(BinScene { camera: o.camera, t_world_cam, parts: settled.poses, render: buffers, frame, image, truth })
 }
 
 /// A gray camera image of a render: Lambertian shading under a light above and to the side of
@@ -265,18 +223,12 @@ pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64
 /// # Errors
 /// [`SimError::Io`] when a file cannot be written.
 pub fn write_bin_scene(dir: &Path, scene: &BinScene, part: &Mesh, depth_unit_m: Real) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io {
-        path: dir.to_path_buf(),
-        error: e,
-    })?;
+    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io { path: dir.to_path_buf(), error: e })?;
     binpick_io::depth::write_depth(&dir.join("depth.png"), &scene.frame.depth, depth_unit_m)?;
     binpick_io::image::write_gray8(&dir.join("intensity.png"), &scene.frame.intensity)?;
     binpick_io::image::write_gray8(&dir.join("image.png"), &scene.image)?;
     binpick_io::json::write_camera(&dir.join("camera.json"), &scene.camera, Some(depth_unit_m))?;
-    let cloud = scene
-        .frame
-        .depth
-        .to_oriented_cloud(&RayTable::new(&scene.camera), &GridNormalOptions::default())?;
+    let cloud = scene.frame.depth.to_oriented_cloud(&RayTable::new(&scene.camera), &GridNormalOptions::default())?;
     binpick_io::ply::write_ply_oriented(
         &dir.join("cloud.ply"),
         &cloud,

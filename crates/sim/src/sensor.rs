@@ -97,11 +97,7 @@ impl DepthSensorModel {
             }
         }
         if !(self.max_incidence > 0.0 && self.max_incidence <= std::f64::consts::FRAC_PI_2) {
-            return Err(SimError::param(
-                "max_incidence",
-                self.max_incidence,
-                "must be in (0, π/2]",
-            ));
+            return Err(SimError::param("max_incidence", self.max_incidence, "must be in (0, π/2]"));
         }
         if !(self.edge_jump > 0.0) {
             return Err(SimError::param("edge_jump", self.edge_jump, "must be > 0"));
@@ -147,11 +143,7 @@ pub fn sense(
             }
             let z = render.depth[i];
             let n = render.normal[i];
-            let ray = [
-                (u as Real - camera.cx) / camera.fx,
-                (v as Real - camera.cy) / camera.fy,
-                1.0,
-            ];
+            let ray = [(u as Real - camera.cx) / camera.fx, (v as Real - camera.cy) / camera.fy, 1.0];
             let len = (ray[0] * ray[0] + ray[1] * ray[1] + 1.0).sqrt();
             let cos = -(n[0] as Real * ray[0] + n[1] as Real * ray[1] + n[2] as Real * ray[2]) / len;
             if cos < cos_max - 1e-12 {
@@ -162,12 +154,8 @@ pub fn sense(
             }
             let mut zs = z;
             if model.mixed_pixel_probability > 0.0 {
-                let neighbours = [
-                    (u > 0, i.wrapping_sub(1)),
-                    (u + 1 < w, i + 1),
-                    (v > 0, i.wrapping_sub(w)),
-                    (v + 1 < h, i + w),
-                ];
+                let neighbours =
+                    [(u > 0, i.wrapping_sub(1)), (u + 1 < w, i + 1), (v > 0, i.wrapping_sub(w)), (v + 1 < h, i + w)];
                 let far = neighbours
                     .iter()
                     .filter(|(ok, _)| *ok)
@@ -200,8 +188,5 @@ pub fn sense(
             }
         }
     }
-    Ok(SensorFrame {
-        depth: DepthImage::new(render.width, render.height, depth)?,
-        intensity,
-    })
+    Ok(SensorFrame { depth: DepthImage::new(render.width, render.height, depth)?, intensity })
 }

@@ -81,25 +81,13 @@ impl PistonParams {
             }
         }
         if self.cavity_radius >= self.radius - self.crown_step.max(0.0) {
-            return Err(SimError::param(
-                "cavity_radius",
-                self.cavity_radius,
-                "must be smaller than the radius",
-            ));
+            return Err(SimError::param("cavity_radius", self.cavity_radius, "must be smaller than the radius"));
         }
         if self.cavity_depth >= self.height - 1e-4 {
-            return Err(SimError::param(
-                "cavity_depth",
-                self.cavity_depth,
-                "must be smaller than the height",
-            ));
+            return Err(SimError::param("cavity_depth", self.cavity_depth, "must be smaller than the height"));
         }
         if self.crown_height >= self.height {
-            return Err(SimError::param(
-                "crown_height",
-                self.crown_height,
-                "must be smaller than the height",
-            ));
+            return Err(SimError::param("crown_height", self.crown_height, "must be smaller than the height"));
         }
         if self.pin_hole_height - self.pin_hole_radius <= 0.0
             || self.pin_hole_height + self.pin_hole_radius >= self.cavity_depth
@@ -114,6 +102,17 @@ impl PistonParams {
             return Err(SimError::param("segments", self.segments as f64, "must be >= 8"));
         }
         Ok(())
+    }
+}
+
+impl PistonParams {
+    /// The piston's collision shape: its skirt's cylinder.
+    pub fn collider(&self) -> crate::physics::PartCollider {
+        crate::physics::PartCollider::Cylinder {
+            radius: self.radius,
+            half_height: self.height / 2.0,
+            center_z: self.height / 2.0,
+        }
     }
 }
 
@@ -265,15 +264,9 @@ pub struct BinParams {
 }
 
 impl Default for BinParams {
-    /// A 40 x 30 x 20 cm bin with 1 cm walls.
+    /// A 60 x 40 x 25 cm bin (the common small-load-carrier footprint) with 1 cm walls.
     fn default() -> Self {
-        Self {
-            length: 0.40,
-            width: 0.30,
-            height: 0.20,
-            wall_thickness: 0.01,
-            wall_slope: 0.0,
-        }
+        Self { length: 0.60, width: 0.40, height: 0.25, wall_thickness: 0.01, wall_slope: 0.0 }
     }
 }
 
@@ -294,18 +287,19 @@ impl BinParams {
             }
         }
         if !(self.wall_slope.is_finite() && (0.0..1.2).contains(&self.wall_slope)) {
-            return Err(SimError::param(
-                "wall_slope",
-                self.wall_slope,
-                "must be in [0, 1.2) radians",
-            ));
+            return Err(SimError::param("wall_slope", self.wall_slope, "must be in [0, 1.2) radians"));
         }
         Ok(())
     }
 
     /// The bin's slabs as (half extents, pose in the bin frame).
     pub fn slabs(&self) -> Vec<(Vector3, Pose)> {
-        let t = self.wall_thickness;
+        self.slabs_of_thickness(self.wall_thickness)
+    }
+
+    /// The slabs with another thickness, grown outwards (the inner faces stay where they are):
+    /// physics uses thick colliders so that fast parts cannot tunnel through a thin wall.
+    pub fn slabs_of_thickness(&self, t: Real) -> Vec<(Vector3, Pose)> {
         let (l, w, h) = (self.length / 2.0, self.width / 2.0, self.height);
         let s = self.wall_slope;
         // The wall's slanted length, so that it reaches height h.
@@ -361,10 +355,7 @@ mod tests {
 
     #[test]
     fn piston_volume_matches_closed_form() {
-        let p = PistonParams {
-            segments: 1024,
-            ..Default::default()
-        };
+        let p = PistonParams { segments: 1024, ..Default::default() };
         let m = piston(&p).unwrap();
         let cr = p.radius - p.crown_step;
         let exact = std::f64::consts::PI
@@ -373,11 +364,7 @@ mod tests {
         let v = signed_volume(&m);
         // A 1024-gon loses (2π/1024)²/6 of each disc's area.
         assert!((v - exact).abs() / exact < 1e-5, "{v} vs {exact}");
-        assert!(piston(&PistonParams {
-            cavity_radius: 0.05,
-            ..p
-        })
-        .is_err());
+        assert!(piston(&PistonParams { cavity_radius: 0.05, ..p }).is_err());
         assert!(piston(&PistonParams { radius: -1.0, ..p }).is_err());
     }
 
@@ -392,10 +379,7 @@ mod tests {
     #[test]
     fn bin_walls_enclose_the_floor() {
         for slope in [0.0, 0.2] {
-            let b = BinParams {
-                wall_slope: slope,
-                ..Default::default()
-            };
+            let b = BinParams { wall_slope: slope, ..Default::default() };
             b.validate().unwrap();
             let slabs = b.slabs();
             assert_eq!(slabs.len(), 5);
@@ -405,19 +389,12 @@ mod tests {
                 assert!((top.z - b.height).abs() < 1e-9, "{top}");
                 let foot = pose * Point3::new(0.0, -he.y, -he.z);
                 assert!(foot.z.abs() < 1e-9);
-                let inner = (foot.x.abs() - b.length / 2.0)
-                    .abs()
-                    .min((foot.y.abs() - b.width / 2.0).abs());
+                let inner = (foot.x.abs() - b.length / 2.0).abs().min((foot.y.abs() - b.width / 2.0).abs());
                 assert!(inner < 1e-9, "foot {foot}");
             }
             assert!(b.contains(&Point3::new(0.0, 0.0, 0.05), 0.0));
-            assert!(!b.contains(&Point3::new(0.3, 0.0, 0.05), 0.0));
+            assert!(!b.contains(&Point3::new(b.length / 2.0 + 0.1, 0.0, 0.05), 0.0));
         }
-        assert!(BinParams {
-            wall_slope: 2.0,
-            ..Default::default()
-        }
-        .validate()
-        .is_err());
+        assert!(BinParams { wall_slope: 2.0, ..Default::default() }.validate().is_err());
     }
 }

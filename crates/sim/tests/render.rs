@@ -16,15 +16,7 @@ fn plane_depth_is_exact_through_the_sensor_with_noise_off() {
     // A plane 0.8 m ahead, tilted 25° about x and 10° about y, facing the camera.
     let rot = binpick_core::UnitQuaternion::from_euler_angles(std::f64::consts::PI + 0.436, 0.175, 0.0);
     let pose = Pose::from_parts(binpick_core::Translation3::new(0.01, -0.02, 0.8), rot);
-    let buf = render(
-        &cam,
-        &[RenderItem {
-            mesh: &mesh,
-            pose,
-            id: 7,
-        }],
-        &RenderOptions::default(),
-    );
+    let buf = render(&cam, &[RenderItem { mesh: &mesh, pose, id: 7 }], &RenderOptions::default());
     let frame = sense(&cam, &buf, &DepthSensorModel::ideal(), |_| false, |_| 1.0, 0).unwrap();
     let n = rot * Vector3::z();
     let d = n.dot(&pose.translation.vector);
@@ -48,19 +40,8 @@ fn sphere_depth_matches_ray_intersection() {
     let r = 0.01;
     let mesh = sphere(r, 240);
     let c = Vector3::new(0.002, -0.001, 0.3);
-    let pose = Pose::from_parts(
-        binpick_core::Translation3::from(c),
-        binpick_core::UnitQuaternion::identity(),
-    );
-    let buf = render(
-        &cam,
-        &[RenderItem {
-            mesh: &mesh,
-            pose,
-            id: 1,
-        }],
-        &RenderOptions::default(),
-    );
+    let pose = Pose::from_parts(binpick_core::Translation3::from(c), binpick_core::UnitQuaternion::identity());
+    let buf = render(&cam, &[RenderItem { mesh: &mesh, pose, id: 1 }], &RenderOptions::default());
     let frame = sense(&cam, &buf, &DepthSensorModel::ideal(), |_| false, |_| 1.0, 0).unwrap();
     let mut checked = 0;
     for v in 0..cam.height {
@@ -99,15 +80,7 @@ fn rendered_disc_edge_matches_the_circle_image_within_half_a_pixel() {
     let rot = binpick_core::UnitQuaternion::from_euler_angles(std::f64::consts::PI + 0.7, 0.2, 0.3);
     let centre = Point3::new(0.03, -0.02, 0.5);
     let pose = Pose::from_parts(binpick_core::Translation3::from(centre.coords), rot);
-    let buf = render(
-        &cam,
-        &[RenderItem {
-            mesh: &disc,
-            pose,
-            id: 0,
-        }],
-        &RenderOptions::default(),
-    );
+    let buf = render(&cam, &[RenderItem { mesh: &disc, pose, id: 0 }], &RenderOptions::default());
     let truth = circle_image(&cam, &centre, &(rot * Vector3::z()), radius).unwrap();
     // Wherever the rendered mask and the true ellipse disagree, the pixel centre is within
     // half a pixel of the true edge.
@@ -124,10 +97,6 @@ fn rendered_disc_edge_matches_the_circle_image_within_half_a_pixel() {
             }
         }
     }
-    assert!(
-        (inside as f64 - truth.area()).abs() < 0.01 * truth.area(),
-        "{inside} px vs area {}",
-        truth.area()
-    );
+    assert!((inside as f64 - truth.area()).abs() < 0.01 * truth.area(), "{inside} px vs area {}", truth.area());
     assert!(disagree < 20, "{disagree} pixels disagree");
 }

@@ -8,27 +8,14 @@ fn same_seed_same_scene_byte_for_byte() {
     let part = cuboid(binpick_core::Vector3::new(0.03, 0.02, 0.01));
     let mut o = BinSceneOptions::new(part.clone(), 6, 11);
     o.camera = binpick_core::CameraIntrinsics::new(330.0, 330.0, 171.5, 128.5, 344, 258).unwrap();
-    o.bin = BinParams {
-        length: 0.25,
-        width: 0.2,
-        height: 0.1,
-        ..Default::default()
-    };
+    o.bin = BinParams { length: 0.25, width: 0.2, height: 0.1, ..Default::default() };
     o.camera_height = 0.6;
     let dirs = [tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap()];
     for d in &dirs {
         let s = make_bin_scene(&o).unwrap();
         write_bin_scene(d.path(), &s, &part, 0.0001).unwrap();
     }
-    let names = [
-        "depth.png",
-        "intensity.png",
-        "image.png",
-        "camera.json",
-        "cloud.ply",
-        "truth.json",
-        "part.stl",
-    ];
+    let names = ["depth.png", "intensity.png", "image.png", "camera.json", "cloud.ply", "truth.json", "part.stl"];
     for n in names {
         let a = std::fs::read(dirs[0].path().join(n)).unwrap();
         let b = std::fs::read(dirs[1].path().join(n)).unwrap();
@@ -41,10 +28,7 @@ fn same_seed_same_scene_byte_for_byte() {
         assert!((0.0..=1.0).contains(&inst.visible_fraction));
         assert_eq!(inst.visible_pixels, s.render.count(inst.id));
     }
-    assert!(
-        s.truth.instances.iter().any(|i| i.visible_fraction > 0.9),
-        "someone lies on top"
-    );
+    assert!(s.truth.instances.iter().any(|i| i.visible_fraction > 0.9), "someone lies on top");
     // The written depth is the render plus sensor effects: away from edges, within noise.
     let read = binpick_io::depth::read_depth(&dirs[0].path().join("depth.png"), 0.0001).unwrap();
     let (mut close, mut valid) = (0, 0);
