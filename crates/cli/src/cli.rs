@@ -19,6 +19,42 @@ pub struct Args {
 pub enum Command {
     /// Tell what files are and what they hold (images, depth, clouds, meshes, cameras, poses).
     Info(InfoArgs),
+    /// Make simulated scenes with ground truth.
+    #[command(subcommand)]
+    Sim(SimCommand),
+}
+
+/// The `binpick sim` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Parts dropped into a bin and settled, seen by a depth camera from above.
+    Bin(SimBinArgs),
+}
+
+/// Arguments of `binpick sim bin`.
+#[derive(Debug, clap::Args)]
+pub struct SimBinArgs {
+    /// The part: a mesh file (.stl, .obj, .ply) or `piston` for binpick's parametric piston.
+    #[arg(long, value_name = "FILE|piston")]
+    pub part: String,
+    /// Metres per unit of the mesh file (0.001 for millimetre CAD files).
+    #[arg(long, default_value_t = 1.0, value_name = "METRES")]
+    pub mesh_unit: f64,
+    /// Parts per bin.
+    #[arg(long, default_value_t = 10)]
+    pub count: usize,
+    /// Number of scenes (each in its own `scene-NNNN` folder when more than one).
+    #[arg(long, default_value_t = 1)]
+    pub scenes: usize,
+    /// Seed of the first scene (scene i uses seed + i).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The part is metallic: the sensor loses some returns on it.
+    #[arg(long)]
+    pub metallic: bool,
+    /// Output folder (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `binpick info`.

@@ -4,6 +4,7 @@
 
 mod cli;
 mod info;
+mod sim;
 
 use std::process::ExitCode;
 
@@ -29,6 +30,7 @@ pub fn bad_input<E: Into<anyhow::Error>>(e: E) -> anyhow::Error {
 fn run(args: cli::Args) -> anyhow::Result<()> {
     match args.command {
         cli::Command::Info(a) => info::run(&a),
+        cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),
     }
 }
 

@@ -81,3 +81,34 @@ fn bad_input_exits_two_with_the_file_named() {
     let out = binpick().arg("info").arg(&garbage).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("broken.ply"));
 }
+
+#[test]
+fn sim_bin_writes_a_scene_folder_that_info_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick()
+        .args(["sim", "bin", "--part", "piston", "--count", "4", "--seed", "9", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["depth.png", "intensity.png", "image.png", "camera.json", "cloud.ply", "truth.json", "part.stl"] {
+        assert!(dir.path().join(f).exists(), "{f} missing");
+    }
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("truth.json")).unwrap()).unwrap();
+    assert_eq!(truth["instances"].as_array().unwrap().len(), 4);
+    let info = binpick().args(["info", "--json"]).arg(dir.path().join("depth.png")).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(v["files"][0]["depth_unit_m"], 0.0001);
+    // Bad parameters exit 2 and write nothing.
+    let empty = tempfile::tempdir().unwrap();
+    for args in [
+        vec!["--part", "piston", "--count", "0"],
+        vec!["--part", "/no/such/part.stl"],
+        vec!["--part", "piston", "--scenes", "0"],
+    ] {
+        let out = binpick().args(["sim", "bin"]).args(&args).arg("--out").arg(empty.path()).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+    }
+    assert_eq!(std::fs::read_dir(empty.path()).unwrap().count(), 0);
+}

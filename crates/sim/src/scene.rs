@@ -22,13 +22,15 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::physics::{settle_in_bin, DropOptions};
+use crate::physics::{settle_in_bin, DropOptions, PartCollider};
 use crate::render::{render, render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::sensor::{sense, DepthSensorModel, SensorFrame};
 use crate::shapes::BinParams;
 
 /// The instance id of the bin in the render buffers.
 pub const BIN_INSTANCE: u32 = u32::MAX - 1;
+/// The instance id of the floor the bin stands on.
+pub const GROUND_INSTANCE: u32 = u32::MAX - 2;
 
 /// Everything that defines a bin scene.
 #[derive(Debug, Clone)]
@@ -49,6 +51,8 @@ pub struct BinSceneOptions {
     pub camera_height: Real,
     /// The sensor model.
     pub sensor: DepthSensorModel,
+    /// The parts' collision shape in the physics.
+    pub collider: PartCollider,
 }
 
 impl BinSceneOptions {
@@ -63,6 +67,7 @@ impl BinSceneOptions {
             camera: default_camera(),
             camera_height: 1.1,
             sensor: DepthSensorModel::default(),
+            collider: PartCollider::Hull,
         }
     }
 }
@@ -142,7 +147,11 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
     if o.part.is_empty() {
         return Err(SimError::Mesh("the part mesh has no triangles".into()));
     }
-    let settled = settle_in_bin(&o.part, &o.bin, &DropOptions { count: o.count, seed: o.seed, ..Default::default() })?;
+    let settled = settle_in_bin(
+        &o.part,
+        &o.bin,
+        &DropOptions { count: o.count, seed: o.seed, collider: o.collider, ..Default::default() },
+    )?;
     let t_world_cam = camera_above(o.camera_height);
     let t_cam_world = t_world_cam.inverse();
     let bin_mesh = o.bin.mesh();
@@ -154,21 +163,31 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
         .map(|(i, p)| RenderItem { mesh: &o.part, pose: t_cam_world * p, id: i as u32 })
         .collect();
     items.push(RenderItem { mesh: &bin_mesh, pose: t_cam_world, id: BIN_INSTANCE });
+    // The floor under the bin, so that the sensor sees something around it as a real one does.
+    let ground = crate::shapes::plane(4.0);
+    let t_world_ground =
+        Pose::from_parts(Translation3::new(0.0, 0.0, -o.bin.wall_thickness), UnitQuaternion::identity());
+    items.push(RenderItem { mesh: &ground, pose: t_cam_world * t_world_ground, id: GROUND_INSTANCE });
+    let n_parts = settled.poses.len();
     let buffers = render(&o.camera, &items, &ropt);
     let metallic = o.metallic;
     let frame = sense(
         &o.camera,
         &buffers,
         &o.sensor,
-        |id| metallic && id != BIN_INSTANCE,
-        |id| if id == BIN_INSTANCE { 0.35 } else { 0.75 },
+        |id| metallic && (id as usize) < n_parts,
+        |id| match id {
+            BIN_INSTANCE => 0.35,
+            GROUND_INSTANCE => 0.5,
+            _ => 0.75,
+        },
         o.seed ^ 0x5e75_0000,
     )?;
     let image = shaded_image(&o.camera, &buffers, o.seed ^ 0x1a9e);
     // Visible fraction: each part's silhouette rendered alone.
     let mut alone = RenderBuffers::new(&o.camera);
-    let mut instances = Vec::with_capacity(items.len() - 1);
-    for item in &items[..items.len() - 1] {
+    let mut instances = Vec::with_capacity(n_parts);
+    for item in &items[..n_parts] {
         alone.clear();
         render_into(&o.camera, item, &ropt, &mut alone);
         let full = alone.count(item.id);
@@ -196,7 +215,8 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
 /// the camera, a brightness gradient across the image (lighting variation), Gaussian noise.
 pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64) -> GrayImage {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let light = Vector3::new(0.3, -0.4, -1.0).normalize();
+    // Towards the light: above the bin, behind and to the left of the camera.
+    let to_light = Vector3::new(-0.3, 0.4, -1.0).normalize();
     let gain = 0.85 + 0.3 * rng.random::<Real>();
     let mut img = GrayImage::new(render.width, render.height);
     let w = render.width as usize;
@@ -207,8 +227,12 @@ pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64
             20.0
         } else {
             let n = render.normal[i];
-            let cos = -(n[0] as Real * light.x + n[1] as Real * light.y + n[2] as Real * light.z);
-            let albedo = if id == BIN_INSTANCE { 110.0 } else { 200.0 };
+            let cos = n[0] as Real * to_light.x + n[1] as Real * to_light.y + n[2] as Real * to_light.z;
+            let albedo = match id {
+                BIN_INSTANCE => 110.0,
+                GROUND_INSTANCE => 70.0,
+                _ => 200.0,
+            };
             albedo * (0.25 + 0.75 * cos.max(0.0))
         };
         let gradient = 1.0 + 0.15 * (u / camera.width as Real - 0.5) - 0.1 * (v / camera.height as Real - 0.5);

@@ -1,0 +1,80 @@
+//! `binpick sim`: simulated scenes with ground truth.
+
+use std::path::Path;
+
+use anyhow::Context;
+use binpick_sim::physics::PartCollider;
+use binpick_sim::scene::{make_bin_scene, write_bin_scene, BinSceneOptions};
+use binpick_sim::shapes::{piston, PistonParams};
+use binpick_sim::SimError;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::bad_input;
+use crate::cli::SimBinArgs;
+
+/// Upper bounds that keep a typo from asking for hours of work.
+const MAX_COUNT: usize = 500;
+const MAX_SCENES: usize = 100_000;
+
+/// Parameter errors are the user's; file-writing errors are failures.
+fn classify(e: SimError) -> anyhow::Error {
+    match e {
+        SimError::InvalidParameter { .. } | SimError::Mesh(_) => bad_input(e),
+        other => anyhow::Error::new(other),
+    }
+}
+
+/// Runs `binpick sim bin`.
+pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
+    if a.count == 0 || a.count > MAX_COUNT {
+        return Err(bad_input(anyhow::anyhow!("--count {}: must be in 1..={MAX_COUNT}", a.count)));
+    }
+    if a.scenes == 0 || a.scenes > MAX_SCENES {
+        return Err(bad_input(anyhow::anyhow!("--scenes {}: must be in 1..={MAX_SCENES}", a.scenes)));
+    }
+    let (mesh, collider) = if a.part == "piston" {
+        let p = PistonParams::default();
+        (piston(&p).map_err(classify)?, p.collider())
+    } else {
+        let mesh = binpick_io::mesh::read_mesh_scaled(Path::new(&a.part), a.mesh_unit).map_err(bad_input)?;
+        (mesh, PartCollider::Hull)
+    };
+    let size = mesh.diameter();
+    if !(size > 1e-3 && size < 1.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: the part is {size:.4} m across; binpick expects metres (use --mesh-unit 0.001 for millimetres)",
+            a.part
+        )));
+    }
+    let bar = ProgressBar::new(a.scenes as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, {eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("sim bin");
+    let mut visible = 0.0;
+    for i in 0..a.scenes {
+        let mut o = BinSceneOptions::new(mesh.clone(), a.count, a.seed.wrapping_add(i as u64));
+        o.metallic = a.metallic;
+        o.collider = collider;
+        let scene = make_bin_scene(&o).map_err(classify)?;
+        let dir = if a.scenes == 1 { a.out.clone() } else { a.out.join(format!("scene-{i:04}")) };
+        let unit = if o.sensor.depth_unit_m > 0.0 { o.sensor.depth_unit_m } else { 0.0001 };
+        write_bin_scene(&dir, &scene, &mesh, unit)
+            .map_err(classify)
+            .with_context(|| format!("writing {}", dir.display()))?;
+        visible += scene.truth.instances.iter().map(|t| t.visible_fraction).sum::<f64>() / a.count as f64;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    println!(
+        "wrote {} scene{} of {} parts to {} (mean visible fraction {:.2})",
+        a.scenes,
+        if a.scenes == 1 { "" } else { "s" },
+        a.count,
+        a.out.display(),
+        visible / a.scenes as f64
+    );
+    Ok(())
+}
