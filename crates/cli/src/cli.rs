@@ -29,6 +29,37 @@ pub enum Command {
 pub enum SimCommand {
     /// Parts dropped into a bin and settled, seen by a depth camera from above.
     Bin(SimBinArgs),
+    /// Pistons on a conveyor belt seen by a gray camera from above.
+    Conveyor(SimConveyorArgs),
+}
+
+/// Arguments of `binpick sim conveyor`.
+#[derive(Debug, clap::Args)]
+pub struct SimConveyorArgs {
+    /// Pistons per image.
+    #[arg(long, default_value_t = 6)]
+    pub pistons: usize,
+    /// How many of them lie on their side (facing forwards).
+    #[arg(long, default_value_t = 3)]
+    pub facing_forward: usize,
+    /// Number of scenes (each in its own `scene-NNNN` folder when more than one).
+    #[arg(long, default_value_t = 1)]
+    pub scenes: usize,
+    /// Seed of the first scene (scene i uses seed + i).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Image noise, grey levels (standard deviation).
+    #[arg(long, default_value_t = 8.0)]
+    pub noise: f64,
+    /// Gaussian blur, pixels (standard deviation; 0 for none).
+    #[arg(long, default_value_t = 1.0)]
+    pub blur: f64,
+    /// JPEG quality of a lossy round trip (1-100), for compression artefacts.
+    #[arg(long)]
+    pub jpeg: Option<u8>,
+    /// Output folder (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `binpick sim bin`.

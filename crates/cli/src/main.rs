@@ -31,6 +31,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
     match args.command {
         cli::Command::Info(a) => info::run(&a),
         cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),
+        cli::Command::Sim(cli::SimCommand::Conveyor(a)) => sim::run_conveyor(&a),
     }
 }
 

@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::Context;
+use binpick_sim::conveyor::{make_conveyor_scene, write_conveyor_scene, ConveyorOptions};
 use binpick_sim::physics::PartCollider;
 use binpick_sim::scene::{make_bin_scene, write_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{piston, PistonParams};
@@ -10,7 +11,7 @@ use binpick_sim::SimError;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::bad_input;
-use crate::cli::SimBinArgs;
+use crate::cli::{SimBinArgs, SimConveyorArgs};
 
 /// Upper bounds that keep a typo from asking for hours of work.
 const MAX_COUNT: usize = 500;
@@ -24,14 +25,70 @@ fn classify(e: SimError) -> anyhow::Error {
     }
 }
 
+fn progress(len: usize, prefix: &'static str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, {eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix);
+    bar
+}
+
+fn check_scenes(scenes: usize) -> anyhow::Result<()> {
+    if scenes == 0 || scenes > MAX_SCENES {
+        return Err(bad_input(anyhow::anyhow!("--scenes {scenes}: must be in 1..={MAX_SCENES}")));
+    }
+    Ok(())
+}
+
+fn scene_dir(out: &Path, scenes: usize, i: usize) -> std::path::PathBuf {
+    if scenes == 1 {
+        out.to_path_buf()
+    } else {
+        out.join(format!("scene-{i:04}"))
+    }
+}
+
+/// Runs `binpick sim conveyor`.
+pub fn run_conveyor(a: &SimConveyorArgs) -> anyhow::Result<()> {
+    check_scenes(a.scenes)?;
+    if a.pistons == 0 || a.pistons > 100 {
+        return Err(bad_input(anyhow::anyhow!("--pistons {}: must be in 1..=100", a.pistons)));
+    }
+    let bar = progress(a.scenes, "sim conveyor");
+    let mut ellipses = 0;
+    for i in 0..a.scenes {
+        let mut o = ConveyorOptions::new(a.pistons, a.facing_forward, a.seed.wrapping_add(i as u64));
+        o.noise_sigma = a.noise;
+        o.blur_sigma = a.blur;
+        o.jpeg_quality = a.jpeg;
+        let scene = make_conveyor_scene(&o).map_err(classify)?;
+        let dir = scene_dir(&a.out, a.scenes, i);
+        write_conveyor_scene(&dir, &scene).map_err(classify).with_context(|| format!("writing {}", dir.display()))?;
+        ellipses += scene.truth.pistons.iter().map(|p| p.ellipses.len()).sum::<usize>();
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    println!(
+        "wrote {} conveyor scene{} of {} pistons ({} facing forwards) to {}, {} ground-truth ellipses",
+        a.scenes,
+        if a.scenes == 1 { "" } else { "s" },
+        a.pistons,
+        a.facing_forward,
+        a.out.display(),
+        ellipses
+    );
+    Ok(())
+}
+
 /// Runs `binpick sim bin`.
 pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
     if a.count == 0 || a.count > MAX_COUNT {
         return Err(bad_input(anyhow::anyhow!("--count {}: must be in 1..={MAX_COUNT}", a.count)));
     }
-    if a.scenes == 0 || a.scenes > MAX_SCENES {
-        return Err(bad_input(anyhow::anyhow!("--scenes {}: must be in 1..={MAX_SCENES}", a.scenes)));
-    }
+    check_scenes(a.scenes)?;
     let (mesh, collider) = if a.part == "piston" {
         let p = PistonParams::default();
         (piston(&p).map_err(classify)?, p.collider())
@@ -46,20 +103,14 @@ pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
             a.part
         )));
     }
-    let bar = ProgressBar::new(a.scenes as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, {eta} left")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_prefix("sim bin");
+    let bar = progress(a.scenes, "sim bin");
     let mut visible = 0.0;
     for i in 0..a.scenes {
         let mut o = BinSceneOptions::new(mesh.clone(), a.count, a.seed.wrapping_add(i as u64));
         o.metallic = a.metallic;
         o.collider = collider;
         let scene = make_bin_scene(&o).map_err(classify)?;
-        let dir = if a.scenes == 1 { a.out.clone() } else { a.out.join(format!("scene-{i:04}")) };
+        let dir = scene_dir(&a.out, a.scenes, i);
         let unit = if o.sensor.depth_unit_m > 0.0 { o.sensor.depth_unit_m } else { 0.0001 };
         write_bin_scene(&dir, &scene, &mesh, unit)
             .map_err(classify)

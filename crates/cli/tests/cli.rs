@@ -112,3 +112,31 @@ fn sim_bin_writes_a_scene_folder_that_info_reads() {
     }
     assert_eq!(std::fs::read_dir(empty.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn sim_conveyor_writes_images_with_ground_truth_ellipses() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick()
+        .args(["sim", "conveyor", "--pistons", "4", "--facing-forward", "2", "--scenes", "2", "--seed", "5", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for s in ["scene-0000", "scene-0001"] {
+        let t: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(s).join("truth.json")).unwrap()).unwrap();
+        let pistons = t["pistons"].as_array().unwrap();
+        assert_eq!(pistons.len(), 4);
+        let forward = pistons.iter().filter(|p| p["facing"] == "forward").count();
+        assert_eq!(forward, 2);
+        // Facing up: outer and cavity rims; facing forwards: the pin hole.
+        let ellipses: usize = pistons.iter().map(|p| p["ellipses"].as_array().unwrap().len()).sum();
+        assert_eq!(ellipses, 2 * 2 + 2);
+    }
+    let bad = binpick()
+        .args(["sim", "conveyor", "--pistons", "2", "--facing-forward", "3", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}
