@@ -31,6 +31,22 @@ pub enum SimCommand {
     Bin(SimBinArgs),
     /// Pistons on a conveyor belt seen by a gray camera from above.
     Conveyor(SimConveyorArgs),
+    /// Puzzle pieces beside a board with their slots, seen by an RGB camera from above.
+    Puzzle(SimPuzzleArgs),
+}
+
+/// Arguments of `binpick sim puzzle`.
+#[derive(Debug, clap::Args)]
+pub struct SimPuzzleArgs {
+    /// Pieces (and slots) on the table, 1 to 12.
+    #[arg(long, default_value_t = 6)]
+    pub pieces: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `binpick sim conveyor`.

@@ -32,6 +32,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Info(a) => info::run(&a),
         cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),
         cli::Command::Sim(cli::SimCommand::Conveyor(a)) => sim::run_conveyor(&a),
+        cli::Command::Sim(cli::SimCommand::Puzzle(a)) => sim::run_puzzle(&a),
     }
 }
 

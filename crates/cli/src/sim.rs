@@ -5,13 +5,14 @@ use std::path::Path;
 use anyhow::Context;
 use binpick_sim::conveyor::{make_conveyor_scene, write_conveyor_scene, ConveyorOptions};
 use binpick_sim::physics::PartCollider;
+use binpick_sim::puzzle::{make_puzzle_scene, write_puzzle_scene, PuzzleOptions};
 use binpick_sim::scene::{make_bin_scene, write_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{piston, PistonParams};
 use binpick_sim::SimError;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::bad_input;
-use crate::cli::{SimBinArgs, SimConveyorArgs};
+use crate::cli::{SimBinArgs, SimConveyorArgs, SimPuzzleArgs};
 
 /// Upper bounds that keep a typo from asking for hours of work.
 const MAX_COUNT: usize = 500;
@@ -49,6 +50,15 @@ fn scene_dir(out: &Path, scenes: usize, i: usize) -> std::path::PathBuf {
     } else {
         out.join(format!("scene-{i:04}"))
     }
+}
+
+/// Runs `binpick sim puzzle`.
+pub fn run_puzzle(a: &SimPuzzleArgs) -> anyhow::Result<()> {
+    let scene = make_puzzle_scene(&PuzzleOptions::new(a.pieces, a.seed)).map_err(classify)?;
+    write_puzzle_scene(&a.out, &scene).map_err(classify).with_context(|| format!("writing {}", a.out.display()))?;
+    let ambiguous = scene.truth.slots.iter().filter(|s| s.matching_pieces.len() > 1).count();
+    println!("wrote a puzzle table of {} pieces to {} ({ambiguous} ambiguous slots)", a.pieces, a.out.display());
+    Ok(())
 }
 
 /// Runs `binpick sim conveyor`.

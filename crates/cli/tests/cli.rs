@@ -140,3 +140,15 @@ fn sim_conveyor_writes_images_with_ground_truth_ellipses() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
+
+#[test]
+fn sim_puzzle_writes_an_rgb_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick().args(["sim", "puzzle", "--pieces", "4", "--out"]).arg(dir.path()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info = binpick().args(["info", "--json"]).arg(dir.path().join("image.png")).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(v["files"][0]["channels"], 3);
+    let bad = binpick().args(["sim", "puzzle", "--pieces", "0", "--out"]).arg(dir.path()).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}

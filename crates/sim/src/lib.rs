@@ -12,6 +12,7 @@
 pub mod conveyor;
 pub mod error;
 pub mod physics;
+pub mod puzzle;
 pub mod render;
 pub mod scene;
 pub mod sensor;
