@@ -44,6 +44,36 @@ impl Mesh {
         Ok(Self { vertices, faces, normals: None })
     }
 
+    /// An axis-aligned box centred at the origin with half extents `h` (8 vertices, 12
+    /// outward triangles).
+    pub fn cuboid(h: Vector3) -> Mesh {
+        let vertices = (0..8)
+            .map(|i| {
+                Point3::new(
+                    if i & 1 == 0 { -h.x } else { h.x },
+                    if i & 2 == 0 { -h.y } else { h.y },
+                    if i & 4 == 0 { -h.z } else { h.z },
+                )
+            })
+            .collect();
+        // Pairs of triangles per face: z = −h, z = +h, y = −h, y = +h, x = −h, x = +h.
+        let faces = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh { vertices, faces, normals: None }
+    }
+
     /// Attaches per-vertex normals (normalised here).
     ///
     /// # Errors
@@ -263,33 +293,8 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// A unit cube centred at the origin, outward-facing triangles.
-    pub(crate) fn cube(side: Real) -> Mesh {
-        let h = side / 2.0;
-        let v: Vec<Point3> = (0..8)
-            .map(|i| {
-                Point3::new(
-                    if i & 1 == 0 { -h } else { h },
-                    if i & 2 == 0 { -h } else { h },
-                    if i & 4 == 0 { -h } else { h },
-                )
-            })
-            .collect();
-        let f = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6], // z = -h, z = +h
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7], // y = -h, y = +h
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5], // x = -h, x = +h
-        ];
-        Mesh::new(v, f).unwrap()
+    fn cube(side: Real) -> Mesh {
+        Mesh::cuboid(Vector3::repeat(side / 2.0))
     }
 
     #[test]

@@ -15,30 +15,7 @@ use binpick_io::json::PoseRecord;
 const HALF: [f64; 3] = [0.06, 0.04, 0.025];
 
 fn part_mesh() -> Mesh {
-    let v = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -HALF[0] } else { HALF[0] },
-                if i & 2 == 0 { -HALF[1] } else { HALF[1] },
-                if i & 4 == 0 { -HALF[2] } else { HALF[2] },
-            )
-        })
-        .collect();
-    let f = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    Mesh::new(v, f).expect("valid box")
+    Mesh::cuboid(Vector3::from(HALF))
 }
 
 /// Ray `o + t d` against the box in its own frame (slab method): entry distance and normal.

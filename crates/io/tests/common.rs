@@ -3,33 +3,12 @@
 
 use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Vector3};
 
-/// A closed tetrahedron-capped prism: 8 vertices, 12 outward triangles (a box, skewed).
+/// A closed box, skewed so that no two of its faces are alike: 8 vertices, 12 outward triangles.
 pub fn skewed_box() -> Mesh {
-    let v = vec![
-        Point3::new(0.0, 0.0, 0.0),
-        Point3::new(0.1, 0.0, 0.0),
-        Point3::new(0.0, 0.05, 0.0),
-        Point3::new(0.1, 0.05, 0.0),
-        Point3::new(0.01, 0.0, 0.03),
-        Point3::new(0.11, 0.0, 0.03),
-        Point3::new(0.01, 0.05, 0.03),
-        Point3::new(0.11, 0.05, 0.03),
-    ];
-    let f = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    Mesh::new(v, f).unwrap()
+    let b = Mesh::cuboid(Vector3::new(0.05, 0.025, 0.015));
+    let v =
+        b.vertices().iter().map(|p| Point3::new(p.x + 0.05 + (p.z + 0.015) / 3.0, p.y + 0.025, p.z + 0.015)).collect();
+    Mesh::new(v, b.faces().to_vec()).unwrap()
 }
 
 pub fn camera() -> CameraIntrinsics {

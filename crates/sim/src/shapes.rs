@@ -210,30 +210,7 @@ pub fn sphere(radius: Real, rings: u32) -> Mesh {
 
 /// An axis-aligned cuboid with half extents `h`, centred at the origin.
 pub fn cuboid(h: Vector3) -> Mesh {
-    let v = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -h.x } else { h.x },
-                if i & 2 == 0 { -h.y } else { h.y },
-                if i & 4 == 0 { -h.z } else { h.z },
-            )
-        })
-        .collect();
-    let f = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    Mesh::new(v, f).unwrap_or_default()
+    Mesh::cuboid(h)
 }
 
 /// A square plane of half size `half` in z = 0, facing +z (two triangles).
