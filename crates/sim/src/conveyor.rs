@@ -29,7 +29,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::render::{render, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::render::{camera_side_light, render, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::scene::camera_above;
 use crate::shapes::{piston, plane, PistonParams};
 
@@ -234,10 +234,10 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         if !*forward {
             for (k, id) in buf.instance.iter().enumerate() {
                 if *id == i as u32 {
-                    let (u, v) = ((k % w) as Real, (k / w) as Real);
-                    let z = buf.depth[k];
-                    let q = t_part_cam * Point3::new((u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z);
-                    in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.cavity_radius + 1e-5;
+                    if let Some(pc) = buf.point(cam, k) {
+                        let q = t_part_cam * pc;
+                        in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.cavity_radius + 1e-5;
+                    }
                 }
             }
             continue;
@@ -246,9 +246,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
             if *id != i as u32 {
                 continue;
             }
-            let (u, v) = ((k % w) as Real, (k / w) as Real);
-            let z = buf.depth[k];
-            let pc = Point3::new((u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z);
+            let Some(pc) = buf.point(cam, k) else { continue };
             let q = t_part_cam * pc;
             // The bore runs along part x at height pin_hole_height.
             if (q.y * q.y + (q.z - p.pin_hole_height).powi(2)).sqrt() < p.pin_hole_radius {
@@ -257,7 +255,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         }
     }
     // Shade.
-    let to_light = Vector3::new(-0.3, 0.4, -1.0).normalize();
+    let to_light = camera_side_light();
     let gain = 0.85 + 0.3 * rng.random::<Real>();
     let tilt = (rng.random::<Real>() - 0.5) * 0.4;
     let belt_phase: Real = rng.random::<Real>() * 100.0;
@@ -275,9 +273,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         } else if in_cavity[k] {
             45.0
         } else {
-            let n = buf.normal[k];
-            let cos = (n[0] as Real * to_light.x + n[1] as Real * to_light.y + n[2] as Real * to_light.z).max(0.0);
-            200.0 * (0.3 + 0.7 * cos)
+            200.0 * (0.3 + 0.7 * buf.lambert(k, &to_light))
         };
         let gradient = 1.0 + tilt * (u / w as Real - 0.5) - 0.1 * (v / h as Real - 0.5);
         *px = (base * gain * gradient).round().clamp(0.0, 255.0) as u8;

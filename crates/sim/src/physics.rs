@@ -72,7 +72,8 @@ pub struct Settled {
     pub at_rest: bool,
 }
 
-fn to_rapier(p: &Pose) -> RPose {
+/// A binpick pose as a rapier/parry pose.
+pub fn to_rapier(p: &Pose) -> RPose {
     let q = p.rotation.quaternion();
     let t = p.translation.vector;
     RPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))

@@ -18,7 +18,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::render::{render, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::render::{camera_side_light, render, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::scene::camera_above;
 use crate::shapes::{cuboid, plane};
 
@@ -351,23 +351,18 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
     items.push(RenderItem { mesh: &table, pose: t_cam_world, id: TABLE_ID });
     let buf = render(&o.camera, &items, &RenderOptions::default());
     let cam = &o.camera;
-    let w = cam.width as usize;
     let outlines: Vec<Vec<Point2>> = shapes.iter().map(|s| s.outline(o.side)).collect();
-    let to_light = Vector3::new(-0.3, 0.4, -1.0).normalize();
+    let to_light = camera_side_light();
     let mut img = RgbImage::new(cam.width, cam.height);
     for (k, px) in img.pixels_mut().enumerate() {
         let id = buf.instance[k];
-        let n = buf.normal[k];
-        let cos = (n[0] as Real * to_light.x + n[1] as Real * to_light.y + n[2] as Real * to_light.z).max(0.0);
-        let shade = 0.35 + 0.65 * cos;
+        let shade = 0.35 + 0.65 * buf.lambert(k, &to_light);
         let mut color = match id {
             NO_INSTANCE => [20.0, 20.0, 20.0],
             TABLE_ID => [180.0, 170.0, 150.0],
             BOARD_ID => {
                 // Inside a slot: the slot floor, dark.
-                let (u, v) = ((k % w) as Real, (k / w) as Real);
-                let z = buf.depth[k];
-                let pw = t_world_cam * Point3::new((u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z);
+                let pw = t_world_cam * buf.point(cam, k).unwrap_or_else(Point3::origin);
                 let in_slot = slot_poses.iter().zip(&outlines).any(|(sp, ol)| {
                     let q = sp.inverse() * pw;
                     point_in_polygon(&Point2::new(q.x, q.y), ol)

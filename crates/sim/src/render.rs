@@ -16,6 +16,12 @@ use binpick_core::{CameraIntrinsics, Mesh, Point3, Pose, Real, Vector3};
 /// Pixels with no surface.
 pub const NO_INSTANCE: u32 = u32::MAX;
 
+/// The light of the simulated camera images: above the scene, behind and to the left of the
+/// camera (unit vector towards the light, camera frame).
+pub fn camera_side_light() -> Vector3 {
+    Vector3::new(-0.3, 0.4, -1.0).normalize()
+}
+
 /// One mesh placed in the camera frame.
 #[derive(Debug, Clone, Copy)]
 pub struct RenderItem<'a> {
@@ -75,6 +81,26 @@ impl RenderBuffers {
         self.depth.fill(Real::INFINITY);
         self.instance.fill(NO_INSTANCE);
         self.normal.fill([0.0; 3]);
+    }
+
+    /// The surface point seen at pixel index `k` (`v * width + u`), camera frame; `None` where
+    /// nothing was hit. (The buffers are ideal-pinhole images, so this is a pinhole
+    /// back-projection.)
+    pub fn point(&self, camera: &CameraIntrinsics, k: usize) -> Option<Point3> {
+        let z = self.depth[k];
+        if !z.is_finite() {
+            return None;
+        }
+        let (u, v) = ((k % self.width as usize) as Real, (k / self.width as usize) as Real);
+        Some(Point3::new((u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z))
+    }
+
+    /// Lambert's cosine at pixel index `k` for a light in direction `to_light` (unit, camera
+    /// frame, from the surface towards the light); 0 where nothing was hit or the surface faces
+    /// away.
+    pub fn lambert(&self, k: usize, to_light: &Vector3) -> Real {
+        let n = self.normal[k];
+        (n[0] as Real * to_light.x + n[1] as Real * to_light.y + n[2] as Real * to_light.z).max(0.0)
     }
 
     /// Number of pixels showing instance `id`.

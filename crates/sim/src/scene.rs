@@ -14,7 +14,7 @@ use std::path::Path;
 
 use binpick_core::{
     pose_to_rows, CameraIntrinsics, GridNormalOptions, Mesh, Pose, RayTable, Real, Rotation3, Translation3,
-    UnitQuaternion, Vector3,
+    UnitQuaternion,
 };
 use image::GrayImage;
 use rand::{RngExt, SeedableRng};
@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use crate::error::{Result, SimError};
 use crate::physics::{settle_in_bin, DropOptions, PartCollider};
-use crate::render::{render, render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::render::{camera_side_light, render, render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::sensor::{sense, DepthSensorModel, SensorFrame};
 use crate::shapes::BinParams;
 
@@ -215,8 +215,7 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
 /// the camera, a brightness gradient across the image (lighting variation), Gaussian noise.
 pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64) -> GrayImage {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    // Towards the light: above the bin, behind and to the left of the camera.
-    let to_light = Vector3::new(-0.3, 0.4, -1.0).normalize();
+    let to_light = camera_side_light();
     let gain = 0.85 + 0.3 * rng.random::<Real>();
     let mut img = GrayImage::new(render.width, render.height);
     let w = render.width as usize;
@@ -226,8 +225,7 @@ pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64
         let base = if id == NO_INSTANCE {
             20.0
         } else {
-            let n = render.normal[i];
-            let cos = n[0] as Real * to_light.x + n[1] as Real * to_light.y + n[2] as Real * to_light.z;
+            let cos = render.lambert(i, &to_light);
             let albedo = match id {
                 BIN_INSTANCE => 110.0,
                 GROUND_INSTANCE => 70.0,

@@ -3,15 +3,13 @@
 use binpick_core::Vector3;
 use binpick_sim::physics::{settle_in_bin, DropOptions};
 use binpick_sim::shapes::{cuboid, piston, BinParams, PistonParams};
-use rapier3d_f64::glamx::{DQuat, DVec3};
+use rapier3d_f64::glamx::DVec3;
 use rapier3d_f64::parry::query;
 use rapier3d_f64::parry::shape::{ConvexPolyhedron, Cylinder};
 use rapier3d_f64::prelude::Pose as RPose;
 
 fn rp(p: &binpick_core::Pose) -> RPose {
-    let q = p.rotation.quaternion();
-    let t = p.translation.vector;
-    RPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))
+    binpick_sim::physics::to_rapier(p)
 }
 
 /// The piston's collision cylinder in the part frame, as physics places it.
