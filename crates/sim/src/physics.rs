@@ -14,7 +14,7 @@ use binpick_core::{Mesh, Point3, Pose, Real, Translation3, UnitQuaternion, Vecto
 use rand::{RngExt, SeedableRng};
 use rapier3d_f64::glamx::{DQuat, DVec3};
 use rapier3d_f64::prelude::{
-    ColliderBuilder, PhysicsWorld, Pose as RPose, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
+    ColliderBuilder, FrictionModel, PhysicsWorld, Pose as RPose, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
 };
 
 use crate::error::{Result, SimError};
@@ -176,6 +176,9 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
     world.integration_parameters.num_solver_iterations = 8;
     world.integration_parameters.num_internal_stabilization_iterations = 4;
     world.integration_parameters.normalized_allowed_linear_error = 0.001;
+    // One Coulomb friction constraint per contact: rapier's default grouped approximation lets
+    // parts on top of a pile creep downhill for seconds.
+    world.integration_parameters.friction_model = FrictionModel::Coulomb;
     let ground = world.insert_body(RigidBodyBuilder::fixed());
     // Colliders at least a part thick, grown outwards: a part falling 4 mm per step cannot
     // tunnel through a 1 cm wall between two steps.
@@ -207,9 +210,11 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
                 .pose(to_rapier(&pose))
                 .can_sleep(true)
                 // Rapier has no rolling resistance: without damping a piston on its side rolls
-                // to and fro between the walls long after the pile has settled.
+                // to and fro between the walls long after the pile has settled, and parts on
+                // top of a pile creep. The damping slows settling, not the final poses, which
+                // rest on contacts alone.
                 .angular_damping(5.0)
-                .linear_damping(0.5),
+                .linear_damping(2.0),
             hull.clone().friction(options.friction).density(2700.0),
         );
         handles.push(h);
