@@ -212,7 +212,8 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
 }
 
 /// A gray camera image of a render: Lambertian shading under a light above and to the side of
-/// the camera, a brightness gradient across the image (lighting variation), Gaussian noise.
+/// the camera, a brightness gradient across the image (lighting variation), a slight lens blur
+/// (σ 0.7 px), Gaussian noise.
 pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64) -> GrayImage {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let to_light = camera_side_light();
@@ -234,8 +235,12 @@ pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64
             albedo * (0.25 + 0.75 * cos.max(0.0))
         };
         let gradient = 1.0 + 0.15 * (u / camera.width as Real - 0.5) - 0.1 * (v / camera.height as Real - 0.5);
+        *px = (base * gain * gradient).round().clamp(0.0, 255.0) as u8;
+    }
+    let mut img = image::imageops::blur(&img, 0.7);
+    for px in img.as_mut().iter_mut() {
         let noise: Real = StandardNormal.sample(&mut rng);
-        *px = (base * gain * gradient + 3.0 * noise).round().clamp(0.0, 255.0) as u8;
+        *px = (*px as Real + 3.0 * noise).round().clamp(0.0, 255.0) as u8;
     }
     img
 }
