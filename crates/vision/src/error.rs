@@ -1,0 +1,25 @@
+//! The error type of binpick-vision.
+
+/// What went wrong in a vision computation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum VisionError {
+    /// Too few points for a fit.
+    #[error("{what}: needs at least {needed} points, got {got}")]
+    NotEnoughPoints {
+        /// What was being computed.
+        what: &'static str,
+        /// The minimum.
+        needed: usize,
+        /// How many were given.
+        got: usize,
+    },
+    /// The points determine no ellipse (collinear, NaN, a single point, ...).
+    #[error("{what}: {why}")]
+    Degenerate {
+        /// What was being computed.
+        what: &'static str,
+        /// Why.
+        why: String,
+    },
+}

@@ -1,0 +1,159 @@
+//! Direct least-squares ellipse fitting (Fitzgibbon, Pilu & Fisher 1999), in the numerically
+//! stable form of Halíř & Flusser (1998) — stage 4 of the pistons paper's detector.
+//!
+//! The fit minimises the algebraic distance `Σ (aᵀ d(p))²` of the conic `a` over the points'
+//! design vectors `d = [x², xy, y², x, y, 1]` subject to `4ac − b² = 1`, which makes every
+//! solution an ellipse. Halíř–Flusser split the scatter matrix into its quadratic and linear
+//! blocks and eliminate the linear part, leaving a 3x3 eigenproblem whose one eigenvector with
+//! `4ac − b² > 0` is the answer; unlike the original 6x6 generalised problem it stays well
+//! conditioned when the points lie exactly on an ellipse.
+//!
+//! Choices the papers leave open: points are first moved to their centroid and scaled to unit
+//! mean distance (so that pixel coordinates in the thousands do not square to 1e12 beside 1);
+//! the 3x3 eigenvectors come from a real Schur decomposition and the null space of
+//! `M − λI`, computed as the largest cross product of two of its rows.
+
+use binpick_core::{Conic, Ellipse, Matrix3, Point2, Real, Vector3};
+
+use crate::error::VisionError;
+
+/// The ellipse that best fits `points` in the direct least-squares sense.
+///
+/// # Errors
+/// [`VisionError::NotEnoughPoints`] for fewer than 5 points, [`VisionError::Degenerate`] for
+/// non-finite points or points that determine no ellipse (all on a line, or too few distinct).
+///
+/// # Example
+/// ```
+/// use binpick_core::{Ellipse, Point2};
+/// let truth = Ellipse::new(100.0, 80.0, 30.0, 12.0, 0.4).unwrap();
+/// let pts: Vec<Point2> = (0..20).map(|k| truth.point_at(k as f64 * 0.3)).collect();
+/// let fit = binpick_vision::fit_ellipse_direct(&pts).unwrap();
+/// assert!((fit.a - 30.0).abs() < 1e-9 && (fit.cx - 100.0).abs() < 1e-9);
+/// ```
+pub fn fit_ellipse_direct(points: &[Point2]) -> Result<Ellipse, VisionError> {
+    fit_conic_direct(points)?
+        .to_ellipse()
+        .map_err(|e| VisionError::Degenerate { what: "direct ellipse fit", why: e.to_string() })
+}
+
+/// The conic of [`fit_ellipse_direct`] (unit-norm coefficients).
+///
+/// # Errors
+/// As [`fit_ellipse_direct`].
+pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
+    let what = "direct ellipse fit";
+    if points.len() < 5 {
+        return Err(VisionError::NotEnoughPoints { what, needed: 5, got: points.len() });
+    }
+    if points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
+        return Err(VisionError::Degenerate { what, why: "non-finite point".into() });
+    }
+    let n = points.len() as Real;
+    let (mx, my) = points.iter().fold((0.0, 0.0), |(sx, sy), p| (sx + p.x, sy + p.y));
+    let (mx, my) = (mx / n, my / n);
+    let scale = points.iter().map(|p| (p.x - mx).hypot(p.y - my)).sum::<Real>() / n;
+    if !(scale > 0.0) {
+        return Err(VisionError::Degenerate { what, why: "all points coincide".into() });
+    }
+    // Scatter blocks: S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with D1 = [x², xy, y²], D2 = [x, y, 1].
+    let (mut s1, mut s2, mut s3) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    for p in points {
+        let (x, y) = ((p.x - mx) / scale, (p.y - my) / scale);
+        let d1 = Vector3::new(x * x, x * y, y * y);
+        let d2 = Vector3::new(x, y, 1.0);
+        s1 += d1 * d1.transpose();
+        s2 += d1 * d2.transpose();
+        s3 += d2 * d2.transpose();
+    }
+    let s3_inv =
+        s3.try_inverse().ok_or_else(|| VisionError::Degenerate { what, why: "points are collinear".into() })?;
+    let t = -s3_inv * s2.transpose();
+    let m = s1 + s2 * t;
+    // Premultiply by C1⁻¹ of the constraint matrix C1 = [[0, 0, 2], [0, −1, 0], [2, 0, 0]].
+    let m = Matrix3::new(
+        m[(2, 0)] / 2.0,
+        m[(2, 1)] / 2.0,
+        m[(2, 2)] / 2.0,
+        -m[(1, 0)],
+        -m[(1, 1)],
+        -m[(1, 2)],
+        m[(0, 0)] / 2.0,
+        m[(0, 1)] / 2.0,
+        m[(0, 2)] / 2.0,
+    );
+    let eig = m
+        .eigenvalues()
+        .map(|e| vec![e[0], e[1], e[2]])
+        .or_else(|| real_eigenvalues(&m))
+        .ok_or_else(|| VisionError::Degenerate { what, why: "no real eigenvalues".into() })?;
+    let mut best: Option<(Real, Vector3)> = None;
+    for lambda in eig {
+        let Some(v) = null_vector(&(m - Matrix3::identity() * lambda)) else { continue };
+        let cond = 4.0 * v[0] * v[2] - v[1] * v[1];
+        if cond > 0.0 {
+            // Scale so that 4ac − b² = 1; keep the smallest such eigenvalue if several.
+            let v = v / cond.sqrt();
+            if best.as_ref().is_none_or(|(l, _)| lambda.abs() < l.abs()) {
+                best = Some((lambda, v));
+            }
+        }
+    }
+    let (_, a1) = best.ok_or_else(|| VisionError::Degenerate { what, why: "no elliptic solution".into() })?;
+    let a2 = t * a1;
+    let normalised = Conic::new([a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]]);
+    // Back to pixels: p' = N p with N = [[1/s, 0, −mx/s], [0, 1/s, −my/s], [0, 0, 1]].
+    let nmat = Matrix3::new(1.0 / scale, 0.0, -mx / scale, 0.0, 1.0 / scale, -my / scale, 0.0, 0.0, 1.0);
+    let q = nmat.transpose() * normalised.matrix() * nmat;
+    Ok(Conic::from_matrix(&q).normalized())
+}
+
+/// Real eigenvalues of a 3x3 matrix from its real Schur form (when `eigenvalues()` declines
+/// because some are complex).
+fn real_eigenvalues(m: &Matrix3) -> Option<Vec<Real>> {
+    let schur = nalgebra::Schur::new(*m);
+    let c = schur.complex_eigenvalues();
+    let real: Vec<Real> = c.iter().filter(|z| z.im.abs() <= 1e-12 * (1.0 + z.re.abs())).map(|z| z.re).collect();
+    (!real.is_empty()).then_some(real)
+}
+
+/// A unit vector spanning the null space of a rank-2 3x3 matrix: the largest cross product of
+/// two of its rows.
+fn null_vector(a: &Matrix3) -> Option<Vector3> {
+    let r = [a.row(0).transpose(), a.row(1).transpose(), a.row(2).transpose()];
+    let c = [r[0].cross(&r[1]), r[0].cross(&r[2]), r[1].cross(&r[2])];
+    let best = c.iter().max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+    best.try_normalize(1e-300)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn exact_points_give_the_ellipse_back(cx in -200.0f64..1500.0, cy in -200.0f64..1500.0, a in 3.0f64..400.0,
+                                               ratio in 0.1f64..0.99, angle in -1.5f64..1.5, t0 in 0.0f64..6.3, span in 1.5f64..6.3) {
+            let e = Ellipse::new(cx, cy, a, a * ratio, angle).unwrap();
+            let pts: Vec<Point2> = (0..40).map(|k| e.point_at(t0 + span * k as f64 / 39.0)).collect();
+            let f = fit_ellipse_direct(&pts).unwrap();
+            let tol = 1e-6 * (1.0 + cx.abs() + cy.abs() + a);
+            prop_assert!((f.cx - e.cx).abs() < tol && (f.cy - e.cy).abs() < tol, "{:?} vs {:?}", f, e);
+            prop_assert!((f.a - e.a).abs() < tol && (f.b - e.b).abs() < tol, "{:?} vs {:?}", f, e);
+            let d = (f.angle - e.angle).rem_euclid(std::f64::consts::PI);
+            prop_assert!(d.min(std::f64::consts::PI - d) < 1e-6, "{:?} vs {:?}", f, e);
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let line: Vec<Point2> = (0..10).map(|k| Point2::new(k as f64, 2.0 * k as f64)).collect();
+        assert!(fit_ellipse_direct(&line).is_err());
+        assert!(fit_ellipse_direct(&line[..4]).is_err());
+        assert!(fit_ellipse_direct(&[Point2::new(1.0, 1.0); 8]).is_err());
+        let mut pts: Vec<Point2> = (0..10).map(|k| Point2::new((k as f64).cos(), (k as f64).sin())).collect();
+        pts[3].x = f64::NAN;
+        assert!(fit_ellipse_direct(&pts).is_err());
+    }
+}
