@@ -4,10 +4,14 @@
 //! direct ellipse fitting and hierarchical multi-ellipse detection. Free functions over image
 //! types, with an options struct per stage.
 //!
-//! This first part holds the direct least-squares ellipse fit ([`fit`]); the detector's other
-//! stages land with the rest of the 2D work.
+//! The stages that are in: the edge map with noise-adaptive thresholds ([`edges`]), thinning
+//! and branch-free curves ([`curves`]), and the direct least-squares ellipse fit ([`fit`]).
+//! Candidate grouping, target validation and the piston classifier land with the rest of the
+//! 2D work.
 #![deny(missing_docs)]
 
+pub mod curves;
+pub mod edges;
 pub mod error;
 pub mod fit;
 

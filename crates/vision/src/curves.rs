@@ -1,0 +1,327 @@
+//! Stages 2–3 of the detector: one-pixel edges and branch-free ("neat") curves.
+//!
+//! Thinning is Zhang–Suen's, which makes the 2-pixel corners Canny leaves one pixel wide.
+//! Curves are then traced through 8-connected edge pixels:
+//! - a pixel with three or more separate runs of edge pixels around it (its crossing number; a
+//!   junction) ends the curves that meet there and belongs to none of them, so every curve is
+//!   branch-free;
+//! - tracing starts at curve ends (one neighbour), then takes what is left (closed loops);
+//! - a curve is split where it turns sharply — the direction between points `k` pixels behind
+//!   and ahead differs by more than [`CurveOptions::max_turn`] — and at inflections, where the
+//!   signed turning, averaged over ±`k` points, changes sign with both sides beyond
+//!   [`CurveOptions::inflection_turn`] (a curve of an ellipse bends one way only);
+//! - curves shorter than [`CurveOptions::min_length_fraction`] of the image diagonal (and
+//!   [`CurveOptions::min_length`] pixels) are dropped; the paper's fixed 100 px is 5.7 % of the
+//!   diagonal of its 1264x1234 images, binpick's default 1.5 % keeps the arcs of small holes.
+
+use binpick_core::{Point2, Real};
+use image::GrayImage;
+
+/// Options of [`neat_curves`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveOptions {
+    /// Pixels behind and ahead used to measure a curve's direction (default 5).
+    pub window: usize,
+    /// Largest turn of direction within a window, radians (default 1.0 ≈ 57°: a circle of
+    /// 10 px radius turns 1.0 over ±5 px).
+    pub max_turn: Real,
+    /// Turning over a window that counts as bending one way, radians (default 0.12).
+    pub inflection_turn: Real,
+    /// Shortest curve kept, as a fraction of the image diagonal (default 0.015).
+    pub min_length_fraction: Real,
+    /// Shortest curve kept, pixels, whatever the image size (default 12).
+    pub min_length: usize,
+}
+
+impl Default for CurveOptions {
+    fn default() -> Self {
+        Self { window: 5, max_turn: 1.0, inflection_turn: 0.12, min_length_fraction: 0.015, min_length: 12 }
+    }
+}
+
+const NEIGHBOURS: [(i64, i64); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
+
+/// Zhang–Suen thinning of a binary image (non-zero = set), in place.
+pub fn thin(image: &mut GrayImage) {
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let at = |img: &GrayImage, x: i64, y: i64| -> u8 {
+        (x >= 0 && y >= 0 && x < w && y < h && img.get_pixel(x as u32, y as u32)[0] > 0) as u8
+    };
+    loop {
+        let mut changed = false;
+        for pass in 0..2 {
+            let mut remove = Vec::new();
+            for y in 0..h {
+                for x in 0..w {
+                    if at(image, x, y) == 0 {
+                        continue;
+                    }
+                    // P2..P9 clockwise from north.
+                    let p = [
+                        at(image, x, y - 1),
+                        at(image, x + 1, y - 1),
+                        at(image, x + 1, y),
+                        at(image, x + 1, y + 1),
+                        at(image, x, y + 1),
+                        at(image, x - 1, y + 1),
+                        at(image, x - 1, y),
+                        at(image, x - 1, y - 1),
+                    ];
+                    let b: u8 = p.iter().sum();
+                    let a = (0..8).filter(|&i| p[i] == 0 && p[(i + 1) % 8] == 1).count();
+                    let (c1, c2) = if pass == 0 {
+                        (p[0] * p[2] * p[4], p[2] * p[4] * p[6])
+                    } else {
+                        (p[0] * p[2] * p[6], p[0] * p[4] * p[6])
+                    };
+                    if (2..=6).contains(&b) && a == 1 && c1 == 0 && c2 == 0 {
+                        remove.push((x as u32, y as u32));
+                    }
+                }
+            }
+            changed |= !remove.is_empty();
+            for (x, y) in remove {
+                image.put_pixel(x, y, image::Luma([0]));
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+}
+
+/// Branch-free curves of a one-pixel edge map (see the module docs), each an ordered list of
+/// pixel centres. Closed curves do not repeat their first point.
+pub fn neat_curves(edges: &GrayImage, options: &CurveOptions) -> Vec<Vec<Point2>> {
+    let (w, h) = (edges.width() as i64, edges.height() as i64);
+    let idx = |x: i64, y: i64| (y * w + x) as usize;
+    let on = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && edges.get_pixel(x as u32, y as u32)[0] > 0;
+    // A junction has three or more separate runs of edge pixels around it (the crossing
+    // number); an L-shaped step of a digital curve has two neighbours that touch, one run.
+    let runs = |x: i64, y: i64| {
+        (0..8)
+            .filter(|&i| {
+                let (ax, ay) = NEIGHBOURS[i];
+                let (bx, by) = NEIGHBOURS[(i + 1) % 8];
+                !on(x + ax, y + ay) && on(x + bx, y + by)
+            })
+            .count()
+    };
+    // Usable pixels: set and not junctions.
+    let mut free = vec![false; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            free[idx(x, y)] = on(x, y) && runs(x, y) <= 2;
+        }
+    }
+    let free_degree = |free: &[bool], x: i64, y: i64| {
+        NEIGHBOURS.iter().filter(|(dx, dy)| in_free(free, w, h, x + dx, y + dy)).count()
+    };
+    let mut chains: Vec<Vec<Point2>> = Vec::new();
+    // Ends first, then loops.
+    for pass in 0..2 {
+        for y in 0..h {
+            for x in 0..w {
+                if !free[idx(x, y)] || (pass == 0 && free_degree(&free, x, y) > 1) {
+                    continue;
+                }
+                let mut chain = vec![Point2::new(x as Real, y as Real)];
+                free[idx(x, y)] = false;
+                let (mut cx, mut cy) = (x, y);
+                loop {
+                    // Prefer 4-neighbours, so that a staircase is walked pixel by pixel.
+                    let next = [0usize, 2, 4, 6, 1, 3, 5, 7]
+                        .iter()
+                        .map(|&k| NEIGHBOURS[k])
+                        .find(|(dx, dy)| in_free(&free, w, h, cx + dx, cy + dy));
+                    let Some((dx, dy)) = next else { break };
+                    cx += dx;
+                    cy += dy;
+                    free[idx(cx, cy)] = false;
+                    chain.push(Point2::new(cx as Real, cy as Real));
+                }
+                chains.push(chain);
+            }
+        }
+    }
+    let diag = ((w * w + h * h) as Real).sqrt();
+    let min_len = (options.min_length_fraction * diag).max(options.min_length as Real) as usize;
+    chains.into_iter().flat_map(|c| split(&c, options)).filter(|c| c.len() >= min_len).collect()
+}
+
+fn in_free(free: &[bool], w: i64, h: i64, x: i64, y: i64) -> bool {
+    x >= 0 && y >= 0 && x < w && y < h && free[(y * w + x) as usize]
+}
+
+/// Splits a chain at sharp turns and inflections.
+fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
+    let k = o.window.max(1);
+    if chain.len() < 2 * k + 2 {
+        return vec![chain.to_vec()];
+    }
+    let dir = |a: &Point2, b: &Point2| (b.y - a.y).atan2(b.x - a.x);
+    let wrap = |a: Real| {
+        let t = a.rem_euclid(std::f64::consts::TAU);
+        if t > std::f64::consts::PI {
+            t - std::f64::consts::TAU
+        } else {
+            t
+        }
+    };
+    // Signed turn at each interior point: direction ahead minus direction behind.
+    let turn: Vec<Real> = (0..chain.len())
+        .map(|i| {
+            if i < k || i + k >= chain.len() {
+                0.0
+            } else {
+                wrap(dir(&chain[i], &chain[i + k]) - dir(&chain[i - k], &chain[i]))
+            }
+        })
+        .collect();
+    // The turn averaged over ±k points, for the inflection test: single-pixel steps make the
+    // raw turn flicker in sign where the curve is nearly straight.
+    let smooth: Vec<Real> = (0..chain.len())
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(k).max(k), (i + k).min(chain.len() - 1 - k));
+            if lo > hi {
+                0.0
+            } else {
+                turn[lo..=hi].iter().sum::<Real>() / (hi - lo + 1) as Real
+            }
+        })
+        .collect();
+    let mut cuts = Vec::new();
+    let mut last_sign = 0.0;
+    let mut i = k;
+    while i + k < chain.len() {
+        let t = turn[i];
+        if t.abs() > o.max_turn {
+            // Cut at the sharpest point of this turn.
+            let mut j = i;
+            while j + 1 + k < chain.len() && turn[j + 1].abs() > turn[j].abs() {
+                j += 1;
+            }
+            cuts.push(j);
+            last_sign = 0.0;
+            i = j + k;
+            continue;
+        }
+        if smooth[i].abs() > o.inflection_turn {
+            let s = smooth[i].signum();
+            if last_sign != 0.0 && s != last_sign {
+                cuts.push(i);
+            }
+            last_sign = s;
+        }
+        i += 1;
+    }
+    let mut out = Vec::new();
+    let mut start = 0;
+    for c in cuts {
+        if c > start {
+            out.push(chain[start..c].to_vec());
+        }
+        start = c + 1;
+    }
+    if start < chain.len() {
+        out.push(chain[start..].to_vec());
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use binpick_core::Ellipse;
+
+    fn draw_filled(img: &mut GrayImage, e: &Ellipse, value: u8) {
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            if e.contains(&Point2::new(x as Real, y as Real)) {
+                *p = image::Luma([value]);
+            }
+        }
+    }
+
+    #[test]
+    fn thinning_makes_one_pixel_lines() {
+        let mut img = GrayImage::new(20, 9);
+        for x in 2..18 {
+            for y in 3..6 {
+                img.put_pixel(x, y, image::Luma([255]));
+            }
+        }
+        thin(&mut img);
+        for x in 4..16 {
+            let n = (0..9).filter(|&y| img.get_pixel(x, y)[0] > 0).count();
+            assert_eq!(n, 1, "column {x}");
+        }
+    }
+
+    #[test]
+    fn an_ellipse_edge_is_one_curve_on_the_ellipse() {
+        let mut img = GrayImage::from_pixel(200, 160, image::Luma([40]));
+        let e = Ellipse::new(100.0, 80.0, 60.0, 35.0, 0.5).unwrap();
+        draw_filled(&mut img, &e, 200);
+        let mut edges = crate::edges::edge_map(&img, &Default::default()).unwrap();
+        thin(&mut edges);
+        let curves = neat_curves(&edges, &CurveOptions::default());
+        let total: usize = curves.iter().map(|c| c.len()).sum();
+        assert!(total as f64 > 0.8 * e.perimeter(), "{total} px of {}", e.perimeter());
+        for c in &curves {
+            for p in c {
+                assert!(e.sampson_distance(p) < 1.5, "{p} is {} px off", e.sampson_distance(p));
+            }
+        }
+        assert!(curves.len() <= 3, "{} curves", curves.len());
+    }
+
+    #[test]
+    fn crossing_circles_split_at_the_crossings() {
+        let mut img = GrayImage::from_pixel(240, 160, image::Luma([30]));
+        let a = Ellipse::circle(90.0, 80.0, 50.0).unwrap();
+        let b = Ellipse::circle(150.0, 80.0, 50.0).unwrap();
+        draw_filled(&mut img, &a, 120);
+        draw_filled(&mut img, &b, 220);
+        let mut edges = crate::edges::edge_map(&img, &Default::default()).unwrap();
+        thin(&mut edges);
+        let curves = neat_curves(&edges, &CurveOptions::default());
+        // Every curve lies on one circle: none runs from one to the other through a crossing.
+        let (mut len_a, mut len_b) = (0, 0);
+        for c in &curves {
+            let on_a = c.iter().all(|p| a.sampson_distance(p) < 2.0);
+            let on_b = c.iter().all(|p| b.sampson_distance(p) < 2.0);
+            assert!(on_a || on_b, "a curve of {} px mixes the circles", c.len());
+            if on_a {
+                len_a += c.len();
+            } else {
+                len_b += c.len();
+            }
+        }
+        // b is drawn on top and shows whole; a shows the two thirds outside b.
+        assert!(len_b as f64 > 0.8 * b.perimeter(), "b: {len_b} px");
+        assert!(len_a as f64 > 0.5 * a.perimeter() * 2.0 / 3.0, "a: {len_a} px");
+    }
+
+    #[test]
+    fn a_wave_splits_at_its_inflections() {
+        // y = 40 + 15 sin(x / 15): inflections every 47 px.
+        let mut img = GrayImage::new(200, 80);
+        for x in 0..200u32 {
+            let y = 40.0 + 15.0 * (x as f64 / 15.0).sin();
+            img.put_pixel(x, y.round() as u32, image::Luma([255]));
+            let y2 = 40.0 + 15.0 * ((x as f64 + 0.5) / 15.0).sin();
+            img.put_pixel(x, y2.round() as u32, image::Luma([255]));
+        }
+        thin(&mut img);
+        let curves = neat_curves(&img, &CurveOptions::default());
+        assert!(curves.len() >= 3, "{} curves", curves.len());
+        for c in &curves {
+            // Each piece bends one way: its points stay on one side of its chord.
+            let (a, b) = (c[0], c[c.len() - 1]);
+            let side = |p: &Point2| (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
+            let pos = c.iter().filter(|p| side(p) > 1.5 * (b - a).norm()).count();
+            let neg = c.iter().filter(|p| side(p) < -1.5 * (b - a).norm()).count();
+            assert!(pos == 0 || neg == 0, "curve of {} px bends both ways", c.len());
+        }
+    }
+}
