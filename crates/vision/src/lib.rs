@@ -5,12 +5,14 @@
 //! types, with an options struct per stage.
 //!
 //! The stages that are in: the edge map with noise-adaptive thresholds ([`edges`]), thinning
-//! and branch-free curves ([`curves`]), and the direct least-squares ellipse fit ([`fit`]).
+//! and branch-free curves ([`curves`]), the direct least-squares ellipse fit ([`fit`]) and the
+//! seven-parameter curve descriptor with the size and direction tests ([`descriptor`]).
 //! Candidate grouping, target validation and the piston classifier land with the rest of the
 //! 2D work.
 #![deny(missing_docs)]
 
 pub mod curves;
+pub mod descriptor;
 pub mod edges;
 pub mod error;
 pub mod fit;

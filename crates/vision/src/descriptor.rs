@@ -1,0 +1,148 @@
+//! The seven-parameter curve descriptor of the pistons paper (§2.1(b)) and the tests of §2.2
+//! that decide whether two curves may belong to one ellipse.
+//!
+//! `CG = [x, y, a, b, φ, θ1, θ2]`: the curve's directly fitted ellipse plus the directions, seen
+//! from the ellipse's centre, of the curve's first and last points. From them binpick keeps:
+//! - **directions**: which of the eight 45° sectors around the centre the curve's points fall in
+//!   (sector k spans [k·45°, (k+1)·45°) from +x towards +y, in the fitted ellipse's own frame so
+//!   that the sectors do not depend on its tilt);
+//! - **integrity**: the fraction of the ellipse's parameter range the curve covers (64 bins).
+//!
+//! Where the paper is unclear: its complementarity measure (eq. 3) is read as the overlap of two
+//! curves' direction sets, |Dᵢ ∩ Dⱼ| / |Dᵢ ∪ Dⱼ| — 0 for curves on disjoint sides of the ellipse,
+//! 1 for curves on the same side — and two curves are complementary when it is at most β.
+//! The size test (eqs. 1–2) compares a with a and b with b when the two fitted ellipses have
+//! similar orientations, and crosswise otherwise (the same ellipse can be fitted as (a, b, φ) or
+//! (b, a, φ + π/2)); binpick requires each ratio of the smaller to the larger to exceed η (one
+//! threshold in (0, 1), where the paper's η0 < ratio < η1 brackets the same ratio both ways).
+
+use binpick_core::{Ellipse, Point2, Real};
+
+use crate::error::VisionError;
+use crate::fit::fit_ellipse_direct;
+
+/// A fitted curve with its orientation with respect to the ellipse centre.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveDescriptor {
+    /// The directly fitted ellipse.
+    pub ellipse: Ellipse,
+    /// Direction of the curve's first point from the centre, radians in [0, 2π), image frame.
+    pub theta1: Real,
+    /// Direction of the curve's last point from the centre, radians in [0, 2π), image frame.
+    pub theta2: Real,
+    /// The 45° sectors (in the ellipse's frame) that the curve's points fall in.
+    pub directions: [bool; 8],
+    /// Fraction of the ellipse's parameter range covered by the curve, in [0, 1].
+    pub integrity: Real,
+}
+
+fn angle_from(c: &Point2, p: &Point2) -> Real {
+    (p.y - c.y).atan2(p.x - c.x).rem_euclid(std::f64::consts::TAU)
+}
+
+impl CurveDescriptor {
+    /// Fits a curve and describes it.
+    ///
+    /// # Errors
+    /// The fit's errors.
+    pub fn new(curve: &[Point2]) -> Result<Self, VisionError> {
+        let ellipse = fit_ellipse_direct(curve)?;
+        Ok(Self::of(&ellipse, curve))
+    }
+
+    /// Describes a curve against a given ellipse.
+    pub fn of(ellipse: &Ellipse, curve: &[Point2]) -> Self {
+        let c = ellipse.center();
+        let tau = std::f64::consts::TAU;
+        let mut directions = [false; 8];
+        let mut bins = [false; 64];
+        for p in curve {
+            let t = ellipse.parameter_of(p).rem_euclid(tau);
+            directions[((t / tau * 8.0) as usize).min(7)] = true;
+            bins[((t / tau * 64.0) as usize).min(63)] = true;
+        }
+        let (first, last) = (curve.first().copied().unwrap_or(c), curve.last().copied().unwrap_or(c));
+        Self {
+            ellipse: *ellipse,
+            theta1: angle_from(&c, &first),
+            theta2: angle_from(&c, &last),
+            directions,
+            integrity: bins.iter().filter(|b| **b).count() as Real / 64.0,
+        }
+    }
+
+    /// Number of sectors the curve covers.
+    pub fn effective_directions(&self) -> usize {
+        self.directions.iter().filter(|d| **d).count()
+    }
+}
+
+/// Overlap of two curves' direction sets, |Dᵢ ∩ Dⱼ| / |Dᵢ ∪ Dⱼ| (0 when either is empty).
+pub fn direction_overlap(a: &CurveDescriptor, b: &CurveDescriptor) -> Real {
+    let inter = (0..8).filter(|&k| a.directions[k] && b.directions[k]).count();
+    let union = (0..8).filter(|&k| a.directions[k] || b.directions[k]).count();
+    if union == 0 {
+        0.0
+    } else {
+        inter as Real / union as Real
+    }
+}
+
+/// Whether two fitted ellipses are alike in size (eqs. 1–2; module docs): every compared ratio
+/// of axes, smaller over larger, is above `eta`.
+pub fn similar_size(a: &Ellipse, b: &Ellipse, eta: Real) -> bool {
+    let ratio = |x: Real, y: Real| x.min(y) / x.max(y);
+    let d = (a.angle - b.angle).rem_euclid(std::f64::consts::PI);
+    let crossed = d > std::f64::consts::FRAC_PI_4 && d < 3.0 * std::f64::consts::FRAC_PI_4;
+    // A near-circle's orientation means nothing: compare both ways and keep the better.
+    let straight = ratio(a.a, b.a) > eta && ratio(a.b, b.b) > eta;
+    let cross = ratio(a.a, b.b) > eta && ratio(a.b, b.a) > eta;
+    let round = a.b / a.a > 0.95 || b.b / b.a > 0.95;
+    if round {
+        straight || cross
+    } else if crossed {
+        cross
+    } else {
+        straight
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arc(e: &Ellipse, t0: Real, t1: Real, n: usize) -> Vec<Point2> {
+        (0..n).map(|k| e.point_at(t0 + (t1 - t0) * k as Real / (n - 1) as Real)).collect()
+    }
+
+    #[test]
+    fn arcs_on_opposite_sides_are_complementary() {
+        let e = Ellipse::new(300.0, 200.0, 80.0, 50.0, 0.4).unwrap();
+        let pi = std::f64::consts::PI;
+        let top = CurveDescriptor::new(&arc(&e, 0.1, pi - 0.1, 60)).unwrap();
+        let bottom = CurveDescriptor::new(&arc(&e, pi + 0.1, 2.0 * pi - 0.1, 60)).unwrap();
+        assert!((top.integrity - 0.5).abs() < 0.06, "{}", top.integrity);
+        assert_eq!(top.effective_directions(), 4);
+        assert_eq!(direction_overlap(&top, &bottom), 0.0);
+        assert_eq!(direction_overlap(&top, &top), 1.0);
+        let full = CurveDescriptor::new(&arc(&e, 0.0, 2.0 * pi * 0.999, 200)).unwrap();
+        assert!(full.integrity > 0.98);
+        // θ1 and θ2 are the directions of the ends from the centre.
+        let p0 = e.point_at(0.1);
+        assert!((top.theta1 - (p0.y - 200.0).atan2(p0.x - 300.0).rem_euclid(2.0 * pi)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn size_similarity_handles_swapped_axes() {
+        let a = Ellipse::new(0.0, 0.0, 50.0, 30.0, 0.1).unwrap();
+        assert!(similar_size(&a, &Ellipse::new(0.0, 0.0, 52.0, 29.0, 0.15).unwrap(), 0.85));
+        // The same ellipse fitted as (b, a, φ + π/2) is normalised by Ellipse::new, and a
+        // genuinely crossed one with matching axes still matches crosswise.
+        assert!(similar_size(
+            &a,
+            &Ellipse::new(0.0, 0.0, 30.0, 50.0, 0.1 + std::f64::consts::FRAC_PI_2).unwrap(),
+            0.85
+        ));
+        assert!(!similar_size(&a, &Ellipse::new(0.0, 0.0, 80.0, 30.0, 0.1).unwrap(), 0.85));
+    }
+}
