@@ -29,6 +29,15 @@ fn normalizer(points: &[Point2]) -> Result<Matrix3> {
     Ok(Matrix3::new(s, 0.0, -s * c.x, 0.0, s, -s * c.y, 0.0, 0.0, 1.0))
 }
 
+/// The matrix scaled to `h33 = 1` when `|h33|` is not tiny relative to its norm.
+fn scaled(m: Matrix3) -> Matrix3 {
+    if m[(2, 2)].abs() > 1e-8 * m.norm() {
+        m / m[(2, 2)]
+    } else {
+        m
+    }
+}
+
 fn apply(m: &Matrix3, p: &Point2) -> Point2 {
     let v = m * nalgebra::Vector3::new(p.x, p.y, 1.0);
     Point2::new(v.x / v.z, v.y / v.z)
@@ -115,8 +124,7 @@ impl Homography {
         if m.determinant().abs() < 1e-12 {
             return Err(CoreError::Degenerate { what: "homography", why: "singular matrix".into() });
         }
-        let m = if m[(2, 2)].abs() > 1e-8 { m / m[(2, 2)] } else { m };
-        Ok(Self { matrix: m })
+        Ok(Self { matrix: scaled(m) })
     }
 
     /// Maps a point; `None` when it maps to infinity.
@@ -128,16 +136,16 @@ impl Homography {
         Some(Point2::new(v.x / v.z, v.y / v.z))
     }
 
-    /// The inverse map.
-    pub fn inverse(&self) -> Self {
-        // from_matrix guaranteed a non-singular matrix.
-        let inv = self.matrix.try_inverse().unwrap_or_else(Matrix3::identity);
-        Self::from_matrix(inv).unwrap_or_else(|_| Self::identity())
+    /// The inverse map; `None` when the matrix is singular (possible only for a matrix set by
+    /// hand: the constructors refuse singular ones).
+    pub fn inverse(&self) -> Option<Self> {
+        let inv = self.matrix.try_inverse()?;
+        inv.iter().all(|v| v.is_finite()).then(|| Self { matrix: scaled(inv) })
     }
 
     /// `self ∘ other`: first `other`, then `self`.
     pub fn compose(&self, other: &Homography) -> Self {
-        Self::from_matrix(self.matrix * other.matrix).unwrap_or_else(|_| Self::identity())
+        Self { matrix: scaled(self.matrix * other.matrix) }
     }
 }
 
@@ -183,7 +191,7 @@ mod tests {
             let reference = square_to_quad(&q);
             prop_assert!((h.matrix - reference).abs().max() < 1e-9 * reference.abs().max());
             // The inverse maps back.
-            let inv = h.inverse();
+            let inv = h.inverse().unwrap();
             for (s, d) in square.iter().zip(&q) {
                 prop_assert!((inv.apply(d).unwrap() - s).norm() < 1e-9);
             }
@@ -225,5 +233,9 @@ mod tests {
         assert!(Homography::from_correspondences(&bad, &sq).is_err());
         let h = Homography::from_correspondences(&sq, &sq).unwrap();
         assert!((h.matrix - Matrix3::identity()).abs().max() < 1e-12);
+        // A singular matrix set by hand has no inverse; composing keeps the scale convention.
+        assert!(Homography { matrix: Matrix3::zeros() }.inverse().is_none());
+        let c = h.compose(&Homography { matrix: Matrix3::identity() * 3.0 });
+        assert!((c.matrix - Matrix3::identity()).abs().max() < 1e-12);
     }
 }
