@@ -36,6 +36,14 @@ where
     result
 }
 
+/// Creates a folder and its parents, with the folder named in the error.
+///
+/// # Errors
+/// [`IoError::Io`] when the folder cannot be created.
+pub fn create_dir_all(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| IoError::io(dir, e))
+}
+
 /// Maps a write error onto the path being written.
 pub(crate) fn werr(path: &Path) -> impl Fn(std::io::Error) -> IoError + '_ {
     move |e| IoError::io(path, e)

@@ -229,29 +229,16 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
     // find the inside of standing pistons' cavities, which their walls shade from the light.
     let mut in_bore = vec![false; w * h];
     let mut in_cavity = vec![false; w * h];
-    for (i, (pose, forward)) in placed.iter().enumerate() {
-        let t_part_cam = (t_cam_world * pose).inverse();
-        if !*forward {
-            for (k, id) in buf.instance.iter().enumerate() {
-                if *id == i as u32 {
-                    if let Some(pc) = buf.point(cam, k) {
-                        let q = t_part_cam * pc;
-                        in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.cavity_radius + 1e-5;
-                    }
-                }
-            }
-            continue;
-        }
-        for (k, id) in buf.instance.iter().enumerate() {
-            if *id != i as u32 {
-                continue;
-            }
-            let Some(pc) = buf.point(cam, k) else { continue };
-            let q = t_part_cam * pc;
+    let t_part_cam: Vec<Pose> = placed.iter().map(|(pose, _)| (t_cam_world * pose).inverse()).collect();
+    for (k, &id) in buf.instance.iter().enumerate() {
+        let Some(&(_, forward)) = placed.get(id as usize) else { continue };
+        let Some(pc) = buf.point(cam, k) else { continue };
+        let q = t_part_cam[id as usize] * pc;
+        if forward {
             // The bore runs along part x at height pin_hole_height.
-            if (q.y * q.y + (q.z - p.pin_hole_height).powi(2)).sqrt() < p.pin_hole_radius {
-                in_bore[k] = true;
-            }
+            in_bore[k] = (q.y * q.y + (q.z - p.pin_hole_height).powi(2)).sqrt() < p.pin_hole_radius;
+        } else {
+            in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.cavity_radius + 1e-5;
         }
     }
     // Shade.
@@ -389,7 +376,7 @@ fn jpeg_round_trip(img: &GrayImage, quality: u8) -> Result<GrayImage> {
 /// # Errors
 /// [`SimError::Io`] when a file cannot be written.
 pub fn write_conveyor_scene(dir: &std::path::Path, scene: &ConveyorScene) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io { path: dir.to_path_buf(), error: e })?;
+    binpick_io::write::create_dir_all(dir)?;
     binpick_io::image::write_gray8(&dir.join("image.png"), &scene.image)?;
     binpick_io::json::write_camera(&dir.join("camera.json"), &scene.camera, None)?;
     binpick_io::config::write_toml(&dir.join("piston.toml"), &scene.truth.piston)?;

@@ -20,7 +20,7 @@ use serde::Serialize;
 use crate::error::{Result, SimError};
 use crate::render::{camera_side_light, render, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::scene::camera_above;
-use crate::shapes::{cuboid, plane};
+use crate::shapes::plane;
 
 /// What an edge of a piece does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -304,7 +304,7 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
     let cols = o.pieces.div_ceil(2).max(1);
     let board_half = Vector3::new(pitch * cols as Real / 2.0 + o.side * 0.3, pitch + o.side * 0.3, 0.005);
     let board_centre = Vector3::new(0.0, -0.12, board_half.z);
-    let board = cuboid(board_half);
+    let board = Mesh::cuboid(board_half);
     let t_world_board = Pose::from_parts(Translation3::from(board_centre), UnitQuaternion::identity());
     let mut slot_poses = Vec::new();
     for k in 0..o.pieces {
@@ -406,7 +406,7 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
 /// # Errors
 /// [`SimError::Io`] when a file cannot be written.
 pub fn write_puzzle_scene(dir: &std::path::Path, scene: &PuzzleScene) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io { path: dir.to_path_buf(), error: e })?;
+    binpick_io::write::create_dir_all(dir)?;
     binpick_io::image::write_rgb8(&dir.join("image.png"), &scene.image)?;
     binpick_io::json::write_camera(&dir.join("camera.json"), &scene.camera, None)?;
     binpick_io::json::write_json(&dir.join("truth.json"), &scene.truth)?;

@@ -250,7 +250,7 @@ pub fn shaded_image(camera: &CameraIntrinsics, render: &RenderBuffers, seed: u64
 /// # Errors
 /// [`SimError::Io`] when a file cannot be written.
 pub fn write_bin_scene(dir: &Path, scene: &BinScene, part: &Mesh, depth_unit_m: Real) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| binpick_io::IoError::Io { path: dir.to_path_buf(), error: e })?;
+    binpick_io::write::create_dir_all(dir)?;
     binpick_io::depth::write_depth(&dir.join("depth.png"), &scene.frame.depth, depth_unit_m)?;
     binpick_io::image::write_gray8(&dir.join("intensity.png"), &scene.frame.intensity)?;
     binpick_io::image::write_gray8(&dir.join("image.png"), &scene.image)?;

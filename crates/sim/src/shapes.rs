@@ -208,11 +208,6 @@ pub fn sphere(radius: Real, rings: u32) -> Mesh {
     revolve(&profile, 2 * rings)
 }
 
-/// An axis-aligned cuboid with half extents `h`, centred at the origin.
-pub fn cuboid(h: Vector3) -> Mesh {
-    Mesh::cuboid(h)
-}
-
 /// A square plane of half size `half` in z = 0, facing +z (two triangles).
 pub fn plane(half: Real) -> Mesh {
     let v = vec![
@@ -308,7 +303,7 @@ impl BinParams {
         let mut vertices = Vec::new();
         let mut faces = Vec::new();
         for (he, pose) in self.slabs() {
-            let c = cuboid(he).transformed(&pose);
+            let c = Mesh::cuboid(he).transformed(&pose);
             let base = vertices.len() as u32;
             vertices.extend_from_slice(c.vertices());
             faces.extend(c.faces().iter().map(|f| f.map(|k| k + base)));
@@ -350,7 +345,7 @@ mod tests {
         let s = sphere(0.05, 200);
         let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.05f64.powi(3);
         assert!((signed_volume(&s) - exact).abs() / exact < 1e-3);
-        assert!((signed_volume(&cuboid(Vector3::new(0.1, 0.2, 0.3))) - 0.048).abs() < 1e-12);
+        assert!((signed_volume(&Mesh::cuboid(Vector3::new(0.1, 0.2, 0.3))) - 0.048).abs() < 1e-12);
     }
 
     #[test]

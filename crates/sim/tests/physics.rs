@@ -2,7 +2,7 @@
 
 use binpick_core::Vector3;
 use binpick_sim::physics::{settle_in_bin, DropOptions};
-use binpick_sim::shapes::{cuboid, piston, BinParams, PistonParams};
+use binpick_sim::shapes::{piston, BinParams, PistonParams};
 use rapier3d_f64::glamx::DVec3;
 use rapier3d_f64::parry::query;
 use rapier3d_f64::parry::shape::{ConvexPolyhedron, Cylinder};
@@ -54,7 +54,7 @@ fn thirty_pistons_settle_inside_the_bin_at_rest_without_interpenetrating() {
 
 #[test]
 fn hull_colliders_settle_boxes() {
-    let part = cuboid(Vector3::new(0.04, 0.025, 0.015));
+    let part = binpick_core::Mesh::cuboid(Vector3::new(0.04, 0.025, 0.015));
     let bin = BinParams::default();
     let s = settle_in_bin(&part, &bin, &DropOptions { count: 20, seed: 5, ..Default::default() }).unwrap();
     assert!(s.at_rest, "not at rest after {} s", s.time);
@@ -72,7 +72,7 @@ fn hull_colliders_settle_boxes() {
 
 #[test]
 fn bad_parameters_are_errors() {
-    let part = cuboid(Vector3::new(0.02, 0.01, 0.01));
+    let part = binpick_core::Mesh::cuboid(Vector3::new(0.02, 0.01, 0.01));
     let bin = BinParams::default();
     assert!(settle_in_bin(&part, &bin, &DropOptions { count: 0, ..Default::default() }).is_err());
     assert!(settle_in_bin(&part, &BinParams { length: -1.0, ..bin }, &DropOptions::default()).is_err());

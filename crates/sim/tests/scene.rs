@@ -1,11 +1,11 @@
 //! Bin scene folders: complete, consistent with their ground truth, reproducible.
 
 use binpick_sim::scene::{make_bin_scene, write_bin_scene, BinSceneOptions};
-use binpick_sim::shapes::{cuboid, BinParams};
+use binpick_sim::shapes::BinParams;
 
 #[test]
 fn same_seed_same_scene_byte_for_byte() {
-    let part = cuboid(binpick_core::Vector3::new(0.03, 0.02, 0.01));
+    let part = binpick_core::Mesh::cuboid(binpick_core::Vector3::new(0.03, 0.02, 0.01));
     let mut o = BinSceneOptions::new(part.clone(), 6, 11);
     o.camera = binpick_core::CameraIntrinsics::new(330.0, 330.0, 171.5, 128.5, 344, 258).unwrap();
     o.bin = BinParams { length: 0.25, width: 0.2, height: 0.1, ..Default::default() };
