@@ -73,6 +73,9 @@ pub struct SimConveyorArgs {
     /// JPEG quality of a lossy round trip (1-100), for compression artefacts.
     #[arg(long)]
     pub jpeg: Option<u8>,
+    /// Flat bars laid across pistons above the belt, hiding parts of their rims.
+    #[arg(long, default_value_t = 0)]
+    pub occluders: usize,
     /// Output folder (created if needed).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,

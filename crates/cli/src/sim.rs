@@ -74,6 +74,7 @@ pub fn run_conveyor(a: &SimConveyorArgs) -> anyhow::Result<()> {
         o.noise_sigma = a.noise;
         o.blur_sigma = a.blur;
         o.jpeg_quality = a.jpeg;
+        o.occluders = a.occluders;
         let scene = make_conveyor_scene(&o).map_err(classify)?;
         let dir = scene_dir(&a.out, a.scenes, i);
         write_conveyor_scene(&dir, &scene).map_err(classify).with_context(|| format!("writing {}", dir.display()))?;

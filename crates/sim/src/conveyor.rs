@@ -5,7 +5,10 @@
 //! `camera_height`. A piston **facing up** stands on its crown with the cavity open towards the
 //! camera; its visible circular edges are the outer rim (radius `radius`) and the cavity rim
 //! (`cavity_radius`), both in the plane of the open end. A piston **facing forwards** lies on
-//! its skirt with the pin-hole axis vertical; its visible circular edge is the pin hole.
+//! its skirt with the pin-hole axis vertical; its visible circular edges are the pin hole and,
+//! seen obliquely, the rims of whichever end turns towards the camera. The ground truth lists
+//! every circular edge of every piston (open end, crown, shoulder, pin hole) with its occluded
+//! fraction, so that edges on faces turned away come out hidden rather than missing.
 //!
 //! Rendering: the piston meshes are rasterised ([`crate::render`]); the pin hole, which the
 //! mesh does not cut, is added per pixel — a pixel whose first surface point on a lying piston
@@ -36,6 +39,9 @@ use crate::shapes::{piston, plane, PistonParams};
 /// The instance id of the belt.
 pub const BELT_INSTANCE: u32 = u32::MAX - 3;
 
+/// The instance id of the first occluding bar (the k-th has `OCCLUDER_INSTANCE - k`).
+pub const OCCLUDER_INSTANCE: u32 = u32::MAX - 16;
+
 /// Everything that defines a conveyor scene.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConveyorOptions {
@@ -57,6 +63,9 @@ pub struct ConveyorOptions {
     pub blur_sigma: Real,
     /// JPEG quality of a lossy round trip (None: no JPEG artefacts).
     pub jpeg_quality: Option<u8>,
+    /// Flat bars (a guide rail, a gripper finger, a cable) laid across pistons above the belt,
+    /// hiding parts of their rims (default 0).
+    pub occluders: usize,
 }
 
 impl ConveyorOptions {
@@ -80,6 +89,7 @@ impl ConveyorOptions {
             noise_sigma: 8.0,
             blur_sigma: 1.0,
             jpeg_quality: None,
+            occluders: 0,
         }
     }
 }
@@ -87,7 +97,10 @@ impl ConveyorOptions {
 /// One visible circular edge.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EllipseTruth {
-    /// Which edge: `outer_rim`, `cavity_rim` or `pin_hole`.
+    /// Which edge: `outer_rim` and `cavity_rim` (the open end), `crown_rim` (the closed end),
+    /// `shoulder` (the skirt's edge at the crown band's step, 1.5 mm outside the crown rim for
+    /// the default piston: a seam that scorers treat as "don't care") or `pin_hole` (lying
+    /// pistons only).
     pub kind: &'static str,
     /// Centre x, pixels.
     pub cx: Real,
@@ -187,6 +200,36 @@ fn place(o: &ConveyorOptions, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<(
     Ok(placed.into_iter().map(|(pose, f, _, _)| (pose, f)).collect())
 }
 
+/// Bars across random pistons, above the tallest of them (world frame): each 20 cm long,
+/// 1–2.5 cm wide and 6 mm thick, its centre line 0.5–1.3 piston radii from the piston's centre.
+/// They come from their own random stream, so that adding bars leaves the pistons, lighting and
+/// noise of a seed as they were.
+fn occluder_bars(o: &ConveyorOptions, placed: &[(Pose, bool)]) -> Result<Vec<(binpick_core::Mesh, Pose)>> {
+    if o.occluders > 64 {
+        return Err(SimError::param("occluders", o.occluders as Real, "must be at most 64"));
+    }
+    let p = &o.piston;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed ^ 0x6f63_636c_7564_6572);
+    let top = p.height.max(2.0 * p.radius) + 0.01;
+    let mut out = Vec::with_capacity(o.occluders);
+    for k in 0..o.occluders {
+        let (pose, forward) = &placed[rng.random_range(0..placed.len())];
+        let centre = if *forward { pose * Point3::new(0.0, 0.0, p.height / 2.0) } else { pose * Point3::origin() };
+        let dir: Real = rng.random_range(0.0..std::f64::consts::PI);
+        let offset = rng.random_range(0.5..1.3) * p.radius * if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let width = rng.random_range(0.01..0.025);
+        let along = Vector3::new(dir.cos(), dir.sin(), 0.0);
+        let across = Vector3::new(-dir.sin(), dir.cos(), 0.0);
+        let c = Vector3::new(centre.x, centre.y, 0.0) + across * offset + along * rng.random_range(-0.03..0.03);
+        let mesh = binpick_core::Mesh::cuboid(Vector3::new(0.1, width / 2.0, 0.003));
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dir);
+        // Stacked bars do not share a plane.
+        let z = top + 0.003 + 0.007 * k as Real;
+        out.push((mesh, Pose::from_parts(Translation3::new(c.x, c.y, z), rot)));
+    }
+    Ok(out)
+}
+
 /// Makes a conveyor scene.
 ///
 /// # Errors
@@ -222,6 +265,10 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         .map(|(i, (pose, _))| RenderItem { mesh: &mesh, pose: t_cam_world * pose, id: i as u32 })
         .collect();
     items.push(RenderItem { mesh: &belt, pose: t_cam_world, id: BELT_INSTANCE });
+    let bars = occluder_bars(o, &placed)?;
+    for (k, (mesh, pose)) in bars.iter().enumerate() {
+        items.push(RenderItem { mesh, pose: t_cam_world * pose, id: OCCLUDER_INSTANCE - k as u32 });
+    }
     let buf = render(&o.camera, &items, &RenderOptions::default());
     let cam = &o.camera;
     let (w, h) = (cam.width as usize, cam.height as usize);
@@ -255,6 +302,9 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         } else if id == BELT_INSTANCE {
             // A woven belt: two crossed sinusoids plus a slow variation.
             55.0 + 6.0 * ((u * 0.9 + belt_phase).sin() * (v * 0.7).cos()) + 5.0 * ((u + v) * 0.013 + belt_phase).sin()
+        } else if id <= OCCLUDER_INSTANCE && id > OCCLUDER_INSTANCE - bars.len() as u32 {
+            // A dull grey bar.
+            130.0 * (0.4 + 0.6 * buf.lambert(k, &to_light))
         } else if in_bore[k] {
             25.0
         } else if in_cavity[k] {
@@ -281,19 +331,29 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
     let mut pistons = Vec::with_capacity(placed.len());
     for (i, (pose, forward)) in placed.iter().enumerate() {
         let t_cam_part = t_cam_world * pose;
-        let mut circles: Vec<(&'static str, Point3, Vector3, Real)> = Vec::new();
+        // Every circular edge of the piston; those on faces turned away from the camera come out
+        // (mostly) occluded by the depth test.
+        let mut circles: Vec<(&'static str, Point3, Vector3, Real)> = vec![
+            ("outer_rim", Point3::origin(), -Vector3::z(), p.radius),
+            ("cavity_rim", Point3::origin(), -Vector3::z(), p.cavity_radius),
+            ("crown_rim", Point3::new(0.0, 0.0, p.height), Vector3::z(), p.radius - p.crown_step),
+        ];
+        if p.crown_step > 0.0 {
+            circles.push(("shoulder", Point3::new(0.0, 0.0, p.height - p.crown_height), Vector3::z(), p.radius));
+        }
         if *forward {
             // The bore's circle in the plane tangent to the skirt's top (part x = radius).
             circles.push(("pin_hole", Point3::new(p.radius, 0.0, p.pin_hole_height), Vector3::x(), p.pin_hole_radius));
-        } else {
-            circles.push(("outer_rim", Point3::origin(), -Vector3::z(), p.radius));
-            circles.push(("cavity_rim", Point3::origin(), -Vector3::z(), p.cavity_radius));
         }
         let mut ellipses = Vec::new();
         for (kind, c, n, r) in circles {
             let centre = t_cam_part * c;
             let normal = t_cam_part.rotation * n;
-            let e = circle_image(cam, &centre, &normal, r)?;
+            // A circle seen edge-on images to a segment, not an ellipse: it has no edge to find.
+            let Ok(e) = circle_image(cam, &centre, &normal, r) else { continue };
+            if !(e.b >= 0.5) {
+                continue;
+            }
             let occluded = occluded_fraction(cam, &buf.depth, &t_cam_part, &c, &n, r);
             ellipses.push(EllipseTruth {
                 kind,

@@ -19,7 +19,7 @@ fn ellipses_sit_on_the_edges_they_describe() {
     };
     for piston in &s.truth.pistons {
         for e in &piston.ellipses {
-            assert!(e.a >= e.b && e.b > 1.0);
+            assert!(e.a >= e.b && e.b >= 0.5);
             if e.occluded_fraction > 0.0 {
                 continue;
             }
@@ -38,12 +38,16 @@ fn ellipses_sit_on_the_edges_they_describe() {
                 }
             }
             let (inner, outer) = (inner / n, outer / n);
-            match e.kind {
+            match (piston.facing, e.kind) {
                 // The dark cavity or bore inside, the bright metal outside.
-                "cavity_rim" | "pin_hole" => assert!(outer - inner > 40.0, "{}: in {inner} out {outer}", e.kind),
+                ("up", "cavity_rim") | ("forward", "pin_hole") => {
+                    assert!(outer - inner > 40.0, "{}: in {inner} out {outer}", e.kind)
+                }
                 // The bright rim inside, the dark belt outside.
-                "outer_rim" => assert!(inner - outer > 40.0, "{}: in {inner} out {outer}", e.kind),
-                other => panic!("unknown edge {other}"),
+                ("up", "outer_rim") => assert!(inner - outer > 40.0, "{}: in {inner} out {outer}", e.kind),
+                // The rims of a lying piston's ends, seen obliquely, have no single contrast.
+                ("forward", "outer_rim" | "cavity_rim" | "crown_rim" | "shoulder") => {}
+                other => panic!("unexpected visible edge {other:?}"),
             }
         }
     }
