@@ -22,8 +22,9 @@ use image::GrayImage;
 pub struct CurveOptions {
     /// Pixels behind and ahead used to measure a curve's direction (default 5).
     pub window: usize,
-    /// Largest turn of direction within a window, radians (default 1.0 ≈ 57°: a circle of
-    /// 10 px radius turns 1.0 over ±5 px).
+    /// Largest turn of direction within a window, radians (default 0.8 ≈ 46°: a circle of
+    /// 12.5 px radius turns 0.8 over ±5 px; the corner where a straight edge meets a rim turns
+    /// by its full angle).
     pub max_turn: Real,
     /// Turning over a window that counts as bending one way, radians (default 0.12).
     pub inflection_turn: Real,
@@ -35,7 +36,7 @@ pub struct CurveOptions {
 
 impl Default for CurveOptions {
     fn default() -> Self {
-        Self { window: 5, max_turn: 1.0, inflection_turn: 0.12, min_length_fraction: 0.015, min_length: 12 }
+        Self { window: 5, max_turn: 0.8, inflection_turn: 0.12, min_length_fraction: 0.015, min_length: 12 }
     }
 }
 
@@ -202,8 +203,10 @@ fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
                 j += 1;
             }
             cuts.push(j);
+            // Resume where the smoothed turn no longer sees the corner, whose sign says nothing
+            // about the bending of the next piece.
             last_sign = 0.0;
-            i = j + k;
+            i = j + 2 * k + 1;
             continue;
         }
         if smooth[i].abs() > o.inflection_turn {

@@ -1,7 +1,8 @@
 //! Stage 1 of the detector: the edge map (Canny, with thresholds chosen from the image).
 //!
-//! imageproc's Canny (Gaussian σ 1.4, Sobel, non-maximum suppression, hysteresis) does the
-//! work; what the paper leaves open is the thresholds. binpick derives them from the image's
+//! Canny's steps (Gaussian σ 1.4 and Sobel from imageproc, then non-maximum suppression and
+//! hysteresis here, so that the gradients serve both the thresholds and the detector's
+//! validation instead of being computed twice); what the paper leaves open is the thresholds. binpick derives them from the image's
 //! noise: in flat regions the magnitude of the smoothed Sobel gradient of Gaussian noise is
 //! Rayleigh distributed, and most pixels of a picking image are flat, so the median gradient
 //! magnitude estimates the Rayleigh scale `s = median / 1.1774`. The high threshold is `4.5 s`
@@ -36,14 +37,47 @@ impl Default for EdgeOptions {
     }
 }
 
+/// The smoothed image's Sobel gradient, row-major, in Sobel units (8 × grey levels per pixel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gradients {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Horizontal derivative (towards +x).
+    pub gx: Vec<i16>,
+    /// Vertical derivative (towards +y).
+    pub gy: Vec<i16>,
+}
+
+impl Gradients {
+    /// The Sobel gradient of an image smoothed by a Gaussian of σ 1.4 (Canny's first steps).
+    pub fn of(image: &GrayImage) -> Self {
+        let blurred = gaussian_blur_f32(image, 1.4);
+        let gx: image::ImageBuffer<image::Luma<i16>, Vec<i16>> = filter_clamped(&blurred, kernel::SOBEL_HORIZONTAL_3X3);
+        let gy: image::ImageBuffer<image::Luma<i16>, Vec<i16>> = filter_clamped(&blurred, kernel::SOBEL_VERTICAL_3X3);
+        Self { width: image.width(), height: image.height(), gx: gx.into_raw(), gy: gy.into_raw() }
+    }
+
+    /// The gradient at a pixel, `(gx, gy)`; zero outside the image.
+    pub fn at(&self, x: i64, y: i64) -> (f32, f32) {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return (0.0, 0.0);
+        }
+        let i = (y * self.width as i64 + x) as usize;
+        (self.gx[i] as f32, self.gy[i] as f32)
+    }
+}
+
 /// The thresholds [`edge_map`] would choose for an image: `(low, high)`.
 pub fn auto_thresholds(image: &GrayImage, options: &EdgeOptions) -> (f32, f32) {
-    let blurred = gaussian_blur_f32(image, 1.4);
-    let gx: image::ImageBuffer<image::Luma<i16>, Vec<i16>> = filter_clamped(&blurred, kernel::SOBEL_HORIZONTAL_3X3);
-    let gy: image::ImageBuffer<image::Luma<i16>, Vec<i16>> = filter_clamped(&blurred, kernel::SOBEL_VERTICAL_3X3);
+    thresholds_of(&Gradients::of(image), options)
+}
+
+fn thresholds_of(g: &Gradients, options: &EdgeOptions) -> (f32, f32) {
     // A histogram of magnitudes (Sobel on 8-bit data stays below 1443).
     let mut hist = vec![0u32; 1444];
-    for (h, v) in gx.iter().zip(gy.iter()) {
+    for (h, v) in g.gx.iter().zip(g.gy.iter()) {
         let m = (*h as f32).hypot(*v as f32) as usize;
         hist[m.min(1443)] += 1;
     }
@@ -69,6 +103,22 @@ pub fn auto_thresholds(image: &GrayImage, options: &EdgeOptions) -> (f32, f32) {
 /// [`VisionError::Degenerate`] for an image smaller than 3x3 or thresholds that are negative,
 /// non-finite or with low > high.
 pub fn edge_map(image: &GrayImage, options: &EdgeOptions) -> Result<GrayImage, VisionError> {
+    edge_map_with_gradients(image, options).map(|(e, _)| e)
+}
+
+/// [`edge_map`] and the gradients it was computed from (the detector checks that an ellipse's
+/// edge pixels have gradients across it).
+///
+/// Canny's steps: Gaussian smoothing (σ 1.4) and Sobel derivatives (imageproc), then
+/// non-maximum suppression along the gradient direction (quantised to 0°, 45°, 90°, 135°) and
+/// hysteresis from pixels above the high threshold through 8-connected pixels above the low one.
+///
+/// # Errors
+/// As [`edge_map`].
+pub fn edge_map_with_gradients(
+    image: &GrayImage,
+    options: &EdgeOptions,
+) -> Result<(GrayImage, Gradients), VisionError> {
     let what = "edge map";
     if image.width() < 3 || image.height() < 3 {
         return Err(VisionError::Degenerate {
@@ -76,11 +126,69 @@ pub fn edge_map(image: &GrayImage, options: &EdgeOptions) -> Result<GrayImage, V
             why: format!("the image is {}x{}; edges need at least 3x3", image.width(), image.height()),
         });
     }
-    let (low, high) = options.thresholds.unwrap_or_else(|| auto_thresholds(image, options));
-    if !(low.is_finite() && high.is_finite() && low >= 0.0 && low <= high) {
-        return Err(VisionError::Degenerate { what, why: format!("thresholds ({low}, {high}) need 0 <= low <= high") });
+    if let Some((low, high)) = options.thresholds {
+        if !(low.is_finite() && high.is_finite() && low >= 0.0 && low <= high) {
+            return Err(VisionError::Degenerate {
+                what,
+                why: format!("thresholds ({low}, {high}) need 0 <= low <= high"),
+            });
+        }
     }
-    Ok(imageproc::edges::canny(image, low, high))
+    let g = Gradients::of(image);
+    let (low, high) = options.thresholds.unwrap_or_else(|| thresholds_of(&g, options));
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mag: Vec<f32> = g.gx.iter().zip(&g.gy).map(|(&x, &y)| (x as f32).hypot(y as f32)).collect();
+    // Non-maximum suppression; 1 = weak candidate, 2 = strong.
+    let mut class = vec![0u8; w * h];
+    let tan22 = 0.414_213_57_f32;
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let i = y * w + x;
+            let m = mag[i];
+            if m < low || m == 0.0 {
+                continue;
+            }
+            let (gx, gy) = (g.gx[i] as f32, g.gy[i] as f32);
+            let (ax, ay) = (gx.abs(), gy.abs());
+            let (a, b) = if ay <= tan22 * ax {
+                (mag[i - 1], mag[i + 1])
+            } else if ax <= tan22 * ay {
+                (mag[i - w], mag[i + w])
+            } else if (gx > 0.0) == (gy > 0.0) {
+                (mag[i - w - 1], mag[i + w + 1])
+            } else {
+                (mag[i - w + 1], mag[i + w - 1])
+            };
+            // Ties: keep the pixel against its predecessor only, so a plateau stays one wide.
+            if m > a && m >= b {
+                class[i] = if m >= high { 2 } else { 1 };
+            }
+        }
+    }
+    // Hysteresis.
+    let mut out = vec![0u8; w * h];
+    let mut stack = Vec::new();
+    for i in 0..w * h {
+        if class[i] != 2 || out[i] != 0 {
+            continue;
+        }
+        out[i] = 255;
+        stack.push(i);
+        while let Some(j) = stack.pop() {
+            let (x, y) = (j % w, j / w);
+            for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let k = ny * w + nx;
+                    if class[k] != 0 && out[k] == 0 {
+                        out[k] = 255;
+                        stack.push(k);
+                    }
+                }
+            }
+        }
+    }
+    let edges = GrayImage::from_raw(image.width(), image.height(), out).expect("buffer of the image's size");
+    Ok((edges, g))
 }
 
 #[cfg(test)]

@@ -22,4 +22,14 @@ pub enum VisionError {
         /// Why.
         why: String,
     },
+    /// An option out of its range.
+    #[error("option `{name}` = {value}: {reason}")]
+    InvalidOption {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        reason: &'static str,
+    },
 }

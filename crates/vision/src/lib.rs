@@ -13,9 +13,12 @@
 
 pub mod curves;
 pub mod descriptor;
+pub mod detect;
 pub mod edges;
 pub mod error;
+pub mod eval;
 pub mod fit;
 
+pub use detect::{detect_ellipses, DetectOptions, Detection, Detections};
 pub use error::VisionError;
 pub use fit::fit_ellipse_direct;

@@ -1,0 +1,116 @@
+//! The ellipse detector on simulated conveyor scenes: precision, recall and F against the
+//! exact ground truth (IoU ≥ 0.8, greedy; ellipses more than 30 % occluded, thinner than 10 px
+//! (semi-minor axis) or on the crown band's 1.5 mm shoulder seam are "don't care"),
+//! per-stage timings, and the misses.
+//!
+//! `cargo run --release -p binpick-vision --example conveyor_eval -- [SCENES] [OCCLUDERS] [JPEG]`
+
+use binpick_core::{Ellipse, Real};
+use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions};
+use binpick_vision::eval::{match_ellipses, MatchCounts};
+use binpick_vision::{detect_ellipses, DetectOptions};
+
+/// Whether a true ellipse counts: at most 30 % occluded, not the shoulder seam, and a minor
+/// semi-axis of at least 10 px (below that the end faces of lying pistons are seen nearly
+/// edge-on and their outer and cavity rims lie 1–2 px apart: IoU ≥ 0.8 asks for more than the
+/// edges can tell).
+fn counts(e: &binpick_sim::conveyor::EllipseTruth) -> bool {
+    e.occluded_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let scenes: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(20);
+    let occluders: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(3);
+    let jpeg: Option<u8> = args.get(2).and_then(|a| a.parse().ok());
+    let mut options = DetectOptions::default();
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<Real>().ok());
+    if let Some(v) = env("MAX_RESIDUAL") {
+        options.max_residual = v;
+    }
+    if let Some(v) = env("MIN_SUPPORT") {
+        options.min_support = v;
+    }
+    if let Some(v) = env("MIN_ASPECT") {
+        options.min_aspect = v;
+    }
+    if let Some(v) = env("BETA") {
+        options.beta = v;
+    }
+    let mut total = MatchCounts::default();
+    let mut times = Vec::new();
+    let mut per_kind: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    for seed in 0..scenes {
+        let mut o = ConveyorOptions::new(8, 4, 1000 + seed);
+        o.occluders = occluders;
+        o.jpeg_quality = jpeg;
+        let scene = make_conveyor_scene(&o).expect("scene");
+        let found = detect_ellipses(&scene.image, &options).expect("detect");
+        times.push(found.timings.total().as_secs_f64() * 1e3);
+        let truth: Vec<(Ellipse, bool)> = scene
+            .truth
+            .pistons
+            .iter()
+            .flat_map(|p| p.ellipses.iter())
+            .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth"), counts(e)))
+            .collect();
+        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        let m = match_ellipses(&truth, &detected, 0.8);
+        for p in &scene.truth.pistons {
+            for e in p.ellipses.iter().filter(|e| e.occluded_fraction <= 0.3 && e.kind != "shoulder") {
+                let band = if e.b < 10.0 {
+                    " (b < 10 px, don't care)"
+                } else if e.b < 16.0 {
+                    " (10 <= b < 16 px)"
+                } else {
+                    ""
+                };
+                let t = Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth");
+                let key = format!("{} {}{band}", p.facing, e.kind);
+                let entry = per_kind.entry(key).or_default();
+                entry.0 += 1;
+                entry.1 += detected.iter().any(|d| d.iou(&t) >= 0.8) as usize;
+            }
+        }
+        if std::env::var("VERBOSE").is_ok() && m.false_negatives + m.false_positives > 0 {
+            println!("seed {}: TP {} FP {} FN {}", 1000 + seed, m.true_positives, m.false_positives, m.false_negatives);
+            for p in &scene.truth.pistons {
+                for e in &p.ellipses {
+                    let t = Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth");
+                    let best = detected.iter().map(|d| d.iou(&t)).fold(0.0, Real::max);
+                    if best < 0.8 && counts(e) {
+                        println!(
+                            "  miss {} {} at ({:.0}, {:.0}) a {:.1} b {:.1}, occluded {:.2}, best IoU {best:.3}",
+                            p.facing, e.kind, e.cx, e.cy, e.a, e.b, e.occluded_fraction
+                        );
+                    }
+                }
+            }
+            for d in &found.ellipses {
+                let best = truth.iter().map(|(t, _)| d.ellipse.iou(t)).fold(0.0, Real::max);
+                if best < 0.8 {
+                    let e = d.ellipse;
+                    println!(
+                        "  false ({:.0}, {:.0}) a {:.1} b {:.1} support {:.2} residual {:.2} best IoU {best:.3}",
+                        e.cx, e.cy, e.a, e.b, d.support, d.residual
+                    );
+                }
+            }
+        }
+        total += m;
+    }
+    times.sort_by(f64::total_cmp);
+    for (k, (n, found)) in &per_kind {
+        println!("{k:32} {found:4} of {n:4} found");
+    }
+    println!(
+        "{scenes} scenes, {occluders} occluders: TP {} FP {} FN {}  P {:.4} R {:.4} F {:.4}; median {:.1} ms",
+        total.true_positives,
+        total.false_positives,
+        total.false_negatives,
+        total.precision(),
+        total.recall(),
+        total.f_score(),
+        times[times.len() / 2]
+    );
+}

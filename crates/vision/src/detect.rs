@@ -1,0 +1,632 @@
+//! Stages 5–6 of the detector — candidates and targets (§2.2–2.3 of the pistons paper) — and
+//! the whole pipeline, [`detect_ellipses`].
+//!
+//! **Candidates.** Every neat curve whose direct fit is an ellipse of plausible size, that its
+//! own pixels follow (RMS Sampson distance at most [`DetectOptions::max_residual`]), is
+//! described by [`CurveDescriptor`]; a curve that its fit does not follow (a rim that runs on
+//! smoothly into a silhouette tangent to it, without the corner or inflection that would split
+//! it) is halved until its pieces fit or get too short. Curves are taken longest first as seeds of groups; a seed
+//! grows by the other curves that are
+//! 1. **close**: their pixels lie near the group's ellipse (mean Sampson distance at most
+//!    [`DetectOptions::closeness`] px), or their fitted centres are within
+//!    [`DetectOptions::centre_closeness`] of the group's semi-major axis and their sizes are
+//!    similar (eqs. 1–2, [`DetectOptions::eta`]), or one of its ends lies within
+//!    `max(2 closeness, 3)` px of a group member's end (the two halves of a thin ellipse, cut
+//!    apart at its pointed tips);
+//! 2. **consistent**: the joint direct fit of the group and the curve follows every pixel (RMS
+//!    residual within [`DetectOptions::max_residual`]);
+//! 3. **complementary**: the share of the curve's directions that the group already covers is
+//!    at most [`DetectOptions::beta`] (eqs. 3–4: `1 − μ(j−i)/μ(j)`), both measured around the
+//!    joint ellipse.
+//!
+//! The direct fit of a short arc is biased and loose (it shrinks towards the arc's chord), so
+//! the paper's size and closeness tests serve as a loose prefilter and the joint fit decides.
+//!
+//! A group is a candidate when its curves cover more than [`DetectOptions::gamma`] of the eight
+//! directions and at least [`DetectOptions::min_integrity`] of the ellipse (eq. 5); a single
+//! near-complete curve is the paper's "direct" candidate, a group of one.
+//!
+//! **Targets.** Each candidate is refitted on every aligned edge pixel within 1.5 px of it (junction
+//! pixels and short curves included: "the best matched target of each edge pixel"), twice,
+//! then validated: its **support** is the fraction of its perimeter (one sample a pixel) with an
+//! edge pixel within one pixel (the 3x3 neighbourhood) whose gradient runs across the ellipse
+//! (within [`DetectOptions::min_alignment`] of its normal; an edge that merely passes near, a
+//! bar's side or a shading contour, does not support it), its **residual** the RMS Sampson
+//! distance of those pixels. Targets with support of at least [`DetectOptions::min_support`]
+//! and a residual within [`DetectOptions::max_residual`] are kept, scored
+//! `support / (1 + residual²)`, and duplicates removed: a target whose centre lies within the
+//! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
+//! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse.
+//! (The paper's field merges all concentric ellipses, which are one piston; the ellipse
+//! detector keeps concentric rims apart and the piston stage, the piston stage, joins them.)
+
+use std::time::{Duration, Instant};
+
+use binpick_core::{Conic, Ellipse, Point2, Real};
+use image::GrayImage;
+
+use crate::curves::{neat_curves, thin, CurveOptions};
+use crate::descriptor::{similar_size, CurveDescriptor};
+use crate::edges::{edge_map_with_gradients, EdgeOptions, Gradients};
+use crate::error::VisionError;
+use crate::fit::{fit_conic_direct, fit_ellipse_direct};
+
+/// Options of [`detect_ellipses`]; the defaults suit 8-bit camera images of 0.3–5 Mpx.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectOptions {
+    /// The edge map (stage 1).
+    pub edges: EdgeOptions,
+    /// Neat curves (stages 2–3).
+    pub curves: CurveOptions,
+    /// Smallest semi-minor axis of an ellipse, pixels (default 4).
+    pub min_axis: Real,
+    /// Largest semi-major axis, as a fraction of the image diagonal (default 0.5).
+    pub max_axis_fraction: Real,
+    /// Smallest ratio of semi-minor to semi-major axis (default 0.15).
+    pub min_aspect: Real,
+    /// Largest RMS Sampson distance of a curve's or a target's pixels to its ellipse, pixels
+    /// (default 1.5: Canny's pixel-grid edges of a blurred, noisy rim scatter by about 0.5).
+    pub max_residual: Real,
+    /// Closeness: mean distance of a curve's pixels to a group's ellipse, pixels (default 2).
+    pub closeness: Real,
+    /// Closeness of two fits: distance of their centres as a fraction of the group's
+    /// semi-major axis (default 0.6; partial arcs fit loosely, the joint fit decides).
+    pub centre_closeness: Real,
+    /// Size similarity of eqs. 1–2: every compared ratio of axes above this (default 0.6).
+    pub eta: Real,
+    /// Direction complementarity of eqs. 3–4: at most this share of shared directions
+    /// (default 0.34: two curves may share a sector at their meeting points).
+    pub beta: Real,
+    /// Group integrity of eq. 5: a candidate covers more than this many of the eight
+    /// directions (default 4).
+    pub gamma: usize,
+    /// A candidate's curves cover at least this fraction of its ellipse (default 0.35).
+    pub min_integrity: Real,
+    /// A target's perimeter has edge pixels along at least this fraction (default 0.55).
+    pub min_support: Real,
+    /// The neighbouring field: the kept ellipse's axes scaled by this (default 0.25).
+    pub field: Real,
+    /// Two targets overlapping by at least this IoU are one (default 0.8).
+    pub duplicate_iou: Real,
+    /// An edge pixel supports an ellipse only if its gradient is within acos(this) of the
+    /// ellipse's normal there (default 0.85, about 32°).
+    pub min_alignment: Real,
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        Self {
+            edges: EdgeOptions::default(),
+            curves: CurveOptions::default(),
+            min_axis: 4.0,
+            max_axis_fraction: 0.5,
+            min_aspect: 0.15,
+            max_residual: 1.5,
+            closeness: 2.0,
+            centre_closeness: 0.6,
+            eta: 0.6,
+            beta: 0.34,
+            gamma: 4,
+            min_integrity: 0.35,
+            min_support: 0.55,
+            field: 0.25,
+            duplicate_iou: 0.8,
+            min_alignment: 0.85,
+        }
+    }
+}
+
+impl DetectOptions {
+    /// Checks every option's range.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidOption`] naming the first bad option.
+    pub fn validate(&self) -> Result<(), VisionError> {
+        let unit = [
+            ("max_axis_fraction", self.max_axis_fraction),
+            ("min_aspect", self.min_aspect),
+            ("centre_closeness", self.centre_closeness),
+            ("eta", self.eta),
+            ("beta", self.beta),
+            ("min_integrity", self.min_integrity),
+            ("min_support", self.min_support),
+            ("field", self.field),
+            ("duplicate_iou", self.duplicate_iou),
+            ("min_alignment", self.min_alignment),
+        ];
+        for (name, v) in unit {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(VisionError::InvalidOption { name, value: v, reason: "must be in [0, 1]" });
+            }
+        }
+        for (name, v) in
+            [("min_axis", self.min_axis), ("max_residual", self.max_residual), ("closeness", self.closeness)]
+        {
+            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+                return Err(VisionError::InvalidOption { name, value: v, reason: "must be finite and > 0" });
+            }
+        }
+        if self.gamma > 7 {
+            return Err(VisionError::InvalidOption {
+                name: "gamma",
+                value: self.gamma as Real,
+                reason: "must be < 8 (there are eight directions)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A detected ellipse.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// The ellipse, pixels.
+    pub ellipse: Ellipse,
+    /// `support / (1 + residual²)`, in [0, 1]; detections are sorted by it, best first.
+    pub score: Real,
+    /// Fraction of the perimeter with an edge pixel within one pixel.
+    pub support: Real,
+    /// RMS Sampson distance of the supporting edge pixels, pixels.
+    pub residual: Real,
+    /// Number of neat curves the candidate was grouped from.
+    pub curves: usize,
+}
+
+/// Wall-clock time of each stage of one [`detect_ellipses`] call.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimings {
+    /// Edge map (Canny with automatic thresholds).
+    pub edges: Duration,
+    /// Thinning.
+    pub thinning: Duration,
+    /// Neat curves.
+    pub curves: Duration,
+    /// Direct fits and descriptors of the curves.
+    pub fitting: Duration,
+    /// Grouping into candidates.
+    pub grouping: Duration,
+    /// Refit, validation and duplicate removal.
+    pub targets: Duration,
+}
+
+impl StageTimings {
+    /// The sum of the stages.
+    pub fn total(&self) -> Duration {
+        self.edges + self.thinning + self.curves + self.fitting + self.grouping + self.targets
+    }
+
+    /// `(name, duration)` of each stage, in pipeline order.
+    pub fn stages(&self) -> [(&'static str, Duration); 6] {
+        [
+            ("edges", self.edges),
+            ("thinning", self.thinning),
+            ("curves", self.curves),
+            ("fitting", self.fitting),
+            ("grouping", self.grouping),
+            ("targets", self.targets),
+        ]
+    }
+}
+
+/// What [`detect_ellipses`] found, with the counts and timings of its stages.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Detections {
+    /// The ellipses, best first.
+    pub ellipses: Vec<Detection>,
+    /// Edge pixels after thinning.
+    pub edge_pixels: usize,
+    /// Neat curves.
+    pub curves: usize,
+    /// Curves whose fit is a plausible ellipse.
+    pub elliptic_curves: usize,
+    /// Candidates before validation.
+    pub candidates: usize,
+    /// Time of each stage.
+    pub timings: StageTimings,
+}
+
+/// A curve with its fit.
+struct FittedCurve {
+    points: Vec<Point2>,
+    desc: CurveDescriptor,
+}
+
+/// Root-mean-square Sampson distance of points to a conic.
+fn rms_residual(conic: &Conic, points: &[Point2]) -> Real {
+    if points.is_empty() {
+        return Real::INFINITY;
+    }
+    (points.iter().map(|p| conic.sampson_distance(p).powi(2)).sum::<Real>() / points.len() as Real).sqrt()
+}
+
+fn mean_distance(conic: &Conic, points: &[Point2]) -> Real {
+    points.iter().map(|p| conic.sampson_distance(p)).sum::<Real>() / points.len().max(1) as Real
+}
+
+/// The edge map as a lookup of set pixels, with their gradients.
+struct EdgeLookup {
+    width: i64,
+    height: i64,
+    on: Vec<bool>,
+    gradients: Gradients,
+    min_alignment: f32,
+}
+
+impl EdgeLookup {
+    fn new(edges: &GrayImage, gradients: Gradients, min_alignment: Real) -> Self {
+        Self {
+            width: edges.width() as i64,
+            height: edges.height() as i64,
+            on: edges.as_raw().iter().map(|&p| p > 0).collect(),
+            gradients,
+            min_alignment: min_alignment as f32,
+        }
+    }
+
+    fn get(&self, x: i64, y: i64) -> bool {
+        x >= 0 && y >= 0 && x < self.width && y < self.height && self.on[(y * self.width + x) as usize]
+    }
+
+    /// An edge pixel whose gradient lies along `normal` (either way) to within the alignment.
+    fn aligned(&self, x: i64, y: i64, normal: (f32, f32)) -> bool {
+        if !self.get(x, y) {
+            return false;
+        }
+        let (gx, gy) = self.gradients.at(x, y);
+        let dot = (gx * normal.0 + gy * normal.1).abs();
+        dot >= self.min_alignment * gx.hypot(gy) * normal.0.hypot(normal.1)
+    }
+}
+
+/// The conic's gradient at a point: the ellipse's normal direction there.
+fn conic_normal(conic: &Conic, p: &Point2) -> (f32, f32) {
+    let [a, b, c, d, e, _] = conic.coeffs;
+    ((2.0 * a * p.x + b * p.y + d) as f32, (b * p.x + 2.0 * c * p.y + e) as f32)
+}
+
+/// Finds ellipses in a gray image: the pistons paper's hierarchical detector (module docs).
+///
+/// # Errors
+/// [`VisionError::InvalidOption`] for an option out of range; an image smaller than 3x3 has no
+/// edges and gives an empty result.
+pub fn detect_ellipses(image: &GrayImage, options: &DetectOptions) -> Result<Detections, VisionError> {
+    options.validate()?;
+    let mut out = Detections::default();
+    if image.width() < 3 || image.height() < 3 {
+        return Ok(out);
+    }
+    let t = Instant::now();
+    let (mut edges, gradients) = edge_map_with_gradients(image, &options.edges)?;
+    out.timings.edges = t.elapsed();
+    let t = Instant::now();
+    thin(&mut edges);
+    out.timings.thinning = t.elapsed();
+    let t = Instant::now();
+    let curves = neat_curves(&edges, &options.curves);
+    out.timings.curves = t.elapsed();
+    out.curves = curves.len();
+    let lookup = EdgeLookup::new(&edges, gradients, options.min_alignment);
+    out.edge_pixels = lookup.on.iter().filter(|p| **p).count();
+
+    // Stage 4: fit and describe every curve.
+    let t = Instant::now();
+    let diag = (image.width() as Real).hypot(image.height() as Real);
+    let max_axis = options.max_axis_fraction * diag;
+    let plausible =
+        |e: &Ellipse| e.a.is_finite() && e.b >= options.min_axis && e.a <= max_axis && e.b >= options.min_aspect * e.a;
+    let mut fitted: Vec<FittedCurve> = Vec::new();
+    let min_piece = options.curves.min_length.max(8);
+    for points in curves {
+        elliptic_pieces(points, min_piece, options.max_residual, &plausible, &mut fitted);
+    }
+    fitted.sort_by_key(|c| std::cmp::Reverse(c.points.len()));
+    out.elliptic_curves = fitted.len();
+    out.timings.fitting = t.elapsed();
+
+    // Stage 5: candidates.
+    let t = Instant::now();
+    let candidates = group_candidates(&fitted, options, &plausible);
+    out.candidates = candidates.len();
+    out.timings.grouping = t.elapsed();
+
+    // Stage 6: targets.
+    let t = Instant::now();
+    let mut targets: Vec<Detection> = Vec::new();
+    let mut stamp = vec![u32::MAX; lookup.on.len()];
+    for (k, (ellipse, n_curves)) in candidates.iter().enumerate() {
+        if let Some(d) = refine_target(ellipse, *n_curves, &lookup, &mut stamp, k as u32, options, &plausible) {
+            targets.push(d);
+        }
+    }
+    targets.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut kept: Vec<Detection> = Vec::new();
+    for d in targets {
+        let duplicate = kept.iter().any(|k| {
+            let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
+            field.contains(&d.ellipse.center()) && k.ellipse.iou(&d.ellipse) >= options.duplicate_iou
+        });
+        if !duplicate {
+            kept.push(d);
+        }
+    }
+    out.ellipses = kept;
+    out.timings.targets = t.elapsed();
+    Ok(out)
+}
+
+/// Fits a curve; one that its ellipse does not follow (a rim running on into a silhouette
+/// tangent to it, two rims meeting without a corner) is halved and each half tried again, down
+/// to `min_len` pixels.
+fn elliptic_pieces(
+    points: Vec<Point2>,
+    min_len: usize,
+    max_residual: Real,
+    plausible: &dyn Fn(&Ellipse) -> bool,
+    out: &mut Vec<FittedCurve>,
+) {
+    if points.len() < min_len.max(5) {
+        return;
+    }
+    if let Ok(conic) = fit_conic_direct(&points) {
+        if let Ok(ellipse) = conic.to_ellipse() {
+            if plausible(&ellipse) && rms_residual(&conic, &points) <= max_residual {
+                let desc = CurveDescriptor::of(&ellipse, &points);
+                out.push(FittedCurve { points, desc });
+                return;
+            }
+        }
+    }
+    if points.len() >= 2 * min_len {
+        let mut first = points;
+        let second = first.split_off(first.len() / 2);
+        elliptic_pieces(first, min_len, max_residual, plausible, out);
+        elliptic_pieces(second, min_len, max_residual, plausible, out);
+    }
+}
+
+/// Stage 5: groups of complementary curves (module docs) → (ellipse, number of curves).
+fn group_candidates(
+    curves: &[FittedCurve],
+    o: &DetectOptions,
+    plausible: &dyn Fn(&Ellipse) -> bool,
+) -> Vec<(Ellipse, usize)> {
+    let mut used = vec![false; curves.len()];
+    let mut out = Vec::new();
+    // Bounding boxes of the curves, for a quick rejection.
+    let boxes: Vec<[Real; 4]> = curves
+        .iter()
+        .map(|c| {
+            c.points.iter().fold([Real::MAX, Real::MAX, Real::MIN, Real::MIN], |b, p| {
+                [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)]
+            })
+        })
+        .collect();
+    // Curves cut apart at a corner (the tips of a thin ellipse) or a junction end near each
+    // other: such a pair may be one ellipse even when neither fit alone says so.
+    let reach = (2.0 * o.closeness).max(3.0);
+    let ends_meet = |members: &[usize], j: usize| {
+        let cj = &curves[j].points;
+        let ends_j = [cj[0], cj[cj.len() - 1]];
+        members.iter().any(|&m| {
+            let cm = &curves[m].points;
+            [cm[0], cm[cm.len() - 1]].iter().any(|p| ends_j.iter().any(|q| (p - q).norm() <= reach))
+        })
+    };
+    for seed in 0..curves.len() {
+        if used[seed] {
+            continue;
+        }
+        let mut members = vec![seed];
+        let mut points = curves[seed].points.clone();
+        let mut ellipse = curves[seed].desc.ellipse;
+        let mut conic = ellipse.to_conic();
+        let mut desc = CurveDescriptor::of(&ellipse, &points);
+        for j in 0..curves.len() {
+            if j == seed || used[j] {
+                continue;
+            }
+            // The group ellipse's bounding box, with a margin, must meet the curve's.
+            let (ex, ey) = bounding_half_extents(&ellipse);
+            let m = o.closeness + 2.0;
+            let b = &boxes[j];
+            if b[2] < ellipse.cx - ex - m
+                || b[0] > ellipse.cx + ex + m
+                || b[3] < ellipse.cy - ey - m
+                || b[1] > ellipse.cy + ey + m
+            {
+                continue;
+            }
+            let cj = &curves[j];
+            // 1. Close: on the group's ellipse, or a fit with a near centre and a similar size.
+            let on_ellipse = mean_distance(&conic, &cj.points) <= o.closeness;
+            let near = (cj.desc.ellipse.center() - ellipse.center()).norm() <= o.centre_closeness * ellipse.a
+                && similar_size(&cj.desc.ellipse, &ellipse, o.eta);
+            if !(on_ellipse || near || ends_meet(&members, j)) {
+                continue;
+            }
+            // 3. Consistent: the joint fit follows every pixel.
+            let mut joined = points.clone();
+            joined.extend_from_slice(&cj.points);
+            let Ok(c2) = fit_conic_direct(&joined) else { continue };
+            let Ok(e2) = c2.to_ellipse() else { continue };
+            if !plausible(&e2) || rms_residual(&c2, &joined) > o.max_residual {
+                continue;
+            }
+            // 2. Complementary, in the directions of the joint ellipse.
+            let dj = CurveDescriptor::of(&e2, &cj.points);
+            let dg = CurveDescriptor::of(&e2, &points);
+            if directions_repeated(&dj, &dg) > o.beta {
+                continue;
+            }
+            members.push(j);
+            points = joined;
+            ellipse = e2;
+            conic = c2;
+            desc = CurveDescriptor::of(&ellipse, &points);
+        }
+        // Eq. 5.
+        if desc.effective_directions() > o.gamma && desc.integrity >= o.min_integrity {
+            for &m in &members {
+                used[m] = true;
+            }
+            out.push((ellipse, members.len()));
+        }
+    }
+    out
+}
+
+/// Share of a curve's directions that a group already covers (the complement of eq. 3's
+/// μ(j−i)/μ(j)): 0 when the curve adds only new directions.
+fn directions_repeated(curve: &CurveDescriptor, group: &CurveDescriptor) -> Real {
+    let n = curve.effective_directions();
+    if n == 0 {
+        return 1.0;
+    }
+    let inter = (0..8).filter(|&k| curve.directions[k] && group.directions[k]).count();
+    inter as Real / n as Real
+}
+
+/// Half the width and height of an ellipse's axis-aligned bounding box.
+fn bounding_half_extents(e: &Ellipse) -> (Real, Real) {
+    let (s, c) = e.angle.sin_cos();
+    ((e.a * c).hypot(e.b * s), (e.a * s).hypot(e.b * c))
+}
+
+/// Stage 6 for one candidate: refit on the edge pixels near it, validate, score.
+fn refine_target(
+    candidate: &Ellipse,
+    curves: usize,
+    edges: &EdgeLookup,
+    stamp: &mut [u32],
+    id: u32,
+    o: &DetectOptions,
+    plausible: &dyn Fn(&Ellipse) -> bool,
+) -> Option<Detection> {
+    let mut ellipse = *candidate;
+    let mut pass_id = id.wrapping_mul(3);
+    for _ in 0..2 {
+        let conic = ellipse.to_conic();
+        let pixels = pixels_near(&ellipse, &conic, edges, stamp, pass_id, 1.5);
+        pass_id = pass_id.wrapping_add(1);
+        if pixels.len() < 6 {
+            return None;
+        }
+        let e = fit_ellipse_direct(&pixels).ok()?;
+        if !plausible(&e) {
+            return None;
+        }
+        ellipse = e;
+    }
+    // Validation.
+    let conic = ellipse.to_conic();
+    let n = (ellipse.perimeter().ceil() as usize).max(16);
+    let mut hit = 0;
+    for k in 0..n {
+        let p = ellipse.point_at(std::f64::consts::TAU * k as Real / n as Real);
+        let (x, y) = (p.x.round() as i64, p.y.round() as i64);
+        let normal = conic_normal(&conic, &p);
+        if (-1..=1).any(|dy| (-1..=1).any(|dx| edges.aligned(x + dx, y + dy, normal))) {
+            hit += 1;
+        }
+    }
+    let support = hit as Real / n as Real;
+    let pixels = pixels_near(&ellipse, &conic, edges, stamp, pass_id, 1.5);
+    let residual = rms_residual(&conic, &pixels);
+    if support < o.min_support || !(residual <= o.max_residual) {
+        return None;
+    }
+    Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, curves })
+}
+
+/// Edge pixels within `tol` (Sampson distance) of an ellipse, each once (`stamp` marks those
+/// taken in pass `pass`).
+fn pixels_near(
+    ellipse: &Ellipse,
+    conic: &Conic,
+    edges: &EdgeLookup,
+    stamp: &mut [u32],
+    pass: u32,
+    tol: Real,
+) -> Vec<Point2> {
+    let n = (ellipse.perimeter().ceil() as usize).max(16);
+    let r = tol.ceil() as i64 + 1;
+    let mut out = Vec::new();
+    for k in 0..n {
+        let p = ellipse.point_at(std::f64::consts::TAU * k as Real / n as Real);
+        let (x0, y0) = (p.x.round() as i64, p.y.round() as i64);
+        for y in y0 - r..=y0 + r {
+            for x in x0 - r..=x0 + r {
+                if !edges.get(x, y) {
+                    continue;
+                }
+                let i = (y * edges.width + x) as usize;
+                if stamp[i] == pass {
+                    continue;
+                }
+                stamp[i] = pass;
+                let q = Point2::new(x as Real, y as Real);
+                if conic.sampson_distance(&q) <= tol && edges.aligned(x, y, conic_normal(conic, &q)) {
+                    out.push(q);
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn draw_filled(img: &mut GrayImage, e: &Ellipse, value: u8) {
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            if e.contains(&Point2::new(x as Real, y as Real)) {
+                *p = image::Luma([value]);
+            }
+        }
+    }
+
+    #[test]
+    fn finds_separate_and_concentric_ellipses() {
+        let mut img = GrayImage::from_pixel(320, 240, image::Luma([50]));
+        let outer = Ellipse::new(100.0, 110.0, 60.0, 45.0, 0.3).unwrap();
+        let inner = Ellipse::new(100.0, 110.0, 40.0, 30.0, 0.3).unwrap();
+        let other = Ellipse::circle(240.0, 120.0, 35.0).unwrap();
+        draw_filled(&mut img, &outer, 190);
+        draw_filled(&mut img, &inner, 100);
+        draw_filled(&mut img, &other, 160);
+        let found = detect_ellipses(&img, &DetectOptions::default()).unwrap();
+        assert_eq!(found.ellipses.len(), 3, "{:?}", found.ellipses);
+        for truth in [outer, inner, other] {
+            let best = found.ellipses.iter().map(|d| d.ellipse.iou(&truth)).fold(0.0, Real::max);
+            assert!(best > 0.95, "{truth:?}: best IoU {best}");
+        }
+        assert!(found.ellipses.iter().all(|d| d.support > 0.9 && d.residual < 0.6), "{:?}", found.ellipses);
+    }
+
+    #[test]
+    fn a_half_hidden_ellipse_comes_from_two_arcs() {
+        // A bar across the middle of an ellipse leaves two arcs on opposite sides.
+        let mut img = GrayImage::from_pixel(300, 240, image::Luma([40]));
+        let e = Ellipse::new(150.0, 120.0, 80.0, 60.0, -0.2).unwrap();
+        draw_filled(&mut img, &e, 180);
+        for y in 0..240 {
+            for x in 140..165 {
+                img.put_pixel(x, y, image::Luma([110]));
+            }
+        }
+        let found = detect_ellipses(&img, &DetectOptions::default()).unwrap();
+        let best = found.ellipses.iter().find(|d| d.ellipse.iou(&e) > 0.95);
+        assert!(best.is_some(), "{:?}", found.ellipses);
+    }
+
+    #[test]
+    fn blank_and_tiny_images_give_nothing() {
+        let o = DetectOptions::default();
+        assert!(detect_ellipses(&GrayImage::new(1, 1), &o).unwrap().ellipses.is_empty());
+        assert!(detect_ellipses(&GrayImage::new(0, 0), &o).unwrap().ellipses.is_empty());
+        assert!(detect_ellipses(&GrayImage::from_pixel(64, 48, image::Luma([128])), &o).unwrap().ellipses.is_empty());
+        let bad = DetectOptions { eta: 2.0, ..o };
+        assert!(matches!(detect_ellipses(&GrayImage::new(8, 8), &bad), Err(VisionError::InvalidOption { .. })));
+    }
+}
