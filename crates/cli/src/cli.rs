@@ -22,6 +22,65 @@ pub enum Command {
     /// Make simulated scenes with ground truth.
     #[command(subcommand)]
     Sim(SimCommand),
+    /// Find things in camera images.
+    #[command(subcommand)]
+    Detect(DetectCommand),
+}
+
+/// The `binpick detect` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum DetectCommand {
+    /// Ellipses (circular edges seen in perspective) in a gray or colour image.
+    Ellipses(DetectEllipsesArgs),
+    /// Pistons on a conveyor: facing up or forwards, their centres and lying axes.
+    Pistons(DetectPistonsArgs),
+}
+
+/// Arguments of `binpick detect ellipses`.
+#[derive(Debug, clap::Args)]
+pub struct DetectEllipsesArgs {
+    /// The image (PNG, PGM, JPEG, TIFF; colour is converted to gray, 16-bit scaled to 8).
+    pub image: PathBuf,
+    /// Print the ellipses as JSON: a list of {cx, cy, a, b, angle, score}.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the image with each ellipse drawn and numbered.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<PathBuf>,
+    /// Print each stage's time to stderr.
+    #[arg(long)]
+    pub timings: bool,
+    /// Fraction of the perimeter that edge pixels must support (default 0.55).
+    #[arg(long, value_name = "FRACTION")]
+    pub min_support: Option<f64>,
+    /// Largest RMS distance of an ellipse's edge pixels, pixels (default 1.5).
+    #[arg(long, value_name = "PX")]
+    pub max_residual: Option<f64>,
+}
+
+/// Arguments of `binpick detect pistons`.
+#[derive(Debug, clap::Args)]
+pub struct DetectPistonsArgs {
+    /// The image of the belt, seen from above.
+    pub image: PathBuf,
+    /// The camera (camera.json): with it, pistons are told apart by their expected sizes.
+    #[arg(long, value_name = "camera.json")]
+    pub camera: Option<PathBuf>,
+    /// The piston's dimensions (piston.toml, metres); binpick's default piston if not given.
+    #[arg(long, value_name = "piston.toml")]
+    pub piston: Option<PathBuf>,
+    /// Distance from the camera to the belt, metres (used with --camera).
+    #[arg(long, default_value_t = 0.8, value_name = "METRES")]
+    pub belt_distance: f64,
+    /// Print the pistons as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the image with each piston's ellipse drawn and numbered.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<PathBuf>,
+    /// Fraction of the perimeter that edge pixels must support (default 0.55).
+    #[arg(long, value_name = "FRACTION")]
+    pub min_support: Option<f64>,
 }
 
 /// The `binpick sim` subcommands.

@@ -3,6 +3,7 @@
 //! or bad input).
 
 mod cli;
+mod detect;
 mod info;
 mod sim;
 
@@ -33,6 +34,8 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),
         cli::Command::Sim(cli::SimCommand::Conveyor(a)) => sim::run_conveyor(&a),
         cli::Command::Sim(cli::SimCommand::Puzzle(a)) => sim::run_puzzle(&a),
+        cli::Command::Detect(cli::DetectCommand::Ellipses(a)) => detect::run_ellipses(&a),
+        cli::Command::Detect(cli::DetectCommand::Pistons(a)) => detect::run_pistons(&a),
     }
 }
 

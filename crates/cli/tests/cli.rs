@@ -152,3 +152,88 @@ fn sim_puzzle_writes_an_rgb_table() {
     let bad = binpick().args(["sim", "puzzle", "--pieces", "0", "--out"]).arg(dir.path()).output().unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
+
+#[test]
+fn detect_finds_the_simulated_pistons() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick()
+        .args(["sim", "conveyor", "--pistons", "6", "--facing-forward", "2", "--seed", "11", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let image = dir.path().join("image.png");
+    let overlay = dir.path().join("overlay.png");
+    let out = binpick()
+        .args(["detect", "ellipses", "--json", "--timings", "--overlay"])
+        .arg(&overlay)
+        .arg(&image)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("total"));
+    let list: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = list.as_array().unwrap();
+    // Four standing pistons with two rims each and two pin holes, at least.
+    assert!(list.len() >= 10, "{} ellipses", list.len());
+    for e in list {
+        for k in ["cx", "cy", "a", "b", "angle", "score"] {
+            assert!(e[k].is_f64(), "{e}");
+        }
+    }
+    assert_eq!(binpick_io::image::read_rgb8(&overlay).unwrap().width(), 1024);
+    let out = binpick()
+        .args(["detect", "pistons", "--json", "--camera"])
+        .arg(dir.path().join("camera.json"))
+        .arg("--piston")
+        .arg(dir.path().join("piston.toml"))
+        .arg(&image)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let pistons: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pistons = pistons.as_array().unwrap();
+    assert_eq!(pistons.len(), 6, "{pistons:?}");
+    assert_eq!(pistons.iter().filter(|p| p["facing"] == "up").count(), 4);
+    assert!(pistons.iter().filter(|p| p["facing"] == "forward").all(|p| p["axis_angle"].is_f64()));
+}
+
+#[test]
+fn detect_handles_odd_images_and_bad_arguments() {
+    let dir = tempfile::tempdir().unwrap();
+    let tiny = dir.path().join("tiny.png");
+    binpick_io::image::write_gray8(&tiny, &image::GrayImage::new(1, 1)).unwrap();
+    let out = binpick().args(["detect", "ellipses", "--json"]).arg(&tiny).output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap(), serde_json::json!([]));
+    // 16-bit: scaled to 8 bits, a bright disc on a dark ground.
+    let wide = dir.path().join("wide.png");
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_fn(200, 150, |x, y| {
+        let d = ((x as f64 - 100.0).powi(2) + (y as f64 - 75.0).powi(2)).sqrt();
+        image::Luma([if d < 40.0 { 50000u16 } else { 8000 }])
+    });
+    img.save(&wide).unwrap();
+    let out = binpick().args(["detect", "ellipses", "--json"]).arg(&wide).output().unwrap();
+    assert!(out.status.success());
+    let list: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let first = &list.as_array().unwrap()[0];
+    assert!((first["cx"].as_f64().unwrap() - 100.0).abs() < 1.0 && (first["a"].as_f64().unwrap() - 40.0).abs() < 1.5);
+    // Missing and garbage files, an absurd option, a piston model without a camera: exit 2.
+    let garbage = dir.path().join("garbage.png");
+    std::fs::write(&garbage, b"not an image at all").unwrap();
+    for args in [
+        vec!["detect", "ellipses", "/no/such/image.png"],
+        vec!["detect", "ellipses", garbage.to_str().unwrap()],
+        vec!["detect", "ellipses", "--min-support", "2", tiny.to_str().unwrap()],
+        vec!["detect", "pistons", "--piston", "p.toml", tiny.to_str().unwrap()],
+    ] {
+        let out = binpick().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).starts_with("binpick: error:"));
+    }
+    // No half-written overlay when the input is bad.
+    let overlay = dir.path().join("never.png");
+    let out = binpick().args(["detect", "ellipses", "--overlay"]).arg(&overlay).arg(&garbage).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!overlay.exists());
+}

@@ -91,6 +91,8 @@ pub struct DetectOptions {
     /// An edge pixel supports an ellipse only if its gradient is within acos(this) of the
     /// ellipse's normal there (default 0.85, about 32°).
     pub min_alignment: Real,
+    /// Largest image, pixels (default 100 Mpx: the detector needs about 12 bytes a pixel).
+    pub max_pixels: u64,
 }
 
 impl Default for DetectOptions {
@@ -112,6 +114,7 @@ impl Default for DetectOptions {
             field: 0.25,
             duplicate_iou: 0.8,
             min_alignment: 0.85,
+            max_pixels: 100_000_000,
         }
     }
 }
@@ -287,10 +290,19 @@ fn conic_normal(conic: &Conic, p: &Point2) -> (f32, f32) {
 /// Finds ellipses in a gray image: the pistons paper's hierarchical detector (module docs).
 ///
 /// # Errors
-/// [`VisionError::InvalidOption`] for an option out of range; an image smaller than 3x3 has no
-/// edges and gives an empty result.
+/// [`VisionError::InvalidOption`] for an option out of range, [`VisionError::TooLarge`] for an
+/// image of more than [`DetectOptions::max_pixels`]; an image smaller than 3x3 has no edges and
+/// gives an empty result.
 pub fn detect_ellipses(image: &GrayImage, options: &DetectOptions) -> Result<Detections, VisionError> {
     options.validate()?;
+    let pixels = image.width() as u64 * image.height() as u64;
+    if pixels > options.max_pixels {
+        return Err(VisionError::TooLarge {
+            width: image.width(),
+            height: image.height(),
+            max_pixels: options.max_pixels,
+        });
+    }
     let mut out = Detections::default();
     if image.width() < 3 || image.height() < 3 {
         return Ok(out);

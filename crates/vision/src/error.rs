@@ -32,4 +32,16 @@ pub enum VisionError {
         /// What it must be.
         reason: &'static str,
     },
+    /// An image beyond the configured size.
+    #[error(
+        "the image is {width}x{height}, more than the {max_pixels} pixels allowed (raise max_pixels or downscale)"
+    )]
+    TooLarge {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The limit.
+        max_pixels: u64,
+    },
 }

@@ -4,11 +4,11 @@
 //! direct ellipse fitting and hierarchical multi-ellipse detection. Free functions over image
 //! types, with an options struct per stage.
 //!
-//! The stages that are in: the edge map with noise-adaptive thresholds ([`edges`]), thinning
-//! and branch-free curves ([`curves`]), the direct least-squares ellipse fit ([`fit`]) and the
-//! seven-parameter curve descriptor with the size and direction tests ([`descriptor`]).
-//! Candidate grouping, target validation and the piston classifier land with the rest of the
-//! 2D work.
+//! The stages: the edge map with noise-adaptive thresholds ([`edges`]), thinning and
+//! branch-free curves ([`curves`]), the direct least-squares ellipse fit ([`fit`]), the
+//! seven-parameter curve descriptor with the size and direction tests ([`descriptor`]),
+//! candidates, targets and the whole detector ([`detect`]), pistons facing up or forwards
+//! ([`pistons`]), and scoring against ground truth ([`eval`]).
 #![deny(missing_docs)]
 
 pub mod curves;
@@ -18,6 +18,7 @@ pub mod edges;
 pub mod error;
 pub mod eval;
 pub mod fit;
+pub mod pistons;
 
 pub use detect::{detect_ellipses, DetectOptions, Detection, Detections};
 pub use error::VisionError;

@@ -1,0 +1,232 @@
+//! `binpick detect ellipses` and `binpick detect pistons`.
+
+use std::path::Path;
+
+use anyhow::Context;
+use binpick_core::{Ellipse, Real};
+use binpick_io::json::EllipseJson;
+use binpick_sim::shapes::PistonParams;
+use binpick_vision::pistons::{classify_pistons, PistonDetection, PistonModel, PistonOptions};
+use binpick_vision::{detect_ellipses, DetectOptions, Detections, VisionError};
+use image::{GrayImage, Rgb, RgbImage};
+use serde::Serialize;
+
+use crate::bad_input;
+use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
+
+fn options(min_support: Option<f64>, max_residual: Option<f64>) -> DetectOptions {
+    let mut o = DetectOptions::default();
+    if let Some(v) = min_support {
+        o.min_support = v;
+    }
+    if let Some(v) = max_residual {
+        o.max_residual = v;
+    }
+    o
+}
+
+fn detect(image: &GrayImage, o: &DetectOptions) -> anyhow::Result<Detections> {
+    detect_ellipses(image, o).map_err(|e| match e {
+        VisionError::InvalidOption { .. } | VisionError::TooLarge { .. } => bad_input(e),
+        other => anyhow::Error::new(other),
+    })
+}
+
+fn print_timings(d: &Detections, image: &GrayImage) {
+    eprintln!(
+        "timings for {}x{}: {} edge pixels, {} curves ({} elliptic), {} candidates, {} ellipses",
+        image.width(),
+        image.height(),
+        d.edge_pixels,
+        d.curves,
+        d.elliptic_curves,
+        d.candidates,
+        d.ellipses.len()
+    );
+    for (name, t) in d.timings.stages() {
+        eprintln!("  {name:10} {:8.2} ms", t.as_secs_f64() * 1e3);
+    }
+    eprintln!("  {:10} {:8.2} ms", "total", d.timings.total().as_secs_f64() * 1e3);
+}
+
+/// `binpick detect ellipses`.
+pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
+    let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
+    let found = detect(&image, &options(a.min_support, a.max_residual))?;
+    if a.timings {
+        print_timings(&found, &image);
+    }
+    if let Some(out) = &a.overlay {
+        let ellipses: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        write_overlay(out, &image, &ellipses)?;
+    }
+    if a.json {
+        let list: Vec<EllipseJson> = found.ellipses.iter().map(|d| EllipseJson::new(&d.ellipse, d.score)).collect();
+        println!("{}", serde_json::to_string_pretty(&list)?);
+    } else {
+        println!("{}: {} ellipses", a.image.display(), found.ellipses.len());
+        for (i, d) in found.ellipses.iter().enumerate() {
+            let e = d.ellipse;
+            println!(
+                "{i:3}  centre ({:7.1}, {:7.1})  a {:6.1}  b {:6.1}  angle {:6.1}°  score {:.3}  support {:.2}  residual {:.2} px",
+                e.cx,
+                e.cy,
+                e.a,
+                e.b,
+                e.angle.to_degrees(),
+                d.score,
+                d.support,
+                d.residual
+            );
+        }
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct PistonJson {
+    facing: &'static str,
+    cx: Real,
+    cy: Real,
+    axis_angle: Option<Real>,
+    score: Real,
+    ellipse: EllipseJson,
+    inner: Option<EllipseJson>,
+}
+
+impl PistonJson {
+    fn new(p: &PistonDetection) -> Self {
+        Self {
+            facing: p.facing.as_str(),
+            cx: p.center.x,
+            cy: p.center.y,
+            axis_angle: p.axis_angle,
+            score: p.score,
+            ellipse: EllipseJson::new(&p.ellipse, p.score),
+            inner: p.inner.map(|e| EllipseJson::new(&e, p.score)),
+        }
+    }
+}
+
+/// `binpick detect pistons`.
+pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
+    let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
+    let model = match (&a.camera, &a.piston) {
+        (Some(cam), piston) => {
+            let camera = binpick_io::json::read_camera(cam).map_err(bad_input)?.intrinsics;
+            let p: PistonParams = match piston {
+                Some(path) => binpick_io::config::read_toml(path).map_err(bad_input)?,
+                None => PistonParams::default(),
+            };
+            p.validate().map_err(bad_input)?;
+            let model = PistonModel {
+                focal_px: (camera.fx + camera.fy) / 2.0,
+                belt_distance: a.belt_distance,
+                radius: p.radius,
+                cavity_radius: p.cavity_radius,
+                pin_hole_radius: p.pin_hole_radius,
+                height: p.height,
+            };
+            model.validate().map_err(|e| bad_input(anyhow::anyhow!("--belt-distance: {e}")))?;
+            Some(model)
+        }
+        (None, Some(_)) => {
+            return Err(bad_input(anyhow::anyhow!(
+                "--piston needs --camera (the model's image sizes come from the focal length)"
+            )))
+        }
+        (None, None) => None,
+    };
+    let found = detect(&image, &options(a.min_support, None))?;
+    let pistons = classify_pistons(&image, &found.ellipses, &PistonOptions { model, ..Default::default() });
+    if let Some(out) = &a.overlay {
+        let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();
+        write_overlay(out, &image, &ellipses)?;
+    }
+    if a.json {
+        let list: Vec<PistonJson> = pistons.iter().map(PistonJson::new).collect();
+        println!("{}", serde_json::to_string_pretty(&list)?);
+    } else {
+        let up = pistons.iter().filter(|p| p.facing.as_str() == "up").count();
+        println!(
+            "{}: {} pistons, {up} facing up, {} facing forwards ({})",
+            a.image.display(),
+            pistons.len(),
+            pistons.len() - up,
+            if model.is_some() { "sizes from the camera and piston model" } else { "two size clusters, no model" }
+        );
+        for (i, p) in pistons.iter().enumerate() {
+            let axis = p.axis_angle.map(|t| format!("  axis {:5.1}° (mod 180°)", t.to_degrees())).unwrap_or_default();
+            println!(
+                "{i:3}  {:8} centre ({:7.1}, {:7.1})  a {:6.1}  score {:.3}{axis}",
+                p.facing.as_str(),
+                p.center.x,
+                p.center.y,
+                p.ellipse.a,
+                p.score
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The image in gray with each ellipse drawn in colour and its index beside its centre.
+fn write_overlay(path: &Path, image: &GrayImage, ellipses: &[Ellipse]) -> anyhow::Result<()> {
+    let mut rgb: RgbImage = image::DynamicImage::ImageLuma8(image.clone()).into_rgb8();
+    let palette = [Rgb([255, 40, 40]), Rgb([40, 220, 40]), Rgb([60, 140, 255]), Rgb([255, 200, 0]), Rgb([255, 0, 255])];
+    for (i, e) in ellipses.iter().enumerate() {
+        let colour = palette[i % palette.len()];
+        let n = (e.perimeter() * 2.0).ceil().max(32.0) as usize;
+        for k in 0..n {
+            let p = e.point_at(std::f64::consts::TAU * k as Real / n as Real);
+            for (dx, dy) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5)] {
+                put(&mut rgb, p.x + dx, p.y + dy, colour);
+            }
+        }
+        // A cross at the centre and the index.
+        for d in -3..=3 {
+            put(&mut rgb, e.cx + d as Real, e.cy, colour);
+            put(&mut rgb, e.cx, e.cy + d as Real, colour);
+        }
+        draw_number(&mut rgb, e.cx + 5.0, e.cy + 4.0, i, colour);
+    }
+    binpick_io::image::write_rgb8(path, &rgb).with_context(|| format!("writing the overlay {}", path.display()))
+}
+
+fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
+    let (x, y) = (x.round(), y.round());
+    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+/// 3x5 digits, one row per entry, bit 2 = left column.
+const DIGITS: [[u8; 5]; 10] = [
+    [7, 5, 5, 5, 7],
+    [2, 6, 2, 2, 7],
+    [7, 1, 7, 4, 7],
+    [7, 1, 7, 1, 7],
+    [5, 5, 7, 1, 1],
+    [7, 4, 7, 1, 7],
+    [7, 4, 7, 5, 7],
+    [7, 1, 1, 1, 1],
+    [7, 5, 7, 5, 7],
+    [7, 5, 7, 1, 7],
+];
+
+/// Draws a number with the 3x5 digits at twice their size.
+fn draw_number(img: &mut RgbImage, x: Real, y: Real, n: usize, c: Rgb<u8>) {
+    for (k, ch) in n.to_string().chars().enumerate() {
+        let glyph = DIGITS[ch.to_digit(10).unwrap_or(0) as usize];
+        let x0 = x + k as Real * 8.0;
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..3 {
+                if bits & (4 >> col) != 0 {
+                    for (sx, sy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+                        put(img, x0 + col as Real * 2.0 + sx, y + row as Real * 2.0 + sy, c);
+                    }
+                }
+            }
+        }
+    }
+}

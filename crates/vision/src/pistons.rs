@@ -1,0 +1,289 @@
+//! Pistons from detected ellipses: facing up or facing forwards (pistons paper, §2.3 and
+//! Figure 8), the piston's centre and, for one facing forwards, the direction of its axis.
+//!
+//! Seen from above, a piston **facing up** shows its open end: two concentric, nearly circular
+//! rims (outer and cavity). A piston **facing forwards** lies on its skirt and shows the pin
+//! hole, a much smaller near-circle. Concentric ellipses are first joined into one object with
+//! the paper's neighbouring field (a centre within [`PistonOptions::field`] of the larger's
+//! semi-axes); each object is then classified
+//! - **with a model** ([`PistonModel`]: camera focal length, distance to the belt and the
+//!   piston's radii), by the nearest of the expected image radii `f R / (D − H)` (outer rim),
+//!   `f r_c / (D − H)` (cavity rim) and `f r_pin / (D − 2R)` (pin hole), within
+//!   [`PistonOptions::size_tolerance`];
+//! - **without one**, by splitting the objects' sizes into two clusters (the split of log a
+//!   with the largest between-class variance); when the sizes do not fall into two clusters
+//!   (ratio of the cluster means below 1.6), objects with a concentric inner rim face up and the
+//!   rest follow the majority.
+//!
+//! The axis of a piston facing forwards: its skirt is a lying cylinder, whose shading changes
+//! across the axis and not along it, so the dominant gradient direction (the structure tensor)
+//! in a ring around the pin hole (1.4–2.6 hole radii, inside the piston's footprint), leaving
+//! out pixels on edges (a bar lying across the piston), is perpendicular to the axis. The axis is a line: its angle is given modulo π (which end is the
+//! crown is not told by the image from above).
+
+use binpick_core::{Ellipse, Point2, Real};
+use image::GrayImage;
+
+use crate::detect::Detection;
+
+/// Which way a piston faces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Facing {
+    /// The cavity opens towards the camera.
+    Up,
+    /// Lying on its skirt, the pin hole towards the camera.
+    Forward,
+}
+
+impl Facing {
+    /// `up` or `forward`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Facing::Up => "up",
+            Facing::Forward => "forward",
+        }
+    }
+}
+
+/// What is known of the camera and the piston, metres and pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonModel {
+    /// Focal length, pixels.
+    pub focal_px: Real,
+    /// Distance from the camera centre to the belt along the optical axis, metres.
+    pub belt_distance: Real,
+    /// Outer radius of the skirt.
+    pub radius: Real,
+    /// Radius of the inner cavity.
+    pub cavity_radius: Real,
+    /// Radius of the pin hole.
+    pub pin_hole_radius: Real,
+    /// Height of a piston standing on its crown (open end to crown).
+    pub height: Real,
+}
+
+impl PistonModel {
+    /// Expected semi-axes, pixels: (outer rim, cavity rim, pin hole).
+    pub fn expected_radii(&self) -> (Real, Real, Real) {
+        let up = self.focal_px / (self.belt_distance - self.height);
+        let lying = self.focal_px / (self.belt_distance - 2.0 * self.radius);
+        (self.radius * up, self.cavity_radius * up, self.pin_hole_radius * lying)
+    }
+
+    /// Checks that the sizes are positive and the belt is beyond the pistons.
+    ///
+    /// # Errors
+    /// A message naming the bad value.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("focal length", self.focal_px),
+            ("belt distance", self.belt_distance),
+            ("radius", self.radius),
+            ("cavity_radius", self.cavity_radius),
+            ("pin_hole_radius", self.pin_hole_radius),
+            ("height", self.height),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v}: must be finite and > 0"));
+            }
+        }
+        if self.belt_distance <= self.height.max(2.0 * self.radius) {
+            return Err(format!(
+                "belt distance = {} m: the camera must be farther from the belt than the pistons are tall",
+                self.belt_distance
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Options of [`classify_pistons`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonOptions {
+    /// The model; `None` splits the sizes into two clusters.
+    pub model: Option<PistonModel>,
+    /// Ellipses flatter than this (b / a) are not a rim seen from above (default 0.6).
+    pub min_roundness: Real,
+    /// The neighbouring field: centres within this fraction of the larger ellipse's semi-axes
+    /// are concentric (default 0.25).
+    pub field: Real,
+    /// With a model, the largest relative difference from an expected radius (default 0.25).
+    pub size_tolerance: Real,
+}
+
+impl Default for PistonOptions {
+    fn default() -> Self {
+        Self { model: None, min_roundness: 0.6, field: 0.25, size_tolerance: 0.25 }
+    }
+}
+
+/// A piston found in an image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonDetection {
+    /// Which way it faces.
+    pub facing: Facing,
+    /// Centre in the image, pixels: the outer rim's centre (up) or the pin hole's (forward).
+    pub center: Point2,
+    /// The defining ellipse: the outer rim (up; the cavity rim when only that was found) or
+    /// the pin hole (forward).
+    pub ellipse: Ellipse,
+    /// The concentric inner rim, when found (up).
+    pub inner: Option<Ellipse>,
+    /// Facing forwards: the axis's direction in the image, radians in [0, π) from +x towards
+    /// +y (a line: modulo π).
+    pub axis_angle: Option<Real>,
+    /// The defining ellipse's detection score.
+    pub score: Real,
+}
+
+/// Groups ellipses into pistons and classifies them (module docs). `image` is the gray image
+/// the ellipses came from (for the axes of pistons facing forwards).
+pub fn classify_pistons(image: &GrayImage, detections: &[Detection], options: &PistonOptions) -> Vec<PistonDetection> {
+    // Round ellipses, largest first.
+    let mut round: Vec<&Detection> =
+        detections.iter().filter(|d| d.ellipse.b >= options.min_roundness * d.ellipse.a).collect();
+    round.sort_by(|a, b| b.ellipse.a.total_cmp(&a.ellipse.a));
+    // Concentric objects: (outer, inner).
+    let mut objects: Vec<(&Detection, Option<&Detection>)> = Vec::new();
+    for d in round {
+        let joined = objects.iter_mut().find(|(o, _)| {
+            let field = Ellipse { a: o.ellipse.a * options.field, b: o.ellipse.b * options.field, ..o.ellipse };
+            field.contains(&d.ellipse.center())
+        });
+        match joined {
+            Some((_, inner)) => {
+                if inner.is_none() {
+                    *inner = Some(d);
+                }
+            }
+            None => objects.push((d, None)),
+        }
+    }
+    let facings: Vec<Option<Facing>> = match &options.model {
+        Some(m) => objects.iter().map(|(o, inner)| by_model(m, o, inner.is_some(), options.size_tolerance)).collect(),
+        None => by_clusters(&objects),
+    };
+    let mut out = Vec::new();
+    for ((outer, inner), facing) in objects.iter().zip(facings) {
+        let Some(facing) = facing else { continue };
+        let ellipse = outer.ellipse;
+        let axis_angle = (facing == Facing::Forward).then(|| axis_from_shading(image, &ellipse)).flatten();
+        out.push(PistonDetection {
+            facing,
+            center: ellipse.center(),
+            ellipse,
+            inner: if facing == Facing::Up { inner.map(|d| d.ellipse) } else { None },
+            axis_angle,
+            score: outer.score,
+        });
+    }
+    out
+}
+
+/// Classifies by the expected radii (a lone cavity rim is a piston facing up too).
+fn by_model(m: &PistonModel, o: &Detection, has_inner: bool, tol: Real) -> Option<Facing> {
+    let (outer, cavity, pin) = m.expected_radii();
+    let r = (o.ellipse.a + o.ellipse.b) / 2.0;
+    let rel = |e: Real| (r / e).ln().abs();
+    let limit = (1.0 + tol).ln();
+    let best = [(rel(outer), Facing::Up), (rel(cavity), Facing::Up), (rel(pin), Facing::Forward)]
+        .into_iter()
+        .filter(|(d, _)| *d <= limit)
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    // A pin hole has no concentric rim; an object that has one is a piston facing up.
+    if has_inner {
+        return Some(Facing::Up);
+    }
+    Some(best.1)
+}
+
+/// Classifies without a model: two size clusters (module docs).
+fn by_clusters(objects: &[(&Detection, Option<&Detection>)]) -> Vec<Option<Facing>> {
+    if objects.is_empty() {
+        return Vec::new();
+    }
+    let mut logs: Vec<Real> = objects.iter().map(|(o, _)| o.ellipse.a.ln()).collect();
+    logs.sort_by(Real::total_cmp);
+    // The split of the sorted sizes with the largest between-class variance.
+    let n = logs.len();
+    let mut best: Option<(Real, Real)> = None; // (variance, threshold)
+    let (mut mean_low, mut mean_high) = (0.0, 0.0);
+    for k in 1..n {
+        let lo = logs[..k].iter().sum::<Real>() / k as Real;
+        let hi = logs[k..].iter().sum::<Real>() / (n - k) as Real;
+        let var = k as Real * (n - k) as Real * (hi - lo).powi(2);
+        if best.is_none_or(|(v, _)| var > v) {
+            best = Some((var, (logs[k - 1] + logs[k]) / 2.0));
+            (mean_low, mean_high) = (lo, hi);
+        }
+    }
+    let two_clusters = best.is_some() && (mean_high - mean_low) > 1.6f64.ln();
+    if two_clusters {
+        let threshold = best.map(|b| b.1).unwrap_or(0.0);
+        return objects
+            .iter()
+            .map(
+                |(o, inner)| {
+                    if o.ellipse.a.ln() > threshold || inner.is_some() {
+                        Some(Facing::Up)
+                    } else {
+                        Some(Facing::Forward)
+                    }
+                },
+            )
+            .collect();
+    }
+    // One size: concentric rims say "up"; the rest follow the majority.
+    let with_inner = objects.iter().filter(|(_, i)| i.is_some()).count();
+    let rest = if with_inner * 2 >= objects.len() { Facing::Up } else { Facing::Forward };
+    objects.iter().map(|(_, inner)| Some(if inner.is_some() { Facing::Up } else { rest })).collect()
+}
+
+/// Largest change of the box-smoothed image over four pixels that counts as shading.
+const MAX_SHADING_STEP: Real = 12.0;
+
+/// The axis of a lying piston from the shading around its pin hole (module docs).
+fn axis_from_shading(image: &GrayImage, hole: &Ellipse) -> Option<Real> {
+    let r = (hole.a + hole.b) / 2.0;
+    let (r0, r1) = (1.4 * r, 2.6 * r);
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let px = |x: i64, y: i64| image.get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32)[0] as Real;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    let (cx, cy) = (hole.cx.round() as i64, hole.cy.round() as i64);
+    let reach = r1.ceil() as i64;
+    // Derivatives of a 5x5 box-smoothed image (central differences two pixels apart), which
+    // keeps the slow shading and averages out the noise.
+    let smooth = |x: i64, y: i64| {
+        let mut s = 0.0;
+        for dy in -2..=2 {
+            for dx in -2..=2 {
+                s += px(x + dx, y + dy);
+            }
+        }
+        s / 25.0
+    };
+    for y in cy - reach..=cy + reach {
+        for x in cx - reach..=cx + reach {
+            let d = ((x - cx) as Real).hypot((y - cy) as Real);
+            if d < r0 || d > r1 || x < 0 || y < 0 || x >= w || y >= h {
+                continue;
+            }
+            let gx = smooth(x + 2, y) - smooth(x - 2, y);
+            let gy = smooth(x, y + 2) - smooth(x, y - 2);
+            // Shading changes by a few grey levels over four pixels; an edge (a bar across the
+            // piston, the hole's own rim) by tens: edges would swamp the shading.
+            if gx.hypot(gy) > MAX_SHADING_STEP {
+                continue;
+            }
+            sxx += gx * gx;
+            sxy += gx * gy;
+            syy += gy * gy;
+        }
+    }
+    if sxx + syy <= 0.0 {
+        return None;
+    }
+    // The dominant gradient direction, and the axis perpendicular to it.
+    let gradient = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some((gradient + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI))
+}

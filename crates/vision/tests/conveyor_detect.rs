@@ -1,0 +1,133 @@
+//! The detector and the piston classifier on simulated conveyor scenes (noise σ 8, blur σ 1,
+//! bars hiding parts of the rims), against the exact ground truth.
+//!
+//! Scoring: IoU ≥ 0.8, greedy; a true ellipse counts when at most 30 % occluded, at least 10 px
+//! in semi-minor axis and not the crown band's shoulder seam; the others are "don't care".
+//! The full evaluation, with figures, is `examples/conveyor_eval.rs`.
+
+use binpick_core::{Ellipse, Real};
+use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions, EllipseTruth};
+use binpick_vision::eval::{match_ellipses, MatchCounts};
+use binpick_vision::pistons::{classify_pistons, Facing, PistonModel, PistonOptions};
+use binpick_vision::{detect_ellipses, DetectOptions};
+
+fn counts(e: &EllipseTruth) -> bool {
+    e.occluded_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
+}
+
+fn scene(seed: u64) -> binpick_sim::conveyor::ConveyorScene {
+    let mut o = ConveyorOptions::new(8, 4, seed);
+    o.occluders = 3;
+    make_conveyor_scene(&o).unwrap()
+}
+
+#[test]
+fn ellipses_are_found_with_high_f_score() {
+    let mut total = MatchCounts::default();
+    let (mut core_found, mut core_total) = (0, 0);
+    for seed in 0..4 {
+        let s = scene(500 + seed);
+        let found = detect_ellipses(&s.image, &DetectOptions::default()).unwrap();
+        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        let truth: Vec<(Ellipse, bool)> = s
+            .truth
+            .pistons
+            .iter()
+            .flat_map(|p| p.ellipses.iter())
+            .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap(), counts(e)))
+            .collect();
+        total += match_ellipses(&truth, &detected, 0.8);
+        // The edges the piston stage needs: rims of standing pistons and pin holes.
+        for p in &s.truth.pistons {
+            for e in p.ellipses.iter().filter(|e| counts(e)) {
+                if matches!((p.facing, e.kind), ("up", "outer_rim" | "cavity_rim") | ("forward", "pin_hole")) {
+                    core_total += 1;
+                    let t = Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap();
+                    core_found += detected.iter().any(|d| d.iou(&t) >= 0.8) as usize;
+                }
+            }
+        }
+    }
+    eprintln!(
+        "TP {} FP {} FN {}: P {:.3} R {:.3} F {:.3}; rims and pin holes {core_found} of {core_total}",
+        total.true_positives,
+        total.false_positives,
+        total.false_negatives,
+        total.precision(),
+        total.recall(),
+        total.f_score()
+    );
+    assert!(core_total >= 40);
+    assert!(core_found as Real >= 0.97 * core_total as Real, "{core_found} of {core_total}");
+    assert!(total.f_score() >= 0.9, "F {:.3}", total.f_score());
+}
+
+#[test]
+fn pistons_are_told_apart_and_lying_axes_found() {
+    let p = binpick_sim::shapes::PistonParams::default();
+    let model = PistonModel {
+        focal_px: 1200.0,
+        belt_distance: 0.8,
+        radius: p.radius,
+        cavity_radius: p.cavity_radius,
+        pin_hole_radius: p.pin_hole_radius,
+        height: p.height,
+    };
+    for model in [Some(model), None] {
+        let (mut right, mut total, mut extra) = (0, 0, 0);
+        let mut axis_errors = Vec::new();
+        for seed in 0..4 {
+            let s = scene(700 + seed);
+            let found = detect_ellipses(&s.image, &DetectOptions::default()).unwrap();
+            let pistons = classify_pistons(&s.image, &found.ellipses, &PistonOptions { model, ..Default::default() });
+            let mut used = vec![false; pistons.len()];
+            for t in &s.truth.pistons {
+                // The true centre in the image: the open end's rim (up) or the pin hole (forward).
+                let kind = if t.facing == "up" { "outer_rim" } else { "pin_hole" };
+                let Some(e) = t.ellipses.iter().find(|e| e.kind == kind) else { continue };
+                total += 1;
+                let hit = pistons
+                    .iter()
+                    .enumerate()
+                    .find(|(i, d)| !used[*i] && (d.center.x - e.cx).hypot(d.center.y - e.cy) < 12.0);
+                let Some((i, d)) = hit else {
+                    eprintln!("seed {}: {} piston at ({:.0}, {:.0}) not found", 700 + seed, t.facing, e.cx, e.cy);
+                    continue;
+                };
+                used[i] = true;
+                if d.facing.as_str() == t.facing {
+                    right += 1;
+                }
+                if let (Facing::Forward, Some(angle), Some(world)) = (d.facing, d.axis_angle, t.axis_angle) {
+                    // The camera looks down with image y = −world y: image angle = −world angle.
+                    let diff = (angle + world).rem_euclid(std::f64::consts::PI);
+                    axis_errors.push(diff.min(std::f64::consts::PI - diff).to_degrees());
+                }
+            }
+            for (d, _) in pistons.iter().zip(&used).filter(|(_, u)| !**u) {
+                eprintln!(
+                    "seed {}: extra {} at ({:.0}, {:.0}) a {:.1} b {:.1} inner {}",
+                    700 + seed,
+                    d.facing.as_str(),
+                    d.center.x,
+                    d.center.y,
+                    d.ellipse.a,
+                    d.ellipse.b,
+                    d.inner.is_some()
+                );
+                extra += 1;
+            }
+        }
+        axis_errors.sort_by(f64::total_cmp);
+        let worst = axis_errors.last().copied().unwrap_or(0.0);
+        eprintln!(
+            "model {}: {right} of {total} right, {extra} extra; axis error median {:.1}°, worst {worst:.1}°",
+            model.is_some(),
+            axis_errors.get(axis_errors.len() / 2).copied().unwrap_or(0.0)
+        );
+        assert!(total >= 30);
+        assert!(right as Real >= 0.9 * total as Real, "{right} of {total}");
+        assert!(extra <= 4, "{extra} pistons that are not there");
+        assert!(axis_errors.len() >= 12 && worst < 10.0, "axis errors {axis_errors:?}");
+    }
+}
