@@ -50,7 +50,7 @@ pub struct DetectEllipsesArgs {
     /// Print each stage's time to stderr.
     #[arg(long)]
     pub timings: bool,
-    /// Fraction of the perimeter that edge pixels must support (default 0.55).
+    /// Fraction of the perimeter that edge pixels must support (default 0.6).
     #[arg(long, value_name = "FRACTION")]
     pub min_support: Option<f64>,
     /// Largest RMS distance of an ellipse's edge pixels, pixels (default 1.5).
@@ -78,7 +78,7 @@ pub struct DetectPistonsArgs {
     /// Write the image with each piston's ellipse drawn and numbered.
     #[arg(long, value_name = "OUT.png")]
     pub overlay: Option<PathBuf>,
-    /// Fraction of the perimeter that edge pixels must support (default 0.55).
+    /// Fraction of the perimeter that edge pixels must support (default 0.6).
     #[arg(long, value_name = "FRACTION")]
     pub min_support: Option<f64>,
 }

@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use std::fmt::Write as _;
+
 use anyhow::Context;
 use binpick_core::{Ellipse, Real};
 use binpick_io::json::EllipseJson;
@@ -11,8 +13,8 @@ use binpick_vision::{detect_ellipses, DetectOptions, Detections, VisionError};
 use image::{GrayImage, Rgb, RgbImage};
 use serde::Serialize;
 
-use crate::bad_input;
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
+use crate::{bad_input, emit};
 
 fn options(min_support: Option<f64>, max_residual: Option<f64>) -> DetectOptions {
     let mut o = DetectOptions::default();
@@ -60,14 +62,16 @@ pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
         let ellipses: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
         write_overlay(out, &image, &ellipses)?;
     }
+    let mut text = String::new();
     if a.json {
         let list: Vec<EllipseJson> = found.ellipses.iter().map(|d| EllipseJson::new(&d.ellipse, d.score)).collect();
-        println!("{}", serde_json::to_string_pretty(&list)?);
+        let _ = writeln!(text, "{}", serde_json::to_string_pretty(&list)?);
     } else {
-        println!("{}: {} ellipses", a.image.display(), found.ellipses.len());
+        let _ = writeln!(text, "{}: {} ellipses", a.image.display(), found.ellipses.len());
         for (i, d) in found.ellipses.iter().enumerate() {
             let e = d.ellipse;
-            println!(
+            let _ = writeln!(
+                text,
                 "{i:3}  centre ({:7.1}, {:7.1})  a {:6.1}  b {:6.1}  angle {:6.1}°  score {:.3}  support {:.2}  residual {:.2} px",
                 e.cx,
                 e.cy,
@@ -80,7 +84,7 @@ pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
             );
         }
     }
-    Ok(())
+    emit(&text)
 }
 
 #[derive(Serialize)]
@@ -143,12 +147,14 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();
         write_overlay(out, &image, &ellipses)?;
     }
+    let mut text = String::new();
     if a.json {
         let list: Vec<PistonJson> = pistons.iter().map(PistonJson::new).collect();
-        println!("{}", serde_json::to_string_pretty(&list)?);
+        let _ = writeln!(text, "{}", serde_json::to_string_pretty(&list)?);
     } else {
         let up = pistons.iter().filter(|p| p.facing.as_str() == "up").count();
-        println!(
+        let _ = writeln!(
+            text,
             "{}: {} pistons, {up} facing up, {} facing forwards ({})",
             a.image.display(),
             pistons.len(),
@@ -157,7 +163,8 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         );
         for (i, p) in pistons.iter().enumerate() {
             let axis = p.axis_angle.map(|t| format!("  axis {:5.1}° (mod 180°)", t.to_degrees())).unwrap_or_default();
-            println!(
+            let _ = writeln!(
+                text,
                 "{i:3}  {:8} centre ({:7.1}, {:7.1})  a {:6.1}  score {:.3}{axis}",
                 p.facing.as_str(),
                 p.center.x,
@@ -167,7 +174,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
             );
         }
     }
-    Ok(())
+    emit(&text)
 }
 
 /// The image in gray with each ellipse drawn in colour and its index beside its centre.

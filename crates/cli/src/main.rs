@@ -23,6 +23,17 @@ impl std::fmt::Display for BadInput {
 
 impl std::error::Error for BadInput {}
 
+/// Writes a command's output to stdout. A reader that stops early (`| head`) is not an error:
+/// the rest is dropped quietly.
+pub fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
+}
+
 /// Marks a library error as the user's input being at fault.
 pub fn bad_input<E: Into<anyhow::Error>>(e: E) -> anyhow::Error {
     anyhow::Error::new(BadInput(e.into()))

@@ -129,9 +129,16 @@ fn sim_conveyor_writes_images_with_ground_truth_ellipses() {
         assert_eq!(pistons.len(), 4);
         let forward = pistons.iter().filter(|p| p["facing"] == "forward").count();
         assert_eq!(forward, 2);
-        // Facing up: outer and cavity rims; facing forwards: the pin hole.
-        let ellipses: usize = pistons.iter().map(|p| p["ellipses"].as_array().unwrap().len()).sum();
-        assert_eq!(ellipses, 2 * 2 + 2);
+        // Every circular edge is listed with its occluded fraction; those seen from above are
+        // in plain view (but for a piston at the image's border): outer and cavity rims facing
+        // up, the pin hole facing forwards.
+        for p in pistons {
+            let seen: &[&str] = if p["facing"] == "up" { &["outer_rim", "cavity_rim"] } else { &["pin_hole"] };
+            for kind in seen {
+                let e = p["ellipses"].as_array().unwrap().iter().find(|e| e["kind"] == *kind).unwrap();
+                assert!(e["occluded_fraction"].as_f64().unwrap() < 0.2, "{e}");
+            }
+        }
     }
     let bad = binpick()
         .args(["sim", "conveyor", "--pistons", "2", "--facing-forward", "3", "--out"])

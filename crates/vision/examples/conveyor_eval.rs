@@ -28,6 +28,12 @@ fn main() {
     if let Some(v) = env("MAX_RESIDUAL") {
         options.max_residual = v;
     }
+    if let Some(v) = env("MIN_AXIS") {
+        options.min_axis = v;
+    }
+    if let Some(v) = env("CURVE_RESIDUAL") {
+        options.curve_residual = v;
+    }
     if let Some(v) = env("MIN_SUPPORT") {
         options.min_support = v;
     }
@@ -41,7 +47,9 @@ fn main() {
     let mut times = Vec::new();
     let mut per_kind: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
     for seed in 0..scenes {
-        let mut o = ConveyorOptions::new(8, 4, 1000 + seed);
+        let base: u64 = std::env::var("BASE_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(1000);
+        let seed = base + seed;
+        let mut o = ConveyorOptions::new(8, 4, seed);
         o.occluders = occluders;
         o.jpeg_quality = jpeg;
         let scene = make_conveyor_scene(&o).expect("scene");
@@ -73,7 +81,7 @@ fn main() {
             }
         }
         if std::env::var("VERBOSE").is_ok() && m.false_negatives + m.false_positives > 0 {
-            println!("seed {}: TP {} FP {} FN {}", 1000 + seed, m.true_positives, m.false_positives, m.false_negatives);
+            println!("seed {}: TP {} FP {} FN {}", seed, m.true_positives, m.false_positives, m.false_negatives);
             for p in &scene.truth.pistons {
                 for e in &p.ellipses {
                     let t = Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth");

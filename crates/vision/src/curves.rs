@@ -44,114 +44,201 @@ const NEIGHBOURS: [(i64, i64); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (
 
 /// Zhang–Suen thinning of a binary image (non-zero = set), in place.
 pub fn thin(image: &mut GrayImage) {
-    let (w, h) = (image.width() as i64, image.height() as i64);
-    let at = |img: &GrayImage, x: i64, y: i64| -> u8 {
-        (x >= 0 && y >= 0 && x < w && y < h && img.get_pixel(x as u32, y as u32)[0] > 0) as u8
-    };
-    loop {
-        let mut changed = false;
-        for pass in 0..2 {
-            let mut remove = Vec::new();
-            for y in 0..h {
-                for x in 0..w {
-                    if at(image, x, y) == 0 {
-                        continue;
-                    }
-                    // P2..P9 clockwise from north.
-                    let p = [
-                        at(image, x, y - 1),
-                        at(image, x + 1, y - 1),
-                        at(image, x + 1, y),
-                        at(image, x + 1, y + 1),
-                        at(image, x, y + 1),
-                        at(image, x - 1, y + 1),
-                        at(image, x - 1, y),
-                        at(image, x - 1, y - 1),
-                    ];
-                    let b: u8 = p.iter().sum();
-                    let a = (0..8).filter(|&i| p[i] == 0 && p[(i + 1) % 8] == 1).count();
-                    let (c1, c2) = if pass == 0 {
-                        (p[0] * p[2] * p[4], p[2] * p[4] * p[6])
-                    } else {
-                        (p[0] * p[2] * p[6], p[0] * p[4] * p[6])
-                    };
-                    if (2..=6).contains(&b) && a == 1 && c1 == 0 && c2 == 0 {
-                        remove.push((x as u32, y as u32));
-                    }
-                }
-            }
-            changed |= !remove.is_empty();
-            for (x, y) in remove {
-                image.put_pixel(x, y, image::Luma([0]));
-            }
-        }
-        if !changed {
-            break;
-        }
-    }
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut b = CurveBuffers::default();
+    b.load(image.as_raw(), w, h);
+    b.thin();
+    b.write_to(image.as_mut());
 }
 
 /// Branch-free curves of a one-pixel edge map (see the module docs), each an ordered list of
 /// pixel centres. Closed curves do not repeat their first point.
 pub fn neat_curves(edges: &GrayImage, options: &CurveOptions) -> Vec<Vec<Point2>> {
-    let (w, h) = (edges.width() as i64, edges.height() as i64);
-    let idx = |x: i64, y: i64| (y * w + x) as usize;
-    let on = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && edges.get_pixel(x as u32, y as u32)[0] > 0;
-    // A junction has three or more separate runs of edge pixels around it (the crossing
-    // number); an L-shaped step of a digital curve has two neighbours that touch, one run.
-    let runs = |x: i64, y: i64| {
-        (0..8)
-            .filter(|&i| {
-                let (ax, ay) = NEIGHBOURS[i];
-                let (bx, by) = NEIGHBOURS[(i + 1) % 8];
-                !on(x + ax, y + ay) && on(x + bx, y + by)
-            })
-            .count()
-    };
-    // Usable pixels: set and not junctions.
-    let mut free = vec![false; (w * h) as usize];
-    for y in 0..h {
-        for x in 0..w {
-            free[idx(x, y)] = on(x, y) && runs(x, y) <= 2;
+    let mut b = CurveBuffers::default();
+    b.load(edges.as_raw(), edges.width() as usize, edges.height() as usize);
+    b.curves(options)
+}
+
+/// An edge map in a frame one pixel wider on each side (so that neighbours need no bounds
+/// checks) with the list of its set pixels in raster order (so that thinning and tracing visit
+/// only them); reusable from frame to frame without allocating.
+#[derive(Debug, Clone, Default)]
+pub struct CurveBuffers {
+    width: usize,
+    height: usize,
+    grid: Vec<u8>,
+    set: Vec<usize>,
+    remove: Vec<usize>,
+    free: Vec<bool>,
+}
+
+impl CurveBuffers {
+    /// Loads a row-major edge map (non-zero = set) of `width` x `height`.
+    pub fn load(&mut self, edges: &[u8], width: usize, height: usize) {
+        self.width = width;
+        self.height = height;
+        let pw = width + 2;
+        self.grid.clear();
+        self.grid.resize(pw * (height + 2), 0);
+        self.set.clear();
+        if width == 0 {
+            return;
+        }
+        for (y, row) in edges.chunks_exact(width).take(height).enumerate() {
+            for (x, &p) in row.iter().enumerate() {
+                if p > 0 {
+                    let k = (y + 1) * pw + x + 1;
+                    self.grid[k] = 1;
+                    self.set.push(k);
+                }
+            }
         }
     }
-    let free_degree = |free: &[bool], x: i64, y: i64| {
-        NEIGHBOURS.iter().filter(|(dx, dy)| in_free(free, w, h, x + dx, y + dy)).count()
-    };
-    let mut chains: Vec<Vec<Point2>> = Vec::new();
-    // Ends first, then loops.
-    for pass in 0..2 {
-        for y in 0..h {
-            for x in 0..w {
-                if !free[idx(x, y)] || (pass == 0 && free_degree(&free, x, y) > 1) {
+
+    /// Loads an edge map given as its set pixels (row-major indices, increasing) of a
+    /// `width` x `height` image.
+    pub fn load_pixels(&mut self, pixels: &[usize], width: usize, height: usize) {
+        self.width = width;
+        self.height = height;
+        let pw = width + 2;
+        self.grid.clear();
+        self.grid.resize(pw * (height + 2), 0);
+        self.set.clear();
+        if width == 0 {
+            return;
+        }
+        for &i in pixels {
+            let k = (i / width + 1) * pw + i % width + 1;
+            self.grid[k] = 1;
+            self.set.push(k);
+        }
+    }
+
+    /// Whether pixel (x, y) is set.
+    pub fn is_set(&self, x: i64, y: i64) -> bool {
+        x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
+            && self.grid[(y as usize + 1) * (self.width + 2) + x as usize + 1] != 0
+    }
+
+    /// Number of set pixels.
+    pub fn count(&self) -> usize {
+        self.set.len()
+    }
+
+    /// Writes the map back, row-major, 255 on set pixels.
+    pub fn write_to(&self, out: &mut [u8]) {
+        out.fill(0);
+        let pw = self.width + 2;
+        for &k in &self.set {
+            out[(k / pw - 1) * self.width + k % pw - 1] = 255;
+        }
+    }
+
+    fn steps(&self) -> [isize; 8] {
+        let pw = (self.width + 2) as isize;
+        NEIGHBOURS.map(|(dx, dy)| dy as isize * pw + dx as isize)
+    }
+
+    /// Zhang–Suen thinning in place; each sub-iteration visits only the pixels still set and
+    /// decides by a table of the 256 neighbourhoods.
+    pub fn thin(&mut self) {
+        let pw = (self.width + 2) as isize;
+        // P2..P9 clockwise from north.
+        let offsets: [isize; 8] = [-pw, -pw + 1, 1, pw + 1, pw, pw - 1, -1, -pw - 1];
+        let tables = zhang_suen_tables();
+        loop {
+            let mut changed = false;
+            for table in &tables {
+                self.remove.clear();
+                for &k in &self.set {
+                    let mut mask = 0usize;
+                    for (i, &o) in offsets.iter().enumerate() {
+                        mask |= (self.grid[(k as isize + o) as usize] as usize) << i;
+                    }
+                    if table[mask] {
+                        self.remove.push(k);
+                    }
+                }
+                changed |= !self.remove.is_empty();
+                for &k in &self.remove {
+                    self.grid[k] = 0;
+                }
+                let grid = &self.grid;
+                self.set.retain(|&k| grid[k] != 0);
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    /// The branch-free curves of the (thinned) map; see [`neat_curves`].
+    pub fn curves(&mut self, options: &CurveOptions) -> Vec<Vec<Point2>> {
+        let (w, h) = (self.width, self.height);
+        if w == 0 || h == 0 {
+            return Vec::new();
+        }
+        let pw = w + 2;
+        let step = self.steps();
+        let at = |k: usize, i: usize| (k as isize + step[i]) as usize;
+        let on = &self.grid;
+        // A junction has three or more separate runs of edge pixels around it (the crossing
+        // number); an L-shaped step of a digital curve has two neighbours that touch, one run.
+        // Usable pixels: set and not junctions.
+        self.free.clear();
+        self.free.resize(on.len(), false);
+        let free = &mut self.free;
+        for &k in &self.set {
+            let runs = (0..8).filter(|&i| on[at(k, i)] == 0 && on[at(k, (i + 1) % 8)] != 0).count();
+            free[k] = runs <= 2;
+        }
+        let mut chains: Vec<Vec<Point2>> = Vec::new();
+        let point = |k: usize| Point2::new((k % pw - 1) as Real, (k / pw - 1) as Real);
+        // Ends first, then loops.
+        for pass in 0..2 {
+            for &start in &self.set {
+                if !free[start] || (pass == 0 && (0..8).filter(|&i| free[at(start, i)]).count() > 1) {
                     continue;
                 }
-                let mut chain = vec![Point2::new(x as Real, y as Real)];
-                free[idx(x, y)] = false;
-                let (mut cx, mut cy) = (x, y);
-                loop {
-                    // Prefer 4-neighbours, so that a staircase is walked pixel by pixel.
-                    let next = [0usize, 2, 4, 6, 1, 3, 5, 7]
-                        .iter()
-                        .map(|&k| NEIGHBOURS[k])
-                        .find(|(dx, dy)| in_free(&free, w, h, cx + dx, cy + dy));
-                    let Some((dx, dy)) = next else { break };
-                    cx += dx;
-                    cy += dy;
-                    free[idx(cx, cy)] = false;
-                    chain.push(Point2::new(cx as Real, cy as Real));
+                let mut chain = vec![point(start)];
+                free[start] = false;
+                let mut k = start;
+                // Prefer 4-neighbours, so that a staircase is walked pixel by pixel.
+                while let Some(n) = [0usize, 2, 4, 6, 1, 3, 5, 7].iter().map(|&i| at(k, i)).find(|&n| free[n]) {
+                    free[n] = false;
+                    chain.push(point(n));
+                    k = n;
                 }
                 chains.push(chain);
             }
         }
+        let diag = ((w * w + h * h) as Real).sqrt();
+        let min_len = (options.min_length_fraction * diag).max(options.min_length as Real) as usize;
+        chains.into_iter().flat_map(|c| split(&c, options)).filter(|c| c.len() >= min_len).collect()
     }
-    let diag = ((w * w + h * h) as Real).sqrt();
-    let min_len = (options.min_length_fraction * diag).max(options.min_length as Real) as usize;
-    chains.into_iter().flat_map(|c| split(&c, options)).filter(|c| c.len() >= min_len).collect()
 }
 
-fn in_free(free: &[bool], w: i64, h: i64, x: i64, y: i64) -> bool {
-    x >= 0 && y >= 0 && x < w && y < h && free[(y * w + x) as usize]
+/// For each sub-iteration of Zhang–Suen, whether a set pixel with neighbourhood mask m (bit i
+/// = P(i+2), clockwise from north) is removed.
+fn zhang_suen_tables() -> [[bool; 256]; 2] {
+    let mut t = [[false; 256]; 2];
+    for (pass, table) in t.iter_mut().enumerate() {
+        for (m, entry) in table.iter_mut().enumerate() {
+            let p: [u8; 8] = std::array::from_fn(|i| ((m >> i) & 1) as u8);
+            let b: u8 = p.iter().sum();
+            let a = (0..8).filter(|&i| p[i] == 0 && p[(i + 1) % 8] == 1).count();
+            let (c1, c2) = if pass == 0 {
+                (p[0] * p[2] * p[4], p[2] * p[4] * p[6])
+            } else {
+                (p[0] * p[2] * p[6], p[0] * p[4] * p[6])
+            };
+            *entry = (2..=6).contains(&b) && a == 1 && c1 == 0 && c2 == 0;
+        }
+    }
+    t
 }
 
 /// Splits a chain at sharp turns and inflections.

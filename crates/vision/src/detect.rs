@@ -45,9 +45,9 @@ use std::time::{Duration, Instant};
 use binpick_core::{Conic, Ellipse, Point2, Real};
 use image::GrayImage;
 
-use crate::curves::{neat_curves, thin, CurveOptions};
+use crate::curves::{CurveBuffers, CurveOptions};
 use crate::descriptor::{similar_size, CurveDescriptor};
-use crate::edges::{edge_map_with_gradients, EdgeOptions, Gradients};
+use crate::edges::{edge_map_into, EdgeBuffers, EdgeOptions, Gradients};
 use crate::error::VisionError;
 use crate::fit::{fit_conic_direct, fit_ellipse_direct};
 
@@ -58,7 +58,9 @@ pub struct DetectOptions {
     pub edges: EdgeOptions,
     /// Neat curves (stages 2–3).
     pub curves: CurveOptions,
-    /// Smallest semi-minor axis of an ellipse, pixels (default 4).
+    /// Smallest semi-minor axis of an ellipse, pixels (default 6: below that, chance
+    /// alignments of texture edges — the relief of a coin, a scratch — fit ellipses as well as
+    /// real rims do).
     pub min_axis: Real,
     /// Largest semi-major axis, as a fraction of the image diagonal (default 0.5).
     pub max_axis_fraction: Real,
@@ -67,6 +69,10 @@ pub struct DetectOptions {
     /// Largest RMS Sampson distance of a curve's or a target's pixels to its ellipse, pixels
     /// (default 1.5: Canny's pixel-grid edges of a blurred, noisy rim scatter by about 0.5).
     pub max_residual: Real,
+    /// Largest RMS Sampson distance of a curve's or a group's pixels to their joint fit, pixels
+    /// (default 2.0: looser than the targets' test, since a target is refitted on the edge
+    /// pixels near it, which pulls a candidate spoilt by a stray stretch of curve back).
+    pub curve_residual: Real,
     /// Closeness: mean distance of a curve's pixels to a group's ellipse, pixels (default 2).
     pub closeness: Real,
     /// Closeness of two fits: distance of their centres as a fraction of the group's
@@ -82,7 +88,8 @@ pub struct DetectOptions {
     pub gamma: usize,
     /// A candidate's curves cover at least this fraction of its ellipse (default 0.35).
     pub min_integrity: Real,
-    /// A target's perimeter has edge pixels along at least this fraction (default 0.55).
+    /// A target's perimeter has edge pixels along at least this fraction (default 0.6: a rim
+    /// hidden by up to 30–40 % still passes).
     pub min_support: Real,
     /// The neighbouring field: the kept ellipse's axes scaled by this (default 0.25).
     pub field: Real,
@@ -100,17 +107,18 @@ impl Default for DetectOptions {
         Self {
             edges: EdgeOptions::default(),
             curves: CurveOptions::default(),
-            min_axis: 4.0,
+            min_axis: 6.0,
             max_axis_fraction: 0.5,
             min_aspect: 0.15,
             max_residual: 1.5,
+            curve_residual: 2.0,
             closeness: 2.0,
             centre_closeness: 0.6,
             eta: 0.6,
             beta: 0.34,
             gamma: 4,
             min_integrity: 0.35,
-            min_support: 0.55,
+            min_support: 0.6,
             field: 0.25,
             duplicate_iou: 0.8,
             min_alignment: 0.85,
@@ -246,28 +254,17 @@ fn mean_distance(conic: &Conic, points: &[Point2]) -> Real {
     points.iter().map(|p| conic.sampson_distance(p)).sum::<Real>() / points.len().max(1) as Real
 }
 
-/// The edge map as a lookup of set pixels, with their gradients.
-struct EdgeLookup {
+/// The thinned edge map with its gradients, as the targets stage reads them.
+struct EdgeLookup<'a> {
     width: i64,
-    height: i64,
-    on: Vec<bool>,
-    gradients: Gradients,
+    map: &'a CurveBuffers,
+    gradients: &'a Gradients,
     min_alignment: f32,
 }
 
-impl EdgeLookup {
-    fn new(edges: &GrayImage, gradients: Gradients, min_alignment: Real) -> Self {
-        Self {
-            width: edges.width() as i64,
-            height: edges.height() as i64,
-            on: edges.as_raw().iter().map(|&p| p > 0).collect(),
-            gradients,
-            min_alignment: min_alignment as f32,
-        }
-    }
-
+impl EdgeLookup<'_> {
     fn get(&self, x: i64, y: i64) -> bool {
-        x >= 0 && y >= 0 && x < self.width && y < self.height && self.on[(y * self.width + x) as usize]
+        self.map.is_set(x, y)
     }
 
     /// An edge pixel whose gradient lies along `normal` (either way) to within the alignment.
@@ -276,9 +273,23 @@ impl EdgeLookup {
             return false;
         }
         let (gx, gy) = self.gradients.at(x, y);
-        let dot = (gx * normal.0 + gy * normal.1).abs();
-        dot >= self.min_alignment * gx.hypot(gy) * normal.0.hypot(normal.1)
+        let dot = gx * normal.0 + gy * normal.1;
+        let a = self.min_alignment;
+        dot * dot >= a * a * (gx * gx + gy * gy) * (normal.0 * normal.0 + normal.1 * normal.1)
     }
+}
+
+/// `n` points of an ellipse at equal steps of its parameter, by rotating (cos t, sin t) one
+/// step at a time instead of calling sin and cos for each.
+fn ellipse_samples(e: &Ellipse, n: usize) -> impl Iterator<Item = Point2> + '_ {
+    let (ds, dc) = (std::f64::consts::TAU / n as Real).sin_cos();
+    let (s, c) = e.angle.sin_cos();
+    (0..n).scan((1.0, 0.0), move |(ct, st), _| {
+        let (x, y) = (e.a * *ct, e.b * *st);
+        let p = Point2::new(e.cx + c * x - s * y, e.cy + s * x + c * y);
+        (*ct, *st) = (*ct * dc - *st * ds, *st * dc + *ct * ds);
+        Some(p)
+    })
 }
 
 /// The conic's gradient at a point: the ellipse's normal direction there.
@@ -294,76 +305,123 @@ fn conic_normal(conic: &Conic, p: &Point2) -> (f32, f32) {
 /// image of more than [`DetectOptions::max_pixels`]; an image smaller than 3x3 has no edges and
 /// gives an empty result.
 pub fn detect_ellipses(image: &GrayImage, options: &DetectOptions) -> Result<Detections, VisionError> {
-    options.validate()?;
-    let pixels = image.width() as u64 * image.height() as u64;
-    if pixels > options.max_pixels {
-        return Err(VisionError::TooLarge {
-            width: image.width(),
-            height: image.height(),
-            max_pixels: options.max_pixels,
-        });
-    }
-    let mut out = Detections::default();
-    if image.width() < 3 || image.height() < 3 {
-        return Ok(out);
-    }
-    let t = Instant::now();
-    let (mut edges, gradients) = edge_map_with_gradients(image, &options.edges)?;
-    out.timings.edges = t.elapsed();
-    let t = Instant::now();
-    thin(&mut edges);
-    out.timings.thinning = t.elapsed();
-    let t = Instant::now();
-    let curves = neat_curves(&edges, &options.curves);
-    out.timings.curves = t.elapsed();
-    out.curves = curves.len();
-    let lookup = EdgeLookup::new(&edges, gradients, options.min_alignment);
-    out.edge_pixels = lookup.on.iter().filter(|p| **p).count();
+    EllipseDetector::new(*options)?.detect(image)
+}
 
-    // Stage 4: fit and describe every curve.
-    let t = Instant::now();
-    let diag = (image.width() as Real).hypot(image.height() as Real);
-    let max_axis = options.max_axis_fraction * diag;
-    let plausible =
-        |e: &Ellipse| e.a.is_finite() && e.b >= options.min_axis && e.a <= max_axis && e.b >= options.min_aspect * e.a;
-    let mut fitted: Vec<FittedCurve> = Vec::new();
-    let min_piece = options.curves.min_length.max(8);
-    for points in curves {
-        elliptic_pieces(points, min_piece, options.max_residual, &plausible, &mut fitted);
+/// The detector with its working buffers: a camera loop that keeps one allocates (almost)
+/// nothing after the first frame, which saves a 1024x768 frame about 3 ms of fresh pages.
+#[derive(Debug, Clone)]
+pub struct EllipseDetector {
+    options: DetectOptions,
+    edges: EdgeBuffers,
+    map: CurveBuffers,
+    stamp: Vec<u32>,
+    epoch: u32,
+}
+
+impl EllipseDetector {
+    /// A detector with these options.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidOption`] for an option out of range.
+    pub fn new(options: DetectOptions) -> Result<Self, VisionError> {
+        options.validate()?;
+        Ok(Self { options, edges: EdgeBuffers::default(), map: CurveBuffers::default(), stamp: Vec::new(), epoch: 0 })
     }
-    fitted.sort_by_key(|c| std::cmp::Reverse(c.points.len()));
-    out.elliptic_curves = fitted.len();
-    out.timings.fitting = t.elapsed();
 
-    // Stage 5: candidates.
-    let t = Instant::now();
-    let candidates = group_candidates(&fitted, options, &plausible);
-    out.candidates = candidates.len();
-    out.timings.grouping = t.elapsed();
+    /// The options.
+    pub fn options(&self) -> &DetectOptions {
+        &self.options
+    }
 
-    // Stage 6: targets.
-    let t = Instant::now();
-    let mut targets: Vec<Detection> = Vec::new();
-    let mut stamp = vec![u32::MAX; lookup.on.len()];
-    for (k, (ellipse, n_curves)) in candidates.iter().enumerate() {
-        if let Some(d) = refine_target(ellipse, *n_curves, &lookup, &mut stamp, k as u32, options, &plausible) {
-            targets.push(d);
+    /// Finds ellipses in a gray image; see [`detect_ellipses`].
+    ///
+    /// # Errors
+    /// As [`detect_ellipses`].
+    pub fn detect(&mut self, image: &GrayImage) -> Result<Detections, VisionError> {
+        let options = &self.options;
+        let pixels = image.width() as u64 * image.height() as u64;
+        if pixels > options.max_pixels {
+            return Err(VisionError::TooLarge {
+                width: image.width(),
+                height: image.height(),
+                max_pixels: options.max_pixels,
+            });
         }
-    }
-    targets.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let mut kept: Vec<Detection> = Vec::new();
-    for d in targets {
-        let duplicate = kept.iter().any(|k| {
-            let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
-            field.contains(&d.ellipse.center()) && k.ellipse.iou(&d.ellipse) >= options.duplicate_iou
-        });
-        if !duplicate {
-            kept.push(d);
+        let mut out = Detections::default();
+        if image.width() < 3 || image.height() < 3 {
+            return Ok(out);
         }
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let t = Instant::now();
+        edge_map_into(image, &options.edges, &mut self.edges)?;
+        out.timings.edges = t.elapsed();
+        let t = Instant::now();
+        self.map.load_pixels(&self.edges.pixels, w, h);
+        self.map.thin();
+        out.timings.thinning = t.elapsed();
+        let t = Instant::now();
+        let curves = self.map.curves(&options.curves);
+        out.timings.curves = t.elapsed();
+        out.curves = curves.len();
+        out.edge_pixels = self.map.count();
+        let lookup = EdgeLookup {
+            width: w as i64,
+            map: &self.map,
+            gradients: &self.edges.gradients,
+            min_alignment: options.min_alignment as f32,
+        };
+
+        // Stage 4: fit and describe every curve.
+        let t = Instant::now();
+        let diag = (image.width() as Real).hypot(image.height() as Real);
+        let max_axis = options.max_axis_fraction * diag;
+        let plausible = |e: &Ellipse| {
+            e.a.is_finite() && e.b >= options.min_axis && e.a <= max_axis && e.b >= options.min_aspect * e.a
+        };
+        let mut fitted: Vec<FittedCurve> = Vec::new();
+        let min_piece = options.curves.min_length.max(8);
+        for points in curves {
+            elliptic_pieces(points, min_piece, options.curve_residual, &plausible, &mut fitted);
+        }
+        fitted.sort_by_key(|c| std::cmp::Reverse(c.points.len()));
+        out.elliptic_curves = fitted.len();
+        out.timings.fitting = t.elapsed();
+
+        // Stage 5: candidates.
+        let t = Instant::now();
+        let candidates = group_candidates(&fitted, options, &plausible);
+        out.candidates = candidates.len();
+        out.timings.grouping = t.elapsed();
+
+        // Stage 6: targets. The stamps of pixels already taken carry an epoch that grows from
+        // pass to pass and frame to frame, so they are never cleared.
+        let t = Instant::now();
+        if self.stamp.len() != w * h || self.epoch > u32::MAX - 1024 {
+            self.stamp.clear();
+            self.stamp.resize(w * h, 0);
+            self.epoch = 0;
+        }
+        let mut targets: Vec<Detection> = Vec::new();
+        for (ellipse, n_curves) in &candidates {
+            let d = refine_target(ellipse, *n_curves, &lookup, &mut self.stamp, &mut self.epoch, options, &plausible);
+            targets.extend(d);
+        }
+        targets.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let mut kept: Vec<Detection> = Vec::new();
+        for d in targets {
+            let duplicate = kept.iter().any(|k| {
+                let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
+                field.contains(&d.ellipse.center()) && k.ellipse.iou(&d.ellipse) >= options.duplicate_iou
+            });
+            if !duplicate {
+                kept.push(d);
+            }
+        }
+        out.ellipses = kept;
+        out.timings.targets = t.elapsed();
+        Ok(out)
     }
-    out.ellipses = kept;
-    out.timings.targets = t.elapsed();
-    Ok(out)
 }
 
 /// Fits a curve; one that its ellipse does not follow (a rim running on into a silhouette
@@ -461,7 +519,7 @@ fn group_candidates(
             joined.extend_from_slice(&cj.points);
             let Ok(c2) = fit_conic_direct(&joined) else { continue };
             let Ok(e2) = c2.to_ellipse() else { continue };
-            if !plausible(&e2) || rms_residual(&c2, &joined) > o.max_residual {
+            if !plausible(&e2) || rms_residual(&c2, &joined) > o.curve_residual {
                 continue;
             }
             // 2. Complementary, in the directions of the joint ellipse.
@@ -510,16 +568,15 @@ fn refine_target(
     curves: usize,
     edges: &EdgeLookup,
     stamp: &mut [u32],
-    id: u32,
+    epoch: &mut u32,
     o: &DetectOptions,
     plausible: &dyn Fn(&Ellipse) -> bool,
 ) -> Option<Detection> {
     let mut ellipse = *candidate;
-    let mut pass_id = id.wrapping_mul(3);
     for _ in 0..2 {
         let conic = ellipse.to_conic();
-        let pixels = pixels_near(&ellipse, &conic, edges, stamp, pass_id, 1.5);
-        pass_id = pass_id.wrapping_add(1);
+        *epoch += 1;
+        let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, 1.5);
         if pixels.len() < 6 {
             return None;
         }
@@ -533,8 +590,7 @@ fn refine_target(
     let conic = ellipse.to_conic();
     let n = (ellipse.perimeter().ceil() as usize).max(16);
     let mut hit = 0;
-    for k in 0..n {
-        let p = ellipse.point_at(std::f64::consts::TAU * k as Real / n as Real);
+    for p in ellipse_samples(&ellipse, n) {
         let (x, y) = (p.x.round() as i64, p.y.round() as i64);
         let normal = conic_normal(&conic, &p);
         if (-1..=1).any(|dy| (-1..=1).any(|dx| edges.aligned(x + dx, y + dy, normal))) {
@@ -542,7 +598,8 @@ fn refine_target(
         }
     }
     let support = hit as Real / n as Real;
-    let pixels = pixels_near(&ellipse, &conic, edges, stamp, pass_id, 1.5);
+    *epoch += 1;
+    let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, 1.5);
     let residual = rms_residual(&conic, &pixels);
     if support < o.min_support || !(residual <= o.max_residual) {
         return None;
@@ -560,11 +617,12 @@ fn pixels_near(
     pass: u32,
     tol: Real,
 ) -> Vec<Point2> {
-    let n = (ellipse.perimeter().ceil() as usize).max(16);
-    let r = tol.ceil() as i64 + 1;
+    // Samples two pixels apart with windows reaching `tol` (and one pixel along the curve)
+    // each way cover the band.
+    let n = ((ellipse.perimeter() / 2.0).ceil() as usize).max(16);
+    let r = tol.ceil() as i64;
     let mut out = Vec::new();
-    for k in 0..n {
-        let p = ellipse.point_at(std::f64::consts::TAU * k as Real / n as Real);
+    for p in ellipse_samples(ellipse, n) {
         let (x0, y0) = (p.x.round() as i64, p.y.round() as i64);
         for y in y0 - r..=y0 + r {
             for x in x0 - r..=x0 + r {

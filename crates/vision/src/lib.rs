@@ -20,6 +20,6 @@ pub mod eval;
 pub mod fit;
 pub mod pistons;
 
-pub use detect::{detect_ellipses, DetectOptions, Detection, Detections};
+pub use detect::{detect_ellipses, DetectOptions, Detection, Detections, EllipseDetector};
 pub use error::VisionError;
 pub use fit::fit_ellipse_direct;
