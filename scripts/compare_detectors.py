@@ -2,9 +2,10 @@
 """binpick's ellipse detector beside OpenCV's, on the same images, scored the same way.
 
 Detectors:
-- binpick: `binpick detect ellipses --json --timings` (time: the detector's own total, image
-  loading excluded);
-- OpenCV EdgeDrawing (EDCircles ellipses, `cv2.ximgproc`): detectEdges + detectEllipses;
+- binpick: `binpick detect ellipses --json --timings --repeat 5` (time: the median of the
+  detector's own totals over 5 runs with its buffers kept, image loading excluded);
+- OpenCV EdgeDrawing (EDCircles ellipses, `cv2.ximgproc`): detectEdges + detectEllipses, the
+  median of 5 runs on one EdgeDrawing object;
 - OpenCV Canny + findContours + fitEllipseDirect on each contour of 20+ points, kept when the
   contour follows its fit (RMS distance under 1.5 px): the direct fit on curves, without
   grouping;
@@ -14,9 +15,10 @@ All run on one thread.
 
 Images: simulated conveyor scenes (`binpick sim conveyor`, 8 pistons, 4 lying, 3 bars, noise
 σ 8, blur σ 1) and the real photographs in crates/vision/tests/fixtures/real/. Scoring: greedy
-matching at IoU ≥ 0.8; on the simulated scenes a true ellipse counts when at most 30 %
-occluded, at least 10 px in semi-minor axis and not the crown band's seam (others are "don't
-care"), as in crates/vision/examples/conveyor_eval.rs.
+matching at IoU ≥ 0.8; on the simulated scenes a true ellipse counts when at most 30 % of it
+is occluded and at most 30 % faint (no contrast in the noise-free image), it is at least 10 px
+in semi-minor axis and it is not the crown band's seam (others are "don't care"), as in
+crates/vision/examples/conveyor_eval.rs.
 
     cargo build --release -p binpick
     pip install opencv-contrib-python-headless scikit-image
@@ -39,6 +41,8 @@ import numpy as np
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 BINPICK = os.path.join(ROOT, "target", "release", "binpick")
 REAL = os.path.join(ROOT, "crates", "vision", "tests", "fixtures", "real")
+# Each detector runs this many times per image; the median time is reported.
+REPEAT = 5
 
 
 def iou(e1, e2):
@@ -82,7 +86,8 @@ def match(truth, found):
 
 
 def binpick(path):
-    out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", path], capture_output=True, text=True, check=True)
+    out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", "--repeat", str(REPEAT), path],
+                         capture_output=True, text=True, check=True)
     total = float(re.search(r"total\s+([0-9.]+) ms", out.stderr).group(1))
     return [(e["cx"], e["cy"], e["a"], e["b"], e["angle"]) for e in json.loads(out.stdout)], total
 
@@ -99,10 +104,13 @@ def edge_drawing(image):
     p = cv2.ximgproc_EdgeDrawing_Params()
     p.PFmode = False
     ed.setParams(p)
-    t = time.perf_counter()
-    ed.detectEdges(image)
-    found = ed.detectEllipses()
-    ms = (time.perf_counter() - t) * 1e3
+    times = []
+    for _ in range(REPEAT):
+        t = time.perf_counter()
+        ed.detectEdges(image)
+        found = ed.detectEllipses()
+        times.append((time.perf_counter() - t) * 1e3)
+    ms = statistics.median(times)
     out = []
     for cx, cy, r, a, b, deg in ([] if found is None else found.reshape(-1, 6)):
         out.append((cx, cy, r, r, 0.0) if r > 0 else to_ellipse(cx, cy, a, b, deg))
@@ -171,7 +179,8 @@ def datasets(scenes, tmp):
         t = []
         for p in truth["pistons"]:
             for e in p["ellipses"]:
-                counts = e["occluded_fraction"] <= 0.3 and e["kind"] != "shoulder" and e["b"] >= 10
+                counts = (e["occluded_fraction"] <= 0.3 and e["faint_fraction"] <= 0.3
+                          and e["kind"] != "shoulder" and e["b"] >= 10)
                 t.append(((e["cx"], e["cy"], e["a"], e["b"], e["angle"]), counts))
         sim.append((os.path.join(d, "image.png"), t))
     real = []

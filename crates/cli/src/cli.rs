@@ -50,6 +50,10 @@ pub struct DetectEllipsesArgs {
     /// Print each stage's time to stderr.
     #[arg(long)]
     pub timings: bool,
+    /// Run the detector this many times (keeping its buffers, as a camera loop does) and
+    /// report the run with the median total time (1 to 1000).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub repeat: usize,
     /// Fraction of the perimeter that edge pixels must support (default 0.6).
     #[arg(long, value_name = "FRACTION")]
     pub min_support: Option<f64>,

@@ -9,7 +9,7 @@ use binpick_core::{Ellipse, Real};
 use binpick_io::json::EllipseJson;
 use binpick_sim::shapes::PistonParams;
 use binpick_vision::pistons::{classify_pistons, PistonDetection, PistonModel, PistonOptions};
-use binpick_vision::{detect_ellipses, DetectOptions, Detections, VisionError};
+use binpick_vision::{detect_ellipses, DetectOptions, Detections, EllipseDetector, VisionError};
 use image::{GrayImage, Rgb, RgbImage};
 use serde::Serialize;
 
@@ -27,11 +27,29 @@ fn options(min_support: Option<f64>, max_residual: Option<f64>) -> DetectOptions
     o
 }
 
-fn detect(image: &GrayImage, o: &DetectOptions) -> anyhow::Result<Detections> {
-    detect_ellipses(image, o).map_err(|e| match e {
+fn user_error(e: VisionError) -> anyhow::Error {
+    match e {
         VisionError::InvalidOption { .. } | VisionError::TooLarge { .. } => bad_input(e),
         other => anyhow::Error::new(other),
-    })
+    }
+}
+
+fn detect(image: &GrayImage, o: &DetectOptions) -> anyhow::Result<Detections> {
+    detect_ellipses(image, o).map_err(user_error)
+}
+
+/// Runs the detector `repeat` times with one set of buffers; the run with the median time.
+fn detect_repeated(image: &GrayImage, o: &DetectOptions, repeat: usize) -> anyhow::Result<Detections> {
+    if !(1..=1000).contains(&repeat) {
+        return Err(bad_input(anyhow::anyhow!("--repeat {repeat}: must be 1 to 1000")));
+    }
+    let mut detector = EllipseDetector::new(*o).map_err(user_error)?;
+    let mut runs = Vec::with_capacity(repeat);
+    for _ in 0..repeat {
+        runs.push(detector.detect(image).map_err(user_error)?);
+    }
+    runs.sort_by_key(|d| d.timings.total());
+    Ok(runs.swap_remove(repeat / 2))
 }
 
 fn print_timings(d: &Detections, image: &GrayImage) {
@@ -54,8 +72,11 @@ fn print_timings(d: &Detections, image: &GrayImage) {
 /// `binpick detect ellipses`.
 pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let found = detect(&image, &options(a.min_support, a.max_residual))?;
+    let found = detect_repeated(&image, &options(a.min_support, a.max_residual), a.repeat)?;
     if a.timings {
+        if a.repeat > 1 {
+            eprintln!("median of {} runs with the detector's buffers kept:", a.repeat);
+        }
         print_timings(&found, &image);
     }
     if let Some(out) = &a.overlay {

@@ -114,6 +114,10 @@ pub struct EllipseTruth {
     pub angle: Real,
     /// Fraction of the edge hidden by other surfaces or outside the image.
     pub occluded_fraction: Real,
+    /// Fraction of the edge, in view or not, across which the noise-free image changes by less
+    /// than 12 grey levels (two surfaces shaded alike, such as a lying piston's crown turned
+    /// from the light against the dark belt): an edge no image shows, hidden or not.
+    pub faint_fraction: Real,
 }
 
 /// Ground truth of one piston.
@@ -315,6 +319,8 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         let gradient = 1.0 + tilt * (u / w as Real - 0.5) - 0.1 * (v / h as Real - 0.5);
         *px = (base * gain * gradient).round().clamp(0.0, 255.0) as u8;
     }
+    // The noise-free shading, for the contrast of each edge.
+    let clean = img.clone();
     if o.blur_sigma > 0.0 {
         img = image::imageops::blur(&img, o.blur_sigma as f32);
     }
@@ -355,6 +361,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
                 continue;
             }
             let occluded = occluded_fraction(cam, &buf.depth, &t_cam_part, &c, &n, r);
+            let faint = faint_fraction(&clean, &e);
             ellipses.push(EllipseTruth {
                 kind,
                 cx: e.cx,
@@ -363,6 +370,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
                 b: e.b,
                 angle: e.angle,
                 occluded_fraction: occluded,
+                faint_fraction: faint,
             });
         }
         let centre_world =
@@ -380,6 +388,32 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
     let truth =
         ConveyorTruth { seed: o.seed, t_world_cam: binpick_core::pose_to_rows(&t_world_cam), piston: *p, pistons };
     Ok(ConveyorScene { camera: *cam, image: img, truth })
+}
+
+/// Share of 360 points of an image ellipse across which the noise-free image `clean`
+/// changes by less than 12 grey levels between 2 px inside and 2 px outside (points off the
+/// image count as faint).
+fn faint_fraction(clean: &GrayImage, e: &binpick_core::Ellipse) -> Real {
+    let (w, h) = (clean.width() as Real, clean.height() as Real);
+    let at = |p: Point2| -> Option<Real> {
+        let (u, v) = (p.x.round(), p.y.round());
+        (u >= 0.0 && v >= 0.0 && u < w && v < h).then(|| clean.get_pixel(u as u32, v as u32)[0] as Real)
+    };
+    let conic = e.to_conic();
+    let [ca, cb, cc, cd, ce, _] = conic.coeffs;
+    let samples = 360;
+    let mut faint = 0;
+    for k in 0..samples {
+        let p = e.point_at(std::f64::consts::TAU * k as Real / samples as Real);
+        let n = Vector3::new(2.0 * ca * p.x + cb * p.y + cd, cb * p.x + 2.0 * cc * p.y + ce, 0.0);
+        let n = if n.norm() > 0.0 { n.normalize() } else { Vector3::x() };
+        let d = Point2::new(n.x, n.y).coords * 2.0;
+        match (at(p + d), at(p - d)) {
+            (Some(a), Some(b)) if (a - b).abs() >= 12.0 => {}
+            _ => faint += 1,
+        }
+    }
+    faint as Real / samples as Real
 }
 
 /// Share of 720 points of a circle (part frame) that are hidden or outside the image.

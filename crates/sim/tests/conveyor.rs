@@ -41,10 +41,14 @@ fn ellipses_sit_on_the_edges_they_describe() {
             match (piston.facing, e.kind) {
                 // The dark cavity or bore inside, the bright metal outside.
                 ("up", "cavity_rim") | ("forward", "pin_hole") => {
-                    assert!(outer - inner > 40.0, "{}: in {inner} out {outer}", e.kind)
+                    assert!(outer - inner > 40.0, "{}: in {inner} out {outer}", e.kind);
+                    assert!(e.faint_fraction < 0.02, "{e:?}");
                 }
                 // The bright rim inside, the dark belt outside.
-                ("up", "outer_rim") => assert!(inner - outer > 40.0, "{}: in {inner} out {outer}", e.kind),
+                ("up", "outer_rim") => {
+                    assert!(inner - outer > 40.0, "{}: in {inner} out {outer}", e.kind);
+                    assert!(e.faint_fraction < 0.02, "{e:?}");
+                }
                 // The rims of a lying piston's ends, seen obliquely, have no single contrast.
                 ("forward", "outer_rim" | "cavity_rim" | "crown_rim" | "shoulder") => {}
                 other => panic!("unexpected visible edge {other:?}"),

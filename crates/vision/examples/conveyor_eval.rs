@@ -1,6 +1,6 @@
 //! The ellipse detector on simulated conveyor scenes: precision, recall and F against the
-//! exact ground truth (IoU ≥ 0.8, greedy; ellipses more than 30 % occluded, thinner than 10 px
-//! (semi-minor axis) or on the crown band's 1.5 mm shoulder seam are "don't care"),
+//! exact ground truth (IoU ≥ 0.8, greedy; ellipses more than 30 % occluded or faint, thinner
+//! than 10 px (semi-minor axis) or on the crown band's 1.5 mm shoulder seam are "don't care"),
 //! per-stage timings, and the misses.
 //!
 //! `cargo run --release -p binpick-vision --example conveyor_eval -- [SCENES] [OCCLUDERS] [JPEG]`
@@ -10,12 +10,14 @@ use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions};
 use binpick_vision::eval::{match_ellipses, MatchCounts};
 use binpick_vision::{detect_ellipses, DetectOptions};
 
-/// Whether a true ellipse counts: at most 30 % occluded, not the shoulder seam, and a minor
+/// Whether a true ellipse counts: at most 30 % occluded and at most 30 % faint (no contrast in
+/// the noise-free image: a lying piston's crown turned from the light against the belt), not
+/// the shoulder seam, and a minor
 /// semi-axis of at least 10 px (below that the end faces of lying pistons are seen nearly
 /// edge-on and their outer and cavity rims lie 1–2 px apart: IoU ≥ 0.8 asks for more than the
 /// edges can tell).
 fn counts(e: &binpick_sim::conveyor::EllipseTruth) -> bool {
-    e.occluded_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
+    e.occluded_fraction <= 0.3 && e.faint_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
 }
 
 fn main() {
@@ -66,6 +68,7 @@ fn main() {
         let m = match_ellipses(&truth, &detected, 0.8);
         for p in &scene.truth.pistons {
             for e in p.ellipses.iter().filter(|e| e.occluded_fraction <= 0.3 && e.kind != "shoulder") {
+                let faint = if e.faint_fraction > 0.3 { " (faint, don't care)" } else { "" };
                 let band = if e.b < 10.0 {
                     " (b < 10 px, don't care)"
                 } else if e.b < 16.0 {
@@ -74,7 +77,7 @@ fn main() {
                     ""
                 };
                 let t = Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth");
-                let key = format!("{} {}{band}", p.facing, e.kind);
+                let key = format!("{} {}{band}{faint}", p.facing, e.kind);
                 let entry = per_kind.entry(key).or_default();
                 entry.0 += 1;
                 entry.1 += detected.iter().any(|d| d.iou(&t) >= 0.8) as usize;

@@ -34,6 +34,8 @@ pub struct CurveDescriptor {
     pub directions: [bool; 8],
     /// Fraction of the ellipse's parameter range covered by the curve, in [0, 1].
     pub integrity: Real,
+    /// Which of 64 equal bins of the ellipse's parameter range the curve covers (bit k: bin k).
+    pub bins: u64,
 }
 
 fn angle_from(c: &Point2, p: &Point2) -> Real {
@@ -55,11 +57,11 @@ impl CurveDescriptor {
         let c = ellipse.center();
         let tau = std::f64::consts::TAU;
         let mut directions = [false; 8];
-        let mut bins = [false; 64];
+        let mut bins = 0u64;
         for p in curve {
             let t = ellipse.parameter_of(p).rem_euclid(tau);
             directions[((t / tau * 8.0) as usize).min(7)] = true;
-            bins[((t / tau * 64.0) as usize).min(63)] = true;
+            bins |= 1 << ((t / tau * 64.0) as usize).min(63);
         }
         let (first, last) = (curve.first().copied().unwrap_or(c), curve.last().copied().unwrap_or(c));
         Self {
@@ -67,7 +69,8 @@ impl CurveDescriptor {
             theta1: angle_from(&c, &first),
             theta2: angle_from(&c, &last),
             directions,
-            integrity: bins.iter().filter(|b| **b).count() as Real / 64.0,
+            integrity: bins.count_ones() as Real / 64.0,
+            bins,
         }
     }
 

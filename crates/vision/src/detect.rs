@@ -14,10 +14,13 @@
 //!    `max(2 closeness, 3)` px of a group member's end (the two halves of a thin ellipse, cut
 //!    apart at its pointed tips);
 //! 2. **consistent**: the joint direct fit of the group and the curve follows every pixel (RMS
-//!    residual within [`DetectOptions::max_residual`]);
-//! 3. **complementary**: the share of the curve's directions that the group already covers is
-//!    at most [`DetectOptions::beta`] (eqs. 3–4: `1 − μ(j−i)/μ(j)`), both measured around the
-//!    joint ellipse.
+//!    residual within [`DetectOptions::curve_residual`], and within 0.5 px of the better of the
+//!    separate fits: arcs of two concentric rims fit one ellipse to a pixel or two, but much
+//!    worse than each fits its own);
+//! 3. **complementary**: the share of the curve's extent that the group already covers is at
+//!    most [`DetectOptions::beta`] (eqs. 3–4: `1 − μ(j−i)/μ(j)`), both measured around the
+//!    joint ellipse in 64 bins of its parameter (the paper's eight directions are too coarse:
+//!    two arcs that meet within a 45° sector would count as repeating each other).
 //!
 //! The direct fit of a short arc is biased and loose (it shrinks towards the arc's chord), so
 //! the paper's size and closeness tests serve as a loose prefilter and the joint fit decides.
@@ -80,8 +83,8 @@ pub struct DetectOptions {
     pub centre_closeness: Real,
     /// Size similarity of eqs. 1–2: every compared ratio of axes above this (default 0.6).
     pub eta: Real,
-    /// Direction complementarity of eqs. 3–4: at most this share of shared directions
-    /// (default 0.34: two curves may share a sector at their meeting points).
+    /// Direction complementarity of eqs. 3–4: at most this share of a curve's extent may
+    /// repeat the group's (default 0.34; measured in 64 bins of the ellipse's parameter).
     pub beta: Real,
     /// Group integrity of eq. 5: a candidate covers more than this many of the eight
     /// directions (default 4).
@@ -309,7 +312,7 @@ pub fn detect_ellipses(image: &GrayImage, options: &DetectOptions) -> Result<Det
 }
 
 /// The detector with its working buffers: a camera loop that keeps one allocates (almost)
-/// nothing after the first frame, which saves a 1024x768 frame about 3 ms of fresh pages.
+/// nothing after the first frame.
 #[derive(Debug, Clone)]
 pub struct EllipseDetector {
     options: DetectOptions,
@@ -454,6 +457,9 @@ fn elliptic_pieces(
     }
 }
 
+/// How much worse (RMS, pixels) a joint fit may follow the pixels than the separate fits.
+const JOINT_SLACK: Real = 0.5;
+
 /// Stage 5: groups of complementary curves (module docs) → (ellipse, number of curves).
 fn group_candidates(
     curves: &[FittedCurve],
@@ -519,7 +525,12 @@ fn group_candidates(
             joined.extend_from_slice(&cj.points);
             let Ok(c2) = fit_conic_direct(&joined) else { continue };
             let Ok(e2) = c2.to_ellipse() else { continue };
-            if !plausible(&e2) || rms_residual(&c2, &joined) > o.curve_residual {
+            // The joint fit must follow the pixels nearly as well as the better separate fit
+            // did: two arcs of concentric rims a few pixels apart fit one ellipse within a
+            // couple of pixels, but much worse than either fits its own.
+            let alone = rms_residual(&conic, &points).min(rms_residual(&cj.desc.ellipse.to_conic(), &cj.points));
+            let joint = rms_residual(&c2, &joined);
+            if !plausible(&e2) || joint > o.curve_residual || joint > alone + JOINT_SLACK {
                 continue;
             }
             // 2. Complementary, in the directions of the joint ellipse.
@@ -545,15 +556,16 @@ fn group_candidates(
     out
 }
 
-/// Share of a curve's directions that a group already covers (the complement of eq. 3's
-/// μ(j−i)/μ(j)): 0 when the curve adds only new directions.
+/// Share of a curve's extent that a group already covers (the complement of eq. 3's
+/// μ(j−i)/μ(j)): 0 when the curve adds only new directions. Measured in the 64 bins of the
+/// ellipse's parameter rather than the paper's eight directions, so that two arcs that merely
+/// meet (they share the bin where one ends and the other starts) are not taken for repeats.
 fn directions_repeated(curve: &CurveDescriptor, group: &CurveDescriptor) -> Real {
-    let n = curve.effective_directions();
+    let n = curve.bins.count_ones();
     if n == 0 {
         return 1.0;
     }
-    let inter = (0..8).filter(|&k| curve.directions[k] && group.directions[k]).count();
-    inter as Real / n as Real
+    (curve.bins & group.bins).count_ones() as Real / n as Real
 }
 
 /// Half the width and height of an ellipse's axis-aligned bounding box.
@@ -573,10 +585,10 @@ fn refine_target(
     plausible: &dyn Fn(&Ellipse) -> bool,
 ) -> Option<Detection> {
     let mut ellipse = *candidate;
-    for _ in 0..2 {
+    for tol in [3.0, 2.0, 1.5, 1.0] {
         let conic = ellipse.to_conic();
         *epoch += 1;
-        let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, 1.5);
+        let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, tol);
         if pixels.len() < 6 {
             return None;
         }

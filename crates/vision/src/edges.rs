@@ -230,7 +230,7 @@ pub fn edge_map_with_gradients(
 }
 
 /// Reusable buffers of [`edge_map_into`]: a camera loop that keeps them allocates nothing
-/// after the first frame (fresh pages cost a 1024x768 map about 2 ms of page faults).
+/// after the first frame.
 #[derive(Debug, Clone)]
 pub struct EdgeBuffers {
     /// The gradients of the last image.

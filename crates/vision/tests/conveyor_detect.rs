@@ -1,8 +1,9 @@
 //! The detector and the piston classifier on simulated conveyor scenes (noise σ 8, blur σ 1,
 //! bars hiding parts of the rims), against the exact ground truth.
 //!
-//! Scoring: IoU ≥ 0.8, greedy; a true ellipse counts when at most 30 % occluded, at least 10 px
-//! in semi-minor axis and not the crown band's shoulder seam; the others are "don't care".
+//! Scoring: IoU ≥ 0.8, greedy; a true ellipse counts when at most 30 % occluded and 30 % faint
+//! (no contrast in the noise-free image), at least 10 px in semi-minor axis and not the crown
+//! band's shoulder seam; the others are "don't care".
 //! The full evaluation, with figures, is `examples/conveyor_eval.rs`.
 
 use binpick_core::{Ellipse, Real};
@@ -12,7 +13,7 @@ use binpick_vision::pistons::{classify_pistons, Facing, PistonModel, PistonOptio
 use binpick_vision::{detect_ellipses, DetectOptions};
 
 fn counts(e: &EllipseTruth) -> bool {
-    e.occluded_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
+    e.occluded_fraction <= 0.3 && e.faint_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
 }
 
 fn scene(seed: u64) -> binpick_sim::conveyor::ConveyorScene {
