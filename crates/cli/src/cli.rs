@@ -60,6 +60,10 @@ pub struct DetectEllipsesArgs {
     /// Largest RMS distance of an ellipse's edge pixels, pixels (default 1.5).
     #[arg(long, value_name = "PX")]
     pub max_residual: Option<f64>,
+    /// Keep only ellipses whose contrast runs one way along this share of their support
+    /// (0.9-0.95 for parts on a plain background; default 0, off).
+    #[arg(long, value_name = "FRACTION")]
+    pub min_polarity: Option<f64>,
 }
 
 /// Arguments of `binpick detect pistons`.

@@ -16,8 +16,11 @@ use serde::Serialize;
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
 use crate::{bad_input, emit};
 
-fn options(min_support: Option<f64>, max_residual: Option<f64>) -> DetectOptions {
+fn options(min_support: Option<f64>, max_residual: Option<f64>, min_polarity: Option<f64>) -> DetectOptions {
     let mut o = DetectOptions::default();
+    if let Some(v) = min_polarity {
+        o.min_polarity = v;
+    }
     if let Some(v) = min_support {
         o.min_support = v;
     }
@@ -72,7 +75,7 @@ fn print_timings(d: &Detections, image: &GrayImage) {
 /// `binpick detect ellipses`.
 pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let found = detect_repeated(&image, &options(a.min_support, a.max_residual), a.repeat)?;
+    let found = detect_repeated(&image, &options(a.min_support, a.max_residual, a.min_polarity), a.repeat)?;
     if a.timings {
         if a.repeat > 1 {
             eprintln!("median of {} runs with the detector's buffers kept:", a.repeat);
@@ -93,7 +96,7 @@ pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
             let e = d.ellipse;
             let _ = writeln!(
                 text,
-                "{i:3}  centre ({:7.1}, {:7.1})  a {:6.1}  b {:6.1}  angle {:6.1}°  score {:.3}  support {:.2}  residual {:.2} px",
+                "{i:3}  centre ({:7.1}, {:7.1})  a {:6.1}  b {:6.1}  angle {:6.1}°  score {:.3}  support {:.2}  residual {:.2} px  polarity {:.2}",
                 e.cx,
                 e.cy,
                 e.a,
@@ -101,7 +104,8 @@ pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
                 e.angle.to_degrees(),
                 d.score,
                 d.support,
-                d.residual
+                d.residual,
+                d.polarity
             );
         }
     }
@@ -162,7 +166,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let found = detect(&image, &options(a.min_support, None))?;
+    let found = detect(&image, &options(a.min_support, None, None))?;
     let pistons = classify_pistons(&image, &found.ellipses, &PistonOptions { model, ..Default::default() });
     if let Some(out) = &a.overlay {
         let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();

@@ -30,6 +30,9 @@ fn main() {
     if let Some(v) = env("MAX_RESIDUAL") {
         options.max_residual = v;
     }
+    if let Some(v) = env("MIN_POLARITY") {
+        options.min_polarity = v;
+    }
     if let Some(v) = env("MIN_AXIS") {
         options.min_axis = v;
     }
@@ -65,6 +68,12 @@ fn main() {
             .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).expect("truth"), counts(e)))
             .collect();
         let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        if std::env::var("POLARITY").is_ok() {
+            for d in &found.ellipses {
+                let best = truth.iter().map(|(t, _)| d.ellipse.iou(t)).fold(0.0, Real::max);
+                println!("polarity {:.2} {}", d.polarity, if best >= 0.8 { "match" } else { "false" });
+            }
+        }
         let m = match_ellipses(&truth, &detected, 0.8);
         for p in &scene.truth.pistons {
             for e in p.ellipses.iter().filter(|e| e.occluded_fraction <= 0.3 && e.kind != "shoulder") {

@@ -36,7 +36,8 @@
 //! (within [`DetectOptions::min_alignment`] of its normal; an edge that merely passes near, a
 //! bar's side or a shading contour, does not support it), its **residual** the RMS Sampson
 //! distance of those pixels. Targets with support of at least [`DetectOptions::min_support`]
-//! and a residual within [`DetectOptions::max_residual`] are kept, scored
+//! and a residual within [`DetectOptions::max_residual`] (and, if asked, a contrast of one
+//! sign along at least [`DetectOptions::min_polarity`] of the support) are kept, scored
 //! `support / (1 + residual²)`, and duplicates removed: a target whose centre lies within the
 //! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
 //! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse.
@@ -101,6 +102,11 @@ pub struct DetectOptions {
     /// An edge pixel supports an ellipse only if its gradient is within acos(this) of the
     /// ellipse's normal there (default 0.85, about 32°).
     pub min_alignment: Real,
+    /// Smallest [`Detection::polarity`] kept (default 0: off). A rim against a uniform
+    /// background keeps one contrast all round (polarity 1); chance ellipses in texture mix
+    /// both. Raise it (0.9–0.95) for parts on a plain tray; leave it off where a rim's
+    /// background changes from darker to brighter than the part.
+    pub min_polarity: Real,
     /// Largest image, pixels (default 100 Mpx: the detector needs about 12 bytes a pixel).
     pub max_pixels: u64,
 }
@@ -125,6 +131,7 @@ impl Default for DetectOptions {
             field: 0.25,
             duplicate_iou: 0.8,
             min_alignment: 0.85,
+            min_polarity: 0.0,
             max_pixels: 100_000_000,
         }
     }
@@ -147,6 +154,7 @@ impl DetectOptions {
             ("field", self.field),
             ("duplicate_iou", self.duplicate_iou),
             ("min_alignment", self.min_alignment),
+            ("min_polarity", self.min_polarity),
         ];
         for (name, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -182,6 +190,9 @@ pub struct Detection {
     pub support: Real,
     /// RMS Sampson distance of the supporting edge pixels, pixels.
     pub residual: Real,
+    /// Share of the supporting samples whose contrast runs the majority's way (brighter inside,
+    /// or brighter outside), in [0.5, 1].
+    pub polarity: Real,
     /// Number of neat curves the candidate was grouped from.
     pub curves: usize,
 }
@@ -272,13 +283,26 @@ impl EdgeLookup<'_> {
 
     /// An edge pixel whose gradient lies along `normal` (either way) to within the alignment.
     fn aligned(&self, x: i64, y: i64, normal: (f32, f32)) -> bool {
+        self.polarity(x, y, normal) != 0
+    }
+
+    /// +1 (brighter outside) or −1 (brighter inside) for an aligned edge pixel, 0 otherwise.
+    fn polarity(&self, x: i64, y: i64, normal: (f32, f32)) -> i8 {
         if !self.get(x, y) {
-            return false;
+            return 0;
         }
         let (gx, gy) = self.gradients.at(x, y);
         let dot = gx * normal.0 + gy * normal.1;
         let a = self.min_alignment;
-        dot * dot >= a * a * (gx * gx + gy * gy) * (normal.0 * normal.0 + normal.1 * normal.1)
+        if dot * dot >= a * a * (gx * gx + gy * gy) * (normal.0 * normal.0 + normal.1 * normal.1) {
+            if dot > 0.0 {
+                1
+            } else {
+                -1
+            }
+        } else {
+            0
+        }
     }
 }
 
@@ -601,22 +625,31 @@ fn refine_target(
     // Validation.
     let conic = ellipse.to_conic();
     let n = (ellipse.perimeter().ceil() as usize).max(16);
-    let mut hit = 0;
+    let (mut brighter_out, mut brighter_in) = (0usize, 0usize);
     for p in ellipse_samples(&ellipse, n) {
         let (x, y) = (p.x.round() as i64, p.y.round() as i64);
         let normal = conic_normal(&conic, &p);
-        if (-1..=1).any(|dy| (-1..=1).any(|dx| edges.aligned(x + dx, y + dy, normal))) {
-            hit += 1;
+        let sign = (-1..=1)
+            .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
+            .map(|(dx, dy)| edges.polarity(x + dx, y + dy, normal))
+            .find(|s| *s != 0)
+            .unwrap_or(0);
+        match sign {
+            1 => brighter_out += 1,
+            -1 => brighter_in += 1,
+            _ => {}
         }
     }
+    let hit = brighter_out + brighter_in;
     let support = hit as Real / n as Real;
+    let polarity = brighter_out.max(brighter_in) as Real / hit.max(1) as Real;
     *epoch += 1;
     let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, 1.5);
     let residual = rms_residual(&conic, &pixels);
-    if support < o.min_support || !(residual <= o.max_residual) {
+    if support < o.min_support || !(residual <= o.max_residual) || polarity < o.min_polarity {
         return None;
     }
-    Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, curves })
+    Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves })
 }
 
 /// Edge pixels within `tol` (Sampson distance) of an ellipse, each once (`stamp` marks those
