@@ -75,21 +75,14 @@ pub struct CurveBuffers {
 impl CurveBuffers {
     /// Loads a row-major edge map (non-zero = set) of `width` x `height`.
     pub fn load(&mut self, edges: &[u8], width: usize, height: usize) {
-        self.width = width;
-        self.height = height;
-        let pw = width + 2;
-        self.grid.clear();
-        self.grid.resize(pw * (height + 2), 0);
-        self.set.clear();
+        self.reset(width, height);
         if width == 0 {
             return;
         }
         for (y, row) in edges.chunks_exact(width).take(height).enumerate() {
             for (x, &p) in row.iter().enumerate() {
                 if p > 0 {
-                    let k = (y + 1) * pw + x + 1;
-                    self.grid[k] = 1;
-                    self.set.push(k);
+                    self.mark(y * width + x);
                 }
             }
         }
@@ -98,20 +91,28 @@ impl CurveBuffers {
     /// Loads an edge map given as its set pixels (row-major indices, increasing) of a
     /// `width` x `height` image.
     pub fn load_pixels(&mut self, pixels: &[usize], width: usize, height: usize) {
-        self.width = width;
-        self.height = height;
-        let pw = width + 2;
-        self.grid.clear();
-        self.grid.resize(pw * (height + 2), 0);
-        self.set.clear();
+        self.reset(width, height);
         if width == 0 {
             return;
         }
         for &i in pixels {
-            let k = (i / width + 1) * pw + i % width + 1;
-            self.grid[k] = 1;
-            self.set.push(k);
+            self.mark(i);
         }
+    }
+
+    fn reset(&mut self, width: usize, height: usize) {
+        self.width = width;
+        self.height = height;
+        self.grid.clear();
+        self.grid.resize((width + 2) * (height + 2), 0);
+        self.set.clear();
+    }
+
+    /// Sets the pixel of row-major index `i` (of the unpadded image).
+    fn mark(&mut self, i: usize) {
+        let k = (i / self.width + 1) * (self.width + 2) + i % self.width + 1;
+        self.grid[k] = 1;
+        self.set.push(k);
     }
 
     /// Whether pixel (x, y) is set.
@@ -322,15 +323,8 @@ fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::draw_filled;
     use binpick_core::Ellipse;
-
-    fn draw_filled(img: &mut GrayImage, e: &Ellipse, value: u8) {
-        for (x, y, p) in img.enumerate_pixels_mut() {
-            if e.contains(&Point2::new(x as Real, y as Real)) {
-                *p = image::Luma([value]);
-            }
-        }
-    }
 
     #[test]
     fn thinning_makes_one_pixel_lines() {

@@ -29,8 +29,9 @@
 //! directions and at least [`DetectOptions::min_integrity`] of the ellipse (eq. 5); a single
 //! near-complete curve is the paper's "direct" candidate, a group of one.
 //!
-//! **Targets.** Each candidate is refitted on every aligned edge pixel within 1.5 px of it (junction
-//! pixels and short curves included: "the best matched target of each edge pixel"), twice,
+//! **Targets.** Each candidate is refitted on every aligned edge pixel within 3 px of it, then
+//! within 1.5 px of the refit (junction pixels and short curves included: "the best matched
+//! target of each edge pixel"),
 //! then validated: its **support** is the fraction of its perimeter (one sample a pixel) with an
 //! edge pixel within one pixel (the 3x3 neighbourhood) whose gradient runs across the ellipse
 //! (within [`DetectOptions::min_alignment`] of its normal; an edge that merely passes near, a
@@ -609,7 +610,9 @@ fn refine_target(
     plausible: &dyn Fn(&Ellipse) -> bool,
 ) -> Option<Detection> {
     let mut ellipse = *candidate;
-    for tol in [3.0, 2.0, 1.5, 1.0] {
+    // A wide band first lets a candidate fitted to part of its rim (the direct fit of an arc
+    // shrinks towards its chord) reach the rest of it; the narrow one then drops strays.
+    for tol in [3.0, 1.5] {
         let conic = ellipse.to_conic();
         *epoch += 1;
         let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, tol);
@@ -692,14 +695,7 @@ fn pixels_near(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn draw_filled(img: &mut GrayImage, e: &Ellipse, value: u8) {
-        for (x, y, p) in img.enumerate_pixels_mut() {
-            if e.contains(&Point2::new(x as Real, y as Real)) {
-                *p = image::Luma([value]);
-            }
-        }
-    }
+    use crate::test_util::draw_filled;
 
     #[test]
     fn finds_separate_and_concentric_ellipses() {
@@ -733,6 +729,14 @@ mod tests {
         let found = detect_ellipses(&img, &DetectOptions::default()).unwrap();
         let best = found.ellipses.iter().find(|d| d.ellipse.iou(&e) > 0.95);
         assert!(best.is_some(), "{:?}", found.ellipses);
+    }
+
+    #[test]
+    fn an_image_over_the_size_limit_is_an_error() {
+        let o = DetectOptions { max_pixels: 100, ..DetectOptions::default() };
+        let err = detect_ellipses(&GrayImage::new(20, 20), &o).unwrap_err();
+        assert!(matches!(err, VisionError::TooLarge { width: 20, height: 20, max_pixels: 100 }), "{err}");
+        assert!(err.to_string().contains("20x20"));
     }
 
     #[test]

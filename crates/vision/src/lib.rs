@@ -23,3 +23,18 @@ pub mod pistons;
 pub use detect::{detect_ellipses, DetectOptions, Detection, Detections, EllipseDetector};
 pub use error::VisionError;
 pub use fit::fit_ellipse_direct;
+
+#[cfg(test)]
+mod test_util {
+    use binpick_core::{Ellipse, Point2, Real};
+    use image::GrayImage;
+
+    /// Paints the pixels whose centres lie inside an ellipse.
+    pub fn draw_filled(img: &mut GrayImage, e: &Ellipse, value: u8) {
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            if e.contains(&Point2::new(x as Real, y as Real)) {
+                *p = image::Luma([value]);
+            }
+        }
+    }
+}
