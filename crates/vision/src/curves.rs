@@ -143,37 +143,61 @@ impl CurveBuffers {
         NEIGHBOURS.map(|(dx, dy)| dy as isize * pw + dx as isize)
     }
 
-    /// Zhang–Suen thinning in place; each sub-iteration visits only the pixels still set and
-    /// decides by a table of the 256 neighbourhoods.
+    /// Zhang–Suen thinning in place, by a table of the 256 neighbourhoods. The first two
+    /// sub-iterations (one of each rule) visit every set pixel; after them a pixel's verdict
+    /// under a rule can change only where a neighbour went since that rule last ran, so each
+    /// sub-iteration visits just the neighbours of the pixels the last two removed.
     pub fn thin(&mut self) {
         let pw = (self.width + 2) as isize;
         // P2..P9 clockwise from north.
         let offsets: [isize; 8] = [-pw, -pw + 1, 1, pw + 1, pw, pw - 1, -1, -pw - 1];
         let tables = zhang_suen_tables();
-        loop {
-            let mut changed = false;
-            for table in &tables {
-                self.remove.clear();
-                for &k in &self.set {
-                    let mut mask = 0usize;
-                    for (i, &o) in offsets.iter().enumerate() {
-                        mask |= (self.grid[(k as isize + o) as usize] as usize) << i;
-                    }
-                    if table[mask] {
-                        self.remove.push(k);
-                    }
+        let mut visit: Vec<usize> = self.set.clone();
+        let mut removed_before: Vec<usize> = Vec::new();
+        let mut idle = 0;
+        let mut pass = 0;
+        // Stop after two sub-iterations in a row remove nothing.
+        while idle < 2 {
+            let table = &tables[pass % 2];
+            self.remove.clear();
+            for &k in &visit {
+                if self.grid[k] == 0 {
+                    continue;
                 }
-                changed |= !self.remove.is_empty();
-                for &k in &self.remove {
-                    self.grid[k] = 0;
+                let mut mask = 0usize;
+                for (i, &o) in offsets.iter().enumerate() {
+                    mask |= (self.grid[(k as isize + o) as usize] as usize) << i;
                 }
+                if table[mask] {
+                    self.remove.push(k);
+                }
+            }
+            for &k in &self.remove {
+                self.grid[k] = 0;
+            }
+            idle = if self.remove.is_empty() { idle + 1 } else { 0 };
+            // Next: every set pixel once under each sub-iteration's rule, then the set
+            // neighbours of what this and the previous sub-iteration removed.
+            visit.clear();
+            if pass == 0 {
                 let grid = &self.grid;
-                self.set.retain(|&k| grid[k] != 0);
+                visit.extend(self.set.iter().copied().filter(|&k| grid[k] != 0));
             }
-            if !changed {
-                break;
+            for &k in self.remove.iter().chain(&removed_before) {
+                for &o in &offsets {
+                    let n = (k as isize + o) as usize;
+                    if self.grid[n] != 0 {
+                        visit.push(n);
+                    }
+                }
             }
+            visit.sort_unstable();
+            visit.dedup();
+            std::mem::swap(&mut removed_before, &mut self.remove);
+            pass += 1;
         }
+        let grid = &self.grid;
+        self.set.retain(|&k| grid[k] != 0);
     }
 
     /// The branch-free curves of the (thinned) map; see [`neat_curves`].
@@ -248,22 +272,20 @@ fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
     if chain.len() < 2 * k + 2 {
         return vec![chain.to_vec()];
     }
-    let dir = |a: &Point2, b: &Point2| (b.y - a.y).atan2(b.x - a.x);
-    let wrap = |a: Real| {
-        let t = a.rem_euclid(std::f64::consts::TAU);
-        if t > std::f64::consts::PI {
-            t - std::f64::consts::TAU
-        } else {
-            t
-        }
-    };
-    // Signed turn at each interior point: direction ahead minus direction behind.
+    // Signed turn at each interior point: the angle from the direction behind to the one
+    // ahead, in (−π, π].
     let turn: Vec<Real> = (0..chain.len())
         .map(|i| {
             if i < k || i + k >= chain.len() {
                 0.0
             } else {
-                wrap(dir(&chain[i], &chain[i + k]) - dir(&chain[i - k], &chain[i]))
+                let (b, a) = (chain[i] - chain[i - k], chain[i + k] - chain[i]);
+                let t = crate::descriptor::turn_fraction(b.x * a.y - b.y * a.x, b.dot(&a)) * std::f64::consts::TAU;
+                if t > std::f64::consts::PI {
+                    t - std::f64::consts::TAU
+                } else {
+                    t
+                }
             }
         })
         .collect();
@@ -325,6 +347,72 @@ mod tests {
     use super::*;
     use crate::test_util::draw_filled;
     use binpick_core::Ellipse;
+
+    /// Zhang–Suen as the paper writes it: whole-image sub-iterations until nothing changes.
+    fn reference_thin(img: &mut GrayImage) {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let at = |img: &GrayImage, x: i64, y: i64| -> u8 {
+            (x >= 0 && y >= 0 && x < w && y < h && img.get_pixel(x as u32, y as u32)[0] > 0) as u8
+        };
+        loop {
+            let mut changed = false;
+            for pass in 0..2 {
+                let mut remove = Vec::new();
+                for y in 0..h {
+                    for x in 0..w {
+                        if at(img, x, y) == 0 {
+                            continue;
+                        }
+                        let p = [
+                            at(img, x, y - 1),
+                            at(img, x + 1, y - 1),
+                            at(img, x + 1, y),
+                            at(img, x + 1, y + 1),
+                            at(img, x, y + 1),
+                            at(img, x - 1, y + 1),
+                            at(img, x - 1, y),
+                            at(img, x - 1, y - 1),
+                        ];
+                        let b: u8 = p.iter().sum();
+                        let a = (0..8).filter(|&i| p[i] == 0 && p[(i + 1) % 8] == 1).count();
+                        let (c1, c2) = if pass == 0 {
+                            (p[0] * p[2] * p[4], p[2] * p[4] * p[6])
+                        } else {
+                            (p[0] * p[2] * p[6], p[0] * p[4] * p[6])
+                        };
+                        if (2..=6).contains(&b) && a == 1 && c1 == 0 && c2 == 0 {
+                            remove.push((x as u32, y as u32));
+                        }
+                    }
+                }
+                changed |= !remove.is_empty();
+                for (x, y) in remove {
+                    img.put_pixel(x, y, image::Luma([0]));
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    #[test]
+    fn thinning_matches_the_whole_image_algorithm() {
+        // Thick blobs, crossing rims and noise: every kind of neighbourhood.
+        let mut state = 99u32;
+        let img = GrayImage::from_fn(160, 120, |x, y| {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            let (dx, dy) = (x as f64 - 70.0, y as f64 - 60.0);
+            let r = (dx * dx + dy * dy).sqrt();
+            let ring = (r - 40.0).abs() < 3.0 || ((x as f64 - 110.0).hypot(dy) - 25.0).abs() < 2.0;
+            let blob = x > 10 && x < 30 && y > 80 && y < 110;
+            image::Luma([if ring || blob || (state >> 28) == 0 { 255 } else { 0 }])
+        });
+        let (mut ours, mut theirs) = (img.clone(), img);
+        thin(&mut ours);
+        reference_thin(&mut theirs);
+        assert_eq!(ours, theirs);
+    }
 
     #[test]
     fn thinning_makes_one_pixel_lines() {

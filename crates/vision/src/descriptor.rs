@@ -42,6 +42,30 @@ fn angle_from(c: &Point2, p: &Point2) -> Real {
     (p.y - c.y).atan2(p.x - c.x).rem_euclid(std::f64::consts::TAU)
 }
 
+/// atan2(y, x) as a fraction of a full turn in [0, 1), to within 2e-6 of a turn (1.2e-5
+/// rad): binning and turn tests need no more, and the library's atan2 cost a curve's
+/// description more than everything else in it.
+pub(crate) fn turn_fraction(y: Real, x: Real) -> Real {
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    // atan of the ratio in [0, 1] (a minimax polynomial), then the octant.
+    let (r, swap) = if ay > ax { (ax / ay, true) } else { (ay / ax, false) };
+    let r2 = r * r;
+    let mut t = r * (0.999_866 + r2 * (-0.330_299_5 + r2 * (0.180_141 + r2 * (-0.085_133 + r2 * 0.020_835_1))));
+    if swap {
+        t = std::f64::consts::FRAC_PI_2 - t;
+    }
+    if x < 0.0 {
+        t = std::f64::consts::PI - t;
+    }
+    if y < 0.0 {
+        t = std::f64::consts::TAU - t;
+    }
+    (t / std::f64::consts::TAU).min(1.0 - 1e-12)
+}
+
 impl CurveDescriptor {
     /// Fits a curve and describes it.
     ///
@@ -55,13 +79,16 @@ impl CurveDescriptor {
     /// Describes a curve against a given ellipse.
     pub fn of(ellipse: &Ellipse, curve: &[Point2]) -> Self {
         let c = ellipse.center();
-        let tau = std::f64::consts::TAU;
+        let (sin, cos) = ellipse.angle.sin_cos();
+        let (ia, ib) = (1.0 / ellipse.a, 1.0 / ellipse.b);
         let mut directions = [false; 8];
         let mut bins = 0u64;
         for p in curve {
-            let t = ellipse.parameter_of(p).rem_euclid(tau);
-            directions[((t / tau * 8.0) as usize).min(7)] = true;
-            bins |= 1 << ((t / tau * 64.0) as usize).min(63);
+            // The point's parameter t (as Ellipse::parameter_of), as a fraction of a turn.
+            let (dx, dy) = (p.x - c.x, p.y - c.y);
+            let turn = turn_fraction((-sin * dx + cos * dy) * ib, (cos * dx + sin * dy) * ia);
+            directions[((turn * 8.0) as usize).min(7)] = true;
+            bins |= 1 << ((turn * 64.0) as usize).min(63);
         }
         let (first, last) = (curve.first().copied().unwrap_or(c), curve.last().copied().unwrap_or(c));
         Self {
@@ -133,6 +160,20 @@ mod tests {
         // θ1 and θ2 are the directions of the ends from the centre.
         let p0 = e.point_at(0.1);
         assert!((top.theta1 - (p0.y - 200.0).atan2(p0.x - 300.0).rem_euclid(2.0 * pi)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn turn_fraction_is_atan2() {
+        for k in 0..3600 {
+            let t = k as Real * 0.1f64.to_radians() + 1e-4;
+            for r in [0.3, 1.0, 250.0] {
+                let want = t.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
+                let got = turn_fraction(r * t.sin(), r * t.cos());
+                let d = (got - want).abs();
+                assert!(d.min(1.0 - d) < 2e-6, "t {t}: {got} vs {want}");
+            }
+        }
+        assert_eq!(turn_fraction(0.0, 0.0), 0.0);
     }
 
     #[test]

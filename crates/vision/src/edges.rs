@@ -305,6 +305,7 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
     let stack = &mut buf.stack;
     stack.clear();
     let floor = low2.max(1);
+    let offsets = [1, w, w + 1, w - 1];
     for y in 1..h - 1 {
         let row = &mag[y * w..(y + 1) * w];
         // Most of an image is flat: skip runs of 16 pixels below the low threshold with one
@@ -324,16 +325,14 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
                 }
                 let (gx, gy) = (g.gx[i] as i32, g.gy[i] as i32);
                 let (ax, ay) = (gx.abs(), gy.abs());
-                // tan 22.5° in 8-bit fixed point (106/256 = 0.414).
-                let (a, b) = if ay * 256 <= 106 * ax {
-                    (mag[i - 1], mag[i + 1])
-                } else if ax * 256 <= 106 * ay {
-                    (mag[i - w], mag[i + w])
-                } else if (gx > 0) == (gy > 0) {
-                    (mag[i - w - 1], mag[i + w + 1])
-                } else {
-                    (mag[i - w + 1], mag[i + w - 1])
-                };
+                // The neighbours across the edge, chosen without branches: horizontal,
+                // vertical, or one of the diagonals (tan 22.5° in 8-bit fixed point,
+                // 106/256 = 0.414).
+                let not_horizontal = (ay * 256 > 106 * ax) as usize;
+                let not_vertical = (ax * 256 > 106 * ay) as usize;
+                let falling = ((gx > 0) != (gy > 0)) as usize;
+                let off = offsets[not_horizontal * (1 + not_vertical * (1 + falling))];
+                let (a, b) = (mag[i - off], mag[i + off]);
                 // Ties: keep the pixel against its predecessor only, so a plateau stays one wide.
                 if m > a && m >= b {
                     if m >= high2 {
