@@ -238,6 +238,12 @@ fn detect_handles_odd_images_and_bad_arguments() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(String::from_utf8_lossy(&out.stderr).starts_with("binpick: error:"));
     }
+    // An image beyond the detector's 100 Mpx: a clear error, not an out-of-memory abort.
+    let huge = dir.path().join("huge.png");
+    image::GrayImage::new(10_001, 10_000).save(&huge).unwrap();
+    let out = binpick().args(["detect", "ellipses"]).arg(&huge).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("10001x10000"), "{}", String::from_utf8_lossy(&out.stderr));
     // No half-written overlay when the input is bad.
     let overlay = dir.path().join("never.png");
     let out = binpick().args(["detect", "ellipses", "--overlay"]).arg(&overlay).arg(&garbage).output().unwrap();
