@@ -4,6 +4,11 @@
 //! per-stage timings, and the misses.
 //!
 //! `cargo run --release -p binpick-vision --example conveyor_eval -- [SCENES] [OCCLUDERS] [JPEG]`
+//!
+//! Options can be overridden for experiments through the environment: `MAX_RESIDUAL`,
+//! `CURVE_RESIDUAL`, `MIN_SUPPORT`, `MIN_AXIS`, `MIN_ASPECT`, `MIN_POLARITY`, `BETA`,
+//! `HIGH_SIGMAS`, `LOW_SIGMAS`; `BASE_SEED` (default 1000) picks the scenes, `VERBOSE` lists
+//! misses and false detections, `POLARITY` prints each detection's polarity.
 
 use binpick_core::{Ellipse, Real};
 use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions};
@@ -29,6 +34,12 @@ fn main() {
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<Real>().ok());
     if let Some(v) = env("MAX_RESIDUAL") {
         options.max_residual = v;
+    }
+    if let Some(v) = env("HIGH_SIGMAS") {
+        options.edges.high_sigmas = v as f32;
+    }
+    if let Some(v) = env("LOW_SIGMAS") {
+        options.edges.low_sigmas = v as f32;
     }
     if let Some(v) = env("MIN_POLARITY") {
         options.min_polarity = v;
