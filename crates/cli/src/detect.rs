@@ -1,15 +1,14 @@
 //! `binpick detect ellipses` and `binpick detect pistons`.
 
-use std::path::Path;
-
 use std::fmt::Write as _;
+use std::path::Path;
 
 use anyhow::Context;
 use binpick_core::{Ellipse, Real};
 use binpick_io::json::EllipseJson;
 use binpick_sim::shapes::PistonParams;
 use binpick_vision::pistons::{classify_pistons, PistonDetection, PistonModel, PistonOptions};
-use binpick_vision::{detect_ellipses, DetectOptions, Detections, EllipseDetector, VisionError};
+use binpick_vision::{DetectOptions, Detections, EllipseDetector, VisionError};
 use image::{GrayImage, Rgb, RgbImage};
 use serde::Serialize;
 
@@ -37,12 +36,8 @@ fn user_error(e: VisionError) -> anyhow::Error {
     }
 }
 
-fn detect(image: &GrayImage, o: &DetectOptions) -> anyhow::Result<Detections> {
-    detect_ellipses(image, o).map_err(user_error)
-}
-
 /// Runs the detector `repeat` times with one set of buffers; the run with the median time.
-fn detect_repeated(image: &GrayImage, o: &DetectOptions, repeat: usize) -> anyhow::Result<Detections> {
+fn detect(image: &GrayImage, o: &DetectOptions, repeat: usize) -> anyhow::Result<Detections> {
     if !(1..=1000).contains(&repeat) {
         return Err(bad_input(anyhow::anyhow!("--repeat {repeat}: must be 1 to 1000")));
     }
@@ -75,7 +70,7 @@ fn print_timings(d: &Detections, image: &GrayImage) {
 /// `binpick detect ellipses`.
 pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let found = detect_repeated(&image, &options(a.min_support, a.max_residual, a.min_polarity), a.repeat)?;
+    let found = detect(&image, &options(a.min_support, a.max_residual, a.min_polarity), a.repeat)?;
     if a.timings {
         if a.repeat > 1 {
             eprintln!("median of {} runs with the detector's buffers kept:", a.repeat);
@@ -166,7 +161,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let found = detect(&image, &options(a.min_support, None, None))?;
+    let found = detect(&image, &options(a.min_support, None, None), 1)?;
     let pistons = classify_pistons(&image, &found.ellipses, &PistonOptions { model, ..Default::default() });
     if let Some(out) = &a.overlay {
         let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();

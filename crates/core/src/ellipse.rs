@@ -23,7 +23,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::camera::CameraIntrinsics;
 use crate::error::{CoreError, Result};
-use crate::math::{Matrix3, Point2, Point3, Real, Vector3};
+use crate::math::{Matrix3, Point2, Point3, Real, Vector2, Vector3};
 
 /// An ellipse in image coordinates (see the module docs for the conventions).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,12 +203,16 @@ impl Conic {
         a * x * x + b * x * y + c * y * y + d * x + e * y + f
     }
 
+    /// The gradient of [`Self::eval`] at a point: normal to the conic there, pointing to
+    /// where the value grows (outwards for an ellipse, whose inside is negative).
+    pub fn gradient(&self, p: &Point2) -> Vector2 {
+        let [a, b, c, d, e, _] = self.coeffs;
+        Vector2::new(2.0 * a * p.x + b * p.y + d, b * p.x + 2.0 * c * p.y + e)
+    }
+
     /// Sampson distance of a point, in the units of the coordinates.
     pub fn sampson_distance(&self, p: &Point2) -> Real {
-        let [a, b, c, d, e, _] = self.coeffs;
-        let gx = 2.0 * a * p.x + b * p.y + d;
-        let gy = b * p.x + 2.0 * c * p.y + e;
-        let g = (gx * gx + gy * gy).sqrt();
+        let g = self.gradient(p).norm();
         let v = self.eval(p).abs();
         if g > 0.0 {
             v / g

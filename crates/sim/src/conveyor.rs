@@ -400,14 +400,11 @@ fn faint_fraction(clean: &GrayImage, e: &binpick_core::Ellipse) -> Real {
         (u >= 0.0 && v >= 0.0 && u < w && v < h).then(|| clean.get_pixel(u as u32, v as u32)[0] as Real)
     };
     let conic = e.to_conic();
-    let [ca, cb, cc, cd, ce, _] = conic.coeffs;
     let samples = 360;
     let mut faint = 0;
     for k in 0..samples {
         let p = e.point_at(std::f64::consts::TAU * k as Real / samples as Real);
-        let n = Vector3::new(2.0 * ca * p.x + cb * p.y + cd, cb * p.x + 2.0 * cc * p.y + ce, 0.0);
-        let n = if n.norm() > 0.0 { n.normalize() } else { Vector3::x() };
-        let d = Point2::new(n.x, n.y).coords * 2.0;
+        let d = conic.gradient(&p).try_normalize(0.0).unwrap_or(binpick_core::Vector2::x()) * 2.0;
         match (at(p + d), at(p - d)) {
             (Some(a), Some(b)) if (a - b).abs() >= 12.0 => {}
             _ => faint += 1,

@@ -1,5 +1,7 @@
 //! Times the detector's stages on one image, many runs: `stage_times IMAGE [RUNS]`.
 use std::time::Instant;
+
+use binpick_vision::detect::StageTimings;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let img = image::open(&args[0]).expect("image").into_luma8();
@@ -23,7 +25,7 @@ fn main() {
     let mut detector = binpick_vision::EllipseDetector::new(Default::default()).expect("options");
     let found = (0..runs).map(|_| detector.detect(&img).expect("detect").timings).collect::<Vec<_>>();
     println!("gradients {:.2} ms, edge map {:.2} ms (medians of {runs})", med(&mut grad), med(&mut edges));
-    for (k, name) in ["edges", "thinning", "curves", "fitting", "grouping", "targets"].iter().enumerate() {
+    for (k, (name, _)) in StageTimings::default().stages().iter().enumerate() {
         let mut v: Vec<f64> = found.iter().map(|t| t.stages()[k].1.as_secs_f64() * 1e3).collect();
         println!("  {name:10} {:.2} ms", med(&mut v));
     }

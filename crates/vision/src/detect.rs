@@ -5,8 +5,8 @@
 //! own pixels follow (RMS Sampson distance at most [`DetectOptions::max_residual`]), is
 //! described by [`CurveDescriptor`]; a curve that its fit does not follow (a rim that runs on
 //! smoothly into a silhouette tangent to it, without the corner or inflection that would split
-//! it) is halved until its pieces fit or get too short. Curves are taken longest first as seeds of groups; a seed
-//! grows by the other curves that are
+//! it) is halved until its pieces fit or get too short. Curves are taken longest first as
+//! seeds of groups; a seed grows by the other curves that are
 //! 1. **close**: their pixels lie near the group's ellipse (mean Sampson distance at most
 //!    [`DetectOptions::closeness`] px), or their fitted centres are within
 //!    [`DetectOptions::centre_closeness`] of the group's semi-major axis and their sizes are
@@ -43,7 +43,7 @@
 //! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
 //! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse.
 //! (The paper's field merges all concentric ellipses, which are one piston; the ellipse
-//! detector keeps concentric rims apart and the piston stage, the piston stage, joins them.)
+//! detector keeps concentric rims apart and the piston stage, [`crate::pistons`], joins them.)
 
 use std::time::{Duration, Instant};
 
@@ -162,9 +162,12 @@ impl DetectOptions {
                 return Err(VisionError::InvalidOption { name, value: v, reason: "must be in [0, 1]" });
             }
         }
-        for (name, v) in
-            [("min_axis", self.min_axis), ("max_residual", self.max_residual), ("closeness", self.closeness)]
-        {
+        for (name, v) in [
+            ("min_axis", self.min_axis),
+            ("max_residual", self.max_residual),
+            ("curve_residual", self.curve_residual),
+            ("closeness", self.closeness),
+        ] {
             if !(v.is_finite() && v > 0.0 && v < 1e6) {
                 return Err(VisionError::InvalidOption { name, value: v, reason: "must be finite and > 0" });
             }
@@ -255,6 +258,8 @@ pub struct Detections {
 struct FittedCurve {
     points: Vec<Point2>,
     desc: CurveDescriptor,
+    /// RMS Sampson distance of the points to the fit.
+    residual: Real,
 }
 
 /// Root-mean-square Sampson distance of points to a conic.
@@ -271,7 +276,6 @@ fn mean_distance(conic: &Conic, points: &[Point2]) -> Real {
 
 /// The thinned edge map with its gradients, as the targets stage reads them.
 struct EdgeLookup<'a> {
-    width: i64,
     map: &'a CurveBuffers,
     gradients: &'a Gradients,
     min_alignment: f32,
@@ -320,10 +324,10 @@ fn ellipse_samples(e: &Ellipse, n: usize) -> impl Iterator<Item = Point2> + '_ {
     })
 }
 
-/// The conic's gradient at a point: the ellipse's normal direction there.
+/// The conic's gradient at a point (the ellipse's normal there), in the lookup's precision.
 fn conic_normal(conic: &Conic, p: &Point2) -> (f32, f32) {
-    let [a, b, c, d, e, _] = conic.coeffs;
-    ((2.0 * a * p.x + b * p.y + d) as f32, (b * p.x + 2.0 * c * p.y + e) as f32)
+    let g = conic.gradient(p);
+    (g.x as f32, g.y as f32)
 }
 
 /// Finds ellipses in a gray image: the pistons paper's hierarchical detector (module docs).
@@ -394,7 +398,6 @@ impl EllipseDetector {
         out.curves = curves.len();
         out.edge_pixels = self.map.count();
         let lookup = EdgeLookup {
-            width: w as i64,
             map: &self.map,
             gradients: &self.edges.gradients,
             min_alignment: options.min_alignment as f32,
@@ -467,9 +470,10 @@ fn elliptic_pieces(
     }
     if let Ok(conic) = fit_conic_direct(&points) {
         if let Ok(ellipse) = conic.to_ellipse() {
-            if plausible(&ellipse) && rms_residual(&conic, &points) <= max_residual {
+            let residual = rms_residual(&conic, &points);
+            if plausible(&ellipse) && residual <= max_residual {
                 let desc = CurveDescriptor::of(&ellipse, &points);
-                out.push(FittedCurve { points, desc });
+                out.push(FittedCurve { points, desc, residual });
                 return;
             }
         }
@@ -521,14 +525,16 @@ fn group_candidates(
         let mut points = curves[seed].points.clone();
         let mut ellipse = curves[seed].desc.ellipse;
         let mut conic = ellipse.to_conic();
-        let mut desc = CurveDescriptor::of(&ellipse, &points);
+        let mut desc = curves[seed].desc.clone();
+        let mut residual = curves[seed].residual;
+        let mut extents = bounding_half_extents(&ellipse);
+        let m = o.closeness + 2.0;
         for j in 0..curves.len() {
             if j == seed || used[j] {
                 continue;
             }
             // The group ellipse's bounding box, with a margin, must meet the curve's.
-            let (ex, ey) = bounding_half_extents(&ellipse);
-            let m = o.closeness + 2.0;
+            let (ex, ey) = extents;
             let b = &boxes[j];
             if b[2] < ellipse.cx - ex - m
                 || b[0] > ellipse.cx + ex + m
@@ -545,7 +551,7 @@ fn group_candidates(
             if !(on_ellipse || near || ends_meet(&members, j)) {
                 continue;
             }
-            // 3. Consistent: the joint fit follows every pixel.
+            // 2. Consistent: the joint fit follows every pixel.
             let mut joined = points.clone();
             joined.extend_from_slice(&cj.points);
             let Ok(c2) = fit_conic_direct(&joined) else { continue };
@@ -553,12 +559,12 @@ fn group_candidates(
             // The joint fit must follow the pixels nearly as well as the better separate fit
             // did: two arcs of concentric rims a few pixels apart fit one ellipse within a
             // couple of pixels, but much worse than either fits its own.
-            let alone = rms_residual(&conic, &points).min(rms_residual(&cj.desc.ellipse.to_conic(), &cj.points));
+            let alone = residual.min(cj.residual);
             let joint = rms_residual(&c2, &joined);
             if !plausible(&e2) || joint > o.curve_residual || joint > alone + JOINT_SLACK {
                 continue;
             }
-            // 2. Complementary, in the directions of the joint ellipse.
+            // 3. Complementary, in the directions of the joint ellipse.
             let dj = CurveDescriptor::of(&e2, &cj.points);
             let dg = CurveDescriptor::of(&e2, &points);
             if directions_repeated(&dj, &dg) > o.beta {
@@ -568,6 +574,8 @@ fn group_candidates(
             points = joined;
             ellipse = e2;
             conic = c2;
+            residual = joint;
+            extents = bounding_half_extents(&ellipse);
             desc = CurveDescriptor::of(&ellipse, &points);
         }
         // Eq. 5.
@@ -677,7 +685,7 @@ fn pixels_near(
                 if !edges.get(x, y) {
                     continue;
                 }
-                let i = (y * edges.width + x) as usize;
+                let i = y as usize * edges.gradients.width as usize + x as usize;
                 if stamp[i] == pass {
                     continue;
                 }

@@ -38,7 +38,7 @@ impl Default for EdgeOptions {
 }
 
 /// The smoothed image's Sobel gradient, row-major, in Sobel units (8 × grey levels per pixel).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Gradients {
     /// Width, pixels.
     pub width: u32,
@@ -57,7 +57,7 @@ impl Gradients {
     /// Gaussian's 9 taps (±2.9σ) in 8.8 fixed point, each pass rounded back to 8 bits, then
     /// Sobel's [1 2 1] ⊗ [−1 0 1].
     pub fn of(image: &GrayImage) -> Self {
-        let mut g = Self { width: 0, height: 0, gx: Vec::new(), gy: Vec::new() };
+        let mut g = Self::default();
         g.compute(image, &mut Vec::new(), &mut Vec::new());
         g
     }
@@ -231,7 +231,7 @@ pub fn edge_map_with_gradients(
 
 /// Reusable buffers of [`edge_map_into`]: a camera loop that keeps them allocates nothing
 /// after the first frame.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct EdgeBuffers {
     /// The gradients of the last image.
     pub gradients: Gradients,
@@ -247,23 +247,6 @@ pub struct EdgeBuffers {
     class: Vec<u8>,
     hist: Vec<u32>,
     stack: Vec<usize>,
-}
-
-impl Default for EdgeBuffers {
-    fn default() -> Self {
-        Self {
-            gradients: Gradients { width: 0, height: 0, gx: Vec::new(), gy: Vec::new() },
-            edges: Vec::new(),
-            thresholds: (0.0, 0.0),
-            pixels: Vec::new(),
-            tmp: Vec::new(),
-            blurred: Vec::new(),
-            mag: Vec::new(),
-            class: Vec::new(),
-            hist: Vec::new(),
-            stack: Vec::new(),
-        }
-    }
 }
 
 /// The edge map of [`edge_map`] into reusable buffers (`buf.edges`, `buf.gradients`).
