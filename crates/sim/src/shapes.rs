@@ -8,6 +8,10 @@
 //!   skirt is a horizontal bore along +x; it is described by the parameters (the camera
 //!   renderer cuts it exactly) but not cut into the mesh, which needs boolean operations binpick
 //!   does not have yet — the depth renderer therefore shows the skirt without the bore.
+//! - **gear**: a spur gear with trapezoidal teeth, a bore and a hub on one side; the axis is +z,
+//!   the origin on the axis at the middle of the toothed body, the hub on the +z side. A part
+//!   with both curved and planar faces and a 2·π/teeth symmetry, as the localisation benchmarks
+//!   need.
 //! - **bin**: a floor slab and four wall slabs (optionally sloped outwards), each a cuboid; the
 //!   bin frame has its origin at the centre of the floor's top face and +z up. The same cuboids
 //!   serve as the physics colliders.
@@ -194,6 +198,151 @@ pub fn piston(p: &PistonParams) -> Result<Mesh> {
     Ok(revolve(&profile, p.segments))
 }
 
+/// Parameters of a spur gear, metres.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GearParams {
+    /// Number of teeth.
+    pub teeth: u32,
+    /// Radius of the tooth tips.
+    pub tip_radius: Real,
+    /// Radius of the tooth roots.
+    pub root_radius: Real,
+    /// Radius of the bore.
+    pub bore_radius: Real,
+    /// Thickness of the toothed body.
+    pub thickness: Real,
+    /// Outer radius of the hub.
+    pub hub_radius: Real,
+    /// How far the hub stands above the body.
+    pub hub_height: Real,
+    /// Segments of each tooth-root arc (the tip and the flanks are single segments).
+    pub root_segments: u32,
+}
+
+impl Default for GearParams {
+    /// A 70 mm, 16-tooth gear, 12 mm thick, with a 10 mm hub and a 16 mm bore.
+    fn default() -> Self {
+        Self {
+            teeth: 16,
+            tip_radius: 0.035,
+            root_radius: 0.029,
+            bore_radius: 0.008,
+            thickness: 0.012,
+            hub_radius: 0.015,
+            hub_height: 0.010,
+            root_segments: 2,
+        }
+    }
+}
+
+impl GearParams {
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        if !(3..=400).contains(&self.teeth) {
+            return Err(SimError::param("teeth", self.teeth as Real, "must be in 3..=400"));
+        }
+        if !(1..=64).contains(&self.root_segments) {
+            return Err(SimError::param("root_segments", self.root_segments as Real, "must be in 1..=64"));
+        }
+        for (name, v) in [
+            ("tip_radius", self.tip_radius),
+            ("root_radius", self.root_radius),
+            ("bore_radius", self.bore_radius),
+            ("thickness", self.thickness),
+            ("hub_radius", self.hub_radius),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        if !(self.hub_height.is_finite() && self.hub_height >= 0.0) {
+            return Err(SimError::param("hub_height", self.hub_height, "must be finite and >= 0"));
+        }
+        if !(self.bore_radius < self.hub_radius && self.hub_radius < self.root_radius) {
+            return Err(SimError::param("hub_radius", self.hub_radius, "must lie between the bore and the roots"));
+        }
+        if !(self.root_radius < self.tip_radius) {
+            return Err(SimError::param("root_radius", self.root_radius, "must be below the tip radius"));
+        }
+        Ok(())
+    }
+}
+
+/// The gear mesh (see the module docs for its frame): closed, outward faces.
+///
+/// The outline is star-shaped about the axis, so every face is a quad between two rings that
+/// share their angles: the outline, the hub and the bore.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for inconsistent parameters.
+pub fn gear(p: &GearParams) -> Result<Mesh> {
+    p.validate()?;
+    // One tooth period: root arc, rising flank, tip, falling flank (fractions of the period).
+    let mut fractions: Vec<(Real, bool)> = Vec::new();
+    let rs = p.root_segments as usize;
+    for k in 0..rs {
+        fractions.push((0.3 * k as Real / rs as Real, false));
+    }
+    fractions.extend([(0.3, false), (0.42, true), (0.58, true), (0.7, false)]);
+    for k in 1..rs {
+        fractions.push((0.7 + 0.3 * k as Real / rs as Real, false));
+    }
+    let period = std::f64::consts::TAU / p.teeth as Real;
+    let mut angles = Vec::new();
+    let mut outline = Vec::new();
+    for t in 0..p.teeth {
+        for &(f, tip) in &fractions {
+            angles.push(period * (t as Real + f));
+            outline.push(if tip { p.tip_radius } else { p.root_radius });
+        }
+    }
+    let m = angles.len();
+    let (z0, z1, z2) = (-p.thickness / 2.0, p.thickness / 2.0, p.thickness / 2.0 + p.hub_height);
+    let mut vertices = Vec::new();
+    let mut ring = |radius: &dyn Fn(usize) -> Real, z: Real| -> u32 {
+        let start = vertices.len() as u32;
+        for (k, a) in angles.iter().enumerate() {
+            let r = radius(k);
+            vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+        }
+        start
+    };
+    let out_lo = ring(&|k| outline[k], z0);
+    let out_hi = ring(&|k| outline[k], z1);
+    let bore_lo = ring(&|_| p.bore_radius, z0);
+    let bore_hi = ring(&|_| p.bore_radius, z2);
+    let hub_lo = ring(&|_| p.hub_radius, z1);
+    let hub_hi = ring(&|_| p.hub_radius, z2);
+    let mut faces = Vec::new();
+    // A quad strip from ring a to ring b; its normal follows (b − a) × tangent (ccw).
+    let mut strip = |a: u32, b: u32, flip: bool| {
+        for k in 0..m {
+            let k1 = (k + 1) % m;
+            let (a0, a1, b0, b1) = (a + k as u32, a + k1 as u32, b + k as u32, b + k1 as u32);
+            if flip {
+                faces.push([a0, a1, b1]);
+                faces.push([a0, b1, b0]);
+            } else {
+                faces.push([a0, b0, b1]);
+                faces.push([a0, b1, a1]);
+            }
+        }
+    };
+    strip(hub_lo, out_hi, false); // top of the body, +z
+    strip(bore_hi, hub_hi, false); // top of the hub, +z
+    strip(bore_lo, out_lo, true); // bottom, −z
+    strip(out_lo, out_hi, true); // outer wall, outwards
+    strip(hub_lo, hub_hi, true); // hub wall, outwards
+    strip(bore_lo, bore_hi, false); // bore wall, towards the axis
+    let mesh = Mesh::new(vertices, faces).map_err(|e| SimError::Mesh(e.to_string()))?;
+    debug_assert!(signed_volume(&mesh) > 0.0);
+    Ok(mesh)
+}
+
 /// A UV sphere of `radius` centred at the origin with `rings` latitude bands and `2 * rings`
 /// meridians.
 pub fn sphere(radius: Real, rings: u32) -> Mesh {
@@ -324,6 +473,46 @@ impl BinParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gear_is_closed_outward_and_has_the_expected_volume() {
+        let p = GearParams::default();
+        let mesh = gear(&p).unwrap();
+        // The outline polygon's area by the shoelace formula over one period times the teeth.
+        let period = std::f64::consts::TAU / p.teeth as Real;
+        let pts: Vec<(Real, Real)> = [
+            (0.0, p.root_radius),
+            (0.15, p.root_radius),
+            (0.3, p.root_radius),
+            (0.42, p.tip_radius),
+            (0.58, p.tip_radius),
+            (0.7, p.root_radius),
+            (0.85, p.root_radius),
+            (1.0, p.root_radius),
+        ]
+        .iter()
+        .map(|&(f, r)| (r * (period * f).cos(), r * (period * f).sin()))
+        .collect();
+        let sector: Real = pts.windows(2).map(|w| (w[0].0 * w[1].1 - w[1].0 * w[0].1) / 2.0).sum();
+        // Bore and hub are polygons on the outline's (uneven) angles.
+        let steps = [0.15, 0.15, 0.12, 0.16, 0.12, 0.15, 0.15];
+        let poly = |r: Real| -> Real {
+            p.teeth as Real * steps.iter().map(|f| r * r * (period * f).sin() / 2.0).sum::<Real>()
+        };
+        let expected = p.teeth as Real * sector * p.thickness - poly(p.bore_radius) * p.thickness
+            + (poly(p.hub_radius) - poly(p.bore_radius)) * p.hub_height;
+        let v = signed_volume(&mesh);
+        assert!((v - expected).abs() < 1e-12, "{v} vs {expected}");
+        // Closed: every edge is used once in each direction.
+        let mut edges = std::collections::HashMap::new();
+        for f in mesh.faces() {
+            for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+                *edges.entry((a, b)).or_insert(0) += 1;
+            }
+        }
+        assert!(edges.iter().all(|(&(a, b), &c)| c == 1 && edges.get(&(b, a)) == Some(&1)));
+        assert!(gear(&GearParams { hub_radius: 0.04, ..p }).is_err());
+    }
 
     #[test]
     fn piston_volume_matches_closed_form() {

@@ -1,0 +1,256 @@
+//! Localisation figures on simulated bins of gears: top-1 correctness, recall of instances at
+//! least half visible, precision, translation error, times.
+//!
+//! `cargo run --release -p binpick-locate --example locate_eval -- SCENES COUNT [SEED]`
+//! (environment: `DIPOLES`, `PER_CELL`, `MIN_INLIERS`, `MIN_QUALITY`, `VERBOSE`).
+
+use std::time::Instant;
+
+use binpick_core::{pose_from_rows, Pose, Real};
+use binpick_locate::eval::match_poses;
+use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
+use binpick_sim::shapes::{gear, GearParams};
+
+fn env<T: std::str::FromStr>(name: &str) -> Option<T> {
+    std::env::var(name).ok().and_then(|v| v.parse().ok())
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let scenes: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(10);
+    let count: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(13);
+    let seed0: u64 = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(100);
+    let verbose = std::env::var("VERBOSE").is_ok();
+    let mesh = gear(&GearParams::default()).expect("gear");
+    let t = Instant::now();
+    let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
+    println!(
+        "model: {} samples, {} pairs, spacing {:.2} mm, built in {:.0} ms",
+        model.points().len(),
+        model.pair_count(),
+        model.spacing() * 1e3,
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    let mut o = LocateOptions::default();
+    if let Some(v) = env("DIPOLES") {
+        o.dipoles = v;
+    }
+    if let Some(v) = env("PER_CELL") {
+        o.per_cell = v;
+    }
+    if let Some(v) = env("MIN_INLIERS") {
+        o.min_inliers = v;
+    }
+    if let Some(v) = env("MIN_QUALITY") {
+        o.min_quality = v;
+    }
+    let threshold = 0.1 * model.diameter();
+    let (mut top1, mut found, mut eligible, mut returned, mut wrong) = (0, 0, 0, 0, 0);
+    let mut terr = Vec::new();
+    let (mut err_plane, mut err_axis) = (Vec::new(), Vec::new());
+    let mut flipped = 0;
+    let (mut firsts, mut totals, mut preps) = (Vec::new(), Vec::new(), Vec::new());
+    for s in 0..scenes {
+        let seed = seed0 + s as u64;
+        let mut so = BinSceneOptions::new(mesh.clone(), count, seed);
+        if std::env::var("PILE").is_ok() {
+            // A bin half the size in each direction: the parts pile up.
+            so.bin.length = 0.3;
+            so.bin.width = 0.2;
+        }
+        if let Ok(v) = std::env::var("SENSOR") {
+            // Experiments: `ideal`, `nomix` (no mixed pixels), `nonoise`.
+            match v.as_str() {
+                "ideal" => so.sensor = binpick_sim::sensor::DepthSensorModel::ideal(),
+                "nomix" => so.sensor.mixed_pixel_probability = 0.0,
+                "nonoise" => so.sensor.noise_sigma_1m = 0.0,
+                _ => {}
+            }
+        }
+        let scene = make_bin_scene(&so).expect("scene");
+        let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
+        let bp = scene.truth.bin;
+        let bin = BinModel {
+            length: bp.length,
+            width: bp.width,
+            height: bp.height,
+            wall_slope: bp.wall_slope,
+            margin: 0.004,
+            t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
+        };
+        let t0 = Instant::now();
+        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
+        let prep = t0.elapsed();
+        o.seed = seed;
+        let r = locate(&model, &scan, &o).expect("locate");
+        let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
+        let m = match_poses(&model, &poses, &truth, threshold);
+        if m.matched.first().is_some_and(|x| x.is_some()) {
+            top1 += 1;
+        }
+        let mut scene_found = 0;
+        let mut scene_eligible = 0;
+        for (k, inst) in scene.truth.instances.iter().enumerate() {
+            if inst.visible_fraction >= 0.5 {
+                scene_eligible += 1;
+                if m.matched.contains(&Some(k)) {
+                    scene_found += 1;
+                }
+            }
+        }
+        let scene_wrong = m.matched.iter().filter(|x| x.is_none()).count();
+        for (r, mk) in poses.iter().zip(&m.matched) {
+            if let Some(k) = mk {
+                terr.push((r.translation.vector - truth[*k].translation.vector).norm());
+                // The error in the true part's frame: in the gear's plane and along its axis.
+                let e = truth[*k].rotation.inverse() * (r.translation.vector - truth[*k].translation.vector);
+                err_plane.push(e.xy().norm());
+                // A gear turned over passes ADD-S (its faces nearly coincide): count it apart.
+                let axes =
+                    (truth[*k].rotation * binpick_core::Vector3::z()).dot(&(r.rotation * binpick_core::Vector3::z()));
+                if axes < 0.0 {
+                    flipped += 1;
+                }
+                if verbose && e.xy().norm() > 0.002 {
+                    let ag = |p: &Pose| {
+                        binpick_locate::refine::agreement(&model, &scene.frame.depth, &scene.camera, p, 0.00114)
+                    };
+                    let rp = |p: &Pose| {
+                        binpick_locate::refine::refine_projective(
+                            &model,
+                            &scene.frame.depth,
+                            &scene.camera,
+                            p,
+                            0.00114,
+                            0.0057,
+                            0.3,
+                            4,
+                        )
+                    };
+                    let (from_est, s_est) = rp(r);
+                    let (from_truth, s_truth) = rp(&truth[*k]);
+                    println!(
+                        "   projective search from the estimate: {:.1} (moves {:.2} mm), from the truth: {:.1} (moves {:.2} mm)",
+                        s_est,
+                        (from_est.translation.vector - r.translation.vector).norm() * 1e3,
+                        s_truth,
+                        (from_truth.translation.vector - truth[*k].translation.vector).norm() * 1e3
+                    );
+                    let rel = truth[*k].inverse() * r;
+                    let ax = rel.rotation * binpick_core::Vector3::z();
+                    let spin = {
+                        let x = rel.rotation * binpick_core::Vector3::x();
+                        x.y.atan2(x.x).to_degrees()
+                    };
+                    // The truth moved by the estimate's in-plane offset only (same rotation).
+                    let shifted = Pose::from_parts(
+                        (truth[*k].translation.vector + (r.translation.vector - truth[*k].translation.vector)).into(),
+                        truth[*k].rotation,
+                    );
+                    println!(
+                        "   agreement: estimate {:.1}, truth {:.1}, truth shifted {:.1}; axis off {:.2}°, spin {:.1}°",
+                        ag(r),
+                        ag(&truth[*k]),
+                        ag(&shifted),
+                        ax.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                        spin
+                    );
+                    let axis = truth[*k].rotation * binpick_core::Vector3::z();
+                    println!(
+                        "   large error {:.2} mm on instance {k}: visible {:.2}, axis tilt {:.0}°, at ({:.0}, {:.0}, {:.0}) mm",
+                        e.xy().norm() * 1e3,
+                        scene.truth.instances[*k].visible_fraction,
+                        axis.z.abs().acos().to_degrees(),
+                        truth[*k].translation.x * 1e3,
+                        truth[*k].translation.y * 1e3,
+                        truth[*k].translation.z * 1e3
+                    );
+                }
+                err_axis.push(e.z.abs());
+            }
+        }
+        found += scene_found;
+        eligible += scene_eligible;
+        returned += poses.len();
+        wrong += scene_wrong;
+        let first = r.timings.first_pose.map_or(Real::NAN, |d| d.as_secs_f64() * 1e3);
+        let prep_ms = prep.as_secs_f64() * 1e3;
+        firsts.push(first + prep_ms);
+        totals.push(r.timings.total.as_secs_f64() * 1e3 + prep_ms);
+        preps.push(prep_ms);
+        println!(
+            "seed {seed}: {} poses, top-1 {}, found {scene_found}/{scene_eligible}, wrong {scene_wrong}, scan {} pts ({prep_ms:.0} ms), first {first:.0} ms, total {:.0} ms, {} rounds, {} hyps ({} full)",
+            poses.len(),
+            if m.matched.first().is_some_and(|x| x.is_some()) { "ok" } else { "WRONG" },
+            scan.points().len(),
+            r.timings.total.as_secs_f64() * 1e3,
+            r.rounds,
+            r.hypotheses,
+            r.full_scores
+        );
+        if verbose {
+            let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+            println!(
+                "   setup {:.1} ms, search {:.1} ms, refine {:.1} ms (icp {:.1} ms in {} runs, removal {:.1} ms)",
+                ms(r.timings.setup),
+                ms(r.timings.search),
+                ms(r.timings.refine),
+                ms(r.timings.icp),
+                r.icp_runs,
+                ms(r.timings.removal)
+            );
+            println!("   rejected {:?}", r.rejected);
+            for (k, inst) in scene.truth.instances.iter().enumerate() {
+                if inst.visible_fraction >= 0.5 && !m.matched.contains(&Some(k)) {
+                    println!(
+                        "   missed instance {k}: visible {:.2} ({} px)",
+                        inst.visible_fraction, inst.visible_pixels
+                    );
+                }
+            }
+            for (l, (mk, d)) in r.poses.iter().zip(m.matched.iter().zip(&m.add_s)) {
+                println!(
+                    "   inliers {} vis {} score {:.2} rms {:.2} mm -> {:?} add-s {:?}",
+                    l.inliers,
+                    l.visible,
+                    l.score,
+                    l.rms * 1e3,
+                    mk,
+                    d.map(|d| (d * 1e4).round() / 10.0)
+                );
+            }
+        }
+    }
+    let med = |v: &mut Vec<Real>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v.get(v.len() / 2).copied().unwrap_or(Real::NAN)
+    };
+    println!("turned over (ADD-S correct, axis reversed): {flipped}");
+    let mut sorted = err_plane.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let pct = |q: Real| sorted.get(((sorted.len() as Real - 1.0) * q) as usize).copied().unwrap_or(Real::NAN) * 1e3;
+    println!(
+        "error in the part frame: in-plane median {:.3} p90 {:.3} max {:.3} mean {:.3} mm, along the axis mean {:.3} mm",
+        pct(0.5),
+        pct(0.9),
+        pct(1.0),
+        err_plane.iter().sum::<Real>() / err_plane.len().max(1) as Real * 1e3,
+        err_axis.iter().sum::<Real>() / err_axis.len().max(1) as Real * 1e3
+    );
+    let mean_t = terr.iter().sum::<Real>() / terr.len().max(1) as Real;
+    println!(
+        "\n{scenes} scenes x {count} gears: top-1 {top1}/{scenes} ({:.1} %), found {found}/{eligible} of >=50 % visible ({:.1} %), wrong {wrong}/{returned} returned ({:.1} %)",
+        100.0 * top1 as Real / scenes as Real,
+        100.0 * found as Real / eligible.max(1) as Real,
+        100.0 * wrong as Real / returned.max(1) as Real
+    );
+    println!(
+        "translation error of correct poses: mean {:.3} mm, max {:.3} mm; median scan prep {:.0} ms, first pose {:.0} ms, all {:.0} ms",
+        mean_t * 1e3,
+        terr.iter().cloned().fold(0.0, Real::max) * 1e3,
+        med(&mut preps),
+        med(&mut firsts),
+        med(&mut totals)
+    );
+}

@@ -1,0 +1,571 @@
+//! The model: a CAD part sampled into oriented points, and its dipole relation table.
+//!
+//! Section II.A of the bin-picking paper: the model's relation table holds dipoles indexed by
+//! their four quantised invariants. binpick fills it with *every* ordered pair of model
+//! samples at build time — the limit that the paper's alternating fill approaches as the model
+//! table "stays constant … well filled" — so that at run time each scan dipole meets all
+//! similar model dipoles at once, and the table can be cached on disk ([`Model::to_bytes`]).
+//!
+//! Choices where the paper is silent:
+//! - samples are spaced `sampling × diameter` apart (voxel thinning of a dense area-weighted
+//!   sample, keeping the sample nearest each voxel's centre, so normals at sharp edges stay
+//!   exact); the distance cells are one spacing wide, the angle cells `angle_step`;
+//! - pairs shorter than `min_pair × diameter` carry little information about the pose and are
+//!   left out, as are pairs whose normals point away from each other by more than ~135°: a
+//!   single-view scan never sees both (opposite faces of a plate);
+//! - the table is dense (cell → range of pairs), so a lookup is two array reads.
+
+use binpick_core::{Mesh, Point3, Real, Vector3};
+use kiddo::ImmutableKdTree;
+use rayon::prelude::*;
+
+use crate::error::{LocateError, Result};
+use crate::features::{dipole_invariants, DipoleGrid};
+use crate::voxel::thin_nearest;
+
+/// How a model is built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelOptions {
+    /// Sample spacing as a fraction of the part's diameter.
+    pub sampling: Real,
+    /// Width of an angle cell of the relation table, radians.
+    pub angle_step: Real,
+    /// Shortest pair in the table, as a fraction of the diameter.
+    pub min_pair: Real,
+    /// Seed of the surface sampling.
+    pub seed: u64,
+}
+
+impl Default for ModelOptions {
+    /// Spacing 4 % of the diameter (a 70 mm gear: 2.8 mm, ~1,400 samples), 12° angle cells,
+    /// pairs from 10 % of the diameter.
+    fn default() -> Self {
+        Self { sampling: 0.04, angle_step: 12f64.to_radians(), min_pair: 0.1, seed: 0 }
+    }
+}
+
+impl ModelOptions {
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`LocateError::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.sampling.is_finite() && (0.005..=0.5).contains(&self.sampling)) {
+            return Err(LocateError::param(
+                "sampling",
+                self.sampling,
+                "must be in [0.005, 0.5] (fraction of the diameter)",
+            ));
+        }
+        if !(self.angle_step.is_finite() && (1f64.to_radians()..=1.6).contains(&self.angle_step)) {
+            return Err(LocateError::param("angle_step", self.angle_step, "must be in [1°, ~90°] (radians)"));
+        }
+        if !(self.min_pair.is_finite() && (0.0..0.9).contains(&self.min_pair)) {
+            return Err(LocateError::param("min_pair", self.min_pair, "must be in [0, 0.9)"));
+        }
+        Ok(())
+    }
+}
+
+/// Normals of a pair this far from antiparallel (cosine) are never seen together.
+const COVISIBLE_COS: Real = -0.7;
+/// At most this many samples: the table grows with the square.
+const MAX_SAMPLES: usize = 6000;
+
+/// A part ready for localisation.
+#[derive(Clone)]
+pub struct Model {
+    pub(crate) options: ModelOptions,
+    pub(crate) fingerprint: u64,
+    pub(crate) diameter: Real,
+    pub(crate) spacing: Real,
+    pub(crate) centre: Point3,
+    pub(crate) points: Vec<Point3>,
+    pub(crate) normals: Vec<Vector3>,
+    pub(crate) grid: DipoleGrid,
+    pub(crate) starts: Vec<u32>,
+    pub(crate) pairs: Vec<[u32; 2]>,
+    pub(crate) tree: ImmutableKdTree<Real, 3>,
+    /// The samples' centroid and principal axes: a part turned half a turn about one of them
+    /// shows much the same faces, so the search tries those turns.
+    pub(crate) centroid: Point3,
+    pub(crate) turn_axes: Vec<Vector3>,
+    /// Every other sample in a seeded random order (ICP's coarse passes).
+    pub(crate) half_points: Vec<Point3>,
+    pub(crate) half_normals: Vec<Vector3>,
+}
+
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Model")
+            .field("diameter", &self.diameter)
+            .field("spacing", &self.spacing)
+            .field("samples", &self.points.len())
+            .field("pairs", &self.pairs.len())
+            .finish()
+    }
+}
+
+/// A 64-bit FNV-1a fingerprint of a mesh's vertices and faces: a cache built from another
+/// mesh is told apart from one built from this mesh.
+pub fn mesh_fingerprint(mesh: &Mesh) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    for p in mesh.vertices() {
+        for v in p.coords.iter() {
+            eat(&v.to_bits().to_le_bytes());
+        }
+    }
+    for f in mesh.faces() {
+        for k in f {
+            eat(&k.to_le_bytes());
+        }
+    }
+    h
+}
+
+impl Model {
+    /// The derived parts: search trees, the ICP subset, principal axes.
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        options: ModelOptions,
+        fingerprint: u64,
+        diameter: Real,
+        spacing: Real,
+        centre: Point3,
+        points: Vec<Point3>,
+        normals: Vec<Vector3>,
+        grid: DipoleGrid,
+        starts: Vec<u32>,
+        pairs: Vec<[u32; 2]>,
+    ) -> Model {
+        let tree = tree_of(&points);
+        let (half_points, half_normals) = half_of(&points, &normals, options.seed);
+        let centroid = Point3::from(points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len() as Real);
+        let mut cov = binpick_core::Matrix3::zeros();
+        for p in &points {
+            let d = p - centroid;
+            cov += d * d.transpose();
+        }
+        let eig = cov.symmetric_eigen();
+        let axes = [0, 1, 2].map(|k| eig.eigenvectors.column(k).into_owned());
+        // Turns under which the part maps onto itself (a gear about its axis) change nothing.
+        let turn_axes: Vec<Vector3> = axes
+            .into_iter()
+            .filter(|a| {
+                let r = binpick_core::UnitQuaternion::from_scaled_axis(a * std::f64::consts::PI);
+                let moved = points.iter().map(|p| centroid + r * (p - centroid));
+                let d: Real = moved
+                    .map(|q| tree.nearest_one::<kiddo::SquaredEuclidean>(&[q.x, q.y, q.z]).distance.sqrt())
+                    .sum::<Real>()
+                    / points.len() as Real;
+                d > 0.25 * spacing
+            })
+            .collect();
+        Model {
+            options,
+            fingerprint,
+            diameter,
+            spacing,
+            centre,
+            points,
+            normals,
+            grid,
+            starts,
+            pairs,
+            tree,
+            centroid,
+            turn_axes,
+            half_points,
+            half_normals,
+        }
+    }
+
+    /// Samples the mesh and builds the relation table.
+    ///
+    /// # Errors
+    /// [`LocateError::Model`] for a mesh without area or extent, and bad options.
+    pub fn build(mesh: &Mesh, options: &ModelOptions) -> Result<Model> {
+        options.validate()?;
+        if mesh.is_empty() {
+            return Err(LocateError::Model("the mesh has no triangles".into()));
+        }
+        let area = mesh.area();
+        let diameter = mesh.diameter();
+        if !(area > 0.0 && diameter > 0.0 && area.is_finite() && diameter.is_finite()) {
+            return Err(LocateError::Model(format!(
+                "the mesh is degenerate (area {area:e} m², diameter {diameter:e} m)"
+            )));
+        }
+        let spacing = options.sampling * diameter;
+        // Twenty dense samples per final sample, then one per voxel.
+        let expected = (area / (spacing * spacing)).ceil() as usize;
+        let dense = mesh.sample_surface((20 * expected).clamp(2000, 2_000_000), options.seed)?;
+        let keep = thin_nearest(dense.points(), spacing);
+        if keep.len() > MAX_SAMPLES {
+            return Err(LocateError::Model(format!(
+                "{} samples at spacing {spacing:.4} m: more than {MAX_SAMPLES}; use a coarser sampling",
+                keep.len()
+            )));
+        }
+        if keep.len() < 8 {
+            return Err(LocateError::Model(format!("only {} samples: use a finer sampling", keep.len())));
+        }
+        let points: Vec<Point3> = keep.iter().map(|&i| dense.points()[i]).collect();
+        let normals: Vec<Vector3> = keep.iter().map(|&i| dense.normals()[i]).collect();
+        let centre = mesh.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
+        let grid = DipoleGrid::new(spacing, diameter, options.angle_step);
+        let (starts, pairs) = build_table(&points, &normals, &grid, options.min_pair * diameter);
+        Ok(Model::assemble(
+            *options,
+            mesh_fingerprint(mesh),
+            diameter,
+            spacing,
+            centre,
+            points,
+            normals,
+            grid,
+            starts,
+            pairs,
+        ))
+    }
+
+    /// The part's diameter (largest distance between two vertices), metres.
+    pub fn diameter(&self) -> Real {
+        self.diameter
+    }
+
+    /// The sample spacing, metres.
+    pub fn spacing(&self) -> Real {
+        self.spacing
+    }
+
+    /// The model samples (part frame).
+    pub fn points(&self) -> &[Point3] {
+        &self.points
+    }
+
+    /// The samples' outward unit normals.
+    pub fn normals(&self) -> &[Vector3] {
+        &self.normals
+    }
+
+    /// The centre of the part's bounding box (part frame).
+    pub fn centre(&self) -> Point3 {
+        self.centre
+    }
+
+    /// Number of dipoles in the relation table.
+    pub fn pair_count(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// The options it was built with.
+    pub fn options(&self) -> &ModelOptions {
+        &self.options
+    }
+
+    /// The fingerprint of the mesh it was built from ([`mesh_fingerprint`]).
+    pub fn fingerprint(&self) -> u64 {
+        self.fingerprint
+    }
+
+    /// The model dipoles in a table cell.
+    #[inline]
+    pub(crate) fn cell_pairs(&self, cell: u32) -> &[[u32; 2]] {
+        let (a, b) = (self.starts[cell as usize] as usize, self.starts[cell as usize + 1] as usize);
+        &self.pairs[a..b]
+    }
+}
+
+/// Every other point of a seeded random permutation.
+fn half_of(points: &[Point3], normals: &[Vector3], seed: u64) -> (Vec<Point3>, Vec<Vector3>) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x4a1f);
+    let mut idx: Vec<usize> = (0..points.len()).collect();
+    for i in (1..idx.len()).rev() {
+        idx.swap(i, rng.random_range(0..=i));
+    }
+    let keep: Vec<usize> = idx.into_iter().step_by(2).collect();
+    (keep.iter().map(|&i| points[i]).collect(), keep.iter().map(|&i| normals[i]).collect())
+}
+
+pub(crate) fn tree_of(points: &[Point3]) -> ImmutableKdTree<Real, 3> {
+    let arr: Vec<[Real; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    ImmutableKdTree::new_from_slice(&arr)
+}
+
+/// The dense relation table: `starts[c]..starts[c + 1]` are the pairs of cell `c`.
+fn build_table(points: &[Point3], normals: &[Vector3], grid: &DipoleGrid, min_d: Real) -> (Vec<u32>, Vec<[u32; 2]>) {
+    let n = points.len();
+    let cells: Vec<Vec<(u32, u32)>> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut out = Vec::with_capacity(n);
+            for j in 0..n {
+                if i == j || normals[i].dot(&normals[j]) < COVISIBLE_COS {
+                    continue;
+                }
+                let Some(f) = dipole_invariants(&points[i], &normals[i], &points[j], &normals[j]) else { continue };
+                if f.d < min_d {
+                    continue;
+                }
+                if let Some(c) = grid.cell(&f) {
+                    out.push((c, j as u32));
+                }
+            }
+            out
+        })
+        .collect();
+    let mut starts = vec![0u32; grid.len() + 1];
+    for row in &cells {
+        for &(c, _) in row {
+            starts[c as usize + 1] += 1;
+        }
+    }
+    for c in 0..grid.len() {
+        starts[c + 1] += starts[c];
+    }
+    let mut fill = starts.clone();
+    let mut pairs = vec![[0u32; 2]; starts[grid.len()] as usize];
+    for (i, row) in cells.iter().enumerate() {
+        for &(c, j) in row {
+            pairs[fill[c as usize] as usize] = [i as u32, j];
+            fill[c as usize] += 1;
+        }
+    }
+    (starts, pairs)
+}
+
+// ---- the cache file ----
+
+const MAGIC: &[u8; 8] = b"BPMODEL\n";
+/// Version of the `.bpm` format; a file of another version is rejected (rebuild it).
+pub const FORMAT_VERSION: u32 = 1;
+
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+impl Model {
+    /// The model as a `.bpm` cache file: magic, format version, the mesh fingerprint, the
+    /// options, samples and relation table, little-endian, and a trailing checksum.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(64 + self.points.len() * 48 + self.starts.len() * 4 + self.pairs.len() * 8);
+        b.extend_from_slice(MAGIC);
+        b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        b.extend_from_slice(&self.fingerprint.to_le_bytes());
+        let o = &self.options;
+        for v in [o.sampling, o.angle_step, o.min_pair] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&o.seed.to_le_bytes());
+        for v in [self.diameter, self.spacing, self.centre.x, self.centre.y, self.centre.z] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&(self.points.len() as u32).to_le_bytes());
+        for (p, n) in self.points.iter().zip(&self.normals) {
+            for v in p.coords.iter().chain(n.iter()) {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let g = &self.grid;
+        b.extend_from_slice(&g.d_step.to_le_bytes());
+        b.extend_from_slice(&g.angle_step.to_le_bytes());
+        for v in [g.d_cells, g.a_cells, g.delta_cells] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&(self.pairs.len() as u32).to_le_bytes());
+        // Cell counts (u32 each) rather than cumulative starts: same size, checked on load.
+        for c in 0..g.len() {
+            b.extend_from_slice(&(self.starts[c + 1] - self.starts[c]).to_le_bytes());
+        }
+        for p in &self.pairs {
+            b.extend_from_slice(&p[0].to_le_bytes());
+            b.extend_from_slice(&p[1].to_le_bytes());
+        }
+        let sum = fnv(&b);
+        b.extend_from_slice(&sum.to_le_bytes());
+        b
+    }
+
+    /// Reads a `.bpm` cache file. With `expected_fingerprint`, a cache of another mesh is
+    /// rejected as stale.
+    ///
+    /// # Errors
+    /// [`LocateError::Cache`] saying what is wrong: not a model file, another format version,
+    /// corrupt or truncated, or stale.
+    pub fn from_bytes(bytes: &[u8], expected_fingerprint: Option<u64>) -> Result<Model> {
+        let bad = |s: &str| LocateError::Cache(s.to_string());
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(bad("not a binpick model file (build one with `binpick model build`)"));
+        }
+        if bytes.len() < 20 {
+            return Err(bad("truncated"));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        let mut r = Reader { b: body, at: 8 };
+        let version = r.u32()?;
+        if version != FORMAT_VERSION {
+            return Err(LocateError::Cache(format!(
+                "format version {version}, this binpick reads version {FORMAT_VERSION}: rebuild it with `binpick model build`"
+            )));
+        }
+        if u64::from_le_bytes(tail.try_into().map_err(|_| bad("truncated"))?) != fnv(body) {
+            return Err(bad("checksum mismatch: the file is corrupt or truncated"));
+        }
+        let fingerprint = r.u64()?;
+        if let Some(e) = expected_fingerprint {
+            if e != fingerprint {
+                return Err(bad("stale: it was built from another mesh; rebuild it with `binpick model build`"));
+            }
+        }
+        let options = ModelOptions { sampling: r.f64()?, angle_step: r.f64()?, min_pair: r.f64()?, seed: r.u64()? };
+        options.validate().map_err(|e| LocateError::Cache(format!("bad options: {e}")))?;
+        let (diameter, spacing) = (r.f64()?, r.f64()?);
+        let centre = Point3::new(r.f64()?, r.f64()?, r.f64()?);
+        let n = r.u32()? as usize;
+        if n > MAX_SAMPLES || n < 8 || !(diameter > 0.0 && spacing > 0.0) {
+            return Err(bad("implausible header"));
+        }
+        let mut points = Vec::with_capacity(n);
+        let mut normals = Vec::with_capacity(n);
+        for _ in 0..n {
+            points.push(Point3::new(r.f64()?, r.f64()?, r.f64()?));
+            normals.push(Vector3::new(r.f64()?, r.f64()?, r.f64()?));
+        }
+        if points.iter().any(|p| !p.coords.iter().all(|v| v.is_finite()))
+            || normals.iter().any(|v| !v.iter().all(|x| x.is_finite()))
+        {
+            return Err(bad("non-finite sample"));
+        }
+        let (d_step, angle_step) = (r.f64()?, r.f64()?);
+        let grid = DipoleGrid { d_step, angle_step, d_cells: r.u32()?, a_cells: r.u32()?, delta_cells: r.u32()? };
+        if grid != DipoleGrid::new(spacing, diameter, options.angle_step) {
+            return Err(bad("the table's grid does not match its options"));
+        }
+        let total = r.u32()? as usize;
+        let mut starts = Vec::with_capacity(grid.len() + 1);
+        starts.push(0u32);
+        let mut acc: u64 = 0;
+        for _ in 0..grid.len() {
+            acc += r.u32()? as u64;
+            if acc > total as u64 {
+                return Err(bad("table counts exceed the pair count"));
+            }
+            starts.push(acc as u32);
+        }
+        if acc != total as u64 {
+            return Err(bad("table counts do not add up to the pair count"));
+        }
+        let mut pairs = Vec::with_capacity(total);
+        for _ in 0..total {
+            let (i, j) = (r.u32()?, r.u32()?);
+            if i as usize >= n || j as usize >= n {
+                return Err(bad("pair index beyond the samples"));
+            }
+            pairs.push([i, j]);
+        }
+        if r.at != body.len() {
+            return Err(bad("trailing bytes"));
+        }
+        Ok(Model::assemble(options, fingerprint, diameter, spacing, centre, points, normals, grid, starts, pairs))
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N]> {
+        let s = self.b.get(self.at..self.at + N).ok_or_else(|| LocateError::Cache("truncated".into()))?;
+        self.at += N;
+        Ok(s.try_into().unwrap_or([0; N]))
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take()?))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_le_bytes(self.take()?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use binpick_core::Vector3;
+
+    fn cube() -> Mesh {
+        Mesh::cuboid(Vector3::new(0.02, 0.015, 0.01))
+    }
+
+    #[test]
+    fn table_holds_every_covisible_pair_once() {
+        let m = Model::build(&cube(), &ModelOptions { sampling: 0.1, ..Default::default() }).unwrap();
+        let n = m.points.len();
+        assert!(n > 50, "{n}");
+        let mut expected = 0;
+        for i in 0..n {
+            for j in 0..n {
+                if i == j || m.normals[i].dot(&m.normals[j]) < COVISIBLE_COS {
+                    continue;
+                }
+                let f = dipole_invariants(&m.points[i], &m.normals[i], &m.points[j], &m.normals[j]).unwrap();
+                if f.d >= m.options.min_pair * m.diameter {
+                    let c = m.grid.cell(&f).unwrap();
+                    assert!(m.cell_pairs(c).contains(&[i as u32, j as u32]));
+                    expected += 1;
+                }
+            }
+        }
+        assert_eq!(m.pair_count(), expected);
+        // Opposite faces are never paired.
+        assert!(m.pairs.iter().all(|&[i, j]| m.normals[i as usize].dot(&m.normals[j as usize]) >= COVISIBLE_COS));
+    }
+
+    #[test]
+    fn cache_round_trips_and_rejects_bad_files() {
+        let mesh = cube();
+        let m = Model::build(&mesh, &ModelOptions { sampling: 0.1, ..Default::default() }).unwrap();
+        let bytes = m.to_bytes();
+        let back = Model::from_bytes(&bytes, Some(mesh_fingerprint(&mesh))).unwrap();
+        assert_eq!(back.points, m.points);
+        assert_eq!(back.pairs, m.pairs);
+        assert_eq!(back.starts, m.starts);
+        let err = |b: &[u8], fp: Option<u64>| Model::from_bytes(b, fp).unwrap_err().to_string();
+        assert!(err(b"solid cube\n", None).contains("not a binpick model"));
+        assert!(err(&bytes[..bytes.len() / 2], None).contains("corrupt"));
+        let mut flipped = bytes.clone();
+        flipped[200] ^= 1;
+        assert!(err(&flipped, None).contains("corrupt"));
+        let mut v2 = bytes.clone();
+        v2[8] = 2;
+        assert!(err(&v2, None).contains("version 2"));
+        assert!(err(&bytes, Some(1234)).contains("stale"));
+    }
+
+    #[test]
+    fn degenerate_meshes_are_errors() {
+        let flat = Mesh::new(
+            vec![Point3::origin(), Point3::new(0.01, 0.0, 0.0), Point3::new(0.02, 0.0, 0.0)],
+            vec![[0, 1, 2]],
+        )
+        .unwrap();
+        assert!(matches!(Model::build(&flat, &ModelOptions::default()), Err(LocateError::Model(_))));
+        assert!(Model::build(&Mesh::default(), &ModelOptions::default()).is_err());
+        assert!(Model::build(&cube(), &ModelOptions { sampling: Real::NAN, ..Default::default() }).is_err());
+    }
+}

@@ -1,0 +1,269 @@
+//! The scan: what the sensor saw, prepared for matching.
+//!
+//! A scan keeps three views of the same data:
+//! - the **dense** points (every valid pixel, or every point of an unorganised cloud) — they
+//!   mark the contact grid that scores hypotheses, so a model point on the true surface always
+//!   finds scan data in its cell;
+//! - the **thinned** points, one per voxel of the model's sample spacing (mean position, mean
+//!   normal: averaging also cuts sensor noise) — the dipoles are drawn from them and ICP
+//!   matches against them;
+//! - the **background**: points of the bin (floor, walls) and outside it, removed from
+//!   matching with the calibrated bin pose (section III of the paper: a plastic bin scans
+//!   better than metal parts, and matches into it would score high) but kept for collision
+//!   checks.
+//!
+//! Normals come from the pixel grid when the scan is organised (central differences of
+//! neighbouring pixels, see `binpick_core::DepthImage::to_oriented_cloud`), and from the
+//! principal axes of the `knn` nearest thinned neighbours otherwise, turned towards the
+//! sensor at the origin.
+
+use binpick_core::{
+    CameraIntrinsics, DepthImage, GridNormalOptions, Matrix3, Point3, PointCloud, Pose, RayTable, Real, Vector3,
+};
+use kiddo::SquaredEuclidean;
+
+use crate::error::{LocateError, Result};
+use crate::model::tree_of;
+use crate::voxel::thin_mean;
+
+/// A bin (tray with walls) and its calibrated pose: its points leave the matching set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BinModel {
+    /// Inner length of the floor along the bin's x, metres.
+    pub length: Real,
+    /// Inner width of the floor along the bin's y, metres.
+    pub width: Real,
+    /// Wall height, metres.
+    pub height: Real,
+    /// Outward slope of the walls from vertical, radians.
+    pub wall_slope: Real,
+    /// Points this close to the floor or a wall count as bin, metres.
+    pub margin: Real,
+    /// `T_cam_bin`: the bin frame has its origin at the centre of the floor's top face, +z up.
+    pub t_cam_bin: Pose,
+}
+
+impl BinModel {
+    /// Checks the sizes.
+    ///
+    /// # Errors
+    /// [`LocateError::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("length", self.length), ("width", self.width), ("height", self.height)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(LocateError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0 && self.margin < self.width / 2.0) {
+            return Err(LocateError::param("margin", self.margin, "must be >= 0 and below half the width"));
+        }
+        if !(self.wall_slope.is_finite() && (0.0..1.2).contains(&self.wall_slope)) {
+            return Err(LocateError::param("wall_slope", self.wall_slope, "must be in [0, 1.2) radians"));
+        }
+        if !self.t_cam_bin.to_homogeneous().iter().all(|v| v.is_finite()) {
+            return Err(LocateError::NonFinite { what: "t_cam_bin" });
+        }
+        Ok(())
+    }
+
+    /// Whether a camera-frame point belongs to the bin (floor, walls) or lies outside it.
+    #[inline]
+    pub fn is_background(&self, t_bin_cam: &Pose, p: &Point3) -> bool {
+        let b = t_bin_cam * p;
+        let grow = b.z.max(0.0) * self.wall_slope.tan();
+        b.z < self.margin
+            || b.x.abs() > self.length / 2.0 + grow - self.margin
+            || b.y.abs() > self.width / 2.0 + grow - self.margin
+    }
+}
+
+/// A scan prepared for matching (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Scan {
+    pub(crate) dense: Vec<Point3>,
+    pub(crate) points: Vec<Point3>,
+    pub(crate) normals: Vec<Vector3>,
+    pub(crate) background: Vec<Point3>,
+    pub(crate) depth: Option<(DepthImage, CameraIntrinsics)>,
+    pub(crate) spacing: Real,
+}
+
+fn check_spacing(spacing: Real) -> Result<()> {
+    if !(spacing.is_finite() && (1e-4..=0.1).contains(&spacing)) {
+        return Err(LocateError::param("spacing", spacing, "must be in [0.1 mm, 10 cm]"));
+    }
+    Ok(())
+}
+
+impl Scan {
+    /// A scan from an organised depth image: normals from the pixel grid, bin points (when a
+    /// bin is given) moved to the background, the rest thinned to `spacing`.
+    ///
+    /// # Errors
+    /// A bad spacing or camera, a camera that does not fit the image.
+    pub fn from_depth(
+        depth: &DepthImage,
+        camera: &CameraIntrinsics,
+        bin: Option<&BinModel>,
+        spacing: Real,
+    ) -> Result<Scan> {
+        check_spacing(spacing)?;
+        if let Some(b) = bin {
+            b.validate()?;
+        }
+        let rays = RayTable::new(camera);
+        let cloud = depth.to_oriented_cloud(&rays, &GridNormalOptions::default())?;
+        let (mut dense, mut normals, mut background) = (Vec::new(), Vec::new(), Vec::new());
+        split_background(cloud.points(), Some(cloud.normals()), bin, &mut dense, &mut normals, &mut background);
+        let (points, normals, _) = thin_mean(&dense, &normals, spacing);
+        Ok(Scan { dense, points, normals, background, depth: Some((depth.clone(), *camera)), spacing })
+    }
+
+    /// A scan from an unorganised cloud with the sensor at the origin: its normals when it has
+    /// them, else principal axes of the `knn` nearest thinned neighbours.
+    ///
+    /// # Errors
+    /// A bad spacing or `knn`, non-finite points.
+    pub fn from_cloud(cloud: &PointCloud, bin: Option<&BinModel>, spacing: Real, knn: usize) -> Result<Scan> {
+        check_spacing(spacing)?;
+        if !(3..=200).contains(&knn) {
+            return Err(LocateError::param("knn", knn as f64, "must be in 3..=200"));
+        }
+        if let Some(b) = bin {
+            b.validate()?;
+        }
+        if cloud.points().iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+            return Err(LocateError::NonFinite { what: "scan point" });
+        }
+        let (mut dense, mut dn, mut background) = (Vec::new(), Vec::new(), Vec::new());
+        split_background(cloud.points(), cloud.normals(), bin, &mut dense, &mut dn, &mut background);
+        let (points, normals) = if cloud.normals().is_some() {
+            let (p, n, _) = thin_mean(&dense, &dn, spacing);
+            (p, n)
+        } else {
+            // Thin positions first (normals are placeholders), then fit normals on the thinned set.
+            let ones = vec![Vector3::z(); dense.len()];
+            let (p, _, _) = thin_mean(&dense, &ones, spacing);
+            let n = pca_normals(&p, knn);
+            let keep: Vec<usize> = (0..p.len()).filter(|&i| n[i].is_some()).collect();
+            (keep.iter().map(|&i| p[i]).collect(), keep.iter().filter_map(|&i| n[i]).collect())
+        };
+        Ok(Scan { dense, points, normals, background, depth: None, spacing })
+    }
+
+    /// The thinned matching points, camera frame.
+    pub fn points(&self) -> &[Point3] {
+        &self.points
+    }
+
+    /// Their unit normals, facing the sensor.
+    pub fn normals(&self) -> &[Vector3] {
+        &self.normals
+    }
+
+    /// The points removed as bin or outside it (for collision checks).
+    pub fn background(&self) -> &[Point3] {
+        &self.background
+    }
+
+    /// Number of dense matching points.
+    pub fn dense_len(&self) -> usize {
+        self.dense.len()
+    }
+
+    /// The thinning spacing, metres.
+    pub fn spacing(&self) -> Real {
+        self.spacing
+    }
+}
+
+fn split_background(
+    points: &[Point3],
+    normals: Option<&[Vector3]>,
+    bin: Option<&BinModel>,
+    keep: &mut Vec<Point3>,
+    keep_n: &mut Vec<Vector3>,
+    background: &mut Vec<Point3>,
+) {
+    let t_bin_cam = bin.map(|b| b.t_cam_bin.inverse());
+    for (i, p) in points.iter().enumerate() {
+        let bg = match (bin, &t_bin_cam) {
+            (Some(b), Some(t)) => b.is_background(t, p),
+            _ => false,
+        };
+        if bg {
+            background.push(*p);
+        } else {
+            keep.push(*p);
+            if let Some(n) = normals {
+                keep_n.push(n[i]);
+            }
+        }
+    }
+}
+
+/// Normals by principal component analysis of each point's `k` nearest neighbours, turned
+/// towards the origin; `None` where the neighbourhood is degenerate.
+pub fn pca_normals(points: &[Point3], k: usize) -> Vec<Option<Vector3>> {
+    use rayon::prelude::*;
+    if points.len() < 3 {
+        return vec![None; points.len()];
+    }
+    let tree = tree_of(points);
+    let k = k.min(points.len());
+    points
+        .par_iter()
+        .map(|p| {
+            let nn = tree.nearest_n::<SquaredEuclidean>(&[p.x, p.y, p.z], std::num::NonZero::new(k)?);
+            let c = nn.iter().fold(Vector3::zeros(), |a, n| a + points[n.item as usize].coords) / nn.len() as Real;
+            let mut cov = Matrix3::zeros();
+            for n in &nn {
+                let d = points[n.item as usize].coords - c;
+                cov += d * d.transpose();
+            }
+            let eig = cov.symmetric_eigen();
+            let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+            let mut n: Vector3 = eig.eigenvectors.column(imin).into();
+            // Degenerate (a line or a point): the middle eigenvalue vanishes too.
+            let mut ev: Vec<Real> = eig.eigenvalues.iter().copied().collect();
+            ev.sort_by(|a, b| a.total_cmp(b));
+            if !(ev[1] > 1e-18) {
+                return None;
+            }
+            if n.dot(&p.coords) > 0.0 {
+                n = -n;
+            }
+            n.try_normalize(1e-12)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pca_normals_of_a_plane_face_the_origin() {
+        let pts: Vec<Point3> =
+            (0..400).map(|i| Point3::new((i % 20) as Real * 0.002, (i / 20) as Real * 0.002, 0.8)).collect();
+        let n = pca_normals(&pts, 10);
+        assert!(n.iter().all(|n| n.is_some_and(|n| (n - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9)));
+    }
+
+    #[test]
+    fn bin_points_go_to_the_background() {
+        let bin = BinModel {
+            length: 0.6,
+            width: 0.4,
+            height: 0.25,
+            wall_slope: 0.0,
+            margin: 0.004,
+            t_cam_bin: Pose::translation(0.0, 0.0, 1.0),
+        };
+        let t = bin.t_cam_bin.inverse();
+        assert!(bin.is_background(&t, &Point3::new(0.0, 0.0, 1.001)));
+        assert!(!bin.is_background(&t, &Point3::new(0.0, 0.0, 1.02)));
+        assert!(bin.is_background(&t, &Point3::new(0.299, 0.0, 1.1)));
+        assert!(bin.is_background(&t, &Point3::new(0.0, 0.5, 1.1)));
+    }
+}

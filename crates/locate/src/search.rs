@@ -1,0 +1,824 @@
+//! RANSAM search, multi-instance extraction and verification (sections II.A and III of the
+//! bin-picking paper).
+//!
+//! One **round** samples scan dipoles from the live matching points: a random point `u` and a
+//! partner `v` drawn from the points within a part's diameter of it (a grid of
+//! diameter-sized cells lists each cell's neighbourhood). Each dipole's cell of the model's
+//! relation table holds the similar model dipoles — a *collision* — and up to
+//! [`LocateOptions::per_cell`] of them, drawn at random, each give a pose hypothesis from the
+//! two dipole frames. A hypothesis is scored by the number of model points that face the
+//! sensor and land in a cell of the contact grid holding scan data, with the Monte-Carlo
+//! quality forecast: model points are visited in a fixed random order, and at 1/16, 1/8, 1/4
+//! and 1/2 of them the hypothesis is abandoned when even an optimistic extrapolation of its
+//! hits so far (binomial upper bound) cannot beat the best hypothesis found near the same
+//! place. Each place (cell of half a diameter holding the hypothesis' centre) keeps its best.
+//!
+//! The places' best hypotheses are then refined by ICP ([`crate::icp`]) in parallel and
+//! accepted greedily, best first: a refined pose is re-scored against the data not yet
+//! explained, checked for free space (organised scans: too many of its visible points in
+//! front of the measured surface mean the sensor would have seen it, so it is not there),
+//! compared with the accepted poses (centres closer than a third of the diameter are the same
+//! part, which also folds the poses of a symmetric part into one), and accepted when it
+//! explains enough. The scan points it explains leave the matching set and the contact grid,
+//! and the next round searches what is left, until [`LocateOptions::max_parts`] parts, a
+//! round that accepts nothing, or [`LocateOptions::rounds`].
+//!
+//! Determinism: a round's dipoles are split into a fixed number of chunks, each with its own
+//! seeded generator, run in parallel and merged in chunk order — the same seed gives the
+//! same poses on any number of threads. The optional time budget is the one exception.
+
+use std::time::{Duration, Instant};
+
+use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion};
+use kiddo::SquaredEuclidean;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::error::{LocateError, Result};
+use crate::features::{dipole_frame, dipole_invariants};
+use crate::icp::{icp, IcpOptions};
+use crate::model::{tree_of, Model};
+use crate::occupancy::Occupancy;
+use crate::scan::Scan;
+use crate::voxel::{cell_key, CellMap};
+
+/// Search settings; the defaults suit parts of 2–20 cm in bins of a few hundred.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocateOptions {
+    /// Most parts to return.
+    pub max_parts: usize,
+    /// Scan dipoles sampled per round.
+    pub dipoles: usize,
+    /// Model dipoles tried per collision.
+    pub per_cell: usize,
+    /// Most rounds.
+    pub rounds: usize,
+    /// Contact cell edge, in sample spacings.
+    pub contact: Real,
+    /// Least number of model points in contact, as a fraction of the model's samples.
+    pub min_inliers: Real,
+    /// Least fraction of the visible model points in contact.
+    pub min_quality: Real,
+    /// Most fraction of the visible model points in front of the measured surface.
+    pub max_violation: Real,
+    /// ICP settings.
+    pub icp: IcpOptions,
+    /// Seed.
+    pub seed: u64,
+    /// Stop starting new rounds after this long (breaks determinism; `None` by default).
+    pub time_budget: Option<Duration>,
+}
+
+impl Default for LocateOptions {
+    fn default() -> Self {
+        Self {
+            max_parts: 50,
+            dipoles: 6000,
+            per_cell: 3,
+            rounds: 8,
+            contact: 0.7,
+            min_inliers: 0.08,
+            min_quality: 0.4,
+            max_violation: 0.12,
+            icp: IcpOptions::default(),
+            seed: 0,
+            time_budget: None,
+        }
+    }
+}
+
+impl LocateOptions {
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`LocateError::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let p = LocateError::param;
+        if !(1..=10_000).contains(&self.max_parts) {
+            return Err(p("max_parts", self.max_parts as f64, "must be in 1..=10000"));
+        }
+        if !(1..=10_000_000).contains(&self.dipoles) {
+            return Err(p("dipoles", self.dipoles as f64, "must be in 1..=10^7"));
+        }
+        if !(1..=1000).contains(&self.per_cell) {
+            return Err(p("per_cell", self.per_cell as f64, "must be in 1..=1000"));
+        }
+        if !(1..=1000).contains(&self.rounds) {
+            return Err(p("rounds", self.rounds as f64, "must be in 1..=1000"));
+        }
+        if !(self.contact.is_finite() && (0.1..=5.0).contains(&self.contact)) {
+            return Err(p("contact", self.contact, "must be in [0.1, 5] spacings"));
+        }
+        for (name, v) in [
+            ("min_inliers", self.min_inliers),
+            ("min_quality", self.min_quality),
+            ("max_violation", self.max_violation),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(p(name, v, "must be in [0, 1]"));
+            }
+        }
+        if !(1..=1000).contains(&self.icp.iterations) {
+            return Err(p("icp.iterations", self.icp.iterations as f64, "must be in 1..=1000"));
+        }
+        Ok(())
+    }
+}
+
+/// A located part.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Located {
+    /// `T_cam_part`.
+    pub pose: Pose,
+    /// Fraction of the model points facing the sensor that touch scan data.
+    pub score: Real,
+    /// Model points in contact.
+    pub inliers: usize,
+    /// Model points facing the sensor.
+    pub visible: usize,
+    /// ICP's final point-to-plane RMS residual, metres.
+    pub rms: Real,
+}
+
+/// Why refined candidates were not accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Rejections {
+    /// The refined pose fell onto an accepted part.
+    pub duplicate: usize,
+    /// Too few contacts, or too small a share of the visible model in contact.
+    pub score: usize,
+    /// Too much of the part would lie in front of the measured surface.
+    pub free_space: usize,
+}
+
+/// Where the time went.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LocateTimings {
+    /// Contact grid and index set-up.
+    pub setup: Duration,
+    /// Sampling and scoring hypotheses.
+    pub search: Duration,
+    /// ICP, verification and removal of explained points.
+    pub refine: Duration,
+    /// ICP, part of `refine`.
+    pub icp: Duration,
+    /// Removal of explained points, part of `refine`.
+    pub removal: Duration,
+    /// From the start until the first part was accepted.
+    pub first_pose: Option<Duration>,
+    /// Everything.
+    pub total: Duration,
+}
+
+/// The result of [`locate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocateReport {
+    /// The parts, most inliers first.
+    pub poses: Vec<Located>,
+    /// Hypotheses generated.
+    pub hypotheses: u64,
+    /// Hypotheses scored to the end (not abandoned by the forecast).
+    pub full_scores: u64,
+    /// Rounds run.
+    pub rounds: usize,
+    /// ICP runs.
+    pub icp_runs: usize,
+    /// Refined candidates that were not accepted, by reason.
+    pub rejected: Rejections,
+    /// Stage times.
+    pub timings: LocateTimings,
+}
+
+/// A model point counts as visible when the sensor sees it at less than ~70° incidence:
+/// structured-light and laser sensors return little from steeper surfaces, so counting those
+/// points would only lower the score of true poses.
+pub(crate) const VISIBLE_COS: Real = 0.34;
+
+/// Whether a surface point with unit normal `n` is seen from `view` (the vector from the
+/// point to the sensor) at less than the visibility incidence.
+#[inline(always)]
+pub(crate) fn faces(n: &binpick_core::Vector3, view: &binpick_core::Vector3) -> bool {
+    let d = n.dot(view);
+    d > 0.0 && d * d > VISIBLE_COS * VISIBLE_COS * view.norm_squared()
+}
+
+/// Chunks per round (fixed, for determinism across thread counts).
+const CHUNKS: usize = 8;
+
+#[derive(Debug, Clone, Copy)]
+struct Hypothesis {
+    pose: Pose,
+    contacts: u32,
+}
+
+/// Finds the parts of `model` in `scan` (see the module docs).
+///
+/// # Errors
+/// Bad options. An empty scan or one with no part is not an error: the report has no poses.
+pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateReport> {
+    o.validate()?;
+    let start = Instant::now();
+    let mut report = LocateReport {
+        poses: Vec::new(),
+        hypotheses: 0,
+        full_scores: 0,
+        rounds: 0,
+        icp_runs: 0,
+        rejected: Rejections::default(),
+        timings: Default::default(),
+    };
+    let n_model = model.points.len();
+    let min_contacts = ((o.min_inliers * n_model as Real).ceil() as u32).max(3);
+    if scan.points.len() < 3 || scan.dense.is_empty() {
+        report.timings.total = start.elapsed();
+        return Ok(report);
+    }
+    let spacing = model.spacing;
+    let cell = o.contact * spacing;
+    let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
+    for p in &scan.dense {
+        occ.set(p);
+    }
+    // The visiting order of the forecast.
+    let order = {
+        let mut rng = ChaCha8Rng::seed_from_u64(o.seed ^ 0x0bde_5eed);
+        let mut v: Vec<u32> = (0..n_model as u32).collect();
+        for i in (1..v.len()).rev() {
+            v.swap(i, rng.random_range(0..=i));
+        }
+        v
+    };
+    let tree = tree_of(&scan.points);
+    // Dense points bucketed by half-diameter cells, for the removal of explained points.
+    let bucket = model.diameter / 2.0;
+    let mut dense_buckets: CellMap<Vec<u32>> = CellMap::default();
+    for (i, p) in scan.dense.iter().enumerate() {
+        dense_buckets.entry(cell_key(p, 1.0 / bucket)).or_default().push(i as u32);
+    }
+    let mut dense_alive = vec![true; scan.dense.len()];
+    let mut alive = vec![true; scan.points.len()];
+    report.timings.setup = start.elapsed();
+
+    for round in 0..o.rounds {
+        if report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
+            break;
+        }
+        let live: Vec<u32> = (0..scan.points.len() as u32).filter(|&i| alive[i as usize]).collect();
+        if live.len() < 3 {
+            break;
+        }
+        report.rounds = round + 1;
+        let t0 = Instant::now();
+        let sampler = PairSampler::new(&scan.points, &live, model.diameter);
+        let ctx = Ctx { model, occ: &occ, order: &order, min_contacts };
+        let per_chunk = o.dipoles.div_ceil(CHUNKS);
+        let results: Vec<(CellMap<Hypothesis>, u64, u64)> = (0..CHUNKS)
+            .into_par_iter()
+            .map(|c| {
+                let seed = o.seed.wrapping_mul(0x9e37_79b9).wrapping_add((round * CHUNKS + c) as u64);
+                search_chunk(&ctx, scan, &sampler, per_chunk, o.per_cell, seed)
+            })
+            .collect();
+        let mut places: CellMap<Hypothesis> = CellMap::default();
+        for (map, h, f) in results {
+            report.hypotheses += h;
+            report.full_scores += f;
+            for (k, hyp) in map {
+                let e = places.entry(k).or_insert(hyp);
+                if hyp.contacts > e.contacts {
+                    *e = hyp;
+                }
+            }
+        }
+        let mut cands: Vec<(u64, Hypothesis)> = places.into_iter().collect();
+        cands.sort_by(|a, b| b.1.contacts.cmp(&a.1.contacts).then(a.0.cmp(&b.0)));
+        report.timings.search += t0.elapsed();
+
+        // Greedy, best first. The candidates near the best remaining one (other orientations
+        // at the same place: a part turned over shows much the same faces) compete: each is
+        // refined, and the one that explains most goes on to verification.
+        let t1 = Instant::now();
+        let mut accepted_here = 0;
+        let mut consumed = vec![false; cands.len()];
+        let centres: Vec<Point3> = cands.iter().map(|(_, h)| h.pose * model.centre).collect();
+        for c0 in 0..cands.len() {
+            if report.poses.len() >= o.max_parts {
+                break;
+            }
+            if consumed[c0] {
+                continue;
+            }
+            let near = |c: &Point3, r: Real| report.poses.iter().any(|l| (l.pose * model.centre - c).norm() < r);
+            let cluster: Vec<usize> = (c0..cands.len())
+                .filter(|&k| !consumed[k] && (centres[k] - centres[c0]).norm() < model.diameter / 3.0)
+                .take(cluster_size())
+                .collect();
+            for &k in &cluster {
+                consumed[k] = true;
+            }
+            if near(&centres[c0], model.diameter / 3.0) {
+                continue;
+            }
+            let ti = Instant::now();
+            let env = RefineEnv { model, scan, occ: &occ, tree: &tree, o, min_contacts };
+            let refined: Vec<Refined> = cluster.par_iter().filter_map(|&k| env.refine(&cands[k].1.pose)).collect();
+            report.timings.icp += ti.elapsed();
+            report.icp_runs += refined.len();
+            let Some(best) =
+                refined.into_iter().max_by(|a, b| a.contacts.cmp(&b.contacts).then(b.rms.total_cmp(&a.rms)))
+            else {
+                report.rejected.score += 1;
+                continue;
+            };
+            let best = env.try_turned(best);
+            if near(&(best.pose * model.centre), model.diameter / 3.0) {
+                report.rejected.duplicate += 1;
+                continue;
+            }
+            if best.contacts < min_contacts || (best.contacts as Real) < o.min_quality * best.visible as Real {
+                report.rejected.score += 1;
+                continue;
+            }
+            if best.violations as Real > o.max_violation * best.visible as Real {
+                report.rejected.free_space += 1;
+                continue;
+            }
+            // Accept: the points it explains leave the matching set and the contact grid.
+            let tr = Instant::now();
+            let pose = best.pose;
+            remove_explained(
+                model,
+                &pose,
+                &scan.dense,
+                &dense_buckets,
+                bucket,
+                &mut dense_alive,
+                &mut occ,
+                |i| alive[i] = false,
+                &scan.points,
+                &tree,
+            );
+            report.timings.removal += tr.elapsed();
+            report.poses.push(Located {
+                pose,
+                score: best.contacts as Real / best.visible.max(1) as Real,
+                inliers: best.contacts as usize,
+                visible: best.visible as usize,
+                rms: best.rms,
+            });
+            accepted_here += 1;
+            if report.timings.first_pose.is_none() {
+                report.timings.first_pose = Some(start.elapsed());
+            }
+        }
+        report.timings.refine += t1.elapsed();
+        if accepted_here == 0 {
+            break;
+        }
+    }
+    report.poses.sort_by(|a, b| b.inliers.cmp(&a.inliers));
+    report.timings.total = start.elapsed();
+    Ok(report)
+}
+
+/// A refined candidate.
+struct Refined {
+    pose: Pose,
+    rms: Real,
+    contacts: u32,
+    visible: u32,
+    violations: u32,
+}
+
+/// What refining a candidate needs.
+struct RefineEnv<'a> {
+    model: &'a Model,
+    scan: &'a Scan,
+    occ: &'a Occupancy,
+    tree: &'a kiddo::ImmutableKdTree<Real, 3>,
+    o: &'a LocateOptions,
+    min_contacts: u32,
+}
+
+impl RefineEnv<'_> {
+    /// Cheap checks of the raw hypothesis (with looser bounds: ICP will still move it), ICP,
+    /// the projective in-plane refinement on organised scans, and the final scores.
+    /// The pose turned half a turn about each principal axis of the part, moved along the
+    /// line of sight onto the measured surface and refined: the best of these and `best`.
+    fn try_turned(&self, best: Refined) -> Refined {
+        let Some((depth, camera)) = &self.scan.depth else { return best };
+        let model = self.model;
+        let c = model.centroid.coords;
+        // The most promising turn only: the others show yet other faces.
+        let turned = model
+            .turn_axes
+            .iter()
+            .filter_map(|a| {
+                let r = UnitQuaternion::from_scaled_axis(a * std::f64::consts::PI);
+                let flip = Pose::from_parts(Translation3::from(c - r * c), r);
+                let v = depth_align(model, depth, camera, &(best.pose * flip))?;
+                Some((full_score(model, self.occ, &v).0, v))
+            })
+            .max_by_key(|(pre, _)| *pre);
+        match turned {
+            Some((pre, v)) if pre as Real >= 0.8 * best.contacts as Real => match self.refine_from(&v) {
+                Some(t) if t.contacts > best.contacts => t,
+                _ => best,
+            },
+            _ => best,
+        }
+    }
+
+    fn refine(&self, h: &Pose) -> Option<Refined> {
+        let (model, scan, o) = (self.model, self.scan, self.o);
+        let spacing = model.spacing;
+        let (pre, pre_visible) = full_score(model, self.occ, h);
+        if (pre as Real) < 0.7 * self.min_contacts as Real || (pre as Real) < 0.5 * o.min_quality * pre_visible as Real
+        {
+            return None;
+        }
+        if let Some((depth, camera)) = &scan.depth {
+            let v = violations(model, depth, camera, h, 1.5 * spacing);
+            if v as Real > 2.5 * o.max_violation * pre_visible as Real {
+                return None;
+            }
+        }
+        self.refine_from(h)
+    }
+
+    /// ICP, the projective refinement and the final scores, without the entry checks.
+    fn refine_from(&self, h: &Pose) -> Option<Refined> {
+        let (model, scan, o) = (self.model, self.scan, self.o);
+        let spacing = model.spacing;
+        // The coarse passes on half the model points (every other one in the forecast's
+        // random order), the final ones on all.
+        let r =
+            icp(&model.half_points, &model.half_normals, self.tree, &scan.points, &scan.normals, h, spacing, &o.icp);
+        let (mut pose, mut rms) = (r.pose, r.rms);
+        let mut violations_n = 0;
+        if let Some((depth, camera)) = &scan.depth {
+            // In-plane position from the outline, then depth and tilt again.
+            let tol = (0.4 * spacing).max(0.001);
+            let (p2, _) = crate::refine::refine_projective(
+                model,
+                depth,
+                camera,
+                &pose,
+                tol,
+                reach_factor() * spacing,
+                angle_range(),
+                4,
+            );
+            let mode: u32 = std::env::var("FINAL").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+            pose = p2;
+            if mode >= 1 {
+                let damping = std::env::var("FDAMP").ok().and_then(|v| v.parse().ok()).unwrap_or(0.05);
+                let o2 = IcpOptions { iterations: 6, start_distance: o.icp.end_distance, damping, ..o.icp };
+                let r2 = icp(&model.points, &model.normals, self.tree, &scan.points, &scan.normals, &p2, spacing, &o2);
+                pose = r2.pose;
+                rms = r2.rms;
+            }
+            if mode >= 2 {
+                let (p3, _) = crate::refine::refine_projective(model, depth, camera, &pose, tol, spacing, 0.05, 3);
+                pose = p3;
+            }
+            violations_n = violations(model, depth, camera, &pose, 1.5 * spacing);
+        }
+        let (contacts, visible) = full_score(model, self.occ, &pose);
+        Some(Refined { pose, rms, contacts, visible, violations: violations_n })
+    }
+}
+
+struct Ctx<'a> {
+    model: &'a Model,
+    occ: &'a Occupancy,
+    order: &'a [u32],
+    min_contacts: u32,
+}
+
+/// Draws dipole partners: for each cell of a diameter-sized grid, the live points of its 27
+/// neighbour cells.
+struct PairSampler {
+    live: Vec<u32>,
+    cell_of: Vec<u32>,
+    blocks: Vec<Vec<u32>>,
+}
+
+impl PairSampler {
+    fn new(points: &[Point3], live: &[u32], diameter: Real) -> Self {
+        let inv = 1.0 / diameter;
+        let mut cells: CellMap<u32> = CellMap::default();
+        let mut members: Vec<Vec<u32>> = Vec::new();
+        let mut coords: Vec<[i64; 3]> = Vec::new();
+        let mut cell_of = Vec::with_capacity(live.len());
+        for &i in live {
+            let p = points[i as usize];
+            let c = *cells.entry(cell_key(&p, inv)).or_insert_with(|| {
+                members.push(Vec::new());
+                coords.push([p.x, p.y, p.z].map(|v| (v * inv).floor() as i64));
+                (members.len() - 1) as u32
+            });
+            members[c as usize].push(i);
+            cell_of.push(c);
+        }
+        let blocks = coords
+            .iter()
+            .map(|c| {
+                let mut b = Vec::new();
+                for dz in -1..=1 {
+                    for dy in -1..=1 {
+                        for dx in -1..=1 {
+                            let q = Point3::new(
+                                (c[0] + dx) as Real * diameter + diameter / 2.0,
+                                (c[1] + dy) as Real * diameter + diameter / 2.0,
+                                (c[2] + dz) as Real * diameter + diameter / 2.0,
+                            );
+                            if let Some(&k) = cells.get(&cell_key(&q, inv)) {
+                                b.extend_from_slice(&members[k as usize]);
+                            }
+                        }
+                    }
+                }
+                b
+            })
+            .collect();
+        Self { live: live.to_vec(), cell_of, blocks }
+    }
+}
+
+fn search_chunk(
+    ctx: &Ctx<'_>,
+    scan: &Scan,
+    sampler: &PairSampler,
+    dipoles: usize,
+    per_cell: usize,
+    seed: u64,
+) -> (CellMap<Hypothesis>, u64, u64) {
+    let model = ctx.model;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut places: CellMap<Hypothesis> = CellMap::default();
+    let (mut hyps, mut full) = (0u64, 0u64);
+    let min_d = model.options.min_pair * model.diameter;
+    let max_d2 = model.diameter * model.diameter;
+    let place_inv = 2.0 / model.diameter;
+    for _ in 0..dipoles {
+        let a = rng.random_range(0..sampler.live.len());
+        let u = sampler.live[a] as usize;
+        let block = &sampler.blocks[sampler.cell_of[a] as usize];
+        let v = block[rng.random_range(0..block.len())] as usize;
+        let (pu, pv) = (scan.points[u], scan.points[v]);
+        let d2 = (pv - pu).norm_squared();
+        if d2 > max_d2 || d2 < min_d * min_d {
+            continue;
+        }
+        let (nu, nv) = (scan.normals[u], scan.normals[v]);
+        let Some(f) = dipole_invariants(&pu, &nu, &pv, &nv) else { continue };
+        let Some(cell) = model.grid.cell(&f) else { continue };
+        let pairs = model.cell_pairs(cell);
+        if pairs.is_empty() {
+            continue;
+        }
+        let Some(fs) = dipole_frame(&pu, &nu, &pv, &nv) else { continue };
+        let tries = per_cell.min(pairs.len());
+        for t in 0..tries {
+            let [i, j] = if pairs.len() <= per_cell { pairs[t] } else { pairs[rng.random_range(0..pairs.len())] };
+            let (i, j) = (i as usize, j as usize);
+            let Some(fm) = dipole_frame(&model.points[i], &model.normals[i], &model.points[j], &model.normals[j])
+            else {
+                continue;
+            };
+            let pose = fs * fm.inverse();
+            hyps += 1;
+            let key = place_key(&pose, model, place_inv);
+            let target = places.get(&key).map_or(ctx.min_contacts, |h| h.contacts.max(ctx.min_contacts));
+            if let Some(c) = forecast_score(ctx, &pose, target) {
+                full += 1;
+                if c > target || (c == target && !places.contains_key(&key)) {
+                    places.insert(key, Hypothesis { pose, contacts: c });
+                }
+            }
+        }
+    }
+    (places, hyps, full)
+}
+
+/// The pose moved along the line of sight through the part's centre so that the median
+/// depth difference of its visible points to the depth image vanishes; `None` when too few
+/// of them fall on measured pixels.
+fn depth_align(
+    model: &Model,
+    depth: &binpick_core::DepthImage,
+    camera: &binpick_core::CameraIntrinsics,
+    pose: &Pose,
+) -> Option<Pose> {
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    let mut dz: Vec<Real> = Vec::new();
+    for (p, n) in model.points.iter().zip(&model.normals) {
+        let q = r * p.coords + t;
+        if !faces(&(r * n), &-q) {
+            continue;
+        }
+        let Some(px) = camera.project(&Point3::from(q)) else { continue };
+        if !(px.x >= 0.0 && px.y >= 0.0) {
+            continue;
+        }
+        if let Some(z) = depth.get(px.x.round() as u32, px.y.round() as u32) {
+            if (z - q.z).abs() < model.diameter {
+                dz.push(z - q.z);
+            }
+        }
+    }
+    if dz.len() < 8 {
+        return None;
+    }
+    let mid = dz.len() / 2;
+    let (_, m, _) = dz.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    let c = (pose * model.centre).coords;
+    let shift = c * (*m / c.z);
+    Some(Pose::from_parts(Translation3::from(shift), UnitQuaternion::identity()) * pose)
+}
+
+/// The place of a hypothesis: the cell of its centre and the octants of its rotated x and z
+/// axes (so that a part and the same part turned over are different places).
+#[inline]
+fn place_key(pose: &Pose, model: &Model, inv: Real) -> u64 {
+    let r = pose.rotation.to_rotation_matrix();
+    let (x, z) = (r.matrix().column(0), r.matrix().column(2));
+    let oct = |v: binpick_core::nalgebra::MatrixView3x1<'_, Real>| {
+        (v[0] > 0.0) as u64 | ((v[1] > 0.0) as u64) << 1 | ((v[2] > 0.0) as u64) << 2
+    };
+    (cell_key(&(pose * model.centre), inv) << 6) | oct(x) << 3 | oct(z)
+}
+
+/// Contacts of a hypothesis, or `None` when the forecast says it cannot reach `target`.
+#[inline]
+fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
+    let model = ctx.model;
+    let n = ctx.order.len();
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    // The sensor (camera origin) in the part frame.
+    let cam = -(r.transpose() * t);
+    let mut hits = 0u32;
+    let mut next_check = n / 16;
+    for (k, &i) in ctx.order.iter().enumerate() {
+        if k == next_check && k > 0 {
+            let h = hits as Real;
+            let bound = (h + 2.0 * h.sqrt() + 2.0) * n as Real / k as Real;
+            if bound < target as Real {
+                return None;
+            }
+            next_check = if k >= n / 2 { usize::MAX } else { k * 2 };
+        }
+        let i = i as usize;
+        let p = model.points[i];
+        if !faces(&model.normals[i], &(cam - p.coords)) {
+            continue;
+        }
+        if ctx.occ.get(&Point3::from(r * p.coords + t)) {
+            hits += 1;
+        }
+    }
+    Some(hits)
+}
+
+/// Contacts and visible model points of a pose, without the forecast.
+pub(crate) fn full_score(model: &Model, occ: &Occupancy, pose: &Pose) -> (u32, u32) {
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    let cam = -(r.transpose() * t);
+    let (mut hits, mut vis) = (0, 0);
+    for (p, n) in model.points.iter().zip(&model.normals) {
+        if !faces(n, &(cam - p.coords)) {
+            continue;
+        }
+        vis += 1;
+        if occ.get(&Point3::from(r * p.coords + t)) {
+            hits += 1;
+        }
+    }
+    (hits, vis)
+}
+
+/// Visible model points more than `tol` in front of the measured depth at their pixel.
+fn violations(
+    model: &Model,
+    depth: &binpick_core::DepthImage,
+    camera: &binpick_core::CameraIntrinsics,
+    pose: &Pose,
+    tol: Real,
+) -> u32 {
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    let mut v = 0;
+    for (p, n) in model.points.iter().zip(&model.normals) {
+        let q = r * p.coords + t;
+        if !faces(&(r * n), &-q) {
+            continue;
+        }
+        let Some(px) = camera.project(&Point3::from(q)) else { continue };
+        let (u, w) = (px.x.round(), px.y.round());
+        if !(u >= 1.0 && w >= 1.0 && u < (depth.width() - 1) as Real && w < (depth.height() - 1) as Real) {
+            continue;
+        }
+        // In front of every valid depth around its pixel: a pose a pixel off at a silhouette
+        // is not punished, a part floating before the measured surface is.
+        let (u, w) = (u as u32, w as u32);
+        let mut nearest = Real::INFINITY;
+        for dv in 0..3 {
+            for du in 0..3 {
+                if let Some(z) = depth.get(u + du - 1, w + dv - 1) {
+                    nearest = nearest.min(z);
+                }
+            }
+        }
+        if nearest.is_finite() && q.z < nearest - tol {
+            v += 1;
+        }
+    }
+    v
+}
+
+/// Marks the scan points a pose explains (within 1.2 spacings of a model sample) as dead,
+/// and rebuilds the contact cells around them from the points still alive.
+#[allow(clippy::too_many_arguments)]
+fn remove_explained(
+    model: &Model,
+    pose: &Pose,
+    dense: &[Point3],
+    buckets: &CellMap<Vec<u32>>,
+    bucket: Real,
+    dense_alive: &mut [bool],
+    occ: &mut Occupancy,
+    mut kill_thinned: impl FnMut(usize),
+    thinned: &[Point3],
+    thinned_tree: &kiddo::ImmutableKdTree<Real, 3>,
+) {
+    let inv_pose = pose.inverse();
+    let centre = pose * model.centre;
+    let reach = model.diameter / 2.0 + 2.0 * model.spacing;
+    let tol2 = (1.2 * model.spacing).powi(2);
+    let explained = |p: &Point3| -> bool {
+        if (p - centre).norm_squared() > reach * reach {
+            return false;
+        }
+        let q = inv_pose * p;
+        model.tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance <= tol2
+    };
+    let inv = 1.0 / bucket;
+    let c = [centre.x, centre.y, centre.z].map(|v| (v * inv).floor() as i64);
+    let span = (reach * inv).ceil() as i64;
+    let mut keys = Vec::new();
+    for dz in -span..=span {
+        for dy in -span..=span {
+            for dx in -span..=span {
+                let q = Point3::new(
+                    ((c[0] + dx) as Real + 0.5) * bucket,
+                    ((c[1] + dy) as Real + 0.5) * bucket,
+                    ((c[2] + dz) as Real + 0.5) * bucket,
+                );
+                keys.push(cell_key(&q, inv));
+            }
+        }
+    }
+    for k in &keys {
+        let Some(list) = buckets.get(k) else { continue };
+        for &i in list {
+            let i = i as usize;
+            if dense_alive[i] && explained(&dense[i]) {
+                dense_alive[i] = false;
+                occ.clear_around(&dense[i]);
+            }
+        }
+    }
+    // Re-mark the cells of live points near the cleared ones.
+    for k in &keys {
+        let Some(list) = buckets.get(k) else { continue };
+        for &i in list {
+            if dense_alive[i as usize] {
+                occ.set(&dense[i as usize]);
+            }
+        }
+    }
+    let found = thinned_tree.within_unsorted::<SquaredEuclidean>(&[centre.x, centre.y, centre.z], reach * reach);
+    for nn in found {
+        let i = nn.item as usize;
+        if explained(&thinned[i]) {
+            kill_thinned(i);
+        }
+    }
+}
+
+fn reach_factor() -> Real {
+    std::env::var("REACH").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0)
+}
+
+fn angle_range() -> Real {
+    std::env::var("ANGLE").ok().and_then(|v| v.parse().ok()).unwrap_or(0.2)
+}
+
+fn cluster_size() -> usize {
+    std::env::var("CLUSTER").ok().and_then(|v| v.parse().ok()).unwrap_or(2)
+}

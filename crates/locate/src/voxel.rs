@@ -1,0 +1,124 @@
+//! Voxel grids: thinning clouds to a spacing, and a fast hash for integer cell keys.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use binpick_core::{Point3, Real, Vector3};
+
+/// A multiply-shift hasher for the 64-bit cell keys of voxel maps (the std SipHash is 5×
+/// slower and its DoS resistance buys nothing here).
+#[derive(Default, Clone, Copy)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (v ^ (v >> 29)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+/// A hash map keyed by voxel cells.
+pub type CellMap<V> = HashMap<u64, V, BuildHasherDefault<CellHasher>>;
+
+/// The cell of a point in a grid of cells of size `1 / inv` (21 bits per axis, wrapping far
+/// away: clouds that span more than two million cells share keys, which only merges voxels).
+#[inline]
+pub fn cell_key(p: &Point3, inv: Real) -> u64 {
+    let k = |v: Real| ((v * inv).floor() as i64 as u64) & 0x1f_ffff;
+    k(p.x) | (k(p.y) << 21) | (k(p.z) << 42)
+}
+
+/// Indices of a subset of `points` with one point per voxel of edge `size`: the point nearest
+/// its voxel's centre (so that sharp edges keep their exact normals). In input order.
+pub fn thin_nearest(points: &[Point3], size: Real) -> Vec<usize> {
+    let inv = 1.0 / size;
+    let mut best: CellMap<(usize, Real)> = CellMap::default();
+    for (i, p) in points.iter().enumerate() {
+        let c = Point3::new(
+            ((p.x * inv).floor() + 0.5) * size,
+            ((p.y * inv).floor() + 0.5) * size,
+            ((p.z * inv).floor() + 0.5) * size,
+        );
+        let d = (p - c).norm_squared();
+        let e = best.entry(cell_key(p, inv)).or_insert((i, d));
+        if d < e.1 {
+            *e = (i, d);
+        }
+    }
+    let mut idx: Vec<usize> = best.into_values().map(|(i, _)| i).collect();
+    idx.sort_unstable();
+    idx
+}
+
+/// A cloud thinned to one point per voxel of edge `size`: the mean of the voxel's points and
+/// the normalised sum of their normals (averaging also cuts sensor noise), with the index of
+/// the input point nearest the mean. Voxels whose normals cancel are dropped. Output is in the
+/// order of each voxel's first point.
+pub fn thin_mean(points: &[Point3], normals: &[Vector3], size: Real) -> (Vec<Point3>, Vec<Vector3>, Vec<usize>) {
+    let inv = 1.0 / size;
+    let mut slot: CellMap<u32> = CellMap::default();
+    let mut sum_p: Vec<Vector3> = Vec::new();
+    let mut sum_n: Vec<Vector3> = Vec::new();
+    let mut count: Vec<u32> = Vec::new();
+    let mut first: Vec<usize> = Vec::new();
+    let mut owner = Vec::with_capacity(points.len());
+    for (i, (p, n)) in points.iter().zip(normals).enumerate() {
+        let s = *slot.entry(cell_key(p, inv)).or_insert_with(|| {
+            sum_p.push(Vector3::zeros());
+            sum_n.push(Vector3::zeros());
+            count.push(0);
+            first.push(i);
+            (sum_p.len() - 1) as u32
+        }) as usize;
+        sum_p[s] += p.coords;
+        sum_n[s] += n;
+        count[s] += 1;
+        owner.push(s as u32);
+    }
+    let means: Vec<Point3> = sum_p.iter().zip(&count).map(|(s, &c)| Point3::from(s / c as Real)).collect();
+    // The representative input point of each voxel: nearest its mean.
+    let mut rep: Vec<(usize, Real)> = first.iter().map(|&i| (i, Real::INFINITY)).collect();
+    for (i, &s) in owner.iter().enumerate() {
+        let d = (points[i] - means[s as usize]).norm_squared();
+        if d < rep[s as usize].1 {
+            rep[s as usize] = (i, d);
+        }
+    }
+    let mut out_p = Vec::with_capacity(means.len());
+    let mut out_n = Vec::with_capacity(means.len());
+    let mut out_i = Vec::with_capacity(means.len());
+    for s in 0..means.len() {
+        if let Some(n) = sum_n[s].try_normalize(1e-9 * count[s] as Real) {
+            out_p.push(means[s]);
+            out_n.push(n);
+            out_i.push(rep[s].0);
+        }
+    }
+    (out_p, out_n, out_i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thinning_keeps_one_point_per_voxel() {
+        let pts: Vec<Point3> =
+            (0..1000).map(|i| Point3::new((i % 10) as Real * 0.001, (i / 10 % 10) as Real * 0.001, 0.0)).collect();
+        let idx = thin_nearest(&pts, 0.0021);
+        // 10 x 10 distinct points, 2.1 mm voxels: 5 x 5 voxels.
+        assert_eq!(idx.len(), 25);
+        let normals = vec![Vector3::z(); pts.len()];
+        let (p, n, rep) = thin_mean(&pts, &normals, 0.0021);
+        assert_eq!(p.len(), 25);
+        assert!(n.iter().all(|n| (n - Vector3::z()).norm() < 1e-12));
+        assert!(rep.iter().all(|&i| (pts[i] - p[0]).norm() < 1.0));
+    }
+}
