@@ -113,49 +113,6 @@ fn main() {
                     flipped += 1;
                 }
                 if verbose && e.xy().norm() > 0.002 {
-                    let ag = |p: &Pose| {
-                        binpick_locate::refine::agreement(&model, &scene.frame.depth, &scene.camera, p, 0.00114)
-                    };
-                    let rp = |p: &Pose| {
-                        binpick_locate::refine::refine_projective(
-                            &model,
-                            &scene.frame.depth,
-                            &scene.camera,
-                            p,
-                            0.00114,
-                            0.0057,
-                            0.3,
-                            4,
-                        )
-                    };
-                    let (from_est, s_est) = rp(r);
-                    let (from_truth, s_truth) = rp(&truth[*k]);
-                    println!(
-                        "   projective search from the estimate: {:.1} (moves {:.2} mm), from the truth: {:.1} (moves {:.2} mm)",
-                        s_est,
-                        (from_est.translation.vector - r.translation.vector).norm() * 1e3,
-                        s_truth,
-                        (from_truth.translation.vector - truth[*k].translation.vector).norm() * 1e3
-                    );
-                    let rel = truth[*k].inverse() * r;
-                    let ax = rel.rotation * binpick_core::Vector3::z();
-                    let spin = {
-                        let x = rel.rotation * binpick_core::Vector3::x();
-                        x.y.atan2(x.x).to_degrees()
-                    };
-                    // The truth moved by the estimate's in-plane offset only (same rotation).
-                    let shifted = Pose::from_parts(
-                        (truth[*k].translation.vector + (r.translation.vector - truth[*k].translation.vector)).into(),
-                        truth[*k].rotation,
-                    );
-                    println!(
-                        "   agreement: estimate {:.1}, truth {:.1}, truth shifted {:.1}; axis off {:.2}°, spin {:.1}°",
-                        ag(r),
-                        ag(&truth[*k]),
-                        ag(&shifted),
-                        ax.z.clamp(-1.0, 1.0).acos().to_degrees(),
-                        spin
-                    );
                     let axis = truth[*k].rotation * binpick_core::Vector3::z();
                     println!(
                         "   large error {:.2} mm on instance {k}: visible {:.2}, axis tilt {:.0}°, at ({:.0}, {:.0}, {:.0}) mm",
@@ -203,18 +160,25 @@ fn main() {
             println!("   rejected {:?}", r.rejected);
             for (k, inst) in scene.truth.instances.iter().enumerate() {
                 if inst.visible_fraction >= 0.5 && !m.matched.contains(&Some(k)) {
+                    let c = truth[k] * model.centre();
                     println!(
-                        "   missed instance {k}: visible {:.2} ({} px)",
-                        inst.visible_fraction, inst.visible_pixels
+                        "   missed instance {k}: visible {:.2} ({} px) at ({:.0}, {:.0}, {:.0}) mm, axis tilt {:.0}°",
+                        inst.visible_fraction,
+                        inst.visible_pixels,
+                        c.x * 1e3,
+                        c.y * 1e3,
+                        c.z * 1e3,
+                        (truth[k].rotation * binpick_core::Vector3::z()).z.abs().acos().to_degrees()
                     );
                 }
             }
             for (l, (mk, d)) in r.poses.iter().zip(m.matched.iter().zip(&m.add_s)) {
                 println!(
-                    "   inliers {} vis {} score {:.2} rms {:.2} mm -> {:?} add-s {:?}",
+                    "   inliers {} vis {} score {:.2} edges {:.2} rms {:.2} mm -> {:?} add-s {:?}",
                     l.inliers,
                     l.visible,
                     l.score,
+                    l.edge_support,
                     l.rms * 1e3,
                     mk,
                     d.map(|d| (d * 1e4).round() / 10.0)

@@ -71,6 +71,8 @@ impl ModelOptions {
 const COVISIBLE_COS: Real = -0.7;
 /// At most this many samples: the table grows with the square.
 const MAX_SAMPLES: usize = 6000;
+/// At most this many crease samples.
+const MAX_EDGE_SAMPLES: usize = 200_000;
 
 /// A part ready for localisation.
 #[derive(Clone)]
@@ -90,6 +92,9 @@ pub struct Model {
     /// shows much the same faces, so the search tries those turns.
     pub(crate) centroid: Point3,
     pub(crate) turn_axes: Vec<Vector3>,
+    /// Crease-edge samples and the normals of their two faces ([`crate::edges`]).
+    pub(crate) edge_points: Vec<Point3>,
+    pub(crate) edge_normals: Vec<[Vector3; 2]>,
     /// Every other sample in a seeded random order (ICP's coarse passes).
     pub(crate) half_points: Vec<Point3>,
     pub(crate) half_normals: Vec<Vector3>,
@@ -142,6 +147,7 @@ impl Model {
         grid: DipoleGrid,
         starts: Vec<u32>,
         pairs: Vec<[u32; 2]>,
+        edges: (Vec<Point3>, Vec<[Vector3; 2]>),
     ) -> Model {
         let tree = tree_of(&points);
         let (half_points, half_normals) = half_of(&points, &normals, options.seed);
@@ -180,6 +186,8 @@ impl Model {
             tree,
             centroid,
             turn_axes,
+            edge_points: edges.0,
+            edge_normals: edges.1,
             half_points,
             half_normals,
         }
@@ -220,6 +228,13 @@ impl Model {
         let centre = mesh.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
         let grid = DipoleGrid::new(spacing, diameter, options.angle_step);
         let (starts, pairs) = build_table(&points, &normals, &grid, options.min_pair * diameter);
+        let edges = crate::edges::crease_samples(mesh, spacing / 3.0);
+        if edges.0.len() > MAX_EDGE_SAMPLES {
+            return Err(LocateError::Model(format!(
+                "{} crease samples: more than {MAX_EDGE_SAMPLES}; is the mesh a scan rather than a CAD model?",
+                edges.0.len()
+            )));
+        }
         Ok(Model::assemble(
             *options,
             mesh_fingerprint(mesh),
@@ -231,6 +246,7 @@ impl Model {
             grid,
             starts,
             pairs,
+            edges,
         ))
     }
 
@@ -392,6 +408,12 @@ impl Model {
             b.extend_from_slice(&p[0].to_le_bytes());
             b.extend_from_slice(&p[1].to_le_bytes());
         }
+        b.extend_from_slice(&(self.edge_points.len() as u32).to_le_bytes());
+        for (p, [n1, n2]) in self.edge_points.iter().zip(&self.edge_normals) {
+            for v in p.coords.iter().chain(n1.iter()).chain(n2.iter()) {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
         let sum = fnv(&b);
         b.extend_from_slice(&sum.to_le_bytes());
         b
@@ -433,7 +455,7 @@ impl Model {
         let (diameter, spacing) = (r.f64()?, r.f64()?);
         let centre = Point3::new(r.f64()?, r.f64()?, r.f64()?);
         let n = r.u32()? as usize;
-        if n > MAX_SAMPLES || n < 8 || !(diameter > 0.0 && spacing > 0.0) {
+        if !((8..=MAX_SAMPLES).contains(&n) && diameter > 0.0 && spacing > 0.0) {
             return Err(bad("implausible header"));
         }
         let mut points = Vec::with_capacity(n);
@@ -474,10 +496,33 @@ impl Model {
             }
             pairs.push([i, j]);
         }
+        let ne = r.u32()? as usize;
+        if ne > MAX_EDGE_SAMPLES {
+            return Err(bad("implausible crease sample count"));
+        }
+        let mut edge_points = Vec::with_capacity(ne);
+        let mut edge_normals = Vec::with_capacity(ne);
+        for _ in 0..ne {
+            edge_points.push(Point3::new(r.f64()?, r.f64()?, r.f64()?));
+            let n1 = Vector3::new(r.f64()?, r.f64()?, r.f64()?);
+            edge_normals.push([n1, Vector3::new(r.f64()?, r.f64()?, r.f64()?)]);
+        }
         if r.at != body.len() {
             return Err(bad("trailing bytes"));
         }
-        Ok(Model::assemble(options, fingerprint, diameter, spacing, centre, points, normals, grid, starts, pairs))
+        Ok(Model::assemble(
+            options,
+            fingerprint,
+            diameter,
+            spacing,
+            centre,
+            points,
+            normals,
+            grid,
+            starts,
+            pairs,
+            (edge_points, edge_normals),
+        ))
     }
 }
 

@@ -85,6 +85,7 @@ pub struct Scan {
     pub(crate) normals: Vec<Vector3>,
     pub(crate) background: Vec<Point3>,
     pub(crate) depth: Option<(DepthImage, CameraIntrinsics)>,
+    pub(crate) edges: Option<crate::edges::EdgeDistance>,
     pub(crate) spacing: Real,
 }
 
@@ -113,10 +114,22 @@ impl Scan {
         }
         let rays = RayTable::new(camera);
         let cloud = depth.to_oriented_cloud(&rays, &GridNormalOptions::default())?;
-        let (mut dense, mut normals, mut background) = (Vec::new(), Vec::new(), Vec::new());
-        split_background(cloud.points(), Some(cloud.normals()), bin, &mut dense, &mut normals, &mut background);
-        let (points, normals, _) = thin_mean(&dense, &normals, spacing);
-        Ok(Scan { dense, points, normals, background, depth: Some((depth.clone(), *camera)), spacing })
+        // One pass: background or matching point; matching points feed the voxel means.
+        let (mut dense, mut background) = (Vec::with_capacity(cloud.len()), Vec::new());
+        let mut thin = crate::voxel::MeanThinning::new(spacing);
+        let test = bin.map(BackgroundTest::new);
+        for (p, n) in cloud.points().iter().zip(cloud.normals()) {
+            if test.as_ref().is_some_and(|t| t.is_background(p)) {
+                background.push(*p);
+            } else {
+                dense.push(*p);
+                thin.add(p, n);
+            }
+        }
+        let (points, normals, _) = thin.finish();
+        // Depth edges: jumps well above the noise and below a part's thickness.
+        let edges = Some(crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)));
+        Ok(Scan { dense, points, normals, background, depth: Some((depth.clone(), *camera)), edges, spacing })
     }
 
     /// A scan from an unorganised cloud with the sensor at the origin: its normals when it has
@@ -148,7 +161,7 @@ impl Scan {
             let keep: Vec<usize> = (0..p.len()).filter(|&i| n[i].is_some()).collect();
             (keep.iter().map(|&i| p[i]).collect(), keep.iter().filter_map(|&i| n[i]).collect())
         };
-        Ok(Scan { dense, points, normals, background, depth: None, spacing })
+        Ok(Scan { dense, points, normals, background, depth: None, edges: None, spacing })
     }
 
     /// The thinned matching points, camera frame.
@@ -177,6 +190,37 @@ impl Scan {
     }
 }
 
+/// [`BinModel::is_background`] with the inverse pose and constants computed once.
+struct BackgroundTest {
+    r: binpick_core::Matrix3,
+    t: Vector3,
+    slope: Real,
+    half_length: Real,
+    half_width: Real,
+    margin: Real,
+}
+
+impl BackgroundTest {
+    fn new(bin: &BinModel) -> Self {
+        let inv = bin.t_cam_bin.inverse();
+        Self {
+            r: inv.rotation.to_rotation_matrix().into_inner(),
+            t: inv.translation.vector,
+            slope: bin.wall_slope.tan(),
+            half_length: bin.length / 2.0 - bin.margin,
+            half_width: bin.width / 2.0 - bin.margin,
+            margin: bin.margin,
+        }
+    }
+
+    #[inline]
+    fn is_background(&self, p: &Point3) -> bool {
+        let b = self.r * p.coords + self.t;
+        let grow = b.z.max(0.0) * self.slope;
+        b.z < self.margin || b.x.abs() > self.half_length + grow || b.y.abs() > self.half_width + grow
+    }
+}
+
 fn split_background(
     points: &[Point3],
     normals: Option<&[Vector3]>,
@@ -185,13 +229,10 @@ fn split_background(
     keep_n: &mut Vec<Vector3>,
     background: &mut Vec<Point3>,
 ) {
-    let t_bin_cam = bin.map(|b| b.t_cam_bin.inverse());
+    let test = bin.map(BackgroundTest::new);
+    keep.reserve(points.len());
     for (i, p) in points.iter().enumerate() {
-        let bg = match (bin, &t_bin_cam) {
-            (Some(b), Some(t)) => b.is_background(t, p),
-            _ => false,
-        };
-        if bg {
+        if test.as_ref().is_some_and(|t| t.is_background(p)) {
             background.push(*p);
         } else {
             keep.push(*p);

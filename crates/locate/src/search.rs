@@ -64,6 +64,15 @@ pub struct LocateOptions {
     pub max_violation: Real,
     /// ICP settings.
     pub icp: IcpOptions,
+    /// Candidates at one place (other orientations) that are refined and compete.
+    pub cluster: usize,
+    /// Reach of the edge alignment along the image plane, in sample spacings.
+    pub edge_reach: Real,
+    /// Reach of the edge alignment about the line of sight, radians.
+    pub edge_angle: Real,
+    /// Least fraction of the visible crease samples within 1.5 px of a depth edge (organised
+    /// scans; the paper's edge check).
+    pub min_edge_support: Real,
     /// Seed.
     pub seed: u64,
     /// Stop starting new rounds after this long (breaks determinism; `None` by default).
@@ -74,14 +83,18 @@ impl Default for LocateOptions {
     fn default() -> Self {
         Self {
             max_parts: 50,
-            dipoles: 6000,
+            dipoles: 10_000,
             per_cell: 3,
             rounds: 8,
             contact: 0.7,
-            min_inliers: 0.08,
+            min_inliers: 0.05,
             min_quality: 0.4,
             max_violation: 0.12,
             icp: IcpOptions::default(),
+            cluster: 2,
+            edge_reach: 3.0,
+            edge_angle: 0.25,
+            min_edge_support: 0.3,
             seed: 0,
             time_budget: None,
         }
@@ -119,6 +132,18 @@ impl LocateOptions {
                 return Err(p(name, v, "must be in [0, 1]"));
             }
         }
+        if !(1..=16).contains(&self.cluster) {
+            return Err(p("cluster", self.cluster as f64, "must be in 1..=16"));
+        }
+        if !(self.edge_reach.is_finite() && (0.0..=20.0).contains(&self.edge_reach)) {
+            return Err(p("edge_reach", self.edge_reach, "must be in [0, 20] spacings"));
+        }
+        if !(self.edge_angle.is_finite() && (0.0..=1.0).contains(&self.edge_angle)) {
+            return Err(p("edge_angle", self.edge_angle, "must be in [0, 1] radians"));
+        }
+        if !(self.min_edge_support.is_finite() && (0.0..=1.0).contains(&self.min_edge_support)) {
+            return Err(p("min_edge_support", self.min_edge_support, "must be in [0, 1]"));
+        }
         if !(1..=1000).contains(&self.icp.iterations) {
             return Err(p("icp.iterations", self.icp.iterations as f64, "must be in 1..=1000"));
         }
@@ -139,6 +164,9 @@ pub struct Located {
     pub visible: usize,
     /// ICP's final point-to-plane RMS residual, metres.
     pub rms: Real,
+    /// Fraction of its visible crease samples within 1.5 px of a depth edge (1 when the scan
+    /// is not organised).
+    pub edge_support: Real,
 }
 
 /// Why refined candidates were not accepted.
@@ -150,6 +178,8 @@ pub struct Rejections {
     pub score: usize,
     /// Too much of the part would lie in front of the measured surface.
     pub free_space: usize,
+    /// Too few of its visible edges lie on depth edges.
+    pub edges: usize,
 }
 
 /// Where the time went.
@@ -260,6 +290,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
     let mut alive = vec![true; scan.points.len()];
     report.timings.setup = start.elapsed();
 
+    let mut tabu: Vec<(Point3, u32)> = Vec::new();
     for round in 0..o.rounds {
         if report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
             break;
@@ -312,12 +343,21 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             let near = |c: &Point3, r: Real| report.poses.iter().any(|l| (l.pose * model.centre - c).norm() < r);
             let cluster: Vec<usize> = (c0..cands.len())
                 .filter(|&k| !consumed[k] && (centres[k] - centres[c0]).norm() < model.diameter / 3.0)
-                .take(cluster_size())
+                .take(o.cluster)
                 .collect();
             for &k in &cluster {
                 consumed[k] = true;
             }
             if near(&centres[c0], model.diameter / 3.0) {
+                continue;
+            }
+            // A place that was refined and rejected is not refined again unless a clearly
+            // better hypothesis turns up there (the data only lose points between rounds).
+            let raw = cands[c0].1.contacts;
+            if tabu
+                .iter()
+                .any(|(c, n)| (c - centres[c0]).norm() < model.diameter / 3.0 && raw as Real <= 1.1 * *n as Real)
+            {
                 continue;
             }
             let ti = Instant::now();
@@ -329,6 +369,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 refined.into_iter().max_by(|a, b| a.contacts.cmp(&b.contacts).then(b.rms.total_cmp(&a.rms)))
             else {
                 report.rejected.score += 1;
+                tabu.push((centres[c0], raw));
                 continue;
             };
             let best = env.try_turned(best);
@@ -337,11 +378,29 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 continue;
             }
             if best.contacts < min_contacts || (best.contacts as Real) < o.min_quality * best.visible as Real {
+                if std::env::var("DBG").is_ok() {
+                    let c = best.pose * model.centre;
+                    eprintln!(
+                        "reject score: {} of {} visible at ({:.0}, {:.0}, {:.0}) mm",
+                        best.contacts,
+                        best.visible,
+                        c.x * 1e3,
+                        c.y * 1e3,
+                        c.z * 1e3
+                    );
+                }
                 report.rejected.score += 1;
+                tabu.push((centres[c0], raw));
                 continue;
             }
             if best.violations as Real > o.max_violation * best.visible as Real {
                 report.rejected.free_space += 1;
+                tabu.push((centres[c0], raw));
+                continue;
+            }
+            if best.edge_support < o.min_edge_support {
+                report.rejected.edges += 1;
+                tabu.push((centres[c0], raw));
                 continue;
             }
             // Accept: the points it explains leave the matching set and the contact grid.
@@ -366,6 +425,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 inliers: best.contacts as usize,
                 visible: best.visible as usize,
                 rms: best.rms,
+                edge_support: best.edge_support,
             });
             accepted_here += 1;
             if report.timings.first_pose.is_none() {
@@ -377,7 +437,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             break;
         }
     }
-    report.poses.sort_by(|a, b| b.inliers.cmp(&a.inliers));
+    report.poses.sort_by_key(|l| std::cmp::Reverse(l.inliers));
     report.timings.total = start.elapsed();
     Ok(report)
 }
@@ -389,6 +449,7 @@ struct Refined {
     contacts: u32,
     visible: u32,
     violations: u32,
+    edge_support: Real,
 }
 
 /// What refining a candidate needs.
@@ -457,36 +518,25 @@ impl RefineEnv<'_> {
             icp(&model.half_points, &model.half_normals, self.tree, &scan.points, &scan.normals, h, spacing, &o.icp);
         let (mut pose, mut rms) = (r.pose, r.rms);
         let mut violations_n = 0;
+        let mut edge_support = 1.0;
         if let Some((depth, camera)) = &scan.depth {
             // In-plane position from the outline, then depth and tilt again.
-            let tol = (0.4 * spacing).max(0.001);
-            let (p2, _) = crate::refine::refine_projective(
-                model,
-                depth,
-                camera,
-                &pose,
-                tol,
-                reach_factor() * spacing,
-                angle_range(),
-                4,
-            );
-            let mode: u32 = std::env::var("FINAL").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
-            pose = p2;
-            if mode >= 1 {
-                let damping = std::env::var("FDAMP").ok().and_then(|v| v.parse().ok()).unwrap_or(0.05);
-                let o2 = IcpOptions { iterations: 6, start_distance: o.icp.end_distance, damping, ..o.icp };
+            if let Some(dt) = &scan.edges {
+                // Along the image plane from the outline and creases, then depth and tilt
+                // again (damped, so that the plane stays where the edges put it).
+                let p2 =
+                    crate::refine::refine_edges(model, camera, dt, &pose, o.edge_reach * spacing, o.edge_angle, 4).0;
+                let o2 = IcpOptions { iterations: 6, start_distance: o.icp.end_distance, damping: 0.05, ..o.icp };
                 let r2 = icp(&model.points, &model.normals, self.tree, &scan.points, &scan.normals, &p2, spacing, &o2);
                 pose = r2.pose;
                 rms = r2.rms;
-            }
-            if mode >= 2 {
-                let (p3, _) = crate::refine::refine_projective(model, depth, camera, &pose, tol, spacing, 0.05, 3);
-                pose = p3;
+                let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_normals, &pose);
+                edge_support = crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1;
             }
             violations_n = violations(model, depth, camera, &pose, 1.5 * spacing);
         }
         let (contacts, visible) = full_score(model, self.occ, &pose);
-        Some(Refined { pose, rms, contacts, visible, violations: violations_n })
+        Some(Refined { pose, rms, contacts, visible, violations: violations_n, edge_support })
     }
 }
 
@@ -809,16 +859,4 @@ fn remove_explained(
             kill_thinned(i);
         }
     }
-}
-
-fn reach_factor() -> Real {
-    std::env::var("REACH").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0)
-}
-
-fn angle_range() -> Real {
-    std::env::var("ANGLE").ok().and_then(|v| v.parse().ok()).unwrap_or(0.2)
-}
-
-fn cluster_size() -> usize {
-    std::env::var("CLUSTER").ok().and_then(|v| v.parse().ok()).unwrap_or(2)
 }

@@ -62,46 +62,97 @@ pub fn thin_nearest(points: &[Point3], size: Real) -> Vec<usize> {
 /// the input point nearest the mean. Voxels whose normals cancel are dropped. Output is in the
 /// order of each voxel's first point.
 pub fn thin_mean(points: &[Point3], normals: &[Vector3], size: Real) -> (Vec<Point3>, Vec<Vector3>, Vec<usize>) {
+    let mut acc = MeanThinning::new(size);
+    for (p, n) in points.iter().zip(normals) {
+        acc.add(p, n);
+    }
+    let (p, n, first) = acc.finish();
+    // The representative input point of each voxel: nearest its mean.
     let inv = 1.0 / size;
     let mut slot: CellMap<u32> = CellMap::default();
-    let mut sum_p: Vec<Vector3> = Vec::new();
-    let mut sum_n: Vec<Vector3> = Vec::new();
-    let mut count: Vec<u32> = Vec::new();
-    let mut first: Vec<usize> = Vec::new();
-    let mut owner = Vec::with_capacity(points.len());
-    for (i, (p, n)) in points.iter().zip(normals).enumerate() {
-        let s = *slot.entry(cell_key(p, inv)).or_insert_with(|| {
-            sum_p.push(Vector3::zeros());
-            sum_n.push(Vector3::zeros());
-            count.push(0);
-            first.push(i);
-            (sum_p.len() - 1) as u32
-        }) as usize;
-        sum_p[s] += p.coords;
-        sum_n[s] += n;
-        count[s] += 1;
-        owner.push(s as u32);
+    for (k, q) in p.iter().enumerate() {
+        slot.insert(cell_key(q, inv), k as u32);
     }
-    let means: Vec<Point3> = sum_p.iter().zip(&count).map(|(s, &c)| Point3::from(s / c as Real)).collect();
-    // The representative input point of each voxel: nearest its mean.
     let mut rep: Vec<(usize, Real)> = first.iter().map(|&i| (i, Real::INFINITY)).collect();
-    for (i, &s) in owner.iter().enumerate() {
-        let d = (points[i] - means[s as usize]).norm_squared();
-        if d < rep[s as usize].1 {
-            rep[s as usize] = (i, d);
+    for (i, q) in points.iter().enumerate() {
+        if let Some(&k) = slot.get(&cell_key(q, inv)) {
+            let d = (q - p[k as usize]).norm_squared();
+            if d < rep[k as usize].1 {
+                rep[k as usize] = (i, d);
+            }
         }
     }
-    let mut out_p = Vec::with_capacity(means.len());
-    let mut out_n = Vec::with_capacity(means.len());
-    let mut out_i = Vec::with_capacity(means.len());
-    for s in 0..means.len() {
-        if let Some(n) = sum_n[s].try_normalize(1e-9 * count[s] as Real) {
-            out_p.push(means[s]);
-            out_n.push(n);
-            out_i.push(rep[s].0);
+    (p, n, rep.into_iter().map(|r| r.0).collect())
+}
+
+/// Streaming voxel-mean thinning (see [`thin_mean`]).
+#[derive(Debug, Clone)]
+pub struct MeanThinning {
+    inv: Real,
+    slot: CellMap<u32>,
+    sum_p: Vec<Vector3>,
+    sum_n: Vec<Vector3>,
+    count: Vec<u32>,
+    first: Vec<usize>,
+    seen: usize,
+    last: (u64, u32),
+}
+
+impl MeanThinning {
+    /// An empty accumulator for voxels of edge `size`.
+    pub fn new(size: Real) -> Self {
+        Self {
+            inv: 1.0 / size,
+            slot: CellMap::default(),
+            sum_p: Vec::new(),
+            sum_n: Vec::new(),
+            count: Vec::new(),
+            first: Vec::new(),
+            seen: 0,
+            last: (u64::MAX, 0),
         }
     }
-    (out_p, out_n, out_i)
+
+    /// Adds a point with its normal.
+    #[inline]
+    pub fn add(&mut self, p: &Point3, n: &Vector3) {
+        let key = cell_key(p, self.inv);
+        // Neighbouring pixels mostly share a voxel: skip the hash for a repeat.
+        let s = if key == self.last.0 {
+            self.last.1 as usize
+        } else {
+            let next = self.sum_p.len() as u32;
+            let s = *self.slot.entry(key).or_insert(next);
+            self.last = (key, s);
+            s as usize
+        };
+        if s == self.sum_p.len() {
+            self.sum_p.push(Vector3::zeros());
+            self.sum_n.push(Vector3::zeros());
+            self.count.push(0);
+            self.first.push(self.seen);
+        }
+        self.sum_p[s] += p.coords;
+        self.sum_n[s] += n;
+        self.count[s] += 1;
+        self.seen += 1;
+    }
+
+    /// The voxel means, their normals and the index (in order of addition) of each voxel's
+    /// first point.
+    pub fn finish(self) -> (Vec<Point3>, Vec<Vector3>, Vec<usize>) {
+        let mut out_p = Vec::with_capacity(self.sum_p.len());
+        let mut out_n = Vec::with_capacity(self.sum_p.len());
+        let mut out_i = Vec::with_capacity(self.sum_p.len());
+        for s in 0..self.sum_p.len() {
+            if let Some(n) = self.sum_n[s].try_normalize(1e-9 * self.count[s] as Real) {
+                out_p.push(Point3::from(self.sum_p[s] / self.count[s] as Real));
+                out_n.push(n);
+                out_i.push(self.first[s]);
+            }
+        }
+        (out_p, out_n, out_i)
+    }
 }
 
 #[cfg(test)]
