@@ -25,6 +25,86 @@ pub enum Command {
     /// Find things in camera images.
     #[command(subcommand)]
     Detect(DetectCommand),
+    /// Part models for 3D localisation.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Find CAD parts in a depth scan (RANSAM, ICP, multi-instance).
+    Locate(LocateArgs),
+}
+
+/// The `binpick model` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Sample a mesh and build its relation table into a `.bpm` cache file.
+    Build(ModelBuildArgs),
+}
+
+/// Arguments of `binpick model build`.
+#[derive(Debug, clap::Args)]
+pub struct ModelBuildArgs {
+    /// The part's mesh (.stl, .obj, .ply).
+    pub mesh: PathBuf,
+    /// The cache file to write (default: the mesh's name with `.bpm`).
+    #[arg(short, long, value_name = "OUT.bpm")]
+    pub out: Option<PathBuf>,
+    /// Metres per unit of the mesh file (0.001 for millimetre CAD files).
+    #[arg(long, default_value_t = 1.0, value_name = "METRES")]
+    pub mesh_unit: f64,
+    /// Sample spacing as a fraction of the part's diameter.
+    #[arg(long, default_value_t = 0.04, value_name = "FRACTION")]
+    pub sampling: f64,
+}
+
+/// Search modes of `binpick locate`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LocateMode {
+    /// Oriented point pairs on the whole surface (the default).
+    Dipole,
+    /// Point triangles on edge points, for parts made of planar faces (not available yet).
+    Tripole,
+    /// Dipoles (tripoles when they are available and the part is mostly planar).
+    Auto,
+}
+
+/// Arguments of `binpick locate`.
+#[derive(Debug, clap::Args)]
+pub struct LocateArgs {
+    /// The part: a mesh (.stl, .obj, .ply; built on the fly) or a `.bpm` cache.
+    #[arg(long, value_name = "part.stl|part.bpm")]
+    pub model: PathBuf,
+    /// The scan: a depth image (.png/.tiff, with --camera) or a point cloud (.ply).
+    #[arg(long, value_name = "depth.png|cloud.ply")]
+    pub scan: PathBuf,
+    /// The depth camera (camera.json with depth_unit_m); needed for depth images and overlays.
+    #[arg(long, value_name = "camera.json")]
+    pub camera: Option<PathBuf>,
+    /// The calibrated bin (bin.toml): its points leave the matching set.
+    #[arg(long, value_name = "bin.toml")]
+    pub bin: Option<PathBuf>,
+    /// Metres per unit of the mesh file.
+    #[arg(long, default_value_t = 1.0, value_name = "METRES")]
+    pub mesh_unit: f64,
+    /// Most parts to return.
+    #[arg(long, default_value_t = 50, value_name = "N")]
+    pub max: usize,
+    /// Search mode.
+    #[arg(long, value_enum, default_value_t = LocateMode::Auto)]
+    pub mode: LocateMode,
+    /// Seed of the random search.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Print the poses as JSON: {"poses": [{"pose": 4x4 T_cam_part, "score", "inliers"}]}.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the depth image with each located part drawn and numbered.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<PathBuf>,
+    /// Print each stage's time to stderr.
+    #[arg(long)]
+    pub timings: bool,
 }
 
 /// The `binpick detect` subcommands.
@@ -151,8 +231,9 @@ pub struct SimConveyorArgs {
 /// Arguments of `binpick sim bin`.
 #[derive(Debug, clap::Args)]
 pub struct SimBinArgs {
-    /// The part: a mesh file (.stl, .obj, .ply) or `piston` for binpick's parametric piston.
-    #[arg(long, value_name = "FILE|piston")]
+    /// The part: a mesh file (.stl, .obj, .ply), or `piston` or `gear` for binpick's
+    /// parametric parts.
+    #[arg(long, value_name = "FILE|piston|gear")]
     pub part: String,
     /// Metres per unit of the mesh file (0.001 for millimetre CAD files).
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]

@@ -242,7 +242,7 @@ const DIGITS: [[u8; 5]; 10] = [
 ];
 
 /// Draws a number with the 3x5 digits at twice their size.
-fn draw_number(img: &mut RgbImage, x: Real, y: Real, n: usize, c: Rgb<u8>) {
+pub(crate) fn draw_number(img: &mut RgbImage, x: Real, y: Real, n: usize, c: Rgb<u8>) {
     for (k, ch) in n.to_string().chars().enumerate() {
         let glyph = DIGITS[ch.to_digit(10).unwrap_or(0) as usize];
         let x0 = x + k as Real * 8.0;

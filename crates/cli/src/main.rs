@@ -5,6 +5,7 @@
 mod cli;
 mod detect;
 mod info;
+mod locate;
 mod sim;
 
 use std::process::ExitCode;
@@ -47,6 +48,8 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Sim(cli::SimCommand::Puzzle(a)) => sim::run_puzzle(&a),
         cli::Command::Detect(cli::DetectCommand::Ellipses(a)) => detect::run_ellipses(&a),
         cli::Command::Detect(cli::DetectCommand::Pistons(a)) => detect::run_pistons(&a),
+        cli::Command::Model(cli::ModelCommand::Build(a)) => locate::run_model_build(&a),
+        cli::Command::Locate(a) => locate::run_locate(&a),
     }
 }
 

@@ -7,7 +7,7 @@ use binpick_sim::conveyor::{make_conveyor_scene, write_conveyor_scene, ConveyorO
 use binpick_sim::physics::PartCollider;
 use binpick_sim::puzzle::{make_puzzle_scene, write_puzzle_scene, PuzzleOptions};
 use binpick_sim::scene::{make_bin_scene, write_bin_scene, BinSceneOptions};
-use binpick_sim::shapes::{piston, PistonParams};
+use binpick_sim::shapes::{gear, piston, GearParams, PistonParams};
 use binpick_sim::SimError;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -103,6 +103,8 @@ pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
     let (mesh, collider) = if a.part == "piston" {
         let p = PistonParams::default();
         (piston(&p).map_err(classify)?, p.collider())
+    } else if a.part == "gear" {
+        (gear(&GearParams::default()).map_err(classify)?, PartCollider::Hull)
     } else {
         let mesh = binpick_io::mesh::read_mesh_scaled(Path::new(&a.part), a.mesh_unit).map_err(bad_input)?;
         (mesh, PartCollider::Hull)

@@ -35,3 +35,75 @@ pub fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = toml::to_string_pretty(value).map_err(|e| IoError::format(path, e.to_string()))?;
     atomic_write(path, |w| std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e)))
 }
+
+/// A calibrated bin, `bin.toml`: its inner dimensions (metres), the outward slope of its
+/// walls (radians), how close to floor and walls a point counts as bin (metres), and its pose
+/// in the camera frame (`T_cam_bin`, 4x4 row-major; the bin frame has its origin at the
+/// centre of the floor's top face and +z up).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BinFile {
+    /// Inner length of the floor (bin x), metres.
+    pub length: f64,
+    /// Inner width of the floor (bin y), metres.
+    pub width: f64,
+    /// Wall height, metres.
+    pub height: f64,
+    /// Outward slope of the walls from vertical, radians.
+    #[serde(default)]
+    pub wall_slope: f64,
+    /// Points this close to the floor or a wall are bin, metres.
+    #[serde(default = "default_bin_margin")]
+    pub margin: f64,
+    /// `T_cam_bin`, 4x4 row-major.
+    pub t_cam_bin: [[f64; 4]; 4],
+}
+
+fn default_bin_margin() -> f64 {
+    0.004
+}
+
+/// Reads `bin.toml` and its pose.
+///
+/// # Errors
+/// As [`read_toml`], and [`IoError::Field`] naming a size that is not a positive finite
+/// number, a margin that is negative or over half the width, a slope outside [0, 1.2) rad,
+/// or a `t_cam_bin` that is not a rigid transform.
+pub fn read_bin(path: &Path) -> Result<(BinFile, binpick_core::Pose)> {
+    let b: BinFile = read_toml(path)?;
+    for (name, v) in [("length", b.length), ("width", b.width), ("height", b.height)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(IoError::field(path, name, v, "must be a finite number > 0 (metres)"));
+        }
+    }
+    if !(b.margin.is_finite() && b.margin >= 0.0 && b.margin < b.width / 2.0) {
+        return Err(IoError::field(path, "margin", b.margin, "must be >= 0 and below half the width (metres)"));
+    }
+    if !(b.wall_slope.is_finite() && (0.0..1.2).contains(&b.wall_slope)) {
+        return Err(IoError::field(path, "wall_slope", b.wall_slope, "must be in [0, 1.2) radians"));
+    }
+    let pose = binpick_core::pose_from_rows(&b.t_cam_bin)
+        .map_err(|e| IoError::field(path, "t_cam_bin", format!("{:?}", b.t_cam_bin), e.to_string()))?;
+    Ok((b, pose))
+}
+
+/// Writes `bin.toml` (with the pose as four rows of four, one row per line), atomically.
+///
+/// # Errors
+/// [`IoError::Io`].
+pub fn write_bin(path: &Path, bin: &BinFile) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    let _ = writeln!(t, "# A calibrated bin: inner sizes (m), wall slope (rad), margin (m), T_cam_bin (4x4 rows).");
+    let _ = writeln!(t, "length = {:?}", bin.length);
+    let _ = writeln!(t, "width = {:?}", bin.width);
+    let _ = writeln!(t, "height = {:?}", bin.height);
+    let _ = writeln!(t, "wall_slope = {:?}", bin.wall_slope);
+    let _ = writeln!(t, "margin = {:?}", bin.margin);
+    let _ = writeln!(t, "t_cam_bin = [");
+    for row in &bin.t_cam_bin {
+        let _ = writeln!(t, "    [{:?}, {:?}, {:?}, {:?}],", row[0], row[1], row[2], row[3]);
+    }
+    let _ = writeln!(t, "]");
+    atomic_write(path, |w| std::io::Write::write_all(w, t.as_bytes()).map_err(|e| IoError::io(path, e)))
+}

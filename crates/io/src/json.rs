@@ -212,13 +212,24 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseRecord>> {
 /// # Errors
 /// As [`write_json`].
 pub fn write_poses(path: &Path, poses: &[PoseRecord]) -> Result<()> {
-    let j = PosesJson {
+    write_json(path, &poses_json(poses))
+}
+
+fn poses_json(poses: &[PoseRecord]) -> PosesJson {
+    PosesJson {
         poses: poses
             .iter()
             .map(|p| PoseJson { pose: pose_to_rows(&p.pose), score: p.score, inliers: p.inliers })
             .collect(),
-    };
-    write_json(path, &j)
+    }
+}
+
+/// The pose list as pretty JSON text (what [`write_poses`] writes).
+///
+/// # Errors
+/// Never in practice (the shape always serialises); a serde error otherwise.
+pub fn poses_to_string(poses: &[PoseRecord]) -> std::result::Result<String, serde_json::Error> {
+    serde_json::to_string_pretty(&poses_json(poses))
 }
 
 /// One ellipse with its score, as in the ellipse list.

@@ -70,3 +70,19 @@ mod tests {
         assert!(atomic_write(&dir.path().join("missing/x.txt"), |_| Ok(())).is_err());
     }
 }
+
+/// Writes bytes to `path` atomically (see [`atomic_write`]).
+///
+/// # Errors
+/// [`IoError::Io`]; `path` is untouched on failure.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    atomic_write(path, |w| std::io::Write::write_all(w, bytes).map_err(|e| IoError::io(path, e)))
+}
+
+/// Reads a whole file.
+///
+/// # Errors
+/// [`IoError::Io`] naming the file.
+pub fn read_all(path: &Path) -> Result<Vec<u8>> {
+    crate::error::read_bytes(path)
+}

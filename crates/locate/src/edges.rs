@@ -21,9 +21,18 @@ use crate::search::faces;
 /// Two faces meeting at less than this cosine of their normals make a crease (~50°).
 pub const CREASE_COS: Real = 0.65;
 
-/// Samples along the crease edges of a mesh every `step`, with the normals of the faces on
-/// either side (the same twice on an open boundary).
-pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<[Vector3; 2]>) {
+/// A crease sample: the normals of the faces on either side (the same twice on an open
+/// boundary) and, in each face's plane, the unit direction across the edge into that face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CreaseSide {
+    /// Outward normals of the two faces.
+    pub normals: [Vector3; 2],
+    /// Directions from the edge into each face.
+    pub inward: [Vector3; 2],
+}
+
+/// Samples along the crease edges of a mesh every `step`, with their [`CreaseSide`]s.
+pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<CreaseSide>) {
     let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
     for (f, face) in mesh.faces().iter().enumerate() {
         for (a, b) in [(face[0], face[1]), (face[1], face[2]), (face[2], face[0])] {
@@ -32,25 +41,33 @@ pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<[Vector3; 2]
     }
     let mut keys: Vec<(u32, u32)> = edges.keys().copied().collect();
     keys.sort_unstable();
-    let (mut pts, mut nrm) = (Vec::new(), Vec::new());
+    let (mut pts, mut sides) = (Vec::new(), Vec::new());
     let v = mesh.vertices();
     for k in keys {
+        let (a, b) = (v[k.0 as usize], v[k.1 as usize]);
+        let e = b - a;
+        // Into the face: perpendicular to the edge in the face's plane, towards its third vertex.
+        let side = |f: usize| -> Option<(Vector3, Vector3)> {
+            let n = mesh.face_normal(f)?;
+            let third = mesh.faces()[f].iter().map(|&i| v[i as usize]).find(|p| *p != a && *p != b)?;
+            let m = n.cross(&e).try_normalize(1e-12)?;
+            Some((n, if m.dot(&(third - a)) >= 0.0 { m } else { -m }))
+        };
         let fs = &edges[&k];
-        let normals: Vec<Vector3> = fs.iter().filter_map(|&f| mesh.face_normal(f)).collect();
-        let pair = match normals.as_slice() {
-            [n] => [*n, *n],
-            [a, b] if a.dot(b) < CREASE_COS => [*a, *b],
+        let s: Vec<(Vector3, Vector3)> = fs.iter().filter_map(|&f| side(f)).collect();
+        let crease = match s.as_slice() {
+            [x] => CreaseSide { normals: [x.0, x.0], inward: [x.1, x.1] },
+            [x, y] if x.0.dot(&y.0) < CREASE_COS => CreaseSide { normals: [x.0, y.0], inward: [x.1, y.1] },
             _ => continue,
         };
-        let (a, b) = (v[k.0 as usize], v[k.1 as usize]);
-        let len = (b - a).norm();
+        let len = e.norm();
         let n = (len / step).ceil().max(1.0) as usize;
         for i in 0..n {
-            pts.push(a + (b - a) * ((i as Real + 0.5) / n as Real));
-            nrm.push(pair);
+            pts.push(a + e * ((i as Real + 0.5) / n as Real));
+            sides.push(crease);
         }
     }
-    (pts, nrm)
+    (pts, sides)
 }
 
 /// The distance (pixels) from each pixel to the nearest depth-edge pixel, capped.
@@ -140,13 +157,14 @@ impl EdgeDistance {
 
 /// Camera-frame crease samples of a pose that the sensor sees: at least one of the two faces
 /// faces it.
-pub fn visible_creases(points: &[Point3], normals: &[[Vector3; 2]], pose: &Pose) -> Vec<Vector3> {
+pub fn visible_creases(points: &[Point3], sides: &[CreaseSide], pose: &Pose) -> Vec<Vector3> {
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
     points
         .iter()
-        .zip(normals)
-        .filter_map(|(p, [a, b])| {
+        .zip(sides)
+        .filter_map(|(p, s)| {
+            let [a, b] = s.normals;
             let q = r * p.coords + t;
             (q.z > 0.0 && (faces(&(r * a), &-q) || faces(&(r * b), &-q))).then_some(q)
         })
@@ -178,6 +196,42 @@ pub fn chamfer(
     (sum as Real / points.len() as Real, close as Real / points.len() as Real)
 }
 
+/// The edge check without a depth image: the share of the pose's outline samples (crease
+/// samples with exactly one face towards the sensor) where the scan stops. A probe `reach`
+/// across the outline from the visible face, in its plane, must find no scan data in its
+/// contact cell: the face ends there (beyond a convex edge lies free space, beyond a concave
+/// one the part's own solid). A pose that puts a part onto a larger surface (a
+/// gear's face onto the floor) has probes on that surface and fails. 1 when the pose shows
+/// no outline.
+pub fn outline_support(model: &crate::Model, occ: &crate::occupancy::Occupancy, pose: &Pose, reach: Real) -> Real {
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    let (mut total, mut ends) = (0usize, 0usize);
+    for (p, side) in model.edge_points.iter().zip(&model.edge_sides) {
+        let q = r * p.coords + t;
+        let (va, vb) = (faces(&(r * side.normals[0]), &-q), faces(&(r * side.normals[1]), &-q));
+        if va == vb {
+            continue;
+        }
+        // Across the edge from the face the sensor sees, at two distances (a sparse scan's
+        // empty cell is not an end) and half a cell either side of the face's plane (a
+        // surface that lies on a cell boundary is found in one of them).
+        let k = if va { 0 } else { 1 };
+        let (inward, normal) = (r * side.inward[k], r * side.normals[k] * (0.5 * occ.cell()));
+        total += 1;
+        let empty = [reach, 2.0 * reach].iter().all(|&d| {
+            let c = q - inward * d;
+            !(occ.get(&Point3::from(c)) || occ.get(&Point3::from(c + normal)) || occ.get(&Point3::from(c - normal)))
+        });
+        ends += empty as usize;
+    }
+    if total == 0 {
+        1.0
+    } else {
+        ends as Real / total as Real
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,7 +242,11 @@ mod tests {
         let (p, n) = crease_samples(&m, 0.001);
         // 12 edges of 20 mm at 1 mm steps; the face diagonals are not creases.
         assert_eq!(p.len(), 12 * 20);
-        assert!(n.iter().all(|[a, b]| a.dot(b).abs() < 1e-9));
+        assert!(n.iter().all(|s| s.normals[0].dot(&s.normals[1]).abs() < 1e-9));
+        // Into each face: along the other face's normal, reversed (a convex edge).
+        assert!(n
+            .iter()
+            .all(|s| (s.inward[0] + s.normals[1]).norm() < 1e-9 && (s.inward[1] + s.normals[0]).norm() < 1e-9));
         assert!(p.iter().all(|q| q.coords.iter().filter(|v| (v.abs() - 0.01).abs() < 1e-12).count() >= 2));
     }
 

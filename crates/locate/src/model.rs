@@ -94,7 +94,7 @@ pub struct Model {
     pub(crate) turn_axes: Vec<Vector3>,
     /// Crease-edge samples and the normals of their two faces ([`crate::edges`]).
     pub(crate) edge_points: Vec<Point3>,
-    pub(crate) edge_normals: Vec<[Vector3; 2]>,
+    pub(crate) edge_sides: Vec<crate::edges::CreaseSide>,
     /// Every other sample in a seeded random order (ICP's coarse passes).
     pub(crate) half_points: Vec<Point3>,
     pub(crate) half_normals: Vec<Vector3>,
@@ -147,7 +147,7 @@ impl Model {
         grid: DipoleGrid,
         starts: Vec<u32>,
         pairs: Vec<[u32; 2]>,
-        edges: (Vec<Point3>, Vec<[Vector3; 2]>),
+        edges: (Vec<Point3>, Vec<crate::edges::CreaseSide>),
     ) -> Model {
         let tree = tree_of(&points);
         let (half_points, half_normals) = half_of(&points, &normals, options.seed);
@@ -187,7 +187,7 @@ impl Model {
             centroid,
             turn_axes,
             edge_points: edges.0,
-            edge_normals: edges.1,
+            edge_sides: edges.1,
             half_points,
             half_normals,
         }
@@ -409,8 +409,10 @@ impl Model {
             b.extend_from_slice(&p[1].to_le_bytes());
         }
         b.extend_from_slice(&(self.edge_points.len() as u32).to_le_bytes());
-        for (p, [n1, n2]) in self.edge_points.iter().zip(&self.edge_normals) {
-            for v in p.coords.iter().chain(n1.iter()).chain(n2.iter()) {
+        for (p, side) in self.edge_points.iter().zip(&self.edge_sides) {
+            let [n1, n2] = &side.normals;
+            let [i1, i2] = &side.inward;
+            for v in p.coords.iter().chain(n1.iter()).chain(n2.iter()).chain(i1.iter()).chain(i2.iter()) {
                 b.extend_from_slice(&v.to_le_bytes());
             }
         }
@@ -501,11 +503,14 @@ impl Model {
             return Err(bad("implausible crease sample count"));
         }
         let mut edge_points = Vec::with_capacity(ne);
-        let mut edge_normals = Vec::with_capacity(ne);
+        let mut edge_sides = Vec::with_capacity(ne);
         for _ in 0..ne {
             edge_points.push(Point3::new(r.f64()?, r.f64()?, r.f64()?));
-            let n1 = Vector3::new(r.f64()?, r.f64()?, r.f64()?);
-            edge_normals.push([n1, Vector3::new(r.f64()?, r.f64()?, r.f64()?)]);
+            let mut v = [Vector3::zeros(); 4];
+            for x in &mut v {
+                *x = Vector3::new(r.f64()?, r.f64()?, r.f64()?);
+            }
+            edge_sides.push(crate::edges::CreaseSide { normals: [v[0], v[1]], inward: [v[2], v[3]] });
         }
         if r.at != body.len() {
             return Err(bad("trailing bytes"));
@@ -521,7 +526,7 @@ impl Model {
             grid,
             starts,
             pairs,
-            (edge_points, edge_normals),
+            (edge_points, edge_sides),
         ))
     }
 }

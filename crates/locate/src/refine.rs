@@ -30,13 +30,13 @@ pub fn refine_edges(
 ) -> (Pose, Real) {
     use crate::edges::{chamfer, visible_creases};
     let mut best = *pose;
-    let pts0 = visible_creases(&model.edge_points, &model.edge_normals, pose);
+    let pts0 = visible_creases(&model.edge_points, &model.edge_sides, pose);
     let mut best_c = chamfer(&pts0, Vector3::zeros(), camera, dt, 1.5).0;
     let (mut step_t, mut step_a) = (reach / 2.0, angle / 2.0);
     let mut moved = Vec::new();
     for _ in 0..levels {
         let base = best;
-        let pts = visible_creases(&model.edge_points, &model.edge_normals, &base);
+        let pts = visible_creases(&model.edge_points, &model.edge_sides, &base);
         let c = (base * model.centre).coords;
         let axis = c.normalize();
         for k in -2i32..=2 {

@@ -161,7 +161,11 @@ impl Scan {
             let keep: Vec<usize> = (0..p.len()).filter(|&i| n[i].is_some()).collect();
             (keep.iter().map(|&i| p[i]).collect(), keep.iter().filter_map(|&i| n[i]).collect())
         };
-        Ok(Scan { dense, points, normals, background, depth: None, edges: None, spacing })
+        // A single-view cloud is a depth image in disguise: its z-buffer, seen from the
+        // sensor at the origin, gives the free-space and depth-edge checks.
+        let depth = virtual_depth(cloud.points(), spacing);
+        let edges = depth.as_ref().map(|(d, _)| crate::edges::EdgeDistance::new(d, (1.5 * spacing).max(0.003)));
+        Ok(Scan { dense, points, normals, background, depth, edges, spacing })
     }
 
     /// The thinned matching points, camera frame.
@@ -219,6 +223,52 @@ impl BackgroundTest {
         let grow = b.z.max(0.0) * self.slope;
         b.z < self.margin || b.x.abs() > self.half_length + grow || b.y.abs() > self.half_width + grow
     }
+}
+
+/// Most pixels of a virtual depth image.
+const MAX_VIRTUAL_PIXELS: usize = 4_000_000;
+
+/// The z-buffer of a cloud seen from the origin along +z by a pinhole camera whose pixels
+/// are `spacing` wide at the median depth; `None` when too few points lie in front of the
+/// origin or they span more than ~150° of view.
+fn virtual_depth(points: &[Point3], spacing: Real) -> Option<(DepthImage, CameraIntrinsics)> {
+    let front: Vec<&Point3> = points.iter().filter(|p| p.z > 1e-6).collect();
+    if front.len() < 100 {
+        return None;
+    }
+    let (mut u0, mut u1, mut v0, mut v1) = (Real::INFINITY, Real::NEG_INFINITY, Real::INFINITY, Real::NEG_INFINITY);
+    for p in &front {
+        let (u, v) = (p.x / p.z, p.y / p.z);
+        u0 = u0.min(u);
+        u1 = u1.max(u);
+        v0 = v0.min(v);
+        v1 = v1.max(v);
+    }
+    if !(u1 - u0 < 8.0 && v1 - v0 < 8.0) {
+        return None;
+    }
+    let mut zs: Vec<Real> = front.iter().map(|p| p.z).collect();
+    let mid = zs.len() / 2;
+    let z_med = *zs.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    let mut f = z_med / spacing;
+    let dims = |f: Real| (((u1 - u0) * f).ceil() as usize + 1, ((v1 - v0) * f).ceil() as usize + 1);
+    while dims(f).0 * dims(f).1 > MAX_VIRTUAL_PIXELS {
+        f *= 0.8;
+    }
+    let (w, h) = dims(f);
+    let camera = CameraIntrinsics::new(f, f, -u0 * f, -v0 * f, w as u32, h as u32).ok()?;
+    let mut z = vec![0.0f32; w * h];
+    for p in &front {
+        let u = (f * p.x / p.z + camera.cx + 0.5) as usize;
+        let v = (f * p.y / p.z + camera.cy + 0.5) as usize;
+        if u < w && v < h {
+            let cell = &mut z[v * w + u];
+            if *cell == 0.0 || (p.z as f32) < *cell {
+                *cell = p.z as f32;
+            }
+        }
+    }
+    Some((DepthImage::new(w as u32, h as u32, z).ok()?, camera))
 }
 
 fn split_background(

@@ -530,10 +530,13 @@ impl RefineEnv<'_> {
                 let r2 = icp(&model.points, &model.normals, self.tree, &scan.points, &scan.normals, &p2, spacing, &o2);
                 pose = r2.pose;
                 rms = r2.rms;
-                let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_normals, &pose);
+                let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, &pose);
                 edge_support = crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1;
             }
             violations_n = violations(model, depth, camera, &pose, 1.5 * spacing);
+        }
+        if scan.edges.is_none() {
+            edge_support = crate::edges::outline_support(model, self.occ, &pose, 1.5 * spacing);
         }
         let (contacts, visible) = full_score(model, self.occ, &pose);
         Some(Refined { pose, rms, contacts, visible, violations: violations_n, edge_support })

@@ -6,8 +6,9 @@
 //!
 //! A scene folder holds `depth.png` (uint16, unit in `camera.json`), `intensity.png`,
 //! `image.png` (8-bit gray camera image), `camera.json`, `cloud.ply` (the depth image
-//! back-projected, with normals from the pixel grid), `truth.json` and the part mesh
-//! `part.stl`. Ground truth per instance: `pose` (`T_cam_part`, 4x4 row-major), the number of
+//! back-projected, with normals from the pixel grid), `truth.json`, the part mesh
+//! `part.stl` and the calibrated bin `bin.toml` (for `binpick locate --bin`). Ground truth
+//! per instance: `pose` (`T_cam_part`, 4x4 row-major), the number of
 //! pixels where it is visible and the fraction of its unoccluded silhouette that is visible.
 
 use std::path::Path;
@@ -263,5 +264,14 @@ pub fn write_bin_scene(dir: &Path, scene: &BinScene, part: &Mesh, depth_unit_m: 
     )?;
     binpick_io::stl::write_stl(&dir.join("part.stl"), part, binpick_io::stl::StlEncoding::Binary)?;
     binpick_io::json::write_json(&dir.join("truth.json"), &scene.truth)?;
+    let bin = binpick_io::config::BinFile {
+        length: scene.truth.bin.length,
+        width: scene.truth.bin.width,
+        height: scene.truth.bin.height,
+        wall_slope: scene.truth.bin.wall_slope,
+        margin: 0.004,
+        t_cam_bin: scene.truth.t_cam_bin,
+    };
+    binpick_io::config::write_bin(&dir.join("bin.toml"), &bin)?;
     Ok(())
 }

@@ -1,0 +1,277 @@
+//! `binpick model build` and `binpick locate`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context;
+use binpick_core::{CameraIntrinsics, DepthImage, Real};
+use binpick_io::json::PoseRecord;
+use binpick_locate::{locate, mesh_fingerprint, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan};
+use image::{Rgb, RgbImage};
+
+use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
+use crate::{bad_input, emit};
+
+fn user_error(e: LocateError) -> anyhow::Error {
+    match e {
+        LocateError::InvalidParameter { .. }
+        | LocateError::Model(_)
+        | LocateError::NonFinite { .. }
+        | LocateError::Cache(_) => bad_input(e),
+        other => anyhow::Error::new(other),
+    }
+}
+
+fn is_cache(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("bpm"))
+}
+
+fn read_part(path: &Path, unit: f64) -> anyhow::Result<binpick_core::Mesh> {
+    let mesh = binpick_io::mesh::read_mesh_scaled(path, unit).map_err(bad_input)?;
+    let size = mesh.diameter();
+    if !(size > 1e-3 && size < 2.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: the part is {size:.4} m across; binpick expects metres (use --mesh-unit 0.001 for millimetres)",
+            path.display()
+        )));
+    }
+    Ok(mesh)
+}
+
+/// `binpick model build`.
+pub fn run_model_build(a: &ModelBuildArgs) -> anyhow::Result<()> {
+    let mesh = read_part(&a.mesh, a.mesh_unit)?;
+    let t = Instant::now();
+    let options = ModelOptions { sampling: a.sampling, ..Default::default() };
+    let model = Model::build(&mesh, &options).map_err(user_error).with_context(|| a.mesh.display().to_string())?;
+    let took = t.elapsed();
+    let out = a.out.clone().unwrap_or_else(|| a.mesh.with_extension("bpm"));
+    if out == a.mesh {
+        return Err(bad_input(anyhow::anyhow!("{}: the cache would overwrite the mesh; give -o", out.display())));
+    }
+    let bytes = model.to_bytes();
+    binpick_io::write::write_bytes(&out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+    emit(&format!(
+        "{}: {} samples {:.2} mm apart, {} dipoles; built in {:.0} ms; wrote {} ({:.1} MB)\n",
+        a.mesh.display(),
+        model.points().len(),
+        model.spacing() * 1e3,
+        model.pair_count(),
+        took.as_secs_f64() * 1e3,
+        out.display(),
+        bytes.len() as f64 / 1e6
+    ))
+}
+
+/// The model from a mesh or a cache; a cache beside its mesh (same name, `.stl`/`.obj`/`.ply`)
+/// is checked against the mesh.
+fn load_model(path: &Path, unit: f64) -> anyhow::Result<Model> {
+    if is_cache(path) {
+        let bytes = binpick_io::write::read_all(path).map_err(bad_input)?;
+        let beside = ["stl", "obj", "ply"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
+        let expected = match &beside {
+            Some(m) => Some(mesh_fingerprint(&read_part(m, unit)?)),
+            None => None,
+        };
+        Model::from_bytes(&bytes, expected).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
+    } else {
+        let mesh = read_part(path, unit)?;
+        Model::build(&mesh, &ModelOptions::default()).map_err(user_error).with_context(|| path.display().to_string())
+    }
+}
+
+struct LoadedScan {
+    scan: Scan,
+    camera: Option<CameraIntrinsics>,
+    depth: Option<DepthImage>,
+}
+
+fn load_scan(a: &LocateArgs, spacing: Real, bin: Option<&BinModel>) -> anyhow::Result<LoadedScan> {
+    let ext = a.scan.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let camera = match &a.camera {
+        Some(c) => Some(binpick_io::json::read_camera(c).map_err(bad_input)?),
+        None => None,
+    };
+    if ext == "ply" {
+        let cloud = binpick_io::ply::read_ply_cloud(&a.scan).map_err(bad_input)?;
+        let scan = Scan::from_cloud(&cloud, bin, spacing, 12).map_err(user_error)?;
+        return Ok(LoadedScan { scan, camera: camera.map(|c| c.intrinsics), depth: None });
+    }
+    let Some(cam) = camera else {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: a depth image needs --camera camera.json (intrinsics and depth_unit_m)",
+            a.scan.display()
+        )));
+    };
+    let unit = cam.require_depth_unit(a.camera.as_deref().unwrap_or(Path::new("camera.json"))).map_err(bad_input)?;
+    let depth = binpick_io::depth::read_depth(&a.scan, unit).map_err(bad_input)?;
+    if depth.width() != cam.intrinsics.width || depth.height() != cam.intrinsics.height {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: the image is {}x{} but the camera is {}x{}",
+            a.scan.display(),
+            depth.width(),
+            depth.height(),
+            cam.intrinsics.width,
+            cam.intrinsics.height
+        )));
+    }
+    let scan = Scan::from_depth(&depth, &cam.intrinsics, bin, spacing).map_err(user_error)?;
+    Ok(LoadedScan { scan, camera: Some(cam.intrinsics), depth: Some(depth) })
+}
+
+/// `binpick locate`.
+pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
+    if a.mode == LocateMode::Tripole {
+        return Err(bad_input(anyhow::anyhow!(
+            "--mode tripole: the tripole (edge) search is not available yet; use dipole or auto"
+        )));
+    }
+    if let Some(n) = a.threads {
+        if !(1..=256).contains(&n) {
+            return Err(bad_input(anyhow::anyhow!("--threads {n}: must be 1 to 256")));
+        }
+        // Only fails when a pool exists already, which it does not in this process.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+    }
+    let t0 = Instant::now();
+    let model = load_model(&a.model, a.mesh_unit)?;
+    let t_model = t0.elapsed();
+    let bin = match &a.bin {
+        Some(p) => {
+            let (b, pose) = binpick_io::config::read_bin(p).map_err(bad_input)?;
+            Some(BinModel {
+                length: b.length,
+                width: b.width,
+                height: b.height,
+                wall_slope: b.wall_slope,
+                margin: b.margin,
+                t_cam_bin: pose,
+            })
+        }
+        None => None,
+    };
+    let t1 = Instant::now();
+    let loaded = load_scan(a, model.spacing(), bin.as_ref())?;
+    let t_scan = t1.elapsed();
+    let options = LocateOptions { max_parts: a.max, seed: a.seed, ..Default::default() };
+    let report = locate(&model, &loaded.scan, &options).map_err(user_error)?;
+    if a.timings {
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        let t = &report.timings;
+        eprintln!(
+            "timings: {} matching points ({} dense, {} background), {} rounds, {} hypotheses ({} scored in full), {} refinements",
+            loaded.scan.points().len(),
+            loaded.scan.dense_len(),
+            loaded.scan.background().len(),
+            report.rounds,
+            report.hypotheses,
+            report.full_scores,
+            report.icp_runs
+        );
+        eprintln!("  model      {:8.1} ms", ms(t_model));
+        eprintln!("  scan       {:8.1} ms", ms(t_scan));
+        eprintln!("  setup      {:8.1} ms", ms(t.setup));
+        eprintln!("  search     {:8.1} ms", ms(t.search));
+        eprintln!("  refine     {:8.1} ms", ms(t.refine));
+        if let Some(f) = t.first_pose {
+            eprintln!("  first pose {:8.1} ms after the scan", ms(f));
+        }
+        eprintln!("  total      {:8.1} ms (scan + search)", ms(t_scan + t.total));
+        eprintln!("  rejected: {:?}", report.rejected);
+    }
+    if let Some(out) = &a.overlay {
+        write_overlay(out, &model, &loaded, &report.poses)?;
+    }
+    let mut text = String::new();
+    if a.json {
+        let records: Vec<PoseRecord> = report
+            .poses
+            .iter()
+            .map(|l| PoseRecord { pose: l.pose, score: l.score, inliers: Some(l.inliers) })
+            .collect();
+        let _ = writeln!(text, "{}", binpick_io::json::poses_to_string(&records)?);
+    } else {
+        let _ = writeln!(text, "{}: {} parts", a.scan.display(), report.poses.len());
+        for (i, l) in report.poses.iter().enumerate() {
+            let c = l.pose * model.centre();
+            let z = l.pose.rotation * binpick_core::Vector3::z();
+            let _ = writeln!(
+                text,
+                "{i:3}  centre ({:7.1}, {:7.1}, {:7.1}) mm  z axis ({:5.2}, {:5.2}, {:5.2})  score {:.2}  inliers {}  edges {:.2}  rms {:.2} mm",
+                c.x * 1e3,
+                c.y * 1e3,
+                c.z * 1e3,
+                z.x,
+                z.y,
+                z.z,
+                l.score,
+                l.inliers,
+                l.edge_support,
+                l.rms * 1e3
+            );
+        }
+    }
+    emit(&text)
+}
+
+/// The depth image in gray (near bright) — or the cloud's points projected — with each
+/// located part's model points drawn in its colour and numbered.
+fn write_overlay(
+    path: &Path,
+    model: &Model,
+    loaded: &LoadedScan,
+    poses: &[binpick_locate::Located],
+) -> anyhow::Result<()> {
+    let Some(camera) = loaded.camera else {
+        return Err(bad_input(anyhow::anyhow!("--overlay needs --camera to project the parts")));
+    };
+    let mut img = RgbImage::new(camera.width, camera.height);
+    let shade = |z: Real, lo: Real, hi: Real| (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8;
+    if let Some(depth) = &loaded.depth {
+        if let Some((lo, hi)) = depth.range() {
+            for v in 0..depth.height() {
+                for u in 0..depth.width() {
+                    if let Some(z) = depth.get(u, v) {
+                        let g = shade(z, lo, hi);
+                        img.put_pixel(u, v, Rgb([g, g, g]));
+                    }
+                }
+            }
+        }
+    } else {
+        let pts = loaded.scan.points().iter().chain(loaded.scan.background());
+        let (lo, hi) = pts.clone().fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), p| (a.min(p.z), b.max(p.z)));
+        for p in pts {
+            if let Some(px) = camera.project(p) {
+                put(&mut img, px.x, px.y, {
+                    let g = shade(p.z, lo, hi);
+                    Rgb([g, g, g])
+                });
+            }
+        }
+    }
+    let palette = [Rgb([255, 40, 40]), Rgb([40, 220, 40]), Rgb([60, 140, 255]), Rgb([255, 200, 0]), Rgb([255, 0, 255])];
+    for (i, l) in poses.iter().enumerate() {
+        let colour = palette[i % palette.len()];
+        for (p, n) in model.points().iter().zip(model.normals()) {
+            let q = l.pose * p;
+            if (l.pose.rotation * n).dot(&q.coords) < 0.0 {
+                if let Some(px) = camera.project(&q) {
+                    put(&mut img, px.x, px.y, colour);
+                }
+            }
+        }
+        if let Some(px) = camera.project(&(l.pose * model.centre())) {
+            crate::detect::draw_number(&mut img, px.x + 4.0, px.y + 4.0, i, Rgb([255, 255, 255]));
+        }
+    }
+    binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
+}
+
+fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
+    let (x, y) = (x.round(), y.round());
+    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
