@@ -81,6 +81,10 @@ pub struct LocateArgs {
     /// The calibrated bin (bin.toml): its points leave the matching set.
     #[arg(long, value_name = "bin.toml")]
     pub bin: Option<PathBuf>,
+    /// Without a calibrated bin: move the largest plane (floor, table) out of the matching
+    /// set when it holds at least a fifth of the points.
+    #[arg(long)]
+    pub remove_plane: bool,
     /// Metres per unit of the mesh file.
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,

@@ -152,7 +152,14 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let t1 = Instant::now();
-    let loaded = load_scan(a, model.spacing(), bin.as_ref())?;
+    let mut loaded = load_scan(a, model.spacing(), bin.as_ref())?;
+    if a.remove_plane {
+        // Tolerance: a third of the sample spacing, at least 2 mm (sensor noise).
+        let tol = (model.spacing() / 3.0).max(0.002);
+        if loaded.scan.remove_dominant_plane(tol, 0.2, a.seed).is_none() {
+            eprintln!("binpick: note: --remove-plane found no plane holding a fifth of the points");
+        }
+    }
     let t_scan = t1.elapsed();
     let options = LocateOptions { max_parts: a.max, seed: a.seed, ..Default::default() };
     let report = locate(&model, &loaded.scan, &options).map_err(user_error)?;

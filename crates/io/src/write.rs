@@ -49,6 +49,22 @@ pub(crate) fn werr(path: &Path) -> impl Fn(std::io::Error) -> IoError + '_ {
     move |e| IoError::io(path, e)
 }
 
+/// Writes bytes to `path` atomically (see [`atomic_write`]).
+///
+/// # Errors
+/// [`IoError::Io`]; `path` is untouched on failure.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    atomic_write(path, |w| std::io::Write::write_all(w, bytes).map_err(|e| IoError::io(path, e)))
+}
+
+/// Reads a whole file.
+///
+/// # Errors
+/// [`IoError::Io`] naming the file.
+pub fn read_all(path: &Path) -> Result<Vec<u8>> {
+    crate::error::read_bytes(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -69,20 +85,4 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
         assert!(atomic_write(&dir.path().join("missing/x.txt"), |_| Ok(())).is_err());
     }
-}
-
-/// Writes bytes to `path` atomically (see [`atomic_write`]).
-///
-/// # Errors
-/// [`IoError::Io`]; `path` is untouched on failure.
-pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
-    atomic_write(path, |w| std::io::Write::write_all(w, bytes).map_err(|e| IoError::io(path, e)))
-}
-
-/// Reads a whole file.
-///
-/// # Errors
-/// [`IoError::Io`] naming the file.
-pub fn read_all(path: &Path) -> Result<Vec<u8>> {
-    crate::error::read_bytes(path)
 }

@@ -155,8 +155,10 @@ impl EdgeDistance {
     }
 }
 
-/// Camera-frame crease samples of a pose that the sensor sees: at least one of the two faces
-/// faces it.
+/// Camera-frame crease samples of a pose that lie on its occluding contour: exactly one of
+/// the two faces faces the sensor (the other is too steep or turned away), so the scan
+/// shows a depth edge there. A crease between two visible faces (the edge between a box's
+/// top and a side seen obliquely) has none and is left out.
 pub fn visible_creases(points: &[Point3], sides: &[CreaseSide], pose: &Pose) -> Vec<Vector3> {
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
@@ -166,7 +168,7 @@ pub fn visible_creases(points: &[Point3], sides: &[CreaseSide], pose: &Pose) -> 
         .filter_map(|(p, s)| {
             let [a, b] = s.normals;
             let q = r * p.coords + t;
-            (q.z > 0.0 && (faces(&(r * a), &-q) || faces(&(r * b), &-q))).then_some(q)
+            (q.z > 0.0 && (faces(&(r * a), &-q) != faces(&(r * b), &-q))).then_some(q)
         })
         .collect()
 }

@@ -87,6 +87,8 @@ pub struct Scan {
     pub(crate) depth: Option<(DepthImage, CameraIntrinsics)>,
     pub(crate) edges: Option<crate::edges::EdgeDistance>,
     pub(crate) spacing: Real,
+    /// Typical distance between neighbouring dense points, metres.
+    pub(crate) dense_spacing: Real,
 }
 
 fn check_spacing(spacing: Real) -> Result<()> {
@@ -129,7 +131,18 @@ impl Scan {
         let (points, normals, _) = thin.finish();
         // Depth edges: jumps well above the noise and below a part's thickness.
         let edges = Some(crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)));
-        Ok(Scan { dense, points, normals, background, depth: Some((depth.clone(), *camera)), edges, spacing })
+        // A pixel's footprint at the median depth.
+        let dense_spacing = median_depth(&dense).map_or(0.0, |z| z / camera.fx.min(camera.fy));
+        Ok(Scan {
+            dense,
+            points,
+            normals,
+            background,
+            depth: Some((depth.clone(), *camera)),
+            edges,
+            spacing,
+            dense_spacing,
+        })
     }
 
     /// A scan from an unorganised cloud with the sensor at the origin: its normals when it has
@@ -165,7 +178,59 @@ impl Scan {
         // sensor at the origin, gives the free-space and depth-edge checks.
         let depth = virtual_depth(cloud.points(), spacing);
         let edges = depth.as_ref().map(|(d, _)| crate::edges::EdgeDistance::new(d, (1.5 * spacing).max(0.003)));
-        Ok(Scan { dense, points, normals, background, depth, edges, spacing })
+        let dense_spacing = nearest_spacing(&dense);
+        Ok(Scan { dense, points, normals, background, depth, edges, spacing, dense_spacing })
+    }
+
+    /// Moves the largest plane of the scan (a floor, a table, a bin's bottom when no bin pose
+    /// is calibrated) to the background, when it holds at least `min_fraction` of the
+    /// matching points: RANSAC over the thinned points (seeded, 300 trials), a least-squares
+    /// refit on its inliers, then every point within `tolerance` of it leaves the matching set.
+    /// Returns the plane's unit normal and offset (`n·p + d = 0`) when one was removed.
+    pub fn remove_dominant_plane(&mut self, tolerance: Real, min_fraction: Real, seed: u64) -> Option<(Vector3, Real)> {
+        use rand::{RngExt, SeedableRng};
+        let n = self.points.len();
+        if n < 30 || !(tolerance > 0.0) {
+            return None;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x91a4e);
+        let count = |nrm: &Vector3, d: Real| self.points.iter().filter(|p| (nrm.dot(&p.coords) + d).abs() <= tolerance).count();
+        let mut best: Option<(Vector3, Real, usize)> = None;
+        for _ in 0..300 {
+            let (a, b, c) = (rng.random_range(0..n), rng.random_range(0..n), rng.random_range(0..n));
+            let (pa, pb, pc) = (self.points[a], self.points[b], self.points[c]);
+            let Some(nrm) = (pb - pa).cross(&(pc - pa)).try_normalize(1e-12) else { continue };
+            let d = -nrm.dot(&pa.coords);
+            let k = count(&nrm, d);
+            if best.is_none_or(|b| k > b.2) {
+                best = Some((nrm, d, k));
+            }
+        }
+        let (nrm, d, k) = best?;
+        if (k as Real) < min_fraction * n as Real {
+            return None;
+        }
+        // Refit: the smallest principal axis of the inliers.
+        let inl: Vec<Point3> =
+            self.points.iter().filter(|p| (nrm.dot(&p.coords) + d).abs() <= tolerance).copied().collect();
+        let c = inl.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / inl.len() as Real;
+        let mut cov = Matrix3::zeros();
+        for p in &inl {
+            let e = p.coords - c;
+            cov += e * e.transpose();
+        }
+        let eig = cov.symmetric_eigen();
+        let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+        let nrm: Vector3 = eig.eigenvectors.column(imin).into();
+        let d = -nrm.dot(&c);
+        let on = |p: &Point3| (nrm.dot(&p.coords) + d).abs() <= tolerance;
+        let (bg, dense): (Vec<Point3>, Vec<Point3>) = self.dense.iter().partition(|p| on(p));
+        self.background.extend(bg);
+        self.dense = dense;
+        let keep: Vec<usize> = (0..n).filter(|&i| !on(&self.points[i])).collect();
+        self.points = keep.iter().map(|&i| self.points[i]).collect();
+        self.normals = keep.iter().map(|&i| self.normals[i]).collect();
+        Some((nrm, d))
     }
 
     /// The thinned matching points, camera frame.
@@ -223,6 +288,38 @@ impl BackgroundTest {
         let grow = b.z.max(0.0) * self.slope;
         b.z < self.margin || b.x.abs() > self.half_length + grow || b.y.abs() > self.half_width + grow
     }
+}
+
+fn median_depth(points: &[Point3]) -> Option<Real> {
+    if points.is_empty() {
+        return None;
+    }
+    let step = (points.len() / 1000).max(1);
+    let mut z: Vec<Real> = points.iter().step_by(step).map(|p| p.z).collect();
+    let mid = z.len() / 2;
+    Some(*z.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1)
+}
+
+/// The median distance from a point to its nearest neighbour, over up to 1000 points.
+fn nearest_spacing(points: &[Point3]) -> Real {
+    if points.len() < 2 {
+        return 0.0;
+    }
+    let tree = tree_of(points);
+    let step = (points.len() / 1000).max(1);
+    let mut d: Vec<Real> = points
+        .iter()
+        .step_by(step)
+        .filter_map(|p| {
+            let nn = tree.nearest_n::<SquaredEuclidean>(&[p.x, p.y, p.z], std::num::NonZero::new(2)?);
+            nn.get(1).map(|n| n.distance.sqrt())
+        })
+        .collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    let mid = d.len() / 2;
+    *d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
 }
 
 /// Most pixels of a virtual depth image.

@@ -66,6 +66,9 @@ pub struct LocateOptions {
     pub icp: IcpOptions,
     /// Candidates at one place (other orientations) that are refined and compete.
     pub cluster: usize,
+    /// A round ends after this many refined places in a row were rejected (the rest rank
+    /// lower still): bounds the time on scans with much clutter.
+    pub max_misses: usize,
     /// Reach of the edge alignment along the image plane, in sample spacings.
     pub edge_reach: Real,
     /// Reach of the edge alignment about the line of sight, radians.
@@ -92,6 +95,7 @@ impl Default for LocateOptions {
             max_violation: 0.12,
             icp: IcpOptions::default(),
             cluster: 2,
+            max_misses: 40,
             edge_reach: 3.0,
             edge_angle: 0.25,
             min_edge_support: 0.3,
@@ -131,6 +135,9 @@ impl LocateOptions {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return Err(p(name, v, "must be in [0, 1]"));
             }
+        }
+        if self.max_misses == 0 {
+            return Err(p("max_misses", 0.0, "must be at least 1"));
         }
         if !(1..=16).contains(&self.cluster) {
             return Err(p("cluster", self.cluster as f64, "must be in 1..=16"));
@@ -265,7 +272,8 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         return Ok(report);
     }
     let spacing = model.spacing;
-    let cell = o.contact * spacing;
+    // Cells no finer than the scan's own point spacing, or a sparse scan would leave holes.
+    let cell = (o.contact * spacing).max(1.5 * scan.dense_spacing);
     let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
     for p in &scan.dense {
         occ.set(p);
@@ -333,8 +341,9 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         let mut accepted_here = 0;
         let mut consumed = vec![false; cands.len()];
         let centres: Vec<Point3> = cands.iter().map(|(_, h)| h.pose * model.centre).collect();
+        let mut misses = 0;
         for c0 in 0..cands.len() {
-            if report.poses.len() >= o.max_parts {
+            if report.poses.len() >= o.max_parts || misses >= o.max_misses {
                 break;
             }
             if consumed[c0] {
@@ -365,6 +374,8 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             let refined: Vec<Refined> = cluster.par_iter().filter_map(|&k| env.refine(&cands[k].1.pose)).collect();
             report.timings.icp += ti.elapsed();
             report.icp_runs += refined.len();
+            // Counted as a miss until accepted below.
+            misses += !refined.is_empty() as usize;
             let Some(best) =
                 refined.into_iter().max_by(|a, b| a.contacts.cmp(&b.contacts).then(b.rms.total_cmp(&a.rms)))
             else {
@@ -373,6 +384,19 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 continue;
             };
             let best = env.try_turned(best);
+            if std::env::var("DBG").is_ok() {
+                let c = best.pose * model.centre;
+                eprintln!(
+                    "candidate at ({:.0}, {:.0}, {:.0}) mm: contacts {} of {} visible, violations {}, edges {:.2}",
+                    c.x * 1e3,
+                    c.y * 1e3,
+                    c.z * 1e3,
+                    best.contacts,
+                    best.visible,
+                    best.violations,
+                    best.edge_support
+                );
+            }
             if near(&(best.pose * model.centre), model.diameter / 3.0) {
                 report.rejected.duplicate += 1;
                 continue;
@@ -428,6 +452,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 edge_support: best.edge_support,
             });
             accepted_here += 1;
+            misses = 0;
             if report.timings.first_pose.is_none() {
                 report.timings.first_pose = Some(start.elapsed());
             }
