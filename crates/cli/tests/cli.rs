@@ -250,3 +250,222 @@ fn detect_handles_odd_images_and_bad_arguments() {
     assert_eq!(out.status.code(), Some(2));
     assert!(!overlay.exists());
 }
+
+#[test]
+fn model_build_and_locate_on_a_simulated_bin() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("bin");
+    let out = binpick()
+        .args(["sim", "bin", "--part", "gear", "--count", "6", "--seed", "4", "--out"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = binpick().args(["model", "build"]).arg(scene.join("part.stl")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(scene.join("part.bpm").is_file());
+    let overlay = dir.path().join("overlay.png");
+    let out = binpick()
+        .args(["locate", "--json", "--model"])
+        .arg(scene.join("part.bpm"))
+        .arg("--scan")
+        .arg(scene.join("depth.png"))
+        .arg("--camera")
+        .arg(scene.join("camera.json"))
+        .arg("--bin")
+        .arg(scene.join("bin.toml"))
+        .arg("--overlay")
+        .arg(&overlay)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let poses = v["poses"].as_array().unwrap();
+    let truth: serde_json::Value = serde_json::from_slice(&std::fs::read(scene.join("truth.json")).unwrap()).unwrap();
+    let visible = truth["instances"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|i| i["visible_fraction"].as_f64().unwrap() >= 0.5)
+        .count();
+    assert!(
+        poses.len() >= visible.saturating_sub(1) && poses.len() <= 6,
+        "{} poses, {visible} visible parts",
+        poses.len()
+    );
+    // Every returned pose lies within 2 mm of a true part's origin.
+    for p in poses {
+        let m = p["pose"].as_array().unwrap();
+        let t: Vec<f64> = (0..3).map(|r| m[r][3].as_f64().unwrap()).collect();
+        let near = truth["instances"].as_array().unwrap().iter().any(|i| {
+            let q = i["pose"].as_array().unwrap();
+            (0..3).map(|r| (q[r][3].as_f64().unwrap() - t[r]).powi(2)).sum::<f64>().sqrt() < 0.002
+        });
+        assert!(near, "pose at {t:?} matches no part");
+        assert!(p["score"].as_f64().unwrap() > 0.0 && p["inliers"].as_u64().unwrap() > 0);
+    }
+    assert!(image::open(&overlay).is_ok());
+    // The cloud of the same scene, with the mesh given directly.
+    let out = binpick()
+        .args(["locate", "--model"])
+        .arg(scene.join("part.stl"))
+        .arg("--scan")
+        .arg(scene.join("cloud.ply"))
+        .arg("--bin")
+        .arg(scene.join("bin.toml"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(" parts"));
+}
+
+#[test]
+fn locate_rejects_bad_models_scans_and_bins_with_exit_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let s = samples();
+    std::fs::write(d.join("fake.bpm"), b"not a model").unwrap();
+    std::fs::write(
+        d.join("bin.toml"),
+        "length = -1\nwidth = 0.4\nheight = 0.2\nt_cam_bin = [[1,0,0,0],[0,1,0,0],[0,0,1,1],[0,0,0,1]]\n",
+    )
+    .unwrap();
+    // A stale cache: built from the sample box, sitting beside another mesh of the same name.
+    let out =
+        binpick().args(["model", "build"]).arg(s.join("part.stl")).arg("-o").arg(d.join("part.bpm")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::write(
+        d.join("part.stl"),
+        "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n",
+    )
+    .unwrap();
+    let depth = s.join("scan/depth.png");
+    let camera = s.join("scan/camera.json");
+    let cases: Vec<(Vec<std::ffi::OsString>, &str)> = vec![
+        (
+            vec![
+                "--model".into(),
+                d.join("fake.bpm").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+            ],
+            "not a binpick model",
+        ),
+        (
+            vec![
+                "--model".into(),
+                d.join("part.bpm").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+            ],
+            "stale",
+        ),
+        (vec!["--model".into(), s.join("part.stl").into(), "--scan".into(), depth.clone().into()], "needs --camera"),
+        (
+            vec![
+                "--model".into(),
+                s.join("part.stl").into(),
+                "--scan".into(),
+                "/nonexistent.png".into(),
+                "--camera".into(),
+                camera.clone().into(),
+            ],
+            "nonexistent",
+        ),
+        (
+            vec![
+                "--model".into(),
+                s.join("part.stl").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+                "--bin".into(),
+                d.join("bin.toml").into(),
+            ],
+            "length",
+        ),
+        (
+            vec![
+                "--model".into(),
+                s.join("part.stl").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+                "--max".into(),
+                "0".into(),
+            ],
+            "max_parts",
+        ),
+        (
+            vec![
+                "--model".into(),
+                s.join("part.stl").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+                "--mode".into(),
+                "tripole".into(),
+            ],
+            "tripole",
+        ),
+        (
+            vec![
+                "--model".into(),
+                s.join("part.stl").into(),
+                "--scan".into(),
+                depth.clone().into(),
+                "--camera".into(),
+                camera.clone().into(),
+                "--mesh-unit".into(),
+                "1000".into(),
+            ],
+            "across",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = binpick().arg("locate").args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    // A degenerate (zero-area) mesh is a clear error too, and nothing is written.
+    std::fs::write(
+        d.join("flat.stl"),
+        "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0.2 0 0\nendloop\nendfacet\nendsolid t\n",
+    )
+    .unwrap();
+    let out =
+        binpick().args(["model", "build"]).arg(d.join("flat.stl")).arg("-o").arg(d.join("flat.bpm")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!d.join("flat.bpm").exists());
+}
+
+#[test]
+fn locate_finds_the_sample_box_on_its_floor() {
+    let s = samples();
+    let out = binpick()
+        .args(["locate", "--json", "--remove-plane", "--model"])
+        .arg(s.join("part.stl"))
+        .arg("--scan")
+        .arg(s.join("scan/depth.png"))
+        .arg("--camera")
+        .arg(s.join("scan/camera.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let poses = v["poses"].as_array().unwrap();
+    assert_eq!(poses.len(), 1);
+    // truth.json: the box's centre at (20, 8.55, 926.5) mm.
+    let m = poses[0]["pose"].as_array().unwrap();
+    let t: Vec<f64> = (0..3).map(|r| m[r][3].as_f64().unwrap()).collect();
+    let e = ((t[0] - 0.02).powi(2) + (t[1] - 0.00855).powi(2) + (t[2] - 0.92651).powi(2)).sqrt();
+    assert!(e < 0.002, "{t:?}: {e} m off");
+}

@@ -194,7 +194,8 @@ impl Scan {
             return None;
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x91a4e);
-        let count = |nrm: &Vector3, d: Real| self.points.iter().filter(|p| (nrm.dot(&p.coords) + d).abs() <= tolerance).count();
+        let count =
+            |nrm: &Vector3, d: Real| self.points.iter().filter(|p| (nrm.dot(&p.coords) + d).abs() <= tolerance).count();
         let mut best: Option<(Vector3, Real, usize)> = None;
         for _ in 0..300 {
             let (a, b, c) = (rng.random_range(0..n), rng.random_range(0..n), rng.random_range(0..n));
