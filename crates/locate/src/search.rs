@@ -13,15 +13,27 @@
 //! hits so far (binomial upper bound) cannot beat the best hypothesis found near the same
 //! place. Each place (cell of half a diameter holding the hypothesis' centre) keeps its best.
 //!
-//! The places' best hypotheses are then refined by ICP ([`crate::icp`]) in parallel and
-//! accepted greedily, best first: a refined pose is re-scored against the data not yet
-//! explained, checked for free space (organised scans: too many of its visible points in
-//! front of the measured surface mean the sensor would have seen it, so it is not there),
-//! compared with the accepted poses (centres closer than a third of the diameter are the same
-//! part, which also folds the poses of a symmetric part into one), and accepted when it
-//! explains enough. The scan points it explains leave the matching set and the contact grid,
-//! and the next round searches what is left, until [`LocateOptions::max_parts`] parts, a
-//! round that accepts nothing, or [`LocateOptions::rounds`].
+//! The places' best hypotheses are then taken best first. The candidates near one place
+//! (up to [`LocateOptions::cluster`], other orientations there: a part turned over shows much
+//! the same faces) are refined in parallel — point-to-plane ICP ([`crate::icp`]), then on
+//! organised scans the edge alignment along the image plane ([`crate::refine`]) and a short
+//! damped ICP — and the one that explains most competes with the same pose turned half a
+//! turn about each principal axis of the part (moved along the line of sight onto the
+//! measured surface and refined). The winner is verified: re-scored against the data not
+//! yet explained, checked for free space (too many of its visible points in front of the
+//! measured surface mean the sensor would have seen it, so it is not there) and for edges
+//! (its occluding contour must lie on depth edges: the paper's edge check, which rejects a
+//! part's face laid onto a larger surface), compared with the accepted poses (centres closer
+//! than a third of the diameter are the same part, which also folds the poses of a symmetric
+//! part into one), and accepted when it explains enough. The scan points it explains leave
+//! the matching set and the contact grid. A place that failed is not refined again unless a
+//! clearly better hypothesis turns up there; a round ends after
+//! [`LocateOptions::max_misses`] failures in a row, and the next round searches what is left,
+//! until [`LocateOptions::max_parts`] parts, a round that accepts nothing, or
+//! [`LocateOptions::rounds`].
+//!
+//! Unorganised clouds get a depth image too: their z-buffer seen from the sensor at the
+//! origin ([`Scan::from_cloud`]), so that the same checks apply.
 //!
 //! Determinism: a round's dipoles are split into a fixed number of chunks, each with its own
 //! seeded generator, run in parallel and merged in chunk order — the same seed gives the
@@ -384,19 +396,6 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 continue;
             };
             let best = env.try_turned(best);
-            if std::env::var("DBG").is_ok() {
-                let c = best.pose * model.centre;
-                eprintln!(
-                    "candidate at ({:.0}, {:.0}, {:.0}) mm: contacts {} of {} visible, violations {}, edges {:.2}",
-                    c.x * 1e3,
-                    c.y * 1e3,
-                    c.z * 1e3,
-                    best.contacts,
-                    best.visible,
-                    best.violations,
-                    best.edge_support
-                );
-            }
             if near(&(best.pose * model.centre), model.diameter / 3.0) {
                 report.rejected.duplicate += 1;
                 continue;

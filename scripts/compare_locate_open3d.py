@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""binpick locate beside Open3D's FPFH + RANSAC + ICP on the same simulated bins.
+
+Dev-only (Open3D is never a runtime dependency). For each scene folder written by
+`binpick sim bin --part gear --count N --scenes M --out DIR`, both find the top pose of the part
+in `cloud.ply` with the bin removed (`bin.toml`), and the script scores it against
+`truth.json` by ADD-S < 0.1 x diameter (BOP's criterion for symmetric parts):
+
+    python3 scripts/compare_locate_open3d.py DIR [--binpick target/release/binpick]
+
+Open3D's pipeline is its documented global registration: voxel down-sampling to binpick's
+sample spacing, normals, FPFH features (radius 5 voxels), RANSAC on feature matches (3-point,
+edge-length and distance checkers, 100k iterations, confidence 0.999) and point-to-plane ICP.
+binpick runs `locate --max 1` on the depth image (the organised scan it is meant for) and, as a
+second row, on the same cloud.ply Open3D gets. Times are wall-clock for the pose search only
+(the model is built once, outside the timing, for both).
+"""
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+import open3d as o3d
+
+
+def load_truth(scene):
+    t = json.loads((scene / "truth.json").read_text())
+    return [np.array(i["pose"]) for i in t["instances"]], np.array(t["t_cam_bin"]), t["bin"]
+
+
+def bin_mask(points, t_cam_bin, b, margin=0.004):
+    """True for points that are bin or outside it (binpick's BinModel.is_background)."""
+    t_bin_cam = np.linalg.inv(t_cam_bin)
+    q = points @ t_bin_cam[:3, :3].T + t_bin_cam[:3, 3]
+    grow = np.maximum(q[:, 2], 0.0) * np.tan(b["wall_slope"])
+    return (q[:, 2] < margin) | (np.abs(q[:, 0]) > b["length"] / 2 + grow - margin) | (
+        np.abs(q[:, 1]) > b["width"] / 2 + grow - margin)
+
+
+def add_s(model_pts, tree, est, truth):
+    rel = np.linalg.inv(truth) @ est
+    q = model_pts @ rel[:3, :3].T + rel[:3, 3]
+    d = [np.sqrt(tree.search_knn_vector_3d(p, 1)[2][0]) for p in q]
+    return float(np.mean(d))
+
+
+def correct(model_pts, tree, diameter, est, truths):
+    c = est[:3, 3]
+    near = [t for t in truths if np.linalg.norm(t[:3, 3] - c) < diameter]
+    return any(add_s(model_pts, tree, est, t) < 0.1 * diameter for t in near)
+
+
+def open3d_pose(model_pcd, model_fpfh, scan_pcd, voxel):
+    t0 = time.perf_counter()
+    scan_fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        scan_pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+    dist = 1.5 * voxel
+    res = o3d.pipelines.registration.registration_ransac_based_on_feature_matching(
+        model_pcd, scan_pcd, model_fpfh, scan_fpfh, False, dist,
+        o3d.pipelines.registration.TransformationEstimationPointToPoint(False), 3,
+        [o3d.pipelines.registration.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+         o3d.pipelines.registration.CorrespondenceCheckerBasedOnDistance(dist)],
+        o3d.pipelines.registration.RANSACConvergenceCriteria(100000, 0.999))
+    icp = o3d.pipelines.registration.registration_icp(
+        model_pcd, scan_pcd, voxel, res.transformation,
+        o3d.pipelines.registration.TransformationEstimationPointToPlane())
+    return icp.transformation, time.perf_counter() - t0
+
+
+def binpick_pose(exe, scene, model, scan_args):
+    t0 = time.perf_counter()
+    out = subprocess.run([exe, "locate", "--json", "--max", "1", "--model", str(model), *scan_args,
+                          "--bin", str(scene / "bin.toml")], capture_output=True, text=True, check=True)
+    took = time.perf_counter() - t0
+    poses = json.loads(out.stdout)["poses"]
+    return (np.array(poses[0]["pose"]) if poses else None), took
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("dir", type=pathlib.Path)
+    ap.add_argument("--binpick", default="target/release/binpick")
+    a = ap.parse_args()
+    scenes = sorted(p for p in a.dir.iterdir() if (p / "truth.json").is_file()) or [a.dir]
+    mesh = o3d.io.read_triangle_mesh(str(scenes[0] / "part.stl"))
+    verts = np.asarray(mesh.vertices)
+    diameter = float(max(np.linalg.norm(verts - v, axis=1).max() for v in verts[:: max(1, len(verts) // 400)]))
+    voxel = 0.04 * diameter
+    model_pcd = mesh.sample_points_uniformly(20000).voxel_down_sample(voxel)
+    model_pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+    model_fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        model_pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+    model_pts = np.asarray(model_pcd.points)
+    tree = o3d.geometry.KDTreeFlann(model_pcd)
+    bpm = scenes[0] / "part.bpm"
+    subprocess.run([a.binpick, "model", "build", str(scenes[0] / "part.stl"), "-o", str(bpm)], check=True,
+                   capture_output=True)
+    rows = {"binpick (depth.png)": [], "binpick (cloud.ply)": [], "Open3D FPFH+RANSAC+ICP (cloud.ply)": []}
+    for scene in scenes:
+        truths, t_cam_bin, b = load_truth(scene)
+        est, t = binpick_pose(a.binpick, scene, bpm, ["--scan", str(scene / "depth.png"), "--camera",
+                                                      str(scene / "camera.json")])
+        rows["binpick (depth.png)"].append((est is not None and correct(model_pts, tree, diameter, est, truths), t))
+        est, t = binpick_pose(a.binpick, scene, bpm, ["--scan", str(scene / "cloud.ply")])
+        rows["binpick (cloud.ply)"].append((est is not None and correct(model_pts, tree, diameter, est, truths), t))
+        pcd = o3d.io.read_point_cloud(str(scene / "cloud.ply"))
+        pts = np.asarray(pcd.points)
+        keep = ~bin_mask(pts, t_cam_bin, b)
+        scan = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep])).voxel_down_sample(voxel)
+        scan.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+        scan.orient_normals_towards_camera_location(np.zeros(3))
+        est, t = open3d_pose(model_pcd, model_fpfh, scan, voxel)
+        rows["Open3D FPFH+RANSAC+ICP (cloud.ply)"].append((correct(model_pts, tree, diameter, np.asarray(est), truths), t))
+        print(f"{scene.name}: " + ", ".join(f"{k.split()[0]} {'ok' if v[-1][0] else 'WRONG'} {v[-1][1]*1e3:.0f} ms"
+                                          for k, v in rows.items()), file=sys.stderr)
+    print(f"{len(scenes)} scenes, top-1 pose correct (ADD-S < 0.1 d) and median time per scene (process wall clock):")
+    for k, v in rows.items():
+        ok = sum(1 for c, _ in v if c)
+        print(f"  {k:40s} {ok:3d}/{len(v)} ({100 * ok / len(v):5.1f} %)  {1e3 * float(np.median([t for _, t in v])):7.0f} ms")
+
+
+if __name__ == "__main__":
+    main()
