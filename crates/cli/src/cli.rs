@@ -60,9 +60,10 @@ pub struct ModelBuildArgs {
 pub enum LocateMode {
     /// Oriented point pairs on the whole surface (the default).
     Dipole,
-    /// Point triangles on edge points, for parts made of planar faces (not available yet).
+    /// Point triangles on depth-edge points, for parts made of planar faces.
     Tripole,
-    /// Dipoles (tripoles when they are available and the part is mostly planar).
+    /// Dipoles (binpick's verification, edge alignment and turned-over checks deal with the
+    /// planar-face ambiguity the paper's tripoles address; see the README).
     Auto,
 }
 

@@ -7,7 +7,9 @@ use std::time::Instant;
 use anyhow::Context;
 use binpick_core::{CameraIntrinsics, DepthImage, Real};
 use binpick_io::json::PoseRecord;
-use binpick_locate::{locate, mesh_fingerprint, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{
+    locate, mesh_fingerprint, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan, SearchMode,
+};
 use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
@@ -122,11 +124,6 @@ fn load_scan(a: &LocateArgs, spacing: Real, bin: Option<&BinModel>) -> anyhow::R
 
 /// `binpick locate`.
 pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
-    if a.mode == LocateMode::Tripole {
-        return Err(bad_input(anyhow::anyhow!(
-            "--mode tripole: the tripole (edge) search is not available yet; use dipole or auto"
-        )));
-    }
     if let Some(n) = a.threads {
         if !(1..=256).contains(&n) {
             return Err(bad_input(anyhow::anyhow!("--threads {n}: must be 1 to 256")));
@@ -161,7 +158,11 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
         }
     }
     let t_scan = t1.elapsed();
-    let options = LocateOptions { max_parts: a.max, seed: a.seed, ..Default::default() };
+    let mode = match a.mode {
+        LocateMode::Tripole => SearchMode::Tripole,
+        LocateMode::Dipole | LocateMode::Auto => SearchMode::Dipole,
+    };
+    let options = LocateOptions { max_parts: a.max, seed: a.seed, mode, ..Default::default() };
     let report = locate(&model, &loaded.scan, &options).map_err(user_error)?;
     if a.timings {
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;

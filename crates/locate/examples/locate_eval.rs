@@ -26,9 +26,10 @@ fn main() {
     let t = Instant::now();
     let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
     println!(
-        "model: {} samples, {} pairs, spacing {:.2} mm, built in {:.0} ms",
+        "model: {} samples, {} pairs, {} tripoles, spacing {:.2} mm, built in {:.0} ms",
         model.points().len(),
         model.pair_count(),
+        model.tripole_count(),
         model.spacing() * 1e3,
         t.elapsed().as_secs_f64() * 1e3
     );
@@ -41,6 +42,9 @@ fn main() {
     }
     if let Some(v) = env("MIN_INLIERS") {
         o.min_inliers = v;
+    }
+    if std::env::var("MODE").is_ok_and(|m| m == "tripole") {
+        o.mode = binpick_locate::SearchMode::Tripole;
     }
     if let Some(v) = env("MIN_QUALITY") {
         o.min_quality = v;

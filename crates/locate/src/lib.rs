@@ -26,4 +26,4 @@ pub use error::{LocateError, Result};
 pub use icp::{IcpOptions, IcpResult};
 pub use model::{mesh_fingerprint, Model, ModelOptions};
 pub use scan::{BinModel, Scan};
-pub use search::{locate, LocateOptions, LocateReport, LocateTimings, Located};
+pub use search::{locate, LocateOptions, LocateReport, LocateTimings, Located, SearchMode};

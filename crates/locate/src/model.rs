@@ -20,7 +20,7 @@ use kiddo::ImmutableKdTree;
 use rayon::prelude::*;
 
 use crate::error::{LocateError, Result};
-use crate::features::{dipole_invariants, DipoleGrid};
+use crate::features::{dipole_invariants, tripole_canonical, DipoleGrid, TripoleGrid};
 use crate::voxel::thin_nearest;
 
 /// How a model is built.
@@ -95,6 +95,12 @@ pub struct Model {
     /// Crease-edge samples and the normals of their two faces ([`crate::edges`]).
     pub(crate) edge_points: Vec<Point3>,
     pub(crate) edge_sides: Vec<crate::edges::CreaseSide>,
+    /// Tripoles (section III.C): crease samples thinned to the spacing, and a table of random
+    /// triangles among them indexed by their sorted side lengths.
+    pub(crate) tri_points: Vec<Point3>,
+    pub(crate) tri_grid: TripoleGrid,
+    pub(crate) tri_starts: Vec<u32>,
+    pub(crate) tri_triples: Vec<[u32; 3]>,
     /// Every other sample in a seeded random order (ICP's coarse passes).
     pub(crate) half_points: Vec<Point3>,
     pub(crate) half_normals: Vec<Vector3>,
@@ -151,6 +157,11 @@ impl Model {
     ) -> Model {
         let tree = tree_of(&points);
         let (half_points, half_normals) = half_of(&points, &normals, options.seed);
+        let tri_points: Vec<Point3> =
+            crate::voxel::thin_nearest(&edges.0, spacing).iter().map(|&i| edges.0[i]).collect();
+        let tri_grid = TripoleGrid { step: spacing, cells: (diameter / spacing).floor() as u32 + 1 };
+        let (tri_starts, tri_triples) =
+            build_tripoles(&tri_points, &tri_grid, options.min_pair * diameter, options.seed);
         let centroid = Point3::from(points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len() as Real);
         let mut cov = binpick_core::Matrix3::zeros();
         for p in &points {
@@ -187,6 +198,10 @@ impl Model {
             centroid,
             turn_axes,
             edge_points: edges.0,
+            tri_points,
+            tri_grid,
+            tri_starts,
+            tri_triples,
             edge_sides: edges.1,
             half_points,
             half_normals,
@@ -290,6 +305,18 @@ impl Model {
         self.fingerprint
     }
 
+    /// Number of tripoles in the tripole table.
+    pub fn tripole_count(&self) -> usize {
+        self.tri_triples.len()
+    }
+
+    /// The model tripoles in a table cell (vertices in canonical order).
+    #[inline]
+    pub(crate) fn cell_triples(&self, cell: u32) -> &[[u32; 3]] {
+        let (a, b) = (self.tri_starts[cell as usize] as usize, self.tri_starts[cell as usize + 1] as usize);
+        &self.tri_triples[a..b]
+    }
+
     /// The model dipoles in a table cell.
     #[inline]
     pub(crate) fn cell_pairs(&self, cell: u32) -> &[[u32; 2]] {
@@ -355,6 +382,52 @@ fn build_table(points: &[Point3], normals: &[Vector3], grid: &DipoleGrid, min_d:
         }
     }
     (starts, pairs)
+}
+
+/// Random triangles among the crease points: this many per point, at most.
+const TRIPOLES_PER_POINT: usize = 3000;
+
+/// The tripole table: random triangles (seeded) of crease points with every side at least
+/// `min_d`, vertices in canonical order, indexed by their sorted sides.
+fn build_tripoles(points: &[Point3], grid: &TripoleGrid, min_d: Real, seed: u64) -> (Vec<u32>, Vec<[u32; 3]>) {
+    use rand::{RngExt, SeedableRng};
+    let n = points.len();
+    let mut cells: Vec<(u32, [u32; 3])> = Vec::new();
+    if n >= 3 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x7219);
+        let want = (n * TRIPOLES_PER_POINT).min(n * (n - 1) * (n - 2) / 6);
+        let mut tries = 0;
+        while cells.len() < want && tries < 4 * want {
+            tries += 1;
+            let idx = [rng.random_range(0..n), rng.random_range(0..n), rng.random_range(0..n)];
+            if idx[0] == idx[1] || idx[1] == idx[2] || idx[0] == idx[2] {
+                continue;
+            }
+            let tri = [points[idx[0]], points[idx[1]], points[idx[2]]];
+            let Some((q, sides)) = tripole_canonical(tri) else { continue };
+            if sides[2] < min_d {
+                continue;
+            }
+            let Some(c) = grid.cell(&sides) else { continue };
+            // The canonical order of the vertices, as indices.
+            let order = q.map(|p| idx[tri.iter().position(|t| *t == p).unwrap_or(0)] as u32);
+            cells.push((c, order));
+        }
+    }
+    let mut starts = vec![0u32; grid.len() + 1];
+    for &(c, _) in &cells {
+        starts[c as usize + 1] += 1;
+    }
+    for c in 0..grid.len() {
+        starts[c + 1] += starts[c];
+    }
+    let mut fill = starts.clone();
+    let mut triples = vec![[0u32; 3]; cells.len()];
+    for (c, t) in cells {
+        triples[fill[c as usize] as usize] = t;
+        fill[c as usize] += 1;
+    }
+    (starts, triples)
 }
 
 // ---- the cache file ----

@@ -89,6 +89,8 @@ pub struct Scan {
     pub(crate) spacing: Real,
     /// Typical distance between neighbouring dense points, metres.
     pub(crate) dense_spacing: Real,
+    /// Points on depth edges (near side), thinned to the spacing: the tripole search's data.
+    pub(crate) edge_points: Vec<Point3>,
 }
 
 fn check_spacing(spacing: Real) -> Result<()> {
@@ -133,7 +135,9 @@ impl Scan {
         let edges = Some(crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)));
         // A pixel's footprint at the median depth.
         let dense_spacing = median_depth(&dense).map_or(0.0, |z| z / camera.fx.min(camera.fy));
+        let edge_points = edge_points_of(depth, camera, edges.as_ref(), bin, spacing);
         Ok(Scan {
+            edge_points,
             dense,
             points,
             normals,
@@ -179,7 +183,11 @@ impl Scan {
         let depth = virtual_depth(cloud.points(), spacing);
         let edges = depth.as_ref().map(|(d, _)| crate::edges::EdgeDistance::new(d, (1.5 * spacing).max(0.003)));
         let dense_spacing = nearest_spacing(&dense);
-        Ok(Scan { dense, points, normals, background, depth, edges, spacing, dense_spacing })
+        let edge_points = match &depth {
+            Some((d, cam)) => edge_points_of(d, cam, edges.as_ref(), bin, spacing),
+            None => Vec::new(),
+        };
+        Ok(Scan { dense, points, normals, background, depth, edges, spacing, dense_spacing, edge_points })
     }
 
     /// Moves the largest plane of the scan (a floor, a table, a bin's bottom when no bin pose
@@ -228,10 +236,16 @@ impl Scan {
         let (bg, dense): (Vec<Point3>, Vec<Point3>) = self.dense.iter().partition(|p| on(p));
         self.background.extend(bg);
         self.dense = dense;
+        self.edge_points.retain(|p| !on(p));
         let keep: Vec<usize> = (0..n).filter(|&i| !on(&self.points[i])).collect();
         self.points = keep.iter().map(|&i| self.points[i]).collect();
         self.normals = keep.iter().map(|&i| self.normals[i]).collect();
         Some((nrm, d))
+    }
+
+    /// The depth-edge points (tripole mode's data), camera frame.
+    pub fn edge_points(&self) -> &[Point3] {
+        &self.edge_points
     }
 
     /// The thinned matching points, camera frame.
@@ -321,6 +335,33 @@ fn nearest_spacing(points: &[Point3]) -> Real {
     }
     let mid = d.len() / 2;
     *d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
+}
+
+/// The depth-edge pixels (near side) as camera-frame points, bin points left out, thinned to
+/// `spacing`.
+fn edge_points_of(
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    edges: Option<&crate::edges::EdgeDistance>,
+    bin: Option<&BinModel>,
+    spacing: Real,
+) -> Vec<Point3> {
+    let Some(e) = edges else { return Vec::new() };
+    let test = bin.map(BackgroundTest::new);
+    let mut pts = Vec::new();
+    for v in 0..depth.height() {
+        for u in 0..depth.width() {
+            if e.at(u as Real, v as Real) != 0.0 {
+                continue;
+            }
+            let Some(z) = depth.get(u, v) else { continue };
+            let Some(p) = camera.unproject(&binpick_core::Point2::new(u as Real, v as Real), z) else { continue };
+            if !test.as_ref().is_some_and(|t| t.is_background(&p)) {
+                pts.push(p);
+            }
+        }
+    }
+    crate::voxel::thin_nearest(&pts, spacing).into_iter().map(|i| pts[i]).collect()
 }
 
 /// Most pixels of a virtual depth image.

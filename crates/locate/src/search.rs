@@ -55,9 +55,23 @@ use crate::occupancy::Occupancy;
 use crate::scan::Scan;
 use crate::voxel::{cell_key, CellMap};
 
+/// Which features RANSAM samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SearchMode {
+    /// Oriented point pairs on the whole surface (section II.A).
+    #[default]
+    Dipole,
+    /// Triangles of points on depth edges, no normals (section III.C): for parts made of
+    /// planar faces, whose surface dipoles are ambiguous. Organised scans (or clouds, through
+    /// their z-buffer) only.
+    Tripole,
+}
+
 /// Search settings; the defaults suit parts of 2–20 cm in bins of a few hundred.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LocateOptions {
+    /// Features to sample.
+    pub mode: SearchMode,
     /// Most parts to return.
     pub max_parts: usize,
     /// Scan dipoles sampled per round.
@@ -97,6 +111,7 @@ pub struct LocateOptions {
 impl Default for LocateOptions {
     fn default() -> Self {
         Self {
+            mode: SearchMode::Dipole,
             max_parts: 50,
             dipoles: 10_000,
             per_cell: 3,
@@ -308,6 +323,10 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
     }
     let mut dense_alive = vec![true; scan.dense.len()];
     let mut alive = vec![true; scan.points.len()];
+    let mut edge_alive = vec![true; scan.edge_points.len()];
+    if o.mode == SearchMode::Tripole && model.tri_triples.is_empty() {
+        return Err(LocateError::Model("the part has no crease edges for the tripole search".into()));
+    }
     report.timings.setup = start.elapsed();
 
     let mut tabu: Vec<(Point3, u32)> = Vec::new();
@@ -315,20 +334,27 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         if report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
             break;
         }
-        let live: Vec<u32> = (0..scan.points.len() as u32).filter(|&i| alive[i as usize]).collect();
+        let (source, source_alive) = match o.mode {
+            SearchMode::Dipole => (&scan.points, &alive),
+            SearchMode::Tripole => (&scan.edge_points, &edge_alive),
+        };
+        let live: Vec<u32> = (0..source.len() as u32).filter(|&i| source_alive[i as usize]).collect();
         if live.len() < 3 {
             break;
         }
         report.rounds = round + 1;
         let t0 = Instant::now();
-        let sampler = PairSampler::new(&scan.points, &live, model.diameter);
+        let sampler = PairSampler::new(source, &live, model.diameter);
         let ctx = Ctx { model, occ: &occ, order: &order, min_contacts };
         let per_chunk = o.dipoles.div_ceil(CHUNKS);
         let results: Vec<(CellMap<Hypothesis>, u64, u64)> = (0..CHUNKS)
             .into_par_iter()
             .map(|c| {
                 let seed = o.seed.wrapping_mul(0x9e37_79b9).wrapping_add((round * CHUNKS + c) as u64);
-                search_chunk(&ctx, scan, &sampler, per_chunk, o.per_cell, seed)
+                match o.mode {
+                    SearchMode::Dipole => search_chunk(&ctx, scan, &sampler, per_chunk, o.per_cell, seed),
+                    SearchMode::Tripole => search_chunk_tripoles(&ctx, scan, &sampler, per_chunk, o.per_cell, seed),
+                }
             })
             .collect();
         let mut places: CellMap<Hypothesis> = CellMap::default();
@@ -441,6 +467,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 &scan.points,
                 &tree,
             );
+            kill_edge_points(model, &pose, &scan.edge_points, &mut edge_alive);
             report.timings.removal += tr.elapsed();
             report.poses.push(Located {
                 pose,
@@ -622,6 +649,81 @@ impl PairSampler {
             .collect();
         Self { live: live.to_vec(), cell_of, blocks }
     }
+}
+
+/// Marks the edge points a pose explains (within 1.5 spacings of a crease sample) as dead.
+fn kill_edge_points(model: &Model, pose: &Pose, points: &[Point3], alive: &mut [bool]) {
+    if points.is_empty() {
+        return;
+    }
+    let inv = pose.inverse();
+    let centre = pose * model.centre;
+    let reach2 = (model.diameter / 2.0 + 2.0 * model.spacing).powi(2);
+    let tol = 1.5 * model.spacing;
+    for (i, p) in points.iter().enumerate() {
+        if alive[i] && (p - centre).norm_squared() <= reach2 {
+            let q = inv * p;
+            // Near the part's surface is enough: edge points lie on it.
+            if model.tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance <= tol * tol {
+                alive[i] = false;
+            }
+        }
+    }
+}
+
+/// [`search_chunk`] with tripoles: three edge points within a diameter, their sorted sides,
+/// the model's triangles of the same sides, and the motion between the triangles' frames.
+fn search_chunk_tripoles(
+    ctx: &Ctx<'_>,
+    scan: &Scan,
+    sampler: &PairSampler,
+    samples: usize,
+    per_cell: usize,
+    seed: u64,
+) -> (CellMap<Hypothesis>, u64, u64) {
+    let model = ctx.model;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut places: CellMap<Hypothesis> = CellMap::default();
+    let (mut hyps, mut full) = (0u64, 0u64);
+    let min_d = model.options.min_pair * model.diameter;
+    let place_inv = 2.0 / model.diameter;
+    let pts = &scan.edge_points;
+    for _ in 0..samples {
+        let a = rng.random_range(0..sampler.live.len());
+        let u = sampler.live[a] as usize;
+        let block = &sampler.blocks[sampler.cell_of[a] as usize];
+        let (v, w) =
+            (block[rng.random_range(0..block.len())] as usize, block[rng.random_range(0..block.len())] as usize);
+        if u == v || v == w || u == w {
+            continue;
+        }
+        let Some((q, sides)) = crate::features::tripole_canonical([pts[u], pts[v], pts[w]]) else { continue };
+        if sides[0] > model.diameter || sides[2] < min_d {
+            continue;
+        }
+        let Some(cell) = model.tri_grid.cell(&sides) else { continue };
+        let triples = model.cell_triples(cell);
+        if triples.is_empty() {
+            continue;
+        }
+        let Some(fs) = crate::features::tripole_frame(&q) else { continue };
+        for t in 0..per_cell.min(triples.len()) {
+            let tri = if triples.len() <= per_cell { triples[t] } else { triples[rng.random_range(0..triples.len())] };
+            let m = tri.map(|i| model.tri_points[i as usize]);
+            let Some(fm) = crate::features::tripole_frame(&m) else { continue };
+            let pose = fs * fm.inverse();
+            hyps += 1;
+            let key = place_key(&pose, model, place_inv);
+            let target = places.get(&key).map_or(ctx.min_contacts, |h| h.contacts.max(ctx.min_contacts));
+            if let Some(c) = forecast_score(ctx, &pose, target) {
+                full += 1;
+                if c > target || (c == target && !places.contains_key(&key)) {
+                    places.insert(key, Hypothesis { pose, contacts: c });
+                }
+            }
+        }
+    }
+    (places, hyps, full)
 }
 
 fn search_chunk(

@@ -210,3 +210,21 @@ fn same_seed_same_poses_on_any_thread_count() {
     let b = pool.install(|| locate(&model, &scan, &o).unwrap());
     assert_eq!(a.poses, b.poses);
 }
+
+#[test]
+fn tripoles_on_depth_edges_find_the_parts_too() {
+    let model = model();
+    assert!(model.tripole_count() > 10_000);
+    let scene = make_bin_scene(&BinSceneOptions::new(gear_mesh(), 8, 71)).unwrap();
+    let scan = depth_scan(&model, &scene);
+    assert!(scan.edge_points().len() > 100);
+    let o = LocateOptions { mode: binpick_locate::SearchMode::Tripole, seed: 2, ..Default::default() };
+    let r = locate(&model, &scan, &o).unwrap();
+    let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
+    let m = match_poses(&model, &poses, &truth(&scene), 0.1 * model.diameter());
+    let eligible = scene.truth.instances.iter().filter(|i| i.visible_fraction >= 0.5).count();
+    let found = m.matched.iter().filter(|x| x.is_some()).count();
+    assert!(m.matched.first().is_some_and(|x| x.is_some()));
+    assert!(found as Real >= 0.8 * eligible as Real, "found {found} of {eligible}");
+    assert_eq!(found, poses.len(), "wrong poses");
+}
