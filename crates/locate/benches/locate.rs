@@ -10,7 +10,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 fn benches(c: &mut Criterion) {
     let mesh = gear(&GearParams::default()).unwrap();
     // A finer gear for the 50k-triangle build target.
-    let fine = gear(&GearParams { root_segments: 64, ..Default::default() }).unwrap();
+    let fine = gear(&GearParams { teeth: 32, root_segments: 64, ..Default::default() }).unwrap();
     assert!(fine.faces().len() >= 50_000, "{} triangles", fine.faces().len());
     let mut g = c.benchmark_group("model");
     g.sample_size(10);
