@@ -411,9 +411,9 @@ fn locate_rejects_bad_models_scans_and_bins_with_exit_two() {
                 "--camera".into(),
                 camera.clone().into(),
                 "--mode".into(),
-                "tripole".into(),
+                "edges".into(),
             ],
-            "tripole",
+            "invalid value",
         ),
         (
             vec![
