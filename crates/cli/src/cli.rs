@@ -30,6 +30,43 @@ pub enum Command {
     Model(ModelCommand),
     /// Find CAD parts in a depth scan (RANSAM, ICP, multi-instance).
     Locate(LocateArgs),
+    /// Choose collision-free grasps for located parts (key grasp frames, depth-image volumes).
+    Grasp(GraspArgs),
+}
+
+/// Arguments of `binpick grasp`.
+#[derive(Debug, clap::Args)]
+pub struct GraspArgs {
+    /// The scan: a depth image (with --camera) or a point cloud (.ply), bin included.
+    #[arg(long, value_name = "depth.png|cloud.ply")]
+    pub scan: std::path::PathBuf,
+    /// The depth camera (camera.json with depth_unit_m).
+    #[arg(long, value_name = "camera.json")]
+    pub camera: Option<std::path::PathBuf>,
+    /// The located parts (as `binpick locate --json` writes them).
+    #[arg(long, value_name = "poses.json")]
+    pub poses: std::path::PathBuf,
+    /// The gripper (gripper.toml).
+    #[arg(long, value_name = "gripper.toml")]
+    pub gripper: std::path::PathBuf,
+    /// The part's key grasp frames (part.grasps.toml).
+    #[arg(long, value_name = "part.grasps.toml")]
+    pub grasps: std::path::PathBuf,
+    /// The calibrated bin (bin.toml): its walls fill the depth the sensor lost on them.
+    #[arg(long, value_name = "bin.toml")]
+    pub bin: Option<std::path::PathBuf>,
+    /// Pixel size of the through-the-gripper images, metres.
+    #[arg(long, default_value_t = 0.002, value_name = "METRES")]
+    pub pixel: f64,
+    /// Print the grasps as JSON: {"grasps": [{"part", "kgf", "pose", "opening", "penalty", ...}]}.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the depth image with the best grasps' gripper outlined.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<std::path::PathBuf>,
+    /// Print the time taken to stderr.
+    #[arg(long)]
+    pub timings: bool,
 }
 
 /// The `binpick model` subcommands.

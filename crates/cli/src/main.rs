@@ -4,6 +4,7 @@
 
 mod cli;
 mod detect;
+mod grasp;
 mod info;
 mod locate;
 mod sim;
@@ -50,6 +51,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Detect(cli::DetectCommand::Pistons(a)) => detect::run_pistons(&a),
         cli::Command::Model(cli::ModelCommand::Build(a)) => locate::run_model_build(&a),
         cli::Command::Locate(a) => locate::run_locate(&a),
+        cli::Command::Grasp(a) => grasp::run_grasp(&a),
     }
 }
 

@@ -469,3 +469,80 @@ fn locate_finds_the_sample_box_on_its_floor() {
     let e = ((t[0] - 0.02).powi(2) + (t[1] - 0.00855).powi(2) + (t[2] - 0.92651).powi(2)).sqrt();
     assert!(e < 0.002, "{t:?}: {e} m off");
 }
+
+#[test]
+fn grasp_plans_collision_free_grasps_for_located_gears() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("bin");
+    let s = samples();
+    let out = binpick()
+        .args(["sim", "bin", "--part", "gear", "--count", "5", "--seed", "8", "--out"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let located = binpick()
+        .args(["locate", "--json", "--model"])
+        .arg(scene.join("part.stl"))
+        .arg("--scan")
+        .arg(scene.join("depth.png"))
+        .arg("--camera")
+        .arg(scene.join("camera.json"))
+        .arg("--bin")
+        .arg(scene.join("bin.toml"))
+        .output()
+        .unwrap();
+    assert!(located.status.success(), "{}", String::from_utf8_lossy(&located.stderr));
+    std::fs::write(dir.path().join("poses.json"), &located.stdout).unwrap();
+    let grasp = |gripper: &Path, grasps: &Path| {
+        binpick()
+            .args(["grasp", "--json", "--scan"])
+            .arg(scene.join("depth.png"))
+            .arg("--camera")
+            .arg(scene.join("camera.json"))
+            .arg("--bin")
+            .arg(scene.join("bin.toml"))
+            .arg("--poses")
+            .arg(dir.path().join("poses.json"))
+            .arg("--gripper")
+            .arg(gripper)
+            .arg("--grasps")
+            .arg(grasps)
+            .arg("--overlay")
+            .arg(dir.path().join("grasps.png"))
+            .output()
+            .unwrap()
+    };
+    let out = grasp(&s.join("gripper.toml"), &s.join("gear.grasps.toml"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let grasps = v["grasps"].as_array().unwrap();
+    let parts =
+        serde_json::from_slice::<serde_json::Value>(&located.stdout).unwrap()["poses"].as_array().unwrap().len();
+    // Every part gets every KGF evaluated; the best come first and are feasible.
+    assert_eq!(grasps.len(), parts * 3);
+    assert_eq!(grasps[0]["feasible"], true);
+    assert!(grasps[0]["penalty"].as_f64().unwrap() <= 1e-8);
+    let feasible_parts: std::collections::BTreeSet<u64> =
+        grasps.iter().filter(|g| g["feasible"] == true).map(|g| g["part"].as_u64().unwrap()).collect();
+    assert!(feasible_parts.len() * 10 >= parts * 6, "{} of {parts} parts graspable", feasible_parts.len());
+    assert!(image::open(dir.path().join("grasps.png")).is_ok());
+    // Bad gripper and grasp files: exit 2, naming the entry.
+    std::fs::write(dir.path().join("bad_gripper.toml"), "opening = [0.0, 0.08]\n[[parts]]\nshape = \"sphere\"\n")
+        .unwrap();
+    let out = grasp(&dir.path().join("bad_gripper.toml"), &s.join("gear.grasps.toml"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("parts[0].shape"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(dir.path().join("bad.grasps.toml"), "[[grasps]]\nposition = [0, 0, 0]\nopening = 0.5\n").unwrap();
+    let out = grasp(&s.join("gripper.toml"), &dir.path().join("bad.grasps.toml"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("grasps[0].opening"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

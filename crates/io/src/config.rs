@@ -37,7 +37,8 @@ pub fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<()> {
 }
 
 /// A calibrated bin, `bin.toml`: its inner dimensions (metres), the outward slope of its
-/// walls (radians), how close to floor and walls a point counts as bin (metres), and its pose
+/// walls (radians), how close to floor and walls a point counts as bin (metres), the walls'
+/// thickness (metres), and its pose
 /// in the camera frame (`T_cam_bin`, 4x4 row-major; the bin frame has its origin at the
 /// centre of the floor's top face and +z up).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -55,12 +56,19 @@ pub struct BinFile {
     /// Points this close to the floor or a wall are bin, metres.
     #[serde(default = "default_bin_margin")]
     pub margin: f64,
+    /// Thickness of the walls and floor, metres (for collision checks).
+    #[serde(default = "default_wall_thickness")]
+    pub wall_thickness: f64,
     /// `T_cam_bin`, 4x4 row-major.
     pub t_cam_bin: [[f64; 4]; 4],
 }
 
 fn default_bin_margin() -> f64 {
     0.004
+}
+
+fn default_wall_thickness() -> f64 {
+    0.01
 }
 
 /// Reads `bin.toml` and its pose.
@@ -82,6 +90,9 @@ pub fn read_bin(path: &Path) -> Result<(BinFile, binpick_core::Pose)> {
     if !(b.wall_slope.is_finite() && (0.0..1.2).contains(&b.wall_slope)) {
         return Err(IoError::field(path, "wall_slope", b.wall_slope, "must be in [0, 1.2) radians"));
     }
+    if !(b.wall_thickness.is_finite() && b.wall_thickness > 0.0 && b.wall_thickness < 0.5) {
+        return Err(IoError::field(path, "wall_thickness", b.wall_thickness, "must be in (0, 0.5) metres"));
+    }
     let pose = binpick_core::pose_from_rows(&b.t_cam_bin)
         .map_err(|e| IoError::field(path, "t_cam_bin", format!("{:?}", b.t_cam_bin), e.to_string()))?;
     Ok((b, pose))
@@ -100,6 +111,7 @@ pub fn write_bin(path: &Path, bin: &BinFile) -> Result<()> {
     let _ = writeln!(t, "height = {:?}", bin.height);
     let _ = writeln!(t, "wall_slope = {:?}", bin.wall_slope);
     let _ = writeln!(t, "margin = {:?}", bin.margin);
+    let _ = writeln!(t, "wall_thickness = {:?}", bin.wall_thickness);
     let _ = writeln!(t, "t_cam_bin = [");
     for row in &bin.t_cam_bin {
         let _ = writeln!(t, "    [{:?}, {:?}, {:?}, {:?}],", row[0], row[1], row[2], row[3]);

@@ -270,6 +270,7 @@ pub fn write_bin_scene(dir: &Path, scene: &BinScene, part: &Mesh, depth_unit_m: 
         height: scene.truth.bin.height,
         wall_slope: scene.truth.bin.wall_slope,
         margin: 0.004,
+        wall_thickness: scene.truth.bin.wall_thickness,
         t_cam_bin: scene.truth.t_cam_bin,
     };
     binpick_io::config::write_bin(&dir.join("bin.toml"), &bin)?;

@@ -1,0 +1,216 @@
+//! `binpick grasp`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context;
+use binpick_core::{pose_to_rows, Point3, RayTable, Real};
+use binpick_grasp::{plan_grasps, GraspError, GraspScene, GraspsFile, GripperFile, PlanOptions};
+use image::{Rgb, RgbImage};
+use serde::Serialize;
+
+use crate::cli::GraspArgs;
+use crate::{bad_input, emit};
+
+fn user_error(path: &Path, e: GraspError) -> anyhow::Error {
+    bad_input(anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+#[derive(Serialize)]
+struct GraspJson {
+    part: usize,
+    kgf: String,
+    pose: [[Real; 4]; 4],
+    opening: Real,
+    penalty: Real,
+    collision: Real,
+    threat: Real,
+    clearance: usize,
+    feasible: bool,
+}
+
+/// `binpick grasp`.
+pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let gripper_file: GripperFile = binpick_io::config::read_toml(&a.gripper).map_err(bad_input)?;
+    let gripper = gripper_file.into_gripper().map_err(|e| user_error(&a.gripper, e))?;
+    let grasps_file: GraspsFile = binpick_io::config::read_toml(&a.grasps).map_err(bad_input)?;
+    let kgfs = grasps_file.into_kgfs(&gripper).map_err(|e| user_error(&a.grasps, e))?;
+    let poses = binpick_io::json::read_poses(&a.poses).map_err(bad_input)?;
+    let camera = match &a.camera {
+        Some(c) => Some(binpick_io::json::read_camera(c).map_err(bad_input)?),
+        None => None,
+    };
+    let ext = a.scan.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let (points, depth) = if ext == "ply" {
+        let cloud = binpick_io::ply::read_ply_cloud(&a.scan).map_err(bad_input)?;
+        if cloud.points().iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+            return Err(bad_input(anyhow::anyhow!("{}: the cloud has non-finite points", a.scan.display())));
+        }
+        (cloud.points().to_vec(), None)
+    } else {
+        let Some(cam) = &camera else {
+            return Err(bad_input(anyhow::anyhow!("{}: a depth image needs --camera camera.json", a.scan.display())));
+        };
+        let unit =
+            cam.require_depth_unit(a.camera.as_deref().unwrap_or(Path::new("camera.json"))).map_err(bad_input)?;
+        let depth = binpick_io::depth::read_depth(&a.scan, unit).map_err(bad_input)?;
+        if depth.width() != cam.intrinsics.width || depth.height() != cam.intrinsics.height {
+            return Err(bad_input(anyhow::anyhow!(
+                "{}: the image is {}x{} but the camera is {}x{}",
+                a.scan.display(),
+                depth.width(),
+                depth.height(),
+                cam.intrinsics.width,
+                cam.intrinsics.height
+            )));
+        }
+        let cloud = depth.to_cloud(&RayTable::new(&cam.intrinsics)).map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
+        (cloud.points().to_vec(), Some((depth, cam.intrinsics)))
+    };
+    let t_load = t0.elapsed();
+    let t1 = Instant::now();
+    let mut scene = GraspScene::new(points, depth);
+    if let Some(p) = &a.bin {
+        let (b, t_cam_bin) = binpick_io::config::read_bin(p).map_err(bad_input)?;
+        let params = binpick_sim::shapes::BinParams {
+            length: b.length,
+            width: b.width,
+            height: b.height,
+            wall_thickness: b.wall_thickness,
+            wall_slope: b.wall_slope,
+        };
+        let slabs: Vec<_> = params.slabs().into_iter().map(|(h, pose)| (h, t_cam_bin * pose)).collect();
+        scene.fill_with_boxes(&slabs);
+    }
+    let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
+    let o = PlanOptions { pixel: a.pixel };
+    let grasps = plan_grasps(&scene, &gripper, &parts, &kgfs, &o).map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
+    let t_plan = t1.elapsed();
+    if a.timings {
+        let n = (parts.len() * kgfs.len()).max(1);
+        eprintln!(
+            "timings: {} parts x {} KGFs, {} feasible\n  load     {:8.1} ms\n  plan     {:8.1} ms ({:.2} ms per KGF, all threads)",
+            parts.len(),
+            kgfs.len(),
+            grasps.iter().filter(|g| g.feasible).count(),
+            t_load.as_secs_f64() * 1e3,
+            t_plan.as_secs_f64() * 1e3,
+            t_plan.as_secs_f64() * 1e3 / n as Real
+        );
+    }
+    if let Some(out) = &a.overlay {
+        let Some((depth, camera)) = &scene_depth(&a.scan, &camera, &ext)? else {
+            return Err(bad_input(anyhow::anyhow!("--overlay needs a depth image and --camera")));
+        };
+        write_overlay(out, depth, camera, &gripper, &grasps)?;
+    }
+    let mut text = String::new();
+    if a.json {
+        let list: Vec<GraspJson> = grasps
+            .iter()
+            .map(|g| GraspJson {
+                part: g.part,
+                kgf: kgfs[g.kgf].name.clone(),
+                pose: pose_to_rows(&g.pose),
+                opening: g.opening,
+                penalty: g.penalty,
+                collision: g.volumes.collision,
+                threat: g.volumes.threat,
+                clearance: g.clearance,
+                feasible: g.feasible,
+            })
+            .collect();
+        let _ = writeln!(text, "{}", serde_json::to_string_pretty(&serde_json::json!({ "grasps": list }))?);
+    } else {
+        let feasible = grasps.iter().filter(|g| g.feasible).count();
+        let _ = writeln!(text, "{} grasps ({feasible} feasible) for {} parts", grasps.len(), parts.len());
+        for (i, g) in grasps.iter().enumerate() {
+            let t = g.pose.translation.vector;
+            let _ = writeln!(
+                text,
+                "{i:3}  part {:2}  {:12}  tcp ({:7.1}, {:7.1}, {:7.1}) mm  dof ({:6.3}, {:6.3})  penalty {:9.3} cm³ (collision {:.3}, threat {:.3})  clearance {}  {}",
+                g.part,
+                kgfs[g.kgf].name,
+                t.x * 1e3,
+                t.y * 1e3,
+                t.z * 1e3,
+                g.dof_values[0],
+                g.dof_values[1],
+                g.penalty * 1e6,
+                g.volumes.collision * 1e6,
+                g.volumes.threat * 1e6,
+                g.clearance,
+                if g.feasible { "feasible" } else { "blocked" }
+            );
+        }
+    }
+    emit(&text)
+}
+
+fn scene_depth(
+    scan: &Path,
+    camera: &Option<binpick_io::json::CameraFile>,
+    ext: &str,
+) -> anyhow::Result<Option<(binpick_core::DepthImage, binpick_core::CameraIntrinsics)>> {
+    match (ext, camera) {
+        ("ply", _) | (_, None) => Ok(None),
+        (_, Some(cam)) => {
+            let unit = cam.depth_unit_m.unwrap_or(0.001);
+            Ok(Some((binpick_io::depth::read_depth(scan, unit).map_err(bad_input)?, cam.intrinsics)))
+        }
+    }
+}
+
+/// The depth image in gray with the best grasps' gripper parts outlined (green feasible, red
+/// blocked; at most ten).
+fn write_overlay(
+    path: &Path,
+    depth: &binpick_core::DepthImage,
+    camera: &binpick_core::CameraIntrinsics,
+    gripper: &binpick_grasp::Gripper,
+    grasps: &[binpick_grasp::Grasp],
+) -> anyhow::Result<()> {
+    let mut img = RgbImage::new(depth.width(), depth.height());
+    if let Some((lo, hi)) = depth.range() {
+        for v in 0..depth.height() {
+            for u in 0..depth.width() {
+                if let Some(z) = depth.get(u, v) {
+                    let g = (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8;
+                    img.put_pixel(u, v, Rgb([g, g, g]));
+                }
+            }
+        }
+    }
+    let project =
+        |p: &Point3| (p.z > 1e-3).then(|| (camera.fx * p.x / p.z + camera.cx, camera.fy * p.y / p.z + camera.cy));
+    for (i, g) in grasps.iter().take(10).enumerate() {
+        let colour = if g.feasible { Rgb([40, 230, 40]) } else { Rgb([240, 40, 40]) };
+        for part in &gripper.parts {
+            let c = part.hull_corners(&(g.pose * part.pose_at(g.opening)));
+            for (a, b) in
+                [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
+            {
+                if let (Some(p), Some(q)) = (project(&c[a]), project(&c[b])) {
+                    line(&mut img, p, q, colour);
+                }
+            }
+        }
+        if let Some(p) = project(&Point3::from(g.pose.translation.vector)) {
+            crate::detect::draw_number(&mut img, p.0 + 4.0, p.1 + 4.0, i, Rgb([255, 255, 255]));
+        }
+    }
+    binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
+}
+
+fn line(img: &mut RgbImage, a: (Real, Real), b: (Real, Real), c: Rgb<u8>) {
+    let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 10_000);
+    for k in 0..=n {
+        let t = k as Real / n as Real;
+        let (x, y) = ((a.0 + (b.0 - a.0) * t).round(), (a.1 + (b.1 - a.1) * t).round());
+        if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
+            img.put_pixel(x as u32, y as u32, c);
+        }
+    }
+}

@@ -1,0 +1,522 @@
+//! Grasp evaluation with depth-image collision and threat volumes (section IV of the
+//! bin-picking paper), and the search over each key grasp frame's degrees of freedom.
+//!
+//! For a located part and one of its KGFs, the scan is rendered "through the gripper": an
+//! orthographic depth image in the KGF's frame, looking along its approach axis z, keeping at
+//! each pixel the nearest scan point (bin and background points included). A gripper part at
+//! a pose covers, at each pixel, the depth interval from its upper to its lower face (an
+//! exact ray–solid intersection for cuboids and cylinders). Per pixel:
+//! - upper face in front of the scan surface, lower face behind it: **collision**, volume
+//!   `(lower − surface) × pixel area`;
+//! - both behind the surface: **threat** — the part would be in space the sensor could not
+//!   see, free or not — volume `(lower − upper) × pixel area`;
+//! - both in front, or no scan data: free.
+//!
+//! The penalty is `collision + k · threat`; a pose is feasible when it is at most the
+//! gripper's tolerance (sensor noise and chamfered fingers make a little harmless).
+//!
+//! The DOFs (one, or two searched jointly) are stepped through; each value's penalty is
+//! evaluated on the same scan image. Among feasible values binpick takes the one farthest, in
+//! DOF steps, from any infeasible value (the paper's distance map: the most room for error),
+//! then the nearest to the nominal pose; with none feasible, the least penalty. The chosen
+//! pose is re-checked against the original depth image along the camera's rays, where a
+//! tilted approach sees occlusion differently, and that penalty is the one reported.
+//!
+//! Choices where the paper is silent or binpick differs: the gripper is planned grown by its
+//! safety margin (2 mm by default: sensor noise and localisation error), so that the
+//! tolerance buys robustness against noise rather than contact; in the re-check a pixel
+//! without a return counts as threat (steep walls and shiny faces return nothing); pixels of
+//! 2 mm by default; every
+//! value is evaluated directly (the gripper's footprint at a 2 mm pitch is a few hundred
+//! pixels, so a 64-step DOF costs about a millisecond without the paper's integral images and
+//! polar transform, and the direct form handles any DOF axis and any convex part alike).
+
+use binpick_core::{CameraIntrinsics, DepthImage, Point3, Pose, Real, Vector3};
+use rayon::prelude::*;
+
+use crate::error::{GraspError, Result};
+use crate::gripper::{Dof, Gripper, Kgf};
+
+/// Planning settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanOptions {
+    /// Pixel size of the through-the-gripper images, metres.
+    pub pixel: Real,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        Self { pixel: 0.002 }
+    }
+}
+
+/// The scan, for grasp planning: every point the sensor returned (bin included), camera
+/// frame, bucketed for the region around a grasp, and the depth image when organised.
+#[derive(Debug, Clone)]
+pub struct GraspScene {
+    points: Vec<Point3>,
+    cell: Real,
+    buckets: std::collections::HashMap<(i32, i32, i32), Vec<u32>>,
+    depth: Option<(DepthImage, CameraIntrinsics)>,
+}
+
+impl GraspScene {
+    /// The scene of a point set (camera frame) and, when the scan is organised, its depth
+    /// image and camera for the final check along the camera's rays.
+    pub fn new(points: Vec<Point3>, depth: Option<(DepthImage, CameraIntrinsics)>) -> Self {
+        let cell = 0.05;
+        let mut buckets: std::collections::HashMap<(i32, i32, i32), Vec<u32>> = std::collections::HashMap::new();
+        for (i, p) in points.iter().enumerate() {
+            if p.coords.iter().all(|v| v.is_finite()) {
+                buckets.entry(key(p, cell)).or_default().push(i as u32);
+            }
+        }
+        Self { points, cell, buckets, depth }
+    }
+
+    /// Fills the depth image's pixels without a return where a camera ray meets one of the
+    /// given boxes (half extents, pose in the camera frame) — the calibrated bin's walls and
+    /// floor, whose steep inner faces a sensor often fails to return — with the box's depth.
+    /// Returns how many pixels it filled.
+    pub fn fill_with_boxes(&mut self, boxes: &[(Vector3, Pose)]) -> usize {
+        let Some((depth, camera)) = &mut self.depth else { return 0 };
+        let parts: Vec<(crate::gripper::GripperPart, Pose)> = boxes
+            .iter()
+            .map(|(h, p)| {
+                let part = crate::gripper::GripperPart {
+                    name: String::new(),
+                    shape: crate::gripper::Shape::Cuboid { half: *h },
+                    pose: *p,
+                    finger: crate::gripper::Finger::None,
+                };
+                (part, p.inverse())
+            })
+            .collect();
+        let mut filled = 0;
+        for v in 0..depth.height() {
+            for u in 0..depth.width() {
+                if depth.get(u, v).is_some() {
+                    continue;
+                }
+                let d = Vector3::new((u as Real - camera.cx) / camera.fx, (v as Real - camera.cy) / camera.fy, 1.0);
+                let z = parts
+                    .iter()
+                    .filter_map(|(part, inv)| part.ray_interval(inv, &Point3::origin(), &d))
+                    .map(|(z0, _)| z0)
+                    .filter(|&z0| z0 > 0.0)
+                    .fold(Real::INFINITY, Real::min);
+                if z.is_finite() && depth.set(u, v, z).is_ok() {
+                    filled += 1;
+                }
+            }
+        }
+        filled
+    }
+
+    fn near(&self, c: &Point3, r: Real, mut f: impl FnMut(&Point3)) {
+        let (lo, hi) = (key(&(c - Vector3::repeat(r)), self.cell), key(&(c + Vector3::repeat(r)), self.cell));
+        for i in lo.0..=hi.0 {
+            for j in lo.1..=hi.1 {
+                for k in lo.2..=hi.2 {
+                    if let Some(list) = self.buckets.get(&(i, j, k)) {
+                        for &n in list {
+                            f(&self.points[n as usize]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn key(p: &Point3, cell: Real) -> (i32, i32, i32) {
+    ((p.x / cell).floor() as i32, (p.y / cell).floor() as i32, (p.z / cell).floor() as i32)
+}
+
+/// An orthographic depth image along z of a frame: pixel `(i, j)` is centred at
+/// `x = x0 + i·px`, `y = y0 + j·px`; the nearest z per pixel, `INFINITY` where empty.
+#[derive(Debug, Clone)]
+pub struct OrthoImage {
+    width: usize,
+    height: usize,
+    px: Real,
+    x0: Real,
+    y0: Real,
+    z: Vec<Real>,
+    tiles: Vec<Real>,
+}
+
+/// Tile edge of [`OrthoImage`]'s min map, pixels.
+const TILE: usize = 8;
+
+impl OrthoImage {
+    /// The scan around the frame `t_cam_k` (within `half` of its origin across z, any depth),
+    /// seen along its z.
+    pub fn of_scan(scene: &GraspScene, t_cam_k: &Pose, half: Real, px: Real) -> OrthoImage {
+        let n = ((2.0 * half / px).ceil() as usize).max(1);
+        let mut img = OrthoImage {
+            width: n,
+            height: n,
+            px,
+            x0: -half + px / 2.0,
+            y0: -half + px / 2.0,
+            z: vec![Real::INFINITY; n * n],
+            tiles: Vec::new(),
+        };
+        let t_k_cam = t_cam_k.inverse();
+        let centre = Point3::from(t_cam_k.translation.vector);
+        // Points within the prism's circumsphere (its depth is bounded by the gripper's reach).
+        scene.near(&centre, half * 1.8, |p| {
+            let q = t_k_cam * p;
+            let (i, j) = (((q.x - img.x0) / px + 0.5).floor(), ((q.y - img.y0) / px + 0.5).floor());
+            if i >= 0.0 && j >= 0.0 && (i as usize) < img.width && (j as usize) < img.height {
+                let c = &mut img.z[j as usize * img.width + i as usize];
+                if q.z < *c {
+                    *c = q.z;
+                }
+            }
+        });
+        img.build_tiles();
+        img
+    }
+
+    /// The depth at a pixel.
+    #[inline]
+    pub fn at(&self, i: usize, j: usize) -> Real {
+        self.z[j * self.width + i]
+    }
+
+    /// The nearest depth over a pixel rectangle (inclusive), by 8 x 8 tiles.
+    fn min_over(&self, i0: usize, j0: usize, i1: usize, j1: usize) -> Real {
+        let tw = self.width.div_ceil(TILE);
+        let mut m = Real::INFINITY;
+        for tj in j0 / TILE..=j1 / TILE {
+            for ti in i0 / TILE..=i1 / TILE {
+                m = m.min(self.tiles[tj * tw + ti]);
+            }
+        }
+        m
+    }
+
+    fn build_tiles(&mut self) {
+        let (tw, th) = (self.width.div_ceil(TILE), self.height.div_ceil(TILE));
+        self.tiles = vec![Real::INFINITY; tw * th];
+        for j in 0..self.height {
+            for i in 0..self.width {
+                let t = &mut self.tiles[(j / TILE) * tw + i / TILE];
+                *t = t.min(self.z[j * self.width + i]);
+            }
+        }
+    }
+}
+
+/// Collision and threat volumes of a pose, m³, and the smallest gap between the gripper and
+/// the surface in front of it, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Volumes {
+    /// Gripper volume behind the scan surface where its front is before it.
+    pub collision: Real,
+    /// Gripper volume wholly behind the scan surface (unseen space).
+    pub threat: Real,
+}
+
+impl Volumes {
+    /// `collision + k · threat`.
+    pub fn penalty(&self, k: Real) -> Real {
+        self.collision + k * self.threat
+    }
+}
+
+/// The volumes of the gripper at `t_k_tcp` (in the image's frame) with the fingers at
+/// `opening`, against the orthographic scan image.
+pub fn volumes_ortho(gripper: &Gripper, opening: Real, t_k_tcp: &Pose, img: &OrthoImage) -> Volumes {
+    let mut v = Volumes::default();
+    let area = img.px * img.px;
+    for part in &gripper.parts {
+        let pose = t_k_tcp * part.pose_at(opening);
+        let inv = pose.inverse();
+        let corners = part.hull_corners(&pose);
+        let (mut lo, mut hi) = (corners[0], corners[0]);
+        for c in &corners {
+            lo = lo.inf(c);
+            hi = hi.sup(c);
+        }
+        let i0 = (((lo.x - img.x0) / img.px).floor().max(0.0)) as usize;
+        let j0 = (((lo.y - img.y0) / img.px).floor().max(0.0)) as usize;
+        let i1 = ((((hi.x - img.x0) / img.px).ceil()).max(0.0) as usize).min(img.width.saturating_sub(1));
+        let j1 = ((((hi.y - img.y0) / img.px).ceil()).max(0.0) as usize).min(img.height.saturating_sub(1));
+        if i0 > i1 || j0 > j1 {
+            continue;
+        }
+        // Wholly in front of every surface under its footprint: nothing to count.
+        if img.min_over(i0, j0, i1, j1) >= hi.z {
+            continue;
+        }
+        let z_start = lo.z - 1.0;
+        // The ray's origin and direction in the part's frame, stepped per pixel.
+        let ld = inv.rotation * Vector3::z();
+        let (ex, ey) = (inv.rotation * Vector3::x() * img.px, inv.rotation * Vector3::y() * img.px);
+        let row0 = inv * Point3::new(img.x0 + i0 as Real * img.px, img.y0 + j0 as Real * img.px, z_start);
+        for j in j0..=j1 {
+            let mut o = row0 + ey * (j - j0) as Real;
+            let row = &img.z[j * img.width..];
+            for s in &row[i0..=i1] {
+                let here = o;
+                o += ex;
+                let s = *s;
+                if !s.is_finite() || s >= hi.z {
+                    continue;
+                }
+                let Some((t0, t1)) = part.local_interval(&here, &ld) else { continue };
+                let (upper, lower) = (z_start + t0, z_start + t1);
+                if s <= upper {
+                    v.threat += (lower - upper) * area;
+                } else if s < lower {
+                    v.collision += (lower - s) * area;
+                }
+            }
+        }
+    }
+    v
+}
+
+/// The volumes of the gripper at `t_cam_tcp` against the depth image, along the camera's
+/// rays (pinhole; each pixel's footprint at the depth of the gripper). A pixel without a
+/// return takes the nearest depth within two pixels, or counts as threat when there is none:
+/// a surface too steep or too shiny for the sensor may be there.
+pub fn volumes_camera(
+    gripper: &Gripper,
+    opening: Real,
+    t_cam_tcp: &Pose,
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+) -> Volumes {
+    let mut v = Volumes::default();
+    for part in &gripper.parts {
+        let pose = t_cam_tcp * part.pose_at(opening);
+        let inv = pose.inverse();
+        let corners = part.hull_corners(&pose);
+        if corners.iter().any(|c| c.z <= 1e-3) {
+            // Reaches the camera: every ray through it is blocked; count it all as collision.
+            v.collision += part.volume();
+            continue;
+        }
+        let px: Vec<(Real, Real)> =
+            corners.iter().map(|c| (camera.fx * c.x / c.z + camera.cx, camera.fy * c.y / c.z + camera.cy)).collect();
+        let u0 = px.iter().map(|p| p.0).fold(Real::INFINITY, Real::min).floor().max(0.0) as u32;
+        let v0 = px.iter().map(|p| p.1).fold(Real::INFINITY, Real::min).floor().max(0.0) as u32;
+        let u1 = (px.iter().map(|p| p.0).fold(Real::NEG_INFINITY, Real::max).ceil().max(0.0) as u32)
+            .min(depth.width().saturating_sub(1));
+        let v1 = (px.iter().map(|p| p.1).fold(Real::NEG_INFINITY, Real::max).ceil().max(0.0) as u32)
+            .min(depth.height().saturating_sub(1));
+        for pv in v0..=v1 {
+            for pu in u0..=u1 {
+                let d = Vector3::new((pu as Real - camera.cx) / camera.fx, (pv as Real - camera.cy) / camera.fy, 1.0);
+                // Parametrised by depth z (the ray's z component is 1).
+                let Some((z0, z1)) = part.ray_interval(&inv, &Point3::origin(), &d) else { continue };
+                let zmid = 0.5 * (z0 + z1);
+                let area = (zmid / camera.fx) * (zmid / camera.fy);
+                // No return: a surface too steep or too shiny for the sensor may be there. An
+                // isolated hole takes the nearest depth around it (a sensor's edge artefact,
+                // judged conservatively); a wide one counts as unseen space.
+                let Some(zm) = depth.get(pu, pv).or_else(|| nearest_around(depth, pu, pv, 2)) else {
+                    v.threat += (z1 - z0) * area;
+                    continue;
+                };
+                if zm <= z0 {
+                    v.threat += (z1 - z0) * area;
+                } else if zm < z1 {
+                    v.collision += (z1 - zm) * area;
+                }
+            }
+        }
+    }
+    v
+}
+
+/// The nearest (smallest) valid depth within `r` pixels of a pixel.
+fn nearest_around(depth: &DepthImage, u: u32, v: u32, r: u32) -> Option<Real> {
+    let mut best: Option<Real> = None;
+    for y in v.saturating_sub(r)..=(v + r).min(depth.height().saturating_sub(1)) {
+        for x in u.saturating_sub(r)..=(u + r).min(depth.width().saturating_sub(1)) {
+            if let Some(z) = depth.get(x, y) {
+                best = Some(best.map_or(z, |b: Real| b.min(z)));
+            }
+        }
+    }
+    best
+}
+
+/// A planned grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grasp {
+    /// Index of the located part.
+    pub part: usize,
+    /// Index of the KGF.
+    pub kgf: usize,
+    /// `T_cam_tcp`.
+    pub pose: Pose,
+    /// Finger opening, metres.
+    pub opening: Real,
+    /// The DOF values chosen.
+    pub dof_values: [Real; 2],
+    /// The penalty of the chosen pose (re-checked along the camera's rays when the scan is
+    /// organised), m³.
+    pub penalty: Real,
+    /// Its collision and threat volumes.
+    pub volumes: Volumes,
+    /// DOF steps from the chosen value to the nearest infeasible one (the DOF's whole range
+    /// when none is; 0 when the grasp is infeasible).
+    pub clearance: usize,
+    /// Whether the penalty is within the gripper's tolerance.
+    pub feasible: bool,
+    /// The KGF's priority.
+    pub priority: i32,
+}
+
+/// The values of up to two DOFs and their motions.
+fn dof_grid(dofs: &[Dof]) -> Vec<([usize; 2], [Real; 2], Pose)> {
+    let n0 = dofs.first().map_or(1, |d| d.steps());
+    let n1 = dofs.get(1).map_or(1, |d| d.steps());
+    let mut out = Vec::with_capacity(n0 * n1);
+    for a in 0..n0 {
+        for b in 0..n1 {
+            let va = dofs.first().map_or(0.0, |d| d.value(a));
+            let vb = dofs.get(1).map_or(0.0, |d| d.value(b));
+            let m0 = dofs.first().map_or(Pose::identity(), |d| d.motion(va));
+            let m1 = dofs.get(1).map_or(Pose::identity(), |d| d.motion(vb));
+            out.push(([a, b], [va, vb], m0 * m1));
+        }
+    }
+    out
+}
+
+/// How far the gripper reaches from its TCP, metres (bounding the scan image).
+fn reach(gripper: &Gripper, opening: Real) -> Real {
+    gripper
+        .parts
+        .iter()
+        .flat_map(|p| p.hull_corners(&p.pose_at(opening)))
+        .map(|c| c.coords.xy().norm())
+        .fold(0.0, Real::max)
+}
+
+/// Plans one KGF of one located part (`t_cam_part`).
+pub fn plan_kgf(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    t_cam_part: &Pose,
+    kgf: &Kgf,
+    ids: (usize, usize),
+    o: &PlanOptions,
+) -> Grasp {
+    let grown = gripper.grown();
+    let gripper = &grown;
+    let t_cam_k = t_cam_part * kgf.base;
+    let grid = dof_grid(&kgf.dofs);
+    // The image must hold the gripper at every DOF value.
+    let translation: Real = kgf
+        .dofs
+        .iter()
+        .filter(|d| d.kind == crate::gripper::DofKind::Translation)
+        .map(|d| d.min.abs().max(d.max.abs()))
+        .sum();
+    let half = reach(gripper, kgf.opening) + translation + 2.0 * o.pixel;
+    let img = OrthoImage::of_scan(scene, &t_cam_k, half, o.pixel);
+    let k = gripper.threat_weight;
+    let penalties: Vec<Real> =
+        grid.iter().map(|(_, _, m)| volumes_ortho(gripper, kgf.opening, m, &img).penalty(k)).collect();
+    let feasible: Vec<bool> = penalties.iter().map(|&p| p <= gripper.tolerance).collect();
+    let n0 = kgf.dofs.first().map_or(1, |d| d.steps());
+    let n1 = kgf.dofs.get(1).map_or(1, |d| d.steps());
+    let cyclic = |d: Option<&Dof>, n: usize| {
+        d.is_some_and(|d| {
+            d.kind == crate::gripper::DofKind::Rotation
+                && (n as Real * d.step - std::f64::consts::TAU).abs() < d.step * 0.5
+        })
+    };
+    let (c0, c1) = (cyclic(kgf.dofs.first(), n0), cyclic(kgf.dofs.get(1), n1));
+    // Distance (Chebyshev, in steps) to the nearest infeasible value: brute force over the
+    // infeasible ones (at most a few thousand values in all).
+    let bad: Vec<[usize; 2]> = grid.iter().zip(&feasible).filter(|(_, &f)| !f).map(|(g, _)| g.0).collect();
+    let step_dist = |a: usize, b: usize, n: usize, cyc: bool| {
+        let d = a.abs_diff(b);
+        if cyc {
+            d.min(n - d)
+        } else {
+            d
+        }
+    };
+    let room = |g: [usize; 2]| -> usize {
+        bad.iter().map(|b| step_dist(g[0], b[0], n0, c0).max(step_dist(g[1], b[1], n1, c1))).min().unwrap_or(n0.max(n1))
+    };
+    let nominal = |v: [Real; 2]| v[0].abs() + v[1].abs();
+    let best = (0..grid.len())
+        .map(|i| {
+            let r = if feasible[i] { room(grid[i].0) } else { 0 };
+            (i, r)
+        })
+        .max_by(|&(a, ra), &(b, rb)| {
+            feasible[a]
+                .cmp(&feasible[b])
+                .then(ra.cmp(&rb))
+                .then(penalties[b].total_cmp(&penalties[a]))
+                .then(nominal(grid[b].1).total_cmp(&nominal(grid[a].1)))
+        })
+        .unwrap_or((0, 0));
+    let (i, clearance) = best;
+    let pose = t_cam_k * grid[i].2;
+    // Re-check along the camera's rays when the scan has a depth image.
+    let volumes = match &scene.depth {
+        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &pose, d, cam),
+        None => volumes_ortho(gripper, kgf.opening, &grid[i].2, &img),
+    };
+    let penalty = volumes.penalty(k);
+    let ok = penalty <= gripper.tolerance && feasible[i];
+    Grasp {
+        part: ids.0,
+        kgf: ids.1,
+        pose,
+        opening: kgf.opening,
+        dof_values: grid[i].1,
+        penalty,
+        volumes,
+        clearance: if ok { clearance } else { 0 },
+        feasible: ok,
+        priority: kgf.priority,
+    }
+}
+
+/// Plans every KGF of every located part in parallel; grasps best first (feasible, then
+/// least penalty, then most clearance, then priority).
+///
+/// # Errors
+/// A bad pixel size.
+pub fn plan_grasps(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    parts: &[Pose],
+    kgfs: &[Kgf],
+    o: &PlanOptions,
+) -> Result<Vec<Grasp>> {
+    if !(o.pixel.is_finite() && (1e-4..=0.02).contains(&o.pixel)) {
+        return Err(GraspError::InvalidParameter {
+            name: "pixel",
+            value: o.pixel,
+            reason: "must be in [0.1 mm, 2 cm]",
+        });
+    }
+    let jobs: Vec<(usize, usize)> = (0..parts.len()).flat_map(|p| (0..kgfs.len()).map(move |k| (p, k))).collect();
+    let mut out: Vec<Grasp> =
+        jobs.par_iter().map(|&(p, k)| plan_kgf(scene, gripper, &parts[p], &kgfs[k], (p, k), o)).collect();
+    out.sort_by(|a, b| {
+        b.feasible
+            .cmp(&a.feasible)
+            .then(a.penalty.total_cmp(&b.penalty))
+            .then(b.clearance.cmp(&a.clearance))
+            .then(a.priority.cmp(&b.priority))
+            .then(a.part.cmp(&b.part))
+            .then(a.kgf.cmp(&b.kgf))
+    });
+    Ok(out)
+}
