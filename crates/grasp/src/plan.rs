@@ -451,41 +451,55 @@ pub fn plan_kgf(
         bad.iter().map(|b| step_dist(g[0], b[0], n0, c0).max(step_dist(g[1], b[1], n1, c1))).min().unwrap_or(n0.max(n1))
     };
     let nominal = |v: [Real; 2]| v[0].abs() + v[1].abs();
-    let best = (0..grid.len())
-        .map(|i| {
-            let r = if feasible[i] { room(grid[i].0) } else { 0 };
-            (i, r)
-        })
-        .max_by(|&(a, ra), &(b, rb)| {
-            feasible[a]
-                .cmp(&feasible[b])
-                .then(ra.cmp(&rb))
-                .then(penalties[b].total_cmp(&penalties[a]))
-                .then(nominal(grid[b].1).total_cmp(&nominal(grid[a].1)))
-        })
-        .unwrap_or((0, 0));
-    let (i, clearance) = best;
-    let pose = t_cam_k * grid[i].2;
-    // Re-check along the camera's rays when the scan has a depth image.
-    let volumes = match &scene.depth {
-        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &pose, d, cam),
+    let rooms: Vec<usize> = (0..grid.len()).map(|i| if feasible[i] { room(grid[i].0) } else { 0 }).collect();
+    let mut order: Vec<usize> = (0..grid.len()).collect();
+    order.sort_by(|&a, &b| {
+        feasible[b]
+            .cmp(&feasible[a])
+            .then(rooms[b].cmp(&rooms[a]))
+            .then(penalties[a].total_cmp(&penalties[b]))
+            .then(nominal(grid[a].1).total_cmp(&nominal(grid[b].1)))
+    });
+    // Re-check along the camera's rays when the scan has a depth image: the through-the-gripper
+    // image takes everything behind the seen surface along the approach for unseen, which a
+    // tilted approach gets wrong both ways. The best few values are re-checked and the first
+    // that passes is taken (the re-check decides).
+    let check = |i: usize| match &scene.depth {
+        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2), d, cam),
         None => volumes_ortho(gripper, kgf.opening, &grid[i].2, &img),
     };
-    let penalty = volumes.penalty(k);
-    let ok = penalty <= gripper.tolerance && feasible[i];
+    let tries = if scene.depth.is_some() { RECHECKS } else { 1 };
+    let mut chosen = None;
+    for &i in order.iter().take(tries) {
+        let v = check(i);
+        if v.penalty(k) <= gripper.tolerance {
+            chosen = Some((i, v));
+            break;
+        }
+    }
+    let (i, volumes, ok) = match chosen {
+        Some((i, v)) => (i, v, true),
+        None => {
+            let i = order[0];
+            (i, check(i), false)
+        }
+    };
     Grasp {
         part: ids.0,
         kgf: ids.1,
-        pose,
+        pose: t_cam_k * grid[i].2,
         opening: kgf.opening,
         dof_values: grid[i].1,
-        penalty,
+        penalty: volumes.penalty(k),
         volumes,
-        clearance: if ok { clearance } else { 0 },
+        clearance: if ok { rooms[i] } else { 0 },
         feasible: ok,
         priority: kgf.priority,
     }
 }
+
+/// DOF values re-checked along the camera's rays per KGF, best first.
+const RECHECKS: usize = 8;
 
 /// Plans every KGF of every located part in parallel; grasps best first (feasible, then
 /// least penalty, then most clearance, then priority).
