@@ -427,17 +427,6 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 continue;
             }
             if best.contacts < min_contacts || (best.contacts as Real) < o.min_quality * best.visible as Real {
-                if std::env::var("DBG").is_ok() {
-                    let c = best.pose * model.centre;
-                    eprintln!(
-                        "reject score: {} of {} visible at ({:.0}, {:.0}, {:.0}) mm",
-                        best.contacts,
-                        best.visible,
-                        c.x * 1e3,
-                        c.y * 1e3,
-                        c.z * 1e3
-                    );
-                }
                 report.rejected.score += 1;
                 tabu.push((centres[c0], raw));
                 continue;
