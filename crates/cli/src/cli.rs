@@ -32,6 +32,61 @@ pub enum Command {
     Locate(LocateArgs),
     /// Choose collision-free grasps for located parts (key grasp frames, depth-image volumes).
     Grasp(GraspArgs),
+    /// Robot kinematics: forward and inverse.
+    #[command(subcommand)]
+    Robot(RobotCommand),
+}
+
+/// The `binpick robot` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum RobotCommand {
+    /// The flange pose of a joint vector.
+    Fk(RobotFkArgs),
+    /// A joint vector (within the limits) for a flange pose.
+    Ik(RobotIkArgs),
+}
+
+/// Which robot.
+#[derive(Debug, clap::Args)]
+pub struct RobotArg {
+    /// `puma560` (built in, standard DH) or a URDF file.
+    #[arg(long, value_name = "puma560|FILE.urdf")]
+    pub robot: String,
+    /// The URDF link the chain ends at (default: the tree's only leaf).
+    #[arg(long, value_name = "LINK")]
+    pub tip: Option<String>,
+    /// Joint angles in degrees instead of radians.
+    #[arg(long)]
+    pub degrees: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `binpick robot fk`.
+#[derive(Debug, clap::Args)]
+pub struct RobotFkArgs {
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArg,
+    /// Joint values, comma-separated (radians, metres for prismatic joints).
+    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true)]
+    pub q: String,
+}
+
+/// Arguments of `binpick robot ik`.
+#[derive(Debug, clap::Args)]
+pub struct RobotIkArgs {
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArg,
+    /// The flange pose in the base frame: 16 comma-separated numbers (4x4, row-major, metres)
+    /// or a JSON file with {"pose": 4x4}.
+    #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
+    pub pose: String,
+    /// Joint values to start from (default: the middle of the limits).
+    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true)]
+    pub seed_q: Option<String>,
 }
 
 /// Arguments of `binpick grasp`.

@@ -7,6 +7,7 @@ mod detect;
 mod grasp;
 mod info;
 mod locate;
+mod robot;
 mod sim;
 
 use std::process::ExitCode;
@@ -52,6 +53,8 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Model(cli::ModelCommand::Build(a)) => locate::run_model_build(&a),
         cli::Command::Locate(a) => locate::run_locate(&a),
         cli::Command::Grasp(a) => grasp::run_grasp(&a),
+        cli::Command::Robot(cli::RobotCommand::Fk(a)) => robot::run_fk(&a),
+        cli::Command::Robot(cli::RobotCommand::Ik(a)) => robot::run_ik(&a),
     }
 }
 

@@ -546,3 +546,51 @@ fn grasp_plans_collision_free_grasps_for_located_gears() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn robot_fk_and_ik_round_trip_and_reject_bad_input() {
+    let out = binpick()
+        .args(["robot", "fk", "--robot", "puma560", "--json", "--q", "0.1,0.6,-1.2,0.3,0.4,-0.2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let flat: Vec<String> = v["pose"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.to_string()))
+        .collect();
+    assert_eq!(flat.len(), 16);
+    let out =
+        binpick().args(["robot", "ik", "--robot", "puma560", "--json", "--pose", &flat.join(",")]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(s["position_error"].as_f64().unwrap() < 1e-9);
+    // The solution reproduces the pose (it may be another arm configuration than the start).
+    let q: Vec<String> = s["q"].as_array().unwrap().iter().map(|x| x.to_string()).collect();
+    let back = binpick().args(["robot", "fk", "--robot", "puma560", "--json", "--q", &q.join(",")]).output().unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&back.stdout).unwrap();
+    for r in 0..4 {
+        for k in 0..4 {
+            assert!((b["pose"][r][k].as_f64().unwrap() - v["pose"][r][k].as_f64().unwrap()).abs() < 1e-9);
+        }
+    }
+    for args in [
+        vec!["robot", "fk", "--robot", "puma560", "--q", "0,0,0"],
+        vec!["robot", "fk", "--robot", "puma560", "--q", "0,0,0,0,0,x"],
+        vec!["robot", "fk", "--robot", "/nonexistent.urdf", "--q", "0"],
+        vec!["robot", "ik", "--robot", "puma560", "--pose", "1,0,0"],
+        vec!["robot", "ik", "--robot", "puma560", "--pose", "2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1"],
+    ] {
+        let out = binpick().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    // Out of reach: a failure (exit 1), not bad input.
+    let out = binpick()
+        .args(["robot", "ik", "--robot", "puma560", "--pose", "1,0,0,3,0,1,0,0,0,0,1,0,0,0,0,1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no inverse-kinematics solution"));
+}
