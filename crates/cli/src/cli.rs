@@ -35,6 +35,35 @@ pub enum Command {
     /// Robot kinematics: forward and inverse.
     #[command(subcommand)]
     Robot(RobotCommand),
+    /// Match shapes in images.
+    #[command(subcommand)]
+    Match(MatchCommand),
+}
+
+/// The `binpick match` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum MatchCommand {
+    /// Which puzzle piece fits each slot (contour curvature, homographies).
+    Pieces(MatchPiecesArgs),
+}
+
+/// Arguments of `binpick match pieces`.
+#[derive(Debug, clap::Args)]
+pub struct MatchPiecesArgs {
+    /// An RGB image of the pieces and the board.
+    pub image: std::path::PathBuf,
+    /// The pieces' RGB box, `rmin,gmin,bmin,rmax,gmax,bmax` (default: colourful pixels).
+    #[arg(long, value_name = "BOX")]
+    pub piece_box: Option<String>,
+    /// The slots' RGB box (default: dark pixels).
+    #[arg(long, value_name = "BOX")]
+    pub slot_box: Option<String>,
+    /// Print the matches as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the image with each slot joined to its piece.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<std::path::PathBuf>,
 }
 
 /// The `binpick robot` subcommands.

@@ -7,6 +7,7 @@ mod detect;
 mod grasp;
 mod info;
 mod locate;
+mod pieces;
 mod robot;
 mod sim;
 
@@ -55,6 +56,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Grasp(a) => grasp::run_grasp(&a),
         cli::Command::Robot(cli::RobotCommand::Fk(a)) => robot::run_fk(&a),
         cli::Command::Robot(cli::RobotCommand::Ik(a)) => robot::run_ik(&a),
+        cli::Command::Match(cli::MatchCommand::Pieces(a)) => pieces::run(&a),
     }
 }
 

@@ -594,3 +594,28 @@ fn robot_fk_and_ik_round_trip_and_reject_bad_input() {
     assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no inverse-kinematics solution"));
 }
+
+#[test]
+fn match_pieces_pairs_slots_with_pieces() {
+    let dir = tempfile::tempdir().unwrap();
+    let out =
+        binpick().args(["sim", "puzzle", "--pieces", "6", "--seed", "3", "--out"]).arg(dir.path()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = binpick()
+        .args(["match", "pieces", "--json", "--overlay"])
+        .arg(dir.path().join("overlay.png"))
+        .arg(dir.path().join("image.png"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["pieces"], 6);
+    assert_eq!(v["slots"], 6);
+    let m = v["matches"].as_array().unwrap();
+    assert_eq!(m.len(), 6);
+    assert!(m.iter().all(|x| x["piece"].is_u64()));
+    assert!(image::open(dir.path().join("overlay.png")).is_ok());
+    let out =
+        binpick().args(["match", "pieces", "--piece-box", "1,2,3"]).arg(dir.path().join("image.png")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

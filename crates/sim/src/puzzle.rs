@@ -189,6 +189,11 @@ pub struct PuzzleOptions {
     pub camera_height: Real,
     /// Image noise, grey levels per channel.
     pub noise_sigma: Real,
+    /// The camera's tilt from straight down, radians, about the world x axis through the
+    /// table's origin (perspective change).
+    pub camera_tilt: Real,
+    /// Brightness of the light (1 = the default lighting).
+    pub brightness: Real,
 }
 
 impl PuzzleOptions {
@@ -210,6 +215,8 @@ impl PuzzleOptions {
             },
             camera_height: 0.9,
             noise_sigma: 4.0,
+            camera_tilt: 0.0,
+            brightness: 1.0,
         }
     }
 }
@@ -279,6 +286,12 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
         return Err(SimError::param("side", o.side, "side must be in (5 mm, 50 cm), thickness in (0, side)"));
     }
     o.camera.validate()?;
+    if !(o.camera_tilt.is_finite() && o.camera_tilt.abs() <= 0.6) {
+        return Err(SimError::param("camera_tilt", o.camera_tilt, "must be within ±0.6 rad"));
+    }
+    if !(o.brightness.is_finite() && (0.2..=3.0).contains(&o.brightness)) {
+        return Err(SimError::param("brightness", o.brightness, "must be in [0.2, 3]"));
+    }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed);
     let kinds = [EdgeKind::Flat, EdgeKind::Tab, EdgeKind::Blank];
     let shapes: Vec<PieceShape> =
@@ -297,7 +310,9 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
         [250, 150, 180],
         [90, 40, 160],
     ];
-    let t_world_cam = camera_above(o.camera_height);
+    let t_world_cam =
+        Pose::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), o.camera_tilt))
+            * camera_above(o.camera_height);
     let t_cam_world = t_world_cam.inverse();
     // The board: a row of slots on the left half of the view.
     let pitch = o.side * 1.6;
@@ -356,7 +371,7 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
     let mut img = RgbImage::new(cam.width, cam.height);
     for (k, px) in img.pixels_mut().enumerate() {
         let id = buf.instance[k];
-        let shade = 0.35 + 0.65 * buf.lambert(k, &to_light);
+        let shade = o.brightness * (0.35 + 0.65 * buf.lambert(k, &to_light));
         let mut color = match id {
             NO_INSTANCE => [20.0, 20.0, 20.0],
             TABLE_ID => [180.0, 170.0, 150.0],

@@ -19,6 +19,7 @@ pub mod error;
 pub mod eval;
 pub mod fit;
 pub mod pistons;
+pub mod puzzle;
 
 pub use detect::{detect_ellipses, DetectOptions, Detection, Detections, EllipseDetector};
 pub use error::VisionError;

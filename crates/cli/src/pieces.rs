@@ -1,0 +1,129 @@
+//! `binpick match pieces`.
+
+use std::fmt::Write as _;
+
+use anyhow::Context;
+use binpick_core::Real;
+use binpick_vision::puzzle::{recognise, PuzzleOptions, RgbBox, Segmentation};
+use image::Rgb;
+
+use crate::cli::MatchPiecesArgs;
+use crate::{bad_input, emit};
+
+fn rgb_box(text: &str, what: &str) -> anyhow::Result<RgbBox> {
+    let v: Vec<u8> = text
+        .split(',')
+        .map(|t| {
+            t.trim().parse::<u8>().map_err(|_| bad_input(anyhow::anyhow!("{what}: `{}` is not 0 to 255", t.trim())))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    if v.len() != 6 || (0..3).any(|k| v[k] > v[k + 3]) {
+        return Err(bad_input(anyhow::anyhow!("{what}: expected rmin,gmin,bmin,rmax,gmax,bmax with each min <= max")));
+    }
+    Ok(RgbBox { min: [v[0], v[1], v[2]], max: [v[3], v[4], v[5]] })
+}
+
+/// `binpick match pieces`.
+pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
+    let img = binpick_io::image::read_image(&a.image).map_err(bad_input)?.0.into_rgb8();
+    let mut o = PuzzleOptions::default();
+    match (&a.piece_box, &a.slot_box) {
+        (None, None) => {}
+        (Some(p), Some(s)) => {
+            o.segmentation =
+                Segmentation::Boxes { pieces: rgb_box(p, "--piece-box")?, slots: rgb_box(s, "--slot-box")? }
+        }
+        _ => return Err(bad_input(anyhow::anyhow!("give both --piece-box and --slot-box, or neither"))),
+    }
+    let r = recognise(&img, &o);
+    if let Some(out) = &a.overlay {
+        let mut canvas = img.clone();
+        for (k, shapes, colour) in [(0, &r.pieces, Rgb([255, 255, 255])), (1, &r.slots, Rgb([255, 255, 0]))] {
+            for (i, s) in shapes.iter().enumerate() {
+                for p in &s.contour {
+                    put(&mut canvas, p.x, p.y, colour);
+                }
+                crate::detect::draw_number(
+                    &mut canvas,
+                    s.centroid.x - 4.0,
+                    s.centroid.y - 5.0,
+                    i,
+                    if k == 0 { Rgb([0, 0, 0]) } else { Rgb([255, 255, 0]) },
+                );
+            }
+        }
+        for m in &r.matches {
+            if let Some(p) = m.piece {
+                let (a, b) = (r.slots[m.slot].centroid, r.pieces[p].centroid);
+                let colour = if m.ambiguous { Rgb([255, 140, 0]) } else { Rgb([0, 255, 0]) };
+                let n = (b - a).norm().ceil() as usize;
+                for t in 0..=n {
+                    let q = a + (b - a) * (t as Real / n.max(1) as Real);
+                    put(&mut canvas, q.x, q.y, colour);
+                }
+            }
+        }
+        binpick_io::image::write_rgb8(out, &canvas)
+            .with_context(|| format!("writing the overlay {}", out.display()))?;
+    }
+    let mut text = String::new();
+    if a.json {
+        let list: Vec<serde_json::Value> = r
+            .matches
+            .iter()
+            .map(|m| {
+                serde_json::json!({
+                    "slot": m.slot,
+                    "slot_centre": [r.slots[m.slot].centroid.x, r.slots[m.slot].centroid.y],
+                    "piece": m.piece,
+                    "piece_centre": m.piece.map(|p| [r.pieces[p].centroid.x, r.pieces[p].centroid.y]),
+                    "score": m.score,
+                    "runner_up": if m.runner_up.is_finite() { Some(m.runner_up) } else { None },
+                    "ambiguous": m.ambiguous,
+                })
+            })
+            .collect();
+        let _ = writeln!(
+            text,
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "pieces": r.pieces.len(), "slots": r.slots.len(), "matches": list })
+            )?
+        );
+    } else {
+        let _ = writeln!(text, "{}: {} pieces, {} slots", a.image.display(), r.pieces.len(), r.slots.len());
+        for m in &r.matches {
+            let s = &r.slots[m.slot];
+            match m.piece {
+                Some(p) => {
+                    let c = r.pieces[p].centroid;
+                    let _ = writeln!(
+                        text,
+                        "slot {:2} at ({:6.1}, {:6.1}) <- piece {:2} at ({:6.1}, {:6.1})  score {:.2e}  runner-up {:.2e}{}",
+                        m.slot,
+                        s.centroid.x,
+                        s.centroid.y,
+                        p,
+                        c.x,
+                        c.y,
+                        m.score,
+                        m.runner_up,
+                        if m.ambiguous { "  AMBIGUOUS" } else { "" }
+                    );
+                }
+                None => {
+                    let _ =
+                        writeln!(text, "slot {:2} at ({:6.1}, {:6.1}): no piece", m.slot, s.centroid.x, s.centroid.y);
+                }
+            }
+        }
+    }
+    emit(&text)
+}
+
+fn put(img: &mut image::RgbImage, x: Real, y: Real, c: Rgb<u8>) {
+    let (x, y) = (x.round(), y.round());
+    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
