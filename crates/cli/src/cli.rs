@@ -306,6 +306,28 @@ pub enum SimCommand {
     Conveyor(SimConveyorArgs),
     /// Puzzle pieces beside a board with their slots, seen by an RGB camera from above.
     Puzzle(SimPuzzleArgs),
+    /// Eye-in-hand servoing trials: a Puma 560 with a flange camera picks a part off a table.
+    Servo(SimServoArgs),
+}
+
+/// Arguments of `binpick sim servo`.
+#[derive(Debug, clap::Args)]
+pub struct SimServoArgs {
+    /// Number of trials (random part pose and start pose each).
+    #[arg(long, default_value_t = 10)]
+    pub trials: u64,
+    /// Seed of the first trial (trial i uses seed + i).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Image noise, grey levels.
+    #[arg(long, default_value_t = 6.0)]
+    pub noise: f64,
+    /// Print the trials as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the trials (JSON) and a text summary into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<std::path::PathBuf>,
 }
 
 /// Arguments of `binpick sim puzzle`.

@@ -49,6 +49,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),
         cli::Command::Sim(cli::SimCommand::Conveyor(a)) => sim::run_conveyor(&a),
         cli::Command::Sim(cli::SimCommand::Puzzle(a)) => sim::run_puzzle(&a),
+        cli::Command::Sim(cli::SimCommand::Servo(a)) => sim::run_servo(&a),
         cli::Command::Detect(cli::DetectCommand::Ellipses(a)) => detect::run_ellipses(&a),
         cli::Command::Detect(cli::DetectCommand::Pistons(a)) => detect::run_pistons(&a),
         cli::Command::Model(cli::ModelCommand::Build(a)) => locate::run_model_build(&a),

@@ -12,7 +12,7 @@ use binpick_sim::SimError;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::bad_input;
-use crate::cli::{SimBinArgs, SimConveyorArgs, SimPuzzleArgs};
+use crate::cli::{SimBinArgs, SimConveyorArgs, SimPuzzleArgs, SimServoArgs};
 
 /// Upper bounds that keep a typo from asking for hours of work.
 const MAX_COUNT: usize = 500;
@@ -141,4 +141,70 @@ pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
         visible / a.scenes as f64
     );
     Ok(())
+}
+
+/// Runs `binpick sim servo`.
+pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
+    if a.trials == 0 || a.trials > 10_000 {
+        return Err(bad_input(anyhow::anyhow!("--trials {}: must be in 1..=10000", a.trials)));
+    }
+    if !(a.noise.is_finite() && (0.0..=60.0).contains(&a.noise)) {
+        return Err(bad_input(anyhow::anyhow!("--noise {}: must be in [0, 60] grey levels", a.noise)));
+    }
+    let o = binpick_sim::servo::ServoOptions { noise: a.noise, ..Default::default() };
+    let bar = progress(a.trials as usize, "sim servo");
+    let mut trials = Vec::new();
+    for i in 0..a.trials {
+        trials.push(binpick_sim::servo::run_trial(a.seed.wrapping_add(i), &o));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let ok = trials.iter().filter(|t| t.success).count();
+    let list: Vec<serde_json::Value> = trials
+        .iter()
+        .map(|t| {
+            serde_json::json!({
+                "seed": t.seed,
+                "success": t.success,
+                "position_error": t.position_error,
+                "tilt_error": t.tilt_error,
+                "roll_error": t.roll_error,
+                "loop_hz": t.loop_hz,
+                "time": t.time,
+                "trace": t.trace.iter().map(|(time, from, to)| serde_json::json!({"time": time, "from": from, "to": to})).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let report = serde_json::json!({ "trials": list, "succeeded": ok });
+    let mut summary = String::new();
+    for t in &trials {
+        summary.push_str(&format!(
+            "seed {:4}: {}  position {:.2} mm  tilt {:.3}°  roll {:.2}°  {:.1} s simulated  {:.0} Hz\n",
+            t.seed,
+            if t.success { "grasped" } else { "FAILED " },
+            t.position_error * 1e3,
+            t.tilt_error.to_degrees(),
+            t.roll_error.to_degrees(),
+            t.time,
+            t.loop_hz
+        ));
+    }
+    let mut hz: Vec<f64> = trials.iter().map(|t| t.loop_hz).collect();
+    hz.sort_by(|x, y| x.total_cmp(y));
+    let worst = |f: fn(&binpick_sim::servo::ServoTrial) -> f64| trials.iter().map(f).fold(0.0, f64::max);
+    summary.push_str(&format!(
+        "{ok}/{} grasps succeeded; worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included)\n",
+        trials.len(),
+        worst(|t| t.position_error) * 1e3,
+        worst(|t| t.tilt_error).to_degrees(),
+        worst(|t| t.roll_error).to_degrees(),
+        hz[hz.len() / 2]
+    ));
+    if let Some(dir) = &a.report {
+        binpick_io::write::create_dir_all(dir).map_err(anyhow::Error::new)?;
+        binpick_io::json::write_json(&dir.join("servo.json"), &report).map_err(anyhow::Error::new)?;
+        binpick_io::write::write_bytes(&dir.join("summary.txt"), summary.as_bytes()).map_err(anyhow::Error::new)?;
+    }
+    let text = if a.json { format!("{}\n", serde_json::to_string_pretty(&report)?) } else { summary };
+    crate::emit(&text)
 }

@@ -619,3 +619,20 @@ fn match_pieces_pairs_slots_with_pieces() {
         binpick().args(["match", "pieces", "--piece-box", "1,2,3"]).arg(dir.path().join("image.png")).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn sim_servo_grasps_the_part() {
+    let out = binpick().args(["sim", "servo", "--trials", "2", "--seed", "5", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["succeeded"], 2);
+    for t in v["trials"].as_array().unwrap() {
+        assert!(t["position_error"].as_f64().unwrap() < 0.002);
+        assert!(t["tilt_error"].as_f64().unwrap() < 0.5f64.to_radians());
+        let modes: Vec<&str> = t["trace"].as_array().unwrap().iter().map(|s| s["to"].as_str().unwrap()).collect();
+        assert_eq!(modes.last(), Some(&"done"));
+        assert!(modes.contains(&"pregrasp") && modes.contains(&"descend"));
+    }
+    let out = binpick().args(["sim", "servo", "--trials", "0"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

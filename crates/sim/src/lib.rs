@@ -16,6 +16,7 @@ pub mod puzzle;
 pub mod render;
 pub mod scene;
 pub mod sensor;
+pub mod servo;
 pub mod shapes;
 
 pub use error::{Result, SimError};
