@@ -429,7 +429,7 @@ pub fn servoing_task() -> AutomatonSpec {
             t("approach_centroid", "approach", Data, "points >= 4"),
             t("approach", "pregrasp", Task, "area >= area_grasp"),
             t("approach_centroid", "pregrasp", Task, "area >= area_grasp"),
-            t("pregrasp", "shift", Task, "tilt < 0.002 && offset < 1.5"),
+            t("pregrasp", "shift", Task, "tilt < 0.005 && offset < 4"),
             t("shift", "descend", Task, "arrived > 0"),
             t("descend", "grasp", Task, "force >= contact_force"),
             t("grasp", "done", Task, "closed > 0"),
