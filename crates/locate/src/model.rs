@@ -364,24 +364,32 @@ fn build_table(points: &[Point3], normals: &[Vector3], grid: &DipoleGrid, min_d:
             out
         })
         .collect();
-    let mut starts = vec![0u32; grid.len() + 1];
-    for row in &cells {
-        for &(c, _) in row {
-            starts[c as usize + 1] += 1;
-        }
+    bucket_by_cell(
+        grid.len(),
+        cells.iter().enumerate().flat_map(|(i, row)| row.iter().map(move |&(c, j)| (c, [i as u32, j]))),
+    )
+}
+
+/// A dense table from (cell, entry) pairs: `starts[c]..starts[c + 1]` index cell `c`'s
+/// entries, which keep the order they came in (a counting sort in two passes).
+fn bucket_by_cell<T: Copy + Default>(
+    cells: usize,
+    entries: impl Iterator<Item = (u32, T)> + Clone,
+) -> (Vec<u32>, Vec<T>) {
+    let mut starts = vec![0u32; cells + 1];
+    for (c, _) in entries.clone() {
+        starts[c as usize + 1] += 1;
     }
-    for c in 0..grid.len() {
+    for c in 0..cells {
         starts[c + 1] += starts[c];
     }
     let mut fill = starts.clone();
-    let mut pairs = vec![[0u32; 2]; starts[grid.len()] as usize];
-    for (i, row) in cells.iter().enumerate() {
-        for &(c, j) in row {
-            pairs[fill[c as usize] as usize] = [i as u32, j];
-            fill[c as usize] += 1;
-        }
+    let mut out = vec![T::default(); starts[cells] as usize];
+    for (c, t) in entries {
+        out[fill[c as usize] as usize] = t;
+        fill[c as usize] += 1;
     }
-    (starts, pairs)
+    (starts, out)
 }
 
 /// Random triangles among the crease points: this many per point, at most.
@@ -414,20 +422,7 @@ fn build_tripoles(points: &[Point3], grid: &TripoleGrid, min_d: Real, seed: u64)
             cells.push((c, order));
         }
     }
-    let mut starts = vec![0u32; grid.len() + 1];
-    for &(c, _) in &cells {
-        starts[c as usize + 1] += 1;
-    }
-    for c in 0..grid.len() {
-        starts[c + 1] += starts[c];
-    }
-    let mut fill = starts.clone();
-    let mut triples = vec![[0u32; 3]; cells.len()];
-    for (c, t) in cells {
-        triples[fill[c as usize] as usize] = t;
-        fill[c as usize] += 1;
-    }
-    (starts, triples)
+    bucket_by_cell(grid.len(), cells.into_iter())
 }
 
 // ---- the cache file ----

@@ -660,6 +660,35 @@ fn kill_edge_points(model: &Model, pose: &Pose, points: &[Point3], alive: &mut [
     }
 }
 
+/// The best hypothesis per place of one chunk, and the counts.
+struct Places {
+    best: CellMap<Hypothesis>,
+    inv: Real,
+    hypotheses: u64,
+    full: u64,
+}
+
+impl Places {
+    fn new(model: &Model) -> Self {
+        Self { best: CellMap::default(), inv: 2.0 / model.diameter, hypotheses: 0, full: 0 }
+    }
+
+    /// Scores a hypothesis with the forecast against the best at its place, keeping it if it
+    /// beats that (or is the first there to reach the minimum).
+    #[inline]
+    fn consider(&mut self, ctx: &Ctx<'_>, pose: Pose) {
+        self.hypotheses += 1;
+        let key = place_key(&pose, ctx.model, self.inv);
+        let target = self.best.get(&key).map_or(ctx.min_contacts, |h| h.contacts.max(ctx.min_contacts));
+        if let Some(c) = forecast_score(ctx, &pose, target) {
+            self.full += 1;
+            if c > target || (c == target && !self.best.contains_key(&key)) {
+                self.best.insert(key, Hypothesis { pose, contacts: c });
+            }
+        }
+    }
+}
+
 /// [`search_chunk`] with tripoles: three edge points within a diameter, their sorted sides,
 /// the model's triangles of the same sides, and the motion between the triangles' frames.
 fn search_chunk_tripoles(
@@ -672,10 +701,8 @@ fn search_chunk_tripoles(
 ) -> (CellMap<Hypothesis>, u64, u64) {
     let model = ctx.model;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut places: CellMap<Hypothesis> = CellMap::default();
-    let (mut hyps, mut full) = (0u64, 0u64);
+    let mut places = Places::new(model);
     let min_d = model.options.min_pair * model.diameter;
-    let place_inv = 2.0 / model.diameter;
     let pts = &scan.edge_points;
     for _ in 0..samples {
         let a = rng.random_range(0..sampler.live.len());
@@ -700,19 +727,10 @@ fn search_chunk_tripoles(
             let tri = if triples.len() <= per_cell { triples[t] } else { triples[rng.random_range(0..triples.len())] };
             let m = tri.map(|i| model.tri_points[i as usize]);
             let Some(fm) = crate::features::tripole_frame(&m) else { continue };
-            let pose = fs * fm.inverse();
-            hyps += 1;
-            let key = place_key(&pose, model, place_inv);
-            let target = places.get(&key).map_or(ctx.min_contacts, |h| h.contacts.max(ctx.min_contacts));
-            if let Some(c) = forecast_score(ctx, &pose, target) {
-                full += 1;
-                if c > target || (c == target && !places.contains_key(&key)) {
-                    places.insert(key, Hypothesis { pose, contacts: c });
-                }
-            }
+            places.consider(ctx, fs * fm.inverse());
         }
     }
-    (places, hyps, full)
+    (places.best, places.hypotheses, places.full)
 }
 
 fn search_chunk(
@@ -725,11 +743,9 @@ fn search_chunk(
 ) -> (CellMap<Hypothesis>, u64, u64) {
     let model = ctx.model;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut places: CellMap<Hypothesis> = CellMap::default();
-    let (mut hyps, mut full) = (0u64, 0u64);
+    let mut places = Places::new(model);
     let min_d = model.options.min_pair * model.diameter;
     let max_d2 = model.diameter * model.diameter;
-    let place_inv = 2.0 / model.diameter;
     for _ in 0..dipoles {
         let a = rng.random_range(0..sampler.live.len());
         let u = sampler.live[a] as usize;
@@ -756,19 +772,10 @@ fn search_chunk(
             else {
                 continue;
             };
-            let pose = fs * fm.inverse();
-            hyps += 1;
-            let key = place_key(&pose, model, place_inv);
-            let target = places.get(&key).map_or(ctx.min_contacts, |h| h.contacts.max(ctx.min_contacts));
-            if let Some(c) = forecast_score(ctx, &pose, target) {
-                full += 1;
-                if c > target || (c == target && !places.contains_key(&key)) {
-                    places.insert(key, Hypothesis { pose, contacts: c });
-                }
-            }
+            places.consider(ctx, fs * fm.inverse());
         }
     }
-    (places, hyps, full)
+    (places.best, places.hypotheses, places.full)
 }
 
 /// The pose moved along the line of sight through the part's centre so that the median
