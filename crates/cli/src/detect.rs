@@ -220,7 +220,8 @@ fn write_overlay(path: &Path, image: &GrayImage, ellipses: &[Ellipse]) -> anyhow
     binpick_io::image::write_rgb8(path, &rgb).with_context(|| format!("writing the overlay {}", path.display()))
 }
 
-fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
+/// Sets the pixel nearest `(x, y)` when it lies in the image.
+pub(crate) fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
     let (x, y) = (x.round(), y.round());
     if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
         img.put_pixel(x as u32, y as u32, c);

@@ -53,24 +53,14 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
         let Some(cam) = &camera else {
             return Err(bad_input(anyhow::anyhow!("{}: a depth image needs --camera camera.json", a.scan.display())));
         };
-        let unit =
-            cam.require_depth_unit(a.camera.as_deref().unwrap_or(Path::new("camera.json"))).map_err(bad_input)?;
-        let depth = binpick_io::depth::read_depth(&a.scan, unit).map_err(bad_input)?;
-        if depth.width() != cam.intrinsics.width || depth.height() != cam.intrinsics.height {
-            return Err(bad_input(anyhow::anyhow!(
-                "{}: the image is {}x{} but the camera is {}x{}",
-                a.scan.display(),
-                depth.width(),
-                depth.height(),
-                cam.intrinsics.width,
-                cam.intrinsics.height
-            )));
-        }
+        let depth = crate::locate::read_depth_scan(&a.scan, cam, a.camera.as_deref())?;
         let cloud = depth.to_cloud(&RayTable::new(&cam.intrinsics)).map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
         (cloud.points().to_vec(), Some((depth, cam.intrinsics)))
     };
     let t_load = t0.elapsed();
     let t1 = Instant::now();
+    // The overlay draws the depth as read (the bin's fill below is for planning only).
+    let overlay_depth = if a.overlay.is_some() { depth.clone() } else { None };
     let mut scene = GraspScene::new(points, depth);
     if let Some(p) = &a.bin {
         let (b, t_cam_bin) = binpick_io::config::read_bin(p).map_err(bad_input)?;
@@ -101,7 +91,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(out) = &a.overlay {
-        let Some((depth, camera)) = &scene_depth(&a.scan, &camera, &ext)? else {
+        let Some((depth, camera)) = &overlay_depth else {
             return Err(bad_input(anyhow::anyhow!("--overlay needs a depth image and --camera")));
         };
         write_overlay(out, depth, camera, &gripper, &grasps)?;
@@ -149,20 +139,6 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     emit(&text)
 }
 
-fn scene_depth(
-    scan: &Path,
-    camera: &Option<binpick_io::json::CameraFile>,
-    ext: &str,
-) -> anyhow::Result<Option<(binpick_core::DepthImage, binpick_core::CameraIntrinsics)>> {
-    match (ext, camera) {
-        ("ply", _) | (_, None) => Ok(None),
-        (_, Some(cam)) => {
-            let unit = cam.depth_unit_m.unwrap_or(0.001);
-            Ok(Some((binpick_io::depth::read_depth(scan, unit).map_err(bad_input)?, cam.intrinsics)))
-        }
-    }
-}
-
 /// The depth image in gray with the best grasps' gripper parts outlined (green feasible, red
 /// blocked; at most ten).
 fn write_overlay(
@@ -172,17 +148,7 @@ fn write_overlay(
     gripper: &binpick_grasp::Gripper,
     grasps: &[binpick_grasp::Grasp],
 ) -> anyhow::Result<()> {
-    let mut img = RgbImage::new(depth.width(), depth.height());
-    if let Some((lo, hi)) = depth.range() {
-        for v in 0..depth.height() {
-            for u in 0..depth.width() {
-                if let Some(z) = depth.get(u, v) {
-                    let g = (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8;
-                    img.put_pixel(u, v, Rgb([g, g, g]));
-                }
-            }
-        }
-    }
+    let mut img = crate::locate::depth_picture(depth);
     let project =
         |p: &Point3| (p.z > 1e-3).then(|| (camera.fx * p.x / p.z + camera.cx, camera.fy * p.y / p.z + camera.cy));
     for (i, g) in grasps.iter().take(10).enumerate() {
@@ -208,9 +174,6 @@ fn line(img: &mut RgbImage, a: (Real, Real), b: (Real, Real), c: Rgb<u8>) {
     let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 10_000);
     for k in 0..=n {
         let t = k as Real / n as Real;
-        let (x, y) = ((a.0 + (b.0 - a.0) * t).round(), (a.1 + (b.1 - a.1) * t).round());
-        if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
-            img.put_pixel(x as u32, y as u32, c);
-        }
+        crate::detect::put(img, a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, c);
     }
 }

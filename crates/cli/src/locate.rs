@@ -13,6 +13,7 @@ use binpick_locate::{
 use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
+use crate::detect::put;
 use crate::{bad_input, emit};
 
 fn user_error(e: LocateError) -> anyhow::Error {
@@ -106,20 +107,51 @@ fn load_scan(a: &LocateArgs, spacing: Real, bin: Option<&BinModel>) -> anyhow::R
             a.scan.display()
         )));
     };
-    let unit = cam.require_depth_unit(a.camera.as_deref().unwrap_or(Path::new("camera.json"))).map_err(bad_input)?;
-    let depth = binpick_io::depth::read_depth(&a.scan, unit).map_err(bad_input)?;
+    let depth = read_depth_scan(&a.scan, &cam, a.camera.as_deref())?;
+    let scan = Scan::from_depth(&depth, &cam.intrinsics, bin, spacing).map_err(user_error)?;
+    Ok(LoadedScan { scan, camera: Some(cam.intrinsics), depth: Some(depth) })
+}
+
+/// A depth image in the unit its camera file gives, checked against the camera's size.
+pub(crate) fn read_depth_scan(
+    scan: &Path,
+    cam: &binpick_io::json::CameraFile,
+    camera_path: Option<&Path>,
+) -> anyhow::Result<DepthImage> {
+    let unit = cam.require_depth_unit(camera_path.unwrap_or(Path::new("camera.json"))).map_err(bad_input)?;
+    let depth = binpick_io::depth::read_depth(scan, unit).map_err(bad_input)?;
     if depth.width() != cam.intrinsics.width || depth.height() != cam.intrinsics.height {
         return Err(bad_input(anyhow::anyhow!(
             "{}: the image is {}x{} but the camera is {}x{}",
-            a.scan.display(),
+            scan.display(),
             depth.width(),
             depth.height(),
             cam.intrinsics.width,
             cam.intrinsics.height
         )));
     }
-    let scan = Scan::from_depth(&depth, &cam.intrinsics, bin, spacing).map_err(user_error)?;
-    Ok(LoadedScan { scan, camera: Some(cam.intrinsics), depth: Some(depth) })
+    Ok(depth)
+}
+
+/// The grey of a depth between `lo` and `hi` in overlays: near is bright.
+pub(crate) fn depth_grey(z: Real, lo: Real, hi: Real) -> u8 {
+    (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8
+}
+
+/// A depth image drawn in grey (near bright), black where there is no return.
+pub(crate) fn depth_picture(depth: &DepthImage) -> RgbImage {
+    let mut img = RgbImage::new(depth.width(), depth.height());
+    if let Some((lo, hi)) = depth.range() {
+        for v in 0..depth.height() {
+            for u in 0..depth.width() {
+                if let Some(z) = depth.get(u, v) {
+                    let g = depth_grey(z, lo, hi);
+                    img.put_pixel(u, v, Rgb([g, g, g]));
+                }
+            }
+        }
+    }
+    img
 }
 
 /// `binpick locate`.
@@ -235,25 +267,15 @@ fn write_overlay(
         return Err(bad_input(anyhow::anyhow!("--overlay needs --camera to project the parts")));
     };
     let mut img = RgbImage::new(camera.width, camera.height);
-    let shade = |z: Real, lo: Real, hi: Real| (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8;
     if let Some(depth) = &loaded.depth {
-        if let Some((lo, hi)) = depth.range() {
-            for v in 0..depth.height() {
-                for u in 0..depth.width() {
-                    if let Some(z) = depth.get(u, v) {
-                        let g = shade(z, lo, hi);
-                        img.put_pixel(u, v, Rgb([g, g, g]));
-                    }
-                }
-            }
-        }
+        img = depth_picture(depth);
     } else {
         let pts = loaded.scan.points().iter().chain(loaded.scan.background());
         let (lo, hi) = pts.clone().fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), p| (a.min(p.z), b.max(p.z)));
         for p in pts {
             if let Some(px) = camera.project(p) {
                 put(&mut img, px.x, px.y, {
-                    let g = shade(p.z, lo, hi);
+                    let g = depth_grey(p.z, lo, hi);
                     Rgb([g, g, g])
                 });
             }
@@ -275,11 +297,4 @@ fn write_overlay(
         }
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
-}
-
-fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
-    let (x, y) = (x.round(), y.round());
-    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
-        img.put_pixel(x as u32, y as u32, c);
-    }
 }

@@ -8,6 +8,7 @@ use binpick_vision::puzzle::{recognise, PuzzleOptions, RgbBox, Segmentation};
 use image::Rgb;
 
 use crate::cli::MatchPiecesArgs;
+use crate::detect::put;
 use crate::{bad_input, emit};
 
 fn rgb_box(text: &str, what: &str) -> anyhow::Result<RgbBox> {
@@ -119,11 +120,4 @@ pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
         }
     }
     emit(&text)
-}
-
-fn put(img: &mut image::RgbImage, x: Real, y: Real, c: Rgb<u8>) {
-    let (x, y) = (x.round(), y.round());
-    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
-        img.put_pixel(x as u32, y as u32, c);
-    }
 }
