@@ -171,6 +171,8 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
                 "roll_error": t.roll_error,
                 "loop_hz": t.loop_hz,
                 "time": t.time,
+                "limited_steps": t.limited_steps,
+                "within_limits": t.within_limits,
                 "trace": t.trace.iter().map(|(time, from, to)| serde_json::json!({"time": time, "from": from, "to": to})).collect::<Vec<_>>(),
             })
         })
@@ -192,8 +194,9 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     let mut hz: Vec<f64> = trials.iter().map(|t| t.loop_hz).collect();
     hz.sort_by(|x, y| x.total_cmp(y));
     let worst = |f: fn(&binpick_sim::servo::ServoTrial) -> f64| trials.iter().map(f).fold(0.0, f64::max);
+    let fallbacks: usize = trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == "approach_centroid").count()).sum();
     summary.push_str(&format!(
-        "{ok}/{} grasps succeeded; worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included)\n",
+        "{ok}/{} grasps succeeded; worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {fallbacks} fallbacks from four points to the centroid\n",
         trials.len(),
         worst(|t| t.position_error) * 1e3,
         worst(|t| t.tilt_error).to_degrees(),
