@@ -1,14 +1,17 @@
 //! binpick grasp planning: grippers as convex parts, key grasp frames (KGFs) with degrees of
 //! freedom, and their evaluation by depth-image collision and threat volumes — section IV of
 //! Buchholz, Futterlieb, Winkelbach and Wahl, *Efficient bin-picking and grasp planning based
-//! on depth data*.
+//! on depth data*; and the push and stretch grasp of pistons on a belt (`piston`, section 3 of
+//! the pistons paper).
 
 #![deny(missing_docs)]
 
 pub mod error;
 pub mod gripper;
+pub mod piston;
 pub mod plan;
 
 pub use error::{GraspError, Result};
 pub use gripper::{Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Shape};
+pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
 pub use plan::{plan_grasps, plan_kgf, Grasp, GraspScene, OrthoImage, PlanOptions, Volumes};

@@ -12,6 +12,7 @@
 pub mod conveyor;
 pub mod error;
 pub mod physics;
+pub mod push;
 pub mod puzzle;
 pub mod render;
 pub mod scene;

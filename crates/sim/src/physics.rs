@@ -79,7 +79,8 @@ pub fn to_rapier(p: &Pose) -> RPose {
     RPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))
 }
 
-fn from_rapier(p: &RPose) -> Pose {
+/// A rapier/parry pose as a binpick pose.
+pub(crate) fn from_rapier(p: &RPose) -> Pose {
     let (t, q) = (p.translation, p.rotation);
     let uq = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z));
     Pose::from_parts(Translation3::new(t.x, t.y, t.z), uq)

@@ -55,7 +55,7 @@ impl Default for PistonParams {
             cavity_radius: 0.034,
             cavity_depth: 0.055,
             pin_hole_radius: 0.011,
-            pin_hole_height: 0.035,
+            pin_hole_height: 0.042,
             segments: 256,
         }
     }

@@ -1,0 +1,428 @@
+//! Pushing pistons on a belt with a two-pin gripper, in rapier: the physics check of the
+//! push-reorientation plans (`binpick_grasp::piston`).
+//!
+//! Each piston is one rigid body with the mass, centre of mass and inertia it is given (those
+//! of the real hollow body), and a compound collider that has its shape: the crown band and
+//! the solid under the cavity as cylinders, the skirt round the cavity as 32 slabs (a
+//! 32-sided tube whose flats lie on the skirt's radius, so a lying piston rests on a flat at
+//! exactly its radius). The belt is a fixed slab. The pins are one body: two vertical
+//! cylinders, frictionless (rollers), that may move only along the push direction and are
+//! driven by a constant force — a force-controlled push. The push stops when the pins have
+//! travelled the planned stroke, or when they stall (less than 0.2 mm in 0.5 s: the force
+//! cannot tip the piston), or after a time limit; then the pins hold still while the
+//! pistons settle, and are lifted away.
+//!
+//! Rapier only locks translations along world axes, so each push is simulated in a frame
+//! turned about the belt's normal so that the push runs along +x; poses go in and come out
+//! in the belt frame.
+
+use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::glamx::DVec3;
+use rapier3d_f64::prelude::{
+    CoefficientCombineRule, ColliderBuilder, FrictionModel, MassProperties, PhysicsWorld, RigidBodyBuilder,
+    RigidBodyHandle, Vector as RVector,
+};
+
+use crate::error::{Result, SimError};
+use crate::physics::{from_rapier, to_rapier};
+use crate::shapes::PistonParams;
+
+/// A piston as a rigid body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonBody {
+    /// Its shape.
+    pub shape: PistonParams,
+    /// Mass, kilograms.
+    pub mass: Real,
+    /// Centre of mass on the axis (piston-frame z), metres.
+    pub com_z: Real,
+    /// Moment of inertia about the axis, kg·m².
+    pub inertia_axial: Real,
+    /// Moment of inertia about a transverse axis through the centre of mass, kg·m².
+    pub inertia_transverse: Real,
+    /// Coulomb friction with the belt and with other pistons.
+    pub friction: Real,
+}
+
+/// The two pins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pins {
+    /// Radius of each pin, metres.
+    pub radius: Real,
+    /// Distance between their centres, metres.
+    pub spread: Real,
+}
+
+/// One push: the pins' tips' midpoint starts at `start` (belt frame) and is driven with
+/// `force` along `direction` for at most `stroke`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PushCommand {
+    /// Start of the pins' tips' midpoint, belt frame.
+    pub start: Point3,
+    /// Horizontal push direction (normalised here).
+    pub direction: Vector3,
+    /// Force, newtons.
+    pub force: Real,
+    /// Largest travel, metres.
+    pub stroke: Real,
+}
+
+/// What a push did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushResult {
+    /// How far the pins travelled, metres.
+    pub travel: Real,
+    /// The pins stopped moving before the stroke was done.
+    pub stalled: bool,
+    /// Simulated time of the push and the settling, seconds.
+    pub time: Real,
+    /// Every 10 ms of the push and the settling.
+    pub samples: Vec<PushSample>,
+}
+
+/// The state of the belt during a push.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushSample {
+    /// Seconds since the push began.
+    pub time: Real,
+    /// The pins' travel so far, metres.
+    pub travel: Real,
+    /// `T_belt_piston` of every piston (`None` once removed).
+    pub poses: Vec<Option<Pose>>,
+}
+
+/// A belt with pistons on it.
+pub struct Belt {
+    world: PhysicsWorld,
+    pistons: Vec<Option<RigidBodyHandle>>,
+    body: PistonBody,
+    dt: Real,
+}
+
+impl std::fmt::Debug for Belt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Belt").field("pistons", &self.pistons.len()).finish()
+    }
+}
+
+/// Number of slabs of the skirt.
+const SKIRT_SLABS: usize = 32;
+
+impl Belt {
+    /// A belt (the plane z = 0) with pistons at `poses` (`T_belt_piston`).
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] for bad sizes, mass or friction.
+    pub fn new(body: &PistonBody, poses: &[Pose]) -> Result<Belt> {
+        body.shape.validate()?;
+        for (name, v) in [
+            ("mass", body.mass),
+            ("inertia_axial", body.inertia_axial),
+            ("inertia_transverse", body.inertia_transverse),
+            ("friction", body.friction),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        let mut world = PhysicsWorld::new();
+        world.gravity = RVector::new(0.0, 0.0, -9.81);
+        let dt = 1.0 / 480.0;
+        world.integration_parameters.dt = dt;
+        world.integration_parameters.length_unit = body.shape.radius;
+        world.integration_parameters.num_solver_iterations = 8;
+        world.integration_parameters.friction_model = FrictionModel::Coulomb;
+        let ground = world.insert_body(RigidBodyBuilder::fixed());
+        world.insert_collider(
+            ColliderBuilder::cuboid(5.0, 5.0, 0.05)
+                .position(to_rapier(&Pose::translation(0.0, 0.0, -0.05)))
+                .friction(body.friction),
+            Some(ground),
+        );
+        let mut belt = Belt { world, pistons: Vec::new(), body: *body, dt };
+        for pose in poses {
+            let h = belt.insert_piston(pose);
+            belt.pistons.push(Some(h));
+        }
+        Ok(belt)
+    }
+
+    fn insert_piston(&mut self, pose: &Pose) -> RigidBodyHandle {
+        let b = &self.body;
+        let p = &b.shape;
+        let mp = MassProperties::new(
+            DVec3::new(0.0, 0.0, b.com_z),
+            b.mass,
+            DVec3::new(b.inertia_transverse, b.inertia_transverse, b.inertia_axial),
+        );
+        let h = self.world.insert_body(
+            RigidBodyBuilder::dynamic().pose(to_rapier(pose)).additional_mass_properties(mp).can_sleep(false),
+        );
+        // Rapier's cylinders run along y: turn them onto the piston's z.
+        let along_z = |z: Real| {
+            to_rapier(&Pose::from_parts(
+                Translation3::new(0.0, 0.0, z),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            ))
+        };
+        let crown_r = p.radius - p.crown_step;
+        let band = (p.height - p.crown_height, p.height);
+        let solid = (p.cavity_depth, p.height - p.crown_height);
+        let mut colliders = vec![
+            ColliderBuilder::cylinder((band.1 - band.0) / 2.0, crown_r).position(along_z((band.0 + band.1) / 2.0))
+        ];
+        if solid.1 > solid.0 + 1e-6 {
+            colliders.push(
+                ColliderBuilder::cylinder((solid.1 - solid.0) / 2.0, p.radius)
+                    .position(along_z((solid.0 + solid.1) / 2.0)),
+            );
+        }
+        let thick = p.radius - p.cavity_radius;
+        let half_w = p.radius * (std::f64::consts::PI / SKIRT_SLABS as Real).tan();
+        for k in 0..SKIRT_SLABS {
+            let a = std::f64::consts::TAU * k as Real / SKIRT_SLABS as Real;
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a);
+            let c = rot * Vector3::new(p.radius - thick / 2.0, 0.0, p.cavity_depth / 2.0);
+            colliders.push(
+                ColliderBuilder::cuboid(thick / 2.0, half_w, p.cavity_depth / 2.0)
+                    .position(to_rapier(&Pose::from_parts(Translation3::from(c), rot))),
+            );
+        }
+        for c in colliders {
+            self.world.insert_collider(c.density(0.0).friction(b.friction), Some(h));
+        }
+        h
+    }
+
+    /// `T_belt_piston` of every piston still on the belt (`None` once removed).
+    pub fn poses(&self) -> Vec<Option<Pose>> {
+        self.pistons.iter().map(|h| h.map(|h| from_rapier(self.world.bodies[h].position()))).collect()
+    }
+
+    /// The poses in the belt frame while the world is in a push frame (`from_push` maps the
+    /// push frame to the belt's).
+    fn poses_in(&self, from_push: &Pose) -> Vec<Option<Pose>> {
+        self.poses().into_iter().map(|p| p.map(|p| from_push * p)).collect()
+    }
+
+    /// Takes piston `i` off the belt (it was picked).
+    pub fn remove(&mut self, i: usize) {
+        if let Some(h) = self.pistons.get_mut(i).and_then(Option::take) {
+            self.world.remove_body_with_colliders(h, true);
+        }
+    }
+
+    /// Lets the pistons move for `seconds`.
+    pub fn settle(&mut self, seconds: Real) {
+        for _ in 0..(seconds / self.dt).ceil() as usize {
+            self.world.step();
+        }
+    }
+
+    /// Runs one push (module docs), then holds the pins still for `settle` seconds and
+    /// lifts them away.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] for a non-horizontal direction or a bad force or stroke.
+    pub fn push(&mut self, pins: &Pins, cmd: &PushCommand, settle: Real) -> Result<PushResult> {
+        let d = Vector3::new(cmd.direction.x, cmd.direction.y, 0.0);
+        if !(d.norm() > 1e-9 && d.norm().is_finite()) {
+            return Err(SimError::param("direction", d.norm(), "must be a horizontal direction"));
+        }
+        if !(cmd.force.is_finite() && cmd.force >= 0.0 && cmd.force < 1e4) {
+            return Err(SimError::param("force", cmd.force, "must be in [0, 1e4) N"));
+        }
+        if !(cmd.stroke.is_finite() && cmd.stroke > 0.0 && cmd.stroke < 2.0) {
+            return Err(SimError::param("stroke", cmd.stroke, "must be in (0, 2) m"));
+        }
+        if !(pins.radius > 0.0 && pins.spread >= 2.0 * pins.radius && pins.spread.is_finite()) {
+            return Err(SimError::param("pins", pins.spread, "need a radius > 0 and a spread of at least a diameter"));
+        }
+        // The push frame: +x along the push.
+        let yaw = d.y.atan2(d.x);
+        let to_push =
+            Pose::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -yaw));
+        let from_push = to_push.inverse();
+        self.reframe(&to_push);
+        let start = to_push * cmd.start;
+        let half_len = 0.06;
+        let pin_body = self.world.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(to_rapier(&Pose::translation(start.x, start.y, start.z)))
+                .additional_mass_properties(MassProperties::new(DVec3::ZERO, 0.05, DVec3::splat(1e-5)))
+                .enabled_translations(true, false, false)
+                .lock_rotations()
+                .can_sleep(false),
+        );
+        for side in [-1.0, 1.0] {
+            let c = ColliderBuilder::cylinder(half_len, pins.radius)
+                .position(to_rapier(&Pose::from_parts(
+                    Translation3::new(0.0, side * pins.spread / 2.0, half_len),
+                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                )))
+                .density(0.0)
+                .friction(0.0)
+                .friction_combine_rule(CoefficientCombineRule::Min);
+            self.world.insert_collider(c, Some(pin_body));
+        }
+        let steps_max = (6.0 / self.dt) as usize;
+        let window = (0.5 / self.dt) as usize;
+        let (mut travel, mut stalled, mut time) = (0.0, false, 0.0);
+        let sample_every = ((0.01 / self.dt).round() as usize).max(1);
+        let mut samples = vec![PushSample { time: 0.0, travel: 0.0, poses: self.poses_in(&from_push) }];
+        let mut last = start.x;
+        for step in 1..=steps_max {
+            {
+                let b = &mut self.world.bodies[pin_body];
+                b.reset_forces(true);
+                b.add_force(RVector::new(cmd.force, 0.0, 0.0), true);
+            }
+            self.world.step();
+            time += self.dt;
+            let x = self.world.bodies[pin_body].translation().x;
+            travel = x - start.x;
+            if step % sample_every == 0 {
+                samples.push(PushSample { time, travel, poses: self.poses_in(&from_push) });
+            }
+            if travel >= cmd.stroke {
+                break;
+            }
+            if step % window == 0 {
+                if x - last < 2e-4 {
+                    stalled = true;
+                    break;
+                }
+                last = x;
+            }
+        }
+        // The pins stop pushing and go limp (stopped, free along the push line, no force)
+        // while everything settles: a piston still turning upright pushes them aside instead of
+        // bouncing off them. Then they are lifted away.
+        {
+            let b = &mut self.world.bodies[pin_body];
+            b.reset_forces(true);
+            b.set_linvel(RVector::ZERO, true);
+        }
+        for k in 1..=(settle / self.dt).ceil() as usize {
+            self.world.step();
+            if k % sample_every == 0 {
+                samples.push(PushSample { time: time + k as Real * self.dt, travel, poses: self.poses_in(&from_push) });
+            }
+        }
+        time += settle;
+        self.world.remove_body_with_colliders(pin_body, true);
+        self.settle(0.2);
+        time += 0.2;
+        self.reframe(&from_push);
+        Ok(PushResult { travel, stalled, time, samples })
+    }
+
+    /// Moves every piston by `t` (a turn about the belt's normal), velocities included.
+    fn reframe(&mut self, t: &Pose) {
+        for h in self.pistons.iter().flatten() {
+            let b = &mut self.world.bodies[*h];
+            let pose = *t * from_rapier(b.position());
+            let (v, w) = (b.linvel(), b.angvel());
+            let turn = |x: RVector| {
+                let r = t.rotation * Vector3::new(x.x, x.y, x.z);
+                RVector::new(r.x, r.y, r.z)
+            };
+            b.set_position(to_rapier(&pose), true);
+            b.set_linvel(turn(v), true);
+            b.set_angvel(turn(w), true);
+        }
+    }
+}
+
+/// The angle between a piston's axis (open end to crown) and straight down: 0 when it stands
+/// on its crown facing up.
+pub fn tilt_from_upright(pose: &Pose) -> Real {
+    (pose.rotation * Vector3::z()).angle(&-Vector3::z())
+}
+
+/// A piston lying on its skirt with its footprint centred at `centre` (belt x, y), its axis
+/// (open end to crown) along `yaw` and its pin hole facing up: the conveyor scenes' pose for
+/// a piston facing forwards.
+pub fn lying_pose(p: &PistonParams, centre: [Real; 2], yaw: Real) -> Pose {
+    let axis = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let x = Vector3::z();
+    let y = axis.cross(&x);
+    let rot = UnitQuaternion::from_rotation_matrix(&binpick_core::Rotation3::from_basis_unchecked(&[x, y, axis]));
+    let origin = Vector3::new(centre[0], centre[1], p.radius) - axis * (p.height / 2.0);
+    Pose::from_parts(Translation3::from(origin), rot)
+}
+
+/// What became of a pushed piston.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PushOutcome {
+    /// Angle of its axis from standing on its crown, radians.
+    pub tilt: Real,
+    /// Standing on its crown: axis within 5° of vertical.
+    pub upright: bool,
+    /// Still lying on its skirt (axis within 10° of horizontal).
+    pub lying: bool,
+    /// How far it slid on the belt, metres: standing, the distance of its crown from where it
+    /// would stand had its pivot not slipped; lying, how far its footprint moved.
+    pub slip: Real,
+}
+
+impl PushOutcome {
+    /// `upright`, `not_tipped`, `slid` (it moved more than `slip_limit` along the belt,
+    /// standing or lying) or `other` (turned some other way).
+    pub fn class(&self, slip_limit: Real) -> &'static str {
+        match (self.upright, self.lying, self.slip > slip_limit) {
+            (_, _, true) => "slid",
+            (true, _, false) => "upright",
+            (false, true, false) => "not_tipped",
+            _ => "other",
+        }
+    }
+}
+
+/// How far the pivot of a piston pushed over along `yaw` (its axis, open end to crown) from a
+/// footprint centred at `before` had slipped along the belt by the time it had turned
+/// `critical` radians up from lying (its crown rim's lowest point against where that point
+/// lay), metres; `None` if it never turned that far.
+pub fn pivot_slip(
+    p: &PistonParams,
+    before: [Real; 2],
+    yaw: Real,
+    samples: &[PushSample],
+    index: usize,
+    critical: Real,
+) -> Option<Real> {
+    let u = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let start = Point3::new(before[0], before[1], 0.0) + u * (p.height / 2.0);
+    let r = p.radius - p.crown_step;
+    samples.iter().find_map(|s| {
+        let pose = s.poses.get(index).copied().flatten()?;
+        if std::f64::consts::FRAC_PI_2 - tilt_from_upright(&pose) < critical {
+            return None;
+        }
+        // The crown rim's lowest point: down the crown face, away from the axis.
+        let axis = pose.rotation * Vector3::z();
+        let down = -Vector3::z() + axis * axis.z;
+        let down = if down.norm() > 1e-9 { down.normalize() } else { Vector3::zeros() };
+        let low = pose * Point3::new(0.0, 0.0, p.height) + down * r;
+        Some((low.x - start.x).hypot(low.y - start.y))
+    })
+}
+
+/// The outcome for a piston that lay with its footprint centred at `before` and would stand
+/// with its axis at `standing` (belt x, y) had it not slipped.
+pub fn push_outcome(p: &PistonParams, before: [Real; 2], standing: [Real; 2], after: &Pose) -> PushOutcome {
+    let tilt = tilt_from_upright(after);
+    let axis = after.rotation * Vector3::z();
+    let upright = tilt < 5f64.to_radians();
+    let lying = axis.z.abs() < 10f64.to_radians().sin();
+    let slip = if upright {
+        let crown = after * Point3::new(0.0, 0.0, p.height);
+        (crown.x - standing[0]).hypot(crown.y - standing[1])
+    } else if lying {
+        let centre = after * Point3::new(0.0, 0.0, p.height / 2.0);
+        (centre.x - before[0]).hypot(centre.y - before[1])
+    } else {
+        0.0
+    };
+    PushOutcome { tilt, upright, lying, slip }
+}
