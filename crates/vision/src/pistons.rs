@@ -21,7 +21,7 @@
 //! out pixels on edges (a bar lying across the piston), is perpendicular to the axis. The axis is a line: its angle is given modulo π (which end is the
 //! crown is not told by the image from above).
 
-use binpick_core::{Ellipse, Point2, Real};
+use binpick_core::{CameraIntrinsics, Ellipse, Point2, Point3, Pose, Real};
 use image::GrayImage;
 
 use crate::detect::Detection;
@@ -132,6 +132,9 @@ pub struct PistonDetection {
     /// Facing forwards: the axis's direction in the image, radians in [0, π) from +x towards
     /// +y (a line: modulo π).
     pub axis_angle: Option<Real>,
+    /// Facing forwards: the axis's direction in the image from the open end to the crown,
+    /// radians in (−π, π], when the image tells the ends apart (see [`crown_direction`]).
+    pub crown_angle: Option<Real>,
     /// The defining ellipse's detection score.
     pub score: Real,
 }
@@ -168,12 +171,14 @@ pub fn classify_pistons(image: &GrayImage, detections: &[Detection], options: &P
         let Some(facing) = facing else { continue };
         let ellipse = outer.ellipse;
         let axis_angle = (facing == Facing::Forward).then(|| axis_from_shading(image, &ellipse)).flatten();
+        let crown_angle = axis_angle.and_then(|a| crown_direction(image, &ellipse, a));
         out.push(PistonDetection {
             facing,
             center: ellipse.center(),
             ellipse,
             inner: if facing == Facing::Up { inner.map(|d| d.ellipse) } else { None },
             axis_angle,
+            crown_angle,
             score: outer.score,
         });
     }
@@ -239,6 +244,62 @@ fn by_clusters(objects: &[(&Detection, Option<&Detection>)]) -> Vec<Option<Facin
     objects.iter().map(|(_, inner)| Some(if inner.is_some() { Facing::Up } else { rest })).collect()
 }
 
+/// Which way along the axis `axis_angle` (a line, modulo π) the crown of a lying piston lies,
+/// from the bright run of its skirt's top on either side of the pin hole `hole`: a piston's
+/// pin sits nearer its crown than its open end, so the shorter run ends at the crown. The
+/// profile is taken on the skirt's top line (through the hole, along the axis), where the
+/// skirt is brightest and seen at one depth, averaged over 5 pixels across; a run ends where
+/// the brightness falls below four fifths of the way from the darkest level beyond to the
+/// skirt's (an end face seen obliquely, lit from the side, stays below that).
+/// Returns the image direction from the open end to the crown, radians in (−π, π], or `None`
+/// when the runs differ by less than 8 % (a piston with its pin in the middle, or a profile
+/// cut by another object).
+pub fn crown_direction(image: &GrayImage, hole: &Ellipse, axis_angle: Real) -> Option<Real> {
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let r = (hole.a + hole.b) / 2.0;
+    let (dx, dy) = (axis_angle.cos(), axis_angle.sin());
+    let sample = |t: Real| -> Option<Real> {
+        let mut sum = 0.0;
+        for k in -2..=2 {
+            let x = hole.cx + t * dx - k as Real * dy;
+            let y = hole.cy + t * dy + k as Real * dx;
+            let (xi, yi) = (x.round() as i64, y.round() as i64);
+            if xi < 0 || yi < 0 || xi >= w || yi >= h {
+                return None;
+            }
+            sum += image.get_pixel(xi as u32, yi as u32)[0] as Real;
+        }
+        Some(sum / 5.0)
+    };
+    // Out to 12 hole radii each way (the default piston's runs are 4.3 and 6.4 radii).
+    let reach = (12.0 * r).ceil() as usize;
+    let profile = |sign: Real| -> Vec<Real> {
+        (0..reach).map_while(|i| sample(sign * (1.5 * r + i as Real))).collect::<Vec<_>>()
+    };
+    let (ahead, behind) = (profile(1.0), profile(-1.0));
+    if ahead.len() < 8 || behind.len() < 8 {
+        return None;
+    }
+    let skirt = {
+        let mut near: Vec<Real> = ahead[..4].iter().chain(&behind[..4]).copied().collect();
+        near.sort_by(Real::total_cmp);
+        (near[3] + near[4]) / 2.0
+    };
+    let dark = ahead.iter().chain(&behind).copied().fold(Real::INFINITY, Real::min);
+    if skirt - dark < 20.0 {
+        return None;
+    }
+    let threshold = dark + 0.8 * (skirt - dark);
+    // The run: until three samples in a row fall below the threshold.
+    let run = |p: &[Real]| p.windows(3).position(|q| q.iter().all(|&v| v < threshold)).map(|i| i as Real + 1.5 * r);
+    let (ra, rb) = (run(&ahead)?, run(&behind)?);
+    if (ra - rb).abs() < 0.08 * (ra + rb) {
+        return None;
+    }
+    let toward = if ra < rb { axis_angle } else { axis_angle + std::f64::consts::PI };
+    Some((toward + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI)
+}
+
 /// Largest change of the box-smoothed image over four pixels that counts as shading.
 const MAX_SHADING_STEP: Real = 12.0;
 
@@ -286,4 +347,68 @@ fn axis_from_shading(image: &GrayImage, hole: &Ellipse) -> Option<Real> {
     // The dominant gradient direction, and the axis perpendicular to it.
     let gradient = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     Some((gradient + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI))
+}
+
+/// A piston's place on the belt, from its detection and the camera's calibration over the
+/// belt (the belt frame has z up, the belt at z = 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonOnBelt {
+    /// Which way it faces.
+    pub facing: Facing,
+    /// Centre of its footprint on the belt (x, y), metres.
+    pub position: [Real; 2],
+    /// Lying: its axis's direction on the belt from the open end to the crown, radians from
+    /// the belt's +x; `None` when the image did not tell the ends apart.
+    pub crown_angle: Option<Real>,
+    /// Lying: its axis as a line on the belt, radians in [0, π).
+    pub axis_line: Option<Real>,
+}
+
+/// Where the ray through `pixel` meets the horizontal plane at `height` above the belt
+/// (`t_belt_cam` maps camera coordinates to belt coordinates); `None` for a ray that does
+/// not reach it.
+pub fn belt_point(camera: &CameraIntrinsics, t_belt_cam: &Pose, pixel: &Point2, height: Real) -> Option<Point3> {
+    let p = camera.unproject(pixel, 1.0)?;
+    let o = t_belt_cam.translation.vector;
+    let d = t_belt_cam.rotation * p.coords;
+    if d.z.abs() < 1e-12 {
+        return None;
+    }
+    let t = (height - o.z) / d.z;
+    (t > 0.0).then(|| Point3::from(o + d * t))
+}
+
+/// The piston's place on the belt: a piston facing up from its open end's rim (at its height
+/// above the belt); a lying one from its pin hole, on the skirt's top 2·R above the belt,
+/// its footprint centre `height / 2 − pin_hole_height` from the hole towards the crown.
+pub fn on_belt(
+    d: &PistonDetection,
+    camera: &CameraIntrinsics,
+    t_belt_cam: &Pose,
+    radius: Real,
+    height: Real,
+    pin_hole_height: Real,
+) -> Option<PistonOnBelt> {
+    match d.facing {
+        Facing::Up => {
+            let p = belt_point(camera, t_belt_cam, &d.center, height)?;
+            Some(PistonOnBelt { facing: d.facing, position: [p.x, p.y], crown_angle: None, axis_line: None })
+        }
+        Facing::Forward => {
+            let hole = belt_point(camera, t_belt_cam, &d.center, 2.0 * radius)?;
+            let toward = |angle: Real| -> Option<Real> {
+                let q = Point2::new(d.center.x + 20.0 * angle.cos(), d.center.y + 20.0 * angle.sin());
+                let b = belt_point(camera, t_belt_cam, &q, 2.0 * radius)?;
+                Some((b.y - hole.y).atan2(b.x - hole.x))
+            };
+            let axis_line = d.axis_angle.and_then(toward).map(|a| a.rem_euclid(std::f64::consts::PI));
+            let crown_angle = d.crown_angle.and_then(toward);
+            let shift = height / 2.0 - pin_hole_height;
+            let position = match crown_angle {
+                Some(a) => [hole.x + shift * a.cos(), hole.y + shift * a.sin()],
+                None => [hole.x, hole.y],
+            };
+            Some(PistonOnBelt { facing: d.facing, position, crown_angle, axis_line })
+        }
+    }
 }

@@ -9,7 +9,7 @@
 use binpick_core::{Ellipse, Real};
 use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions, EllipseTruth};
 use binpick_vision::eval::{match_ellipses, MatchCounts};
-use binpick_vision::pistons::{classify_pistons, Facing, PistonModel, PistonOptions};
+use binpick_vision::pistons::{classify_pistons, on_belt, Facing, PistonModel, PistonOptions};
 use binpick_vision::{detect_ellipses, DetectOptions};
 
 fn counts(e: &EllipseTruth) -> bool {
@@ -79,6 +79,8 @@ fn pistons_are_told_apart_and_lying_axes_found() {
     for model in [Some(model), None] {
         let (mut right, mut total, mut extra) = (0, 0, 0);
         let mut axis_errors = Vec::new();
+        let (mut lying, mut crown_right, mut crown_wrong) = (0, 0, 0);
+        let (mut place_errors, mut belt_axis_errors) = (Vec::new(), Vec::new());
         for seed in 0..4 {
             let s = scene(700 + seed);
             let found = detect_ellipses(&s.image, &DetectOptions::default()).unwrap();
@@ -100,11 +102,40 @@ fn pistons_are_told_apart_and_lying_axes_found() {
                 used[i] = true;
                 if d.facing.as_str() == t.facing {
                     right += 1;
+                    // Its place on the belt.
+                    let m = s.truth.t_world_cam;
+                    let t_belt_cam = binpick_core::Pose::from_parts(
+                        binpick_core::Translation3::new(m[0][3], m[1][3], m[2][3]),
+                        binpick_core::UnitQuaternion::from_matrix(&binpick_core::Matrix3::new(
+                            m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+                        )),
+                    );
+                    let b = on_belt(d, &s.camera, &t_belt_cam, p.radius, p.height, p.pin_hole_height).unwrap();
+                    let known = b.facing == Facing::Up || b.crown_angle.is_some();
+                    if known {
+                        let err = (b.position[0] - t.belt_position[0]).hypot(b.position[1] - t.belt_position[1]);
+                        place_errors.push(err * 1e3);
+                    }
+                    if let (Some(c), Some(w)) = (b.crown_angle, t.axis_angle) {
+                        let e = (c - w + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+                        belt_axis_errors.push(e.abs().to_degrees());
+                    }
                 }
                 if let (Facing::Forward, Some(angle), Some(world)) = (d.facing, d.axis_angle, t.axis_angle) {
                     // The camera looks down with image y = −world y: image angle = −world angle.
                     let diff = (angle + world).rem_euclid(std::f64::consts::PI);
                     axis_errors.push(diff.min(std::f64::consts::PI - diff).to_degrees());
+                    // Which end is the crown.
+                    lying += 1;
+                    if let Some(c) = d.crown_angle {
+                        let e =
+                            (c + world + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+                        if e.abs() < std::f64::consts::FRAC_PI_2 {
+                            crown_right += 1;
+                        } else {
+                            crown_wrong += 1;
+                        }
+                    }
                 }
             }
             for (d, _) in pistons.iter().zip(&used).filter(|(_, u)| !**u) {
@@ -132,5 +163,21 @@ fn pistons_are_told_apart_and_lying_axes_found() {
         assert!(right as Real >= 0.9 * total as Real, "{right} of {total}");
         assert!(extra <= 4, "{extra} pistons that are not there");
         assert!(axis_errors.len() >= 12 && worst < 10.0, "axis errors {axis_errors:?}");
+        eprintln!("crown end: {crown_right} right, {crown_wrong} wrong, of {lying} lying");
+        let worst_place = place_errors.iter().copied().fold(0.0, f64::max);
+        let worst_axis = belt_axis_errors.iter().copied().fold(0.0, f64::max);
+        eprintln!(
+            "on the belt: {} placed, worst {worst_place:.2} mm; crown direction worst {worst_axis:.1}°",
+            place_errors.len()
+        );
+        // Sub-millimetre for most; a rim half hidden by a bar shifts its ellipse by millimetres.
+        place_errors.sort_by(f64::total_cmp);
+        assert!(place_errors.len() >= 25 && worst_place < 6.0, "{place_errors:?}");
+        assert!(place_errors[place_errors.len() / 2] < 0.5, "{place_errors:?}");
+        assert!(worst_axis < 8.0, "{belt_axis_errors:?}");
+        assert!(
+            crown_wrong == 0 && crown_right as Real >= 0.9 * lying as Real,
+            "crown: {crown_right} right, {crown_wrong} wrong of {lying}"
+        );
     }
 }
