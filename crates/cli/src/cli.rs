@@ -38,6 +38,39 @@ pub enum Command {
     /// Match shapes in images.
     #[command(subcommand)]
     Match(MatchCommand),
+    /// Pistons on a belt: pushes that stand lying ones up, stretch grasps.
+    #[command(subcommand)]
+    Piston(PistonCommand),
+}
+
+/// The `binpick piston` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum PistonCommand {
+    /// The actions for every piston in a belt image: stretch grasp, or push then stretch grasp.
+    Plan(PistonPlanArgs),
+}
+
+/// Arguments of `binpick piston plan`.
+#[derive(Debug, clap::Args)]
+pub struct PistonPlanArgs {
+    /// The image of the belt, seen from straight above.
+    pub image: PathBuf,
+    /// The camera (camera.json).
+    #[arg(long, value_name = "camera.json")]
+    pub camera: PathBuf,
+    /// The piston, its mass, friction and gripper (piston.toml); binpick's defaults if not given.
+    #[arg(long, value_name = "piston.toml")]
+    pub piston: Option<PathBuf>,
+    /// Distance from the camera to the belt, metres: the camera looks straight down, image x
+    /// along the belt's x, image y against its y.
+    #[arg(long, default_value_t = 0.8, value_name = "METRES")]
+    pub belt_distance: f64,
+    /// Print the plans as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the image with each piston's plan drawn.
+    #[arg(long, value_name = "OUT.png")]
+    pub overlay: Option<PathBuf>,
 }
 
 /// The `binpick match` subcommands.
@@ -308,6 +341,35 @@ pub enum SimCommand {
     Puzzle(SimPuzzleArgs),
     /// Eye-in-hand servoing trials: a Puma 560 with a flange camera picks a part off a table.
     Servo(SimServoArgs),
+    /// Piston pick cycles on a simulated belt: image, detection, plans, pushes in physics, picks.
+    PistonCycle(SimPistonCycleArgs),
+}
+
+/// Arguments of `binpick sim piston-cycle`.
+#[derive(Debug, clap::Args)]
+pub struct SimPistonCycleArgs {
+    /// Pistons per scene.
+    #[arg(long, default_value_t = 6)]
+    pub pistons: usize,
+    /// How many of them lie on their side (facing forwards).
+    #[arg(long, default_value_t = 3)]
+    pub facing_forward: usize,
+    /// Number of scenes (scene i uses seed + i).
+    #[arg(long, default_value_t = 1)]
+    pub scenes: u64,
+    /// Seed of the first scene.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The piston, its mass, friction and gripper (piston.toml); binpick's defaults if not given.
+    #[arg(long, value_name = "piston.toml")]
+    pub piston: Option<PathBuf>,
+    /// Write report.json, summary.txt and the first image of a scene with its plans drawn (the
+    /// first scene and each that left a piston behind) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `binpick sim servo`.

@@ -150,6 +150,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
                 cavity_radius: p.cavity_radius,
                 pin_hole_radius: p.pin_hole_radius,
                 height: p.height,
+                pin_hole_height: p.pin_hole_height,
             };
             model.validate().map_err(|e| bad_input(anyhow::anyhow!("--belt-distance: {e}")))?;
             Some(model)

@@ -8,6 +8,7 @@ mod grasp;
 mod info;
 mod locate;
 mod pieces;
+mod piston;
 mod robot;
 mod sim;
 
@@ -58,6 +59,8 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Robot(cli::RobotCommand::Fk(a)) => robot::run_fk(&a),
         cli::Command::Robot(cli::RobotCommand::Ik(a)) => robot::run_ik(&a),
         cli::Command::Match(cli::MatchCommand::Pieces(a)) => pieces::run(&a),
+        cli::Command::Piston(cli::PistonCommand::Plan(a)) => piston::run_plan(&a),
+        cli::Command::Sim(cli::SimCommand::PistonCycle(a)) => piston::run_cycle(&a),
     }
 }
 

@@ -26,7 +26,7 @@ fn classify(e: SimError) -> anyhow::Error {
     }
 }
 
-fn progress(len: usize, prefix: &'static str) -> ProgressBar {
+pub(crate) fn progress(len: usize, prefix: &'static str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, {eta} left")

@@ -660,6 +660,46 @@ impl PistonSpec {
     }
 }
 
+/// A piston's footprint on the belt: a disc (standing) or a rectangle (lying).
+fn footprint_distance(spec: &PistonSpec, p: &BeltPiston, q: [Real; 2]) -> Real {
+    let (dx, dy) = (q[0] - p.position[0], q[1] - p.position[1]);
+    match (p.facing_up, p.axis_angle) {
+        (false, Some(a)) => {
+            // Along and across the axis: a rectangle height × 2R.
+            let (c, s) = (a.cos(), a.sin());
+            let (u, v) = ((dx * c + dy * s).abs() - spec.height / 2.0, (-dx * s + dy * c).abs() - spec.radius);
+            let outside = (u.max(0.0)).hypot(v.max(0.0));
+            if outside > 0.0 {
+                outside
+            } else {
+                u.max(v)
+            }
+        }
+        _ => dx.hypot(dy) - spec.radius,
+    }
+}
+
+/// Whether the push `push` of one piston would run into another of `others`: the pins'
+/// path from their start to where the piston will stand, and the standing piston's disc,
+/// with a margin, against the others' footprints.
+pub fn push_blocked(spec: &PistonSpec, push: &PushPlan, others: &[BeltPiston], margin: Real) -> bool {
+    let start = push.waypoints[1].position;
+    let end = push.standing_position;
+    let pin_reach = spec.gripper.spread_min / 2.0 + spec.gripper.pin_diameter / 2.0;
+    others.iter().any(|o| {
+        // The standing piston.
+        if footprint_distance(spec, o, end) < spec.radius + margin {
+            return true;
+        }
+        // The pins on their way.
+        (0..=20).any(|k| {
+            let t = k as Real / 20.0;
+            let q = [start[0] + (end[0] - start[0]) * t, start[1] + (end[1] - start[1]) * t];
+            footprint_distance(spec, o, q) < pin_reach + margin
+        })
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -748,6 +788,12 @@ mod tests {
         let weak = PistonSpec { gripper: PinGripper { max_force: 1.0, ..p.gripper }, ..p };
         assert!(weak.plan(&up, &o).is_err());
         assert!(PistonSpec { cavity_radius: 0.05, ..p }.validate().is_err());
+        // A piston standing where this one would land blocks the push; one behind it does not.
+        let PistonAction::PushThenStretchGrasp { push, .. } = p.plan(&lying, &o).unwrap() else { unreachable!() };
+        let at = |x: [Real; 2]| BeltPiston { position: x, facing_up: true, axis_angle: None };
+        assert!(push_blocked(&p, &push, &[at(push.standing_position)], 0.005));
+        let behind = [0.1 - 0.2 * 0.5f64.cos(), -0.05 - 0.2 * 0.5f64.sin()];
+        assert!(!push_blocked(&p, &push, &[at(behind)], 0.005));
         assert!(PistonSpec { mass: Real::NAN, ..p }.validate().is_err());
     }
 }

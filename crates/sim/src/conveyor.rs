@@ -234,20 +234,10 @@ fn occluder_bars(o: &ConveyorOptions, placed: &[(Pose, bool)]) -> Result<Vec<(bi
     Ok(out)
 }
 
-/// Makes a conveyor scene.
-///
-/// # Errors
-/// [`SimError::InvalidParameter`] for zero pistons, more facing forwards than pistons, bad
-/// image parameters, or pistons that do not fit in view.
-pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
+/// The checks every conveyor render needs.
+fn check(o: &ConveyorOptions) -> Result<()> {
     o.piston.validate()?;
     o.camera.validate()?;
-    if o.pistons == 0 {
-        return Err(SimError::param("pistons", 0.0, "must be >= 1"));
-    }
-    if o.facing_forward > o.pistons {
-        return Err(SimError::param("facing_forward", o.facing_forward as Real, "cannot exceed the number of pistons"));
-    }
     for (name, v) in [("noise_sigma", o.noise_sigma), ("blur_sigma", o.blur_sigma)] {
         if !(v.is_finite() && (0.0..=50.0).contains(&v)) {
             return Err(SimError::param(name, v, "must be in [0, 50]"));
@@ -256,9 +246,50 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
     if !(o.camera_height > o.piston.height * 2.0 && o.camera_height.is_finite()) {
         return Err(SimError::param("camera_height", o.camera_height, "must be well above the pistons"));
     }
-    let p = &o.piston;
+    Ok(())
+}
+
+/// Makes a conveyor scene.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for zero pistons, more facing forwards than pistons, bad
+/// image parameters, or pistons that do not fit in view.
+pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
+    if o.pistons == 0 {
+        return Err(SimError::param("pistons", 0.0, "must be >= 1"));
+    }
+    if o.facing_forward > o.pistons {
+        return Err(SimError::param("facing_forward", o.facing_forward as Real, "cannot exceed the number of pistons"));
+    }
+    check(o)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed);
     let placed = place(o, &mut rng)?;
+    render_placed(o, &placed, rng)
+}
+
+/// Renders the belt with pistons at `poses` (`T_world_piston`, e.g. after some were pushed
+/// or picked): the camera, lighting and noise of `o` (its seed; `o.pistons` and
+/// `o.facing_forward` are not used). A piston whose axis is nearer horizontal than vertical
+/// shows its pin hole.
+///
+/// # Errors
+/// As [`make_conveyor_scene`]; no pistons.
+pub fn render_conveyor(o: &ConveyorOptions, poses: &[Pose]) -> Result<ConveyorScene> {
+    if poses.is_empty() {
+        return Err(SimError::param("pistons", 0.0, "must be >= 1"));
+    }
+    let placed: Vec<(Pose, bool)> =
+        poses.iter().map(|p| (*p, (p.rotation * Vector3::z()).z.abs() < 0.5f64.sqrt())).collect();
+    check(o)?;
+    render_placed(o, &placed, rand_chacha::ChaCha8Rng::seed_from_u64(o.seed ^ 0x7265_6e64_6572))
+}
+
+fn render_placed(
+    o: &ConveyorOptions,
+    placed: &[(Pose, bool)],
+    mut rng: rand_chacha::ChaCha8Rng,
+) -> Result<ConveyorScene> {
+    let p = &o.piston;
     let t_world_cam = camera_above(o.camera_height);
     let t_cam_world = t_world_cam.inverse();
     let mesh = piston(p)?;
@@ -269,7 +300,7 @@ pub fn make_conveyor_scene(o: &ConveyorOptions) -> Result<ConveyorScene> {
         .map(|(i, (pose, _))| RenderItem { mesh: &mesh, pose: t_cam_world * pose, id: i as u32 })
         .collect();
     items.push(RenderItem { mesh: &belt, pose: t_cam_world, id: BELT_INSTANCE });
-    let bars = occluder_bars(o, &placed)?;
+    let bars = occluder_bars(o, placed)?;
     for (k, (mesh, pose)) in bars.iter().enumerate() {
         items.push(RenderItem { mesh, pose: t_cam_world * pose, id: OCCLUDER_INSTANCE - k as u32 });
     }

@@ -105,6 +105,9 @@ impl std::fmt::Debug for Belt {
     }
 }
 
+/// Angular and linear damping of the pistons, 1/s (see [`Belt::new`]).
+pub const ROLLING_DAMPING: Real = 1.0;
+
 /// Number of slabs of the skirt.
 const SKIRT_SLABS: usize = 32;
 
@@ -125,6 +128,17 @@ impl Belt {
                 return Err(SimError::param(name, v, "must be finite and > 0"));
             }
         }
+        let (world, dt) = Self::empty_world(body);
+        let mut belt = Belt { world, pistons: Vec::new(), body: *body, dt };
+        for pose in poses {
+            let h = belt.insert_piston(pose);
+            belt.pistons.push(Some(h));
+        }
+        Ok(belt)
+    }
+
+    /// A world with gravity and the belt.
+    fn empty_world(body: &PistonBody) -> (PhysicsWorld, Real) {
         let mut world = PhysicsWorld::new();
         world.gravity = RVector::new(0.0, 0.0, -9.81);
         let dt = 1.0 / 480.0;
@@ -139,12 +153,7 @@ impl Belt {
                 .friction(body.friction),
             Some(ground),
         );
-        let mut belt = Belt { world, pistons: Vec::new(), body: *body, dt };
-        for pose in poses {
-            let h = belt.insert_piston(pose);
-            belt.pistons.push(Some(h));
-        }
-        Ok(belt)
+        (world, dt)
     }
 
     fn insert_piston(&mut self, pose: &Pose) -> RigidBodyHandle {
@@ -156,7 +165,14 @@ impl Belt {
             DVec3::new(b.inertia_transverse, b.inertia_transverse, b.inertia_axial),
         );
         let h = self.world.insert_body(
-            RigidBodyBuilder::dynamic().pose(to_rapier(pose)).additional_mass_properties(mp).can_sleep(false),
+            RigidBodyBuilder::dynamic()
+                .pose(to_rapier(pose))
+                .additional_mass_properties(mp)
+                // Rapier has no rolling resistance: without a little damping a lying piston
+                // that is knocked rolls across the belt for as long as the simulation runs.
+                .angular_damping(ROLLING_DAMPING)
+                .linear_damping(ROLLING_DAMPING)
+                .can_sleep(false),
         );
         // Rapier's cylinders run along y: turn them onto the piston's z.
         let along_z = |z: Real| {
@@ -295,14 +311,10 @@ impl Belt {
                 last = x;
             }
         }
-        // The pins stop pushing and go limp (stopped, free along the push line, no force)
-        // while everything settles: a piston still turning upright pushes them aside instead of
-        // bouncing off them. Then they are lifted away.
-        {
-            let b = &mut self.world.bodies[pin_body];
-            b.reset_forces(true);
-            b.set_linvel(RVector::ZERO, true);
-        }
+        // The pins stop pushing and are lifted out at once (taken out of the world): held
+        // still they would be in the way of a piston still turning upright, which bounces off
+        // them; left free, it would knock them across the belt.
+        self.world.remove_body_with_colliders(pin_body, true);
         for k in 1..=(settle / self.dt).ceil() as usize {
             self.world.step();
             if k % sample_every == 0 {
@@ -310,27 +322,44 @@ impl Belt {
             }
         }
         time += settle;
-        self.world.remove_body_with_colliders(pin_body, true);
         self.settle(0.2);
         time += 0.2;
         self.reframe(&from_push);
         Ok(PushResult { travel, stalled, time, samples })
     }
 
-    /// Moves every piston by `t` (a turn about the belt's normal), velocities included.
+    /// Moves every piston by `t` (a turn about the belt's normal), velocities included, into
+    /// a new world: teleporting bodies in place would leave the contact solver's cached
+    /// impulses pointing the old way, which kicks resting pistons.
     fn reframe(&mut self, t: &Pose) {
-        for h in self.pistons.iter().flatten() {
-            let b = &mut self.world.bodies[*h];
-            let pose = *t * from_rapier(b.position());
-            let (v, w) = (b.linvel(), b.angvel());
-            let turn = |x: RVector| {
-                let r = t.rotation * Vector3::new(x.x, x.y, x.z);
-                RVector::new(r.x, r.y, r.z)
-            };
-            b.set_position(to_rapier(&pose), true);
-            b.set_linvel(turn(v), true);
-            b.set_angvel(turn(w), true);
-        }
+        let states: Vec<Option<(Pose, RVector, RVector)>> = self
+            .pistons
+            .iter()
+            .map(|h| {
+                h.map(|h| {
+                    let b = &self.world.bodies[h];
+                    let turn = |x: RVector| {
+                        let r = t.rotation * Vector3::new(x.x, x.y, x.z);
+                        RVector::new(r.x, r.y, r.z)
+                    };
+                    (*t * from_rapier(b.position()), turn(b.linvel()), turn(b.angvel()))
+                })
+            })
+            .collect();
+        let (world, _) = Self::empty_world(&self.body);
+        self.world = world;
+        self.pistons = states
+            .into_iter()
+            .map(|s| {
+                s.map(|(pose, v, w)| {
+                    let h = self.insert_piston(&pose);
+                    let b = &mut self.world.bodies[h];
+                    b.set_linvel(v, true);
+                    b.set_angvel(w, true);
+                    h
+                })
+            })
+            .collect();
     }
 }
 

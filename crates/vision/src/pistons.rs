@@ -60,6 +60,9 @@ pub struct PistonModel {
     pub pin_hole_radius: Real,
     /// Height of a piston standing on its crown (open end to crown).
     pub height: Real,
+    /// Height of the pin-hole axis above the open end (which end is the crown, when only one
+    /// end of a lying piston is in the image).
+    pub pin_hole_height: Real,
 }
 
 impl PistonModel {
@@ -171,7 +174,11 @@ pub fn classify_pistons(image: &GrayImage, detections: &[Detection], options: &P
         let Some(facing) = facing else { continue };
         let ellipse = outer.ellipse;
         let axis_angle = (facing == Facing::Forward).then(|| axis_from_shading(image, &ellipse)).flatten();
-        let crown_angle = axis_angle.and_then(|a| crown_direction(image, &ellipse, a));
+        // Distances from the pin hole to the crown and to the open end, in hole radii.
+        let ends = options
+            .model
+            .map(|m| ((m.height - m.pin_hole_height) / m.pin_hole_radius, m.pin_hole_height / m.pin_hole_radius));
+        let crown_angle = axis_angle.and_then(|a| crown_direction(image, &ellipse, a, ends));
         out.push(PistonDetection {
             facing,
             center: ellipse.center(),
@@ -251,10 +258,18 @@ fn by_clusters(objects: &[(&Detection, Option<&Detection>)]) -> Vec<Option<Facin
 /// skirt is brightest and seen at one depth, averaged over 5 pixels across; a run ends where
 /// the brightness falls below four fifths of the way from the darkest level beyond to the
 /// skirt's (an end face seen obliquely, lit from the side, stays below that).
+/// When the image edge cuts one run and `ends` gives the distances from the hole to the
+/// crown and to the open end (in hole radii), the other run alone decides: it ends within
+/// 15 % of one of them.
 /// Returns the image direction from the open end to the crown, radians in (−π, π], or `None`
 /// when the runs differ by less than 8 % (a piston with its pin in the middle, or a profile
 /// cut by another object).
-pub fn crown_direction(image: &GrayImage, hole: &Ellipse, axis_angle: Real) -> Option<Real> {
+pub fn crown_direction(
+    image: &GrayImage,
+    hole: &Ellipse,
+    axis_angle: Real,
+    ends: Option<(Real, Real)>,
+) -> Option<Real> {
     let (w, h) = (image.width() as i64, image.height() as i64);
     let r = (hole.a + hole.b) / 2.0;
     let (dx, dy) = (axis_angle.cos(), axis_angle.sin());
@@ -277,7 +292,7 @@ pub fn crown_direction(image: &GrayImage, hole: &Ellipse, axis_angle: Real) -> O
         (0..reach).map_while(|i| sample(sign * (1.5 * r + i as Real))).collect::<Vec<_>>()
     };
     let (ahead, behind) = (profile(1.0), profile(-1.0));
-    if ahead.len() < 8 || behind.len() < 8 {
+    if ahead.len() < 4 || behind.len() < 4 {
         return None;
     }
     let skirt = {
@@ -292,11 +307,34 @@ pub fn crown_direction(image: &GrayImage, hole: &Ellipse, axis_angle: Real) -> O
     let threshold = dark + 0.8 * (skirt - dark);
     // The run: until three samples in a row fall below the threshold.
     let run = |p: &[Real]| p.windows(3).position(|q| q.iter().all(|&v| v < threshold)).map(|i| i as Real + 1.5 * r);
-    let (ra, rb) = (run(&ahead)?, run(&behind)?);
-    if (ra - rb).abs() < 0.08 * (ra + rb) {
-        return None;
-    }
-    let toward = if ra < rb { axis_angle } else { axis_angle + std::f64::consts::PI };
+    let toward = match (run(&ahead), run(&behind), ends) {
+        (Some(ra), Some(rb), _) => {
+            if (ra - rb).abs() < 0.08 * (ra + rb) {
+                return None;
+            }
+            if ra < rb {
+                axis_angle
+            } else {
+                axis_angle + std::f64::consts::PI
+            }
+        }
+        // One run leaves the image: the other one's length tells which end it reaches.
+        (Some(one), None, Some((crown, open))) | (None, Some(one), Some((crown, open))) => {
+            let near = |d: Real| (one / r - d).abs() < 0.15 * d;
+            let ahead_ran = run(&ahead).is_some();
+            let reaches_crown = match (near(crown), near(open)) {
+                (true, false) => true,
+                (false, true) => false,
+                _ => return None,
+            };
+            if reaches_crown == ahead_ran {
+                axis_angle
+            } else {
+                axis_angle + std::f64::consts::PI
+            }
+        }
+        _ => return None,
+    };
     Some((toward + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI)
 }
 

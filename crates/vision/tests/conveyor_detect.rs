@@ -75,6 +75,7 @@ fn pistons_are_told_apart_and_lying_axes_found() {
         cavity_radius: p.cavity_radius,
         pin_hole_radius: p.pin_hole_radius,
         height: p.height,
+        pin_hole_height: p.pin_hole_height,
     };
     for model in [Some(model), None] {
         let (mut right, mut total, mut extra) = (0, 0, 0);
