@@ -636,3 +636,86 @@ fn sim_servo_grasps_the_part() {
     let out = binpick().args(["sim", "servo", "--trials", "0"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn piston_plan_places_every_piston_and_plans_pushes_towards_the_crown() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick()
+        .args(["sim", "conveyor", "--pistons", "6", "--facing-forward", "3", "--seed", "21", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("truth.json")).unwrap()).unwrap();
+    let overlay = dir.path().join("plan.png");
+    let out = binpick()
+        .args(["piston", "plan", "--json", "--camera"])
+        .arg(dir.path().join("camera.json"))
+        .arg("--piston")
+        .arg(dir.path().join("piston.toml"))
+        .arg("--overlay")
+        .arg(&overlay)
+        .arg(dir.path().join("image.png"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let plans = v["pistons"].as_array().unwrap();
+    assert_eq!(plans.len(), 6, "{plans:?}");
+    for t in truth["pistons"].as_array().unwrap() {
+        let (tx, ty) = (t["belt_position"][0].as_f64().unwrap(), t["belt_position"][1].as_f64().unwrap());
+        let p = plans
+            .iter()
+            .find(|p| (p["position"][0].as_f64().unwrap() - tx).hypot(p["position"][1].as_f64().unwrap() - ty) < 0.005)
+            .unwrap_or_else(|| panic!("no plan within 5 mm of the piston at ({tx}, {ty}): {plans:?}"));
+        if t["facing"] == "up" {
+            assert_eq!(p["action"], "stretch_grasp", "{p}");
+        } else {
+            assert_eq!(p["action"], "push_then_stretch_grasp", "{p}");
+            // The push runs along the axis towards the crown, with a force in its window.
+            let a = t["axis_angle"].as_f64().unwrap();
+            let d = &p["push"]["direction"];
+            assert!(d[0].as_f64().unwrap() * a.cos() + d[1].as_f64().unwrap() * a.sin() > 0.99, "{p}");
+            let f = p["push"]["force"].as_f64().unwrap();
+            let w = &p["push"]["window"];
+            assert!(f > w["lower"].as_f64().unwrap() && f < w["upper"].as_f64().unwrap());
+        }
+    }
+    assert!(v["plan_ms"].as_f64().unwrap() < 10.0);
+    assert_eq!(binpick_io::image::read_rgb8(&overlay).unwrap().width(), 1024);
+    // Bad input: a missing image, a piston file with a bad value, an absurd belt distance.
+    let run = |args: &[&str]| binpick().args(args).output().unwrap();
+    let cam = dir.path().join("camera.json");
+    let cam = cam.to_str().unwrap();
+    let out = run(&["piston", "plan", "--camera", cam, "/nonexistent.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "radius = 0.042\nheight = 0.07\ncrown_height = 0.012\ncrown_step = 0.0015\ncavity_radius = 0.05\ncavity_depth = 0.055\npin_hole_radius = 0.011\npin_hole_height = 0.042\n").unwrap();
+    let img = dir.path().join("image.png");
+    let out = run(&["piston", "plan", "--camera", cam, "--piston", bad.to_str().unwrap(), img.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cavity_radius"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run(&["piston", "plan", "--camera", cam, "--belt-distance", "-1", img.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn sim_piston_cycle_picks_the_pistons_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = binpick()
+        .args(["sim", "piston-cycle", "--scenes", "2", "--seed", "1000", "--json", "--report"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["pistons"], 12);
+    assert!(v["picked"].as_u64().unwrap() >= 11, "{v}");
+    assert!(v["pushes_upright"].as_u64().unwrap() >= 5, "{v}");
+    for f in ["report.json", "summary.txt", "scene-1000.png"] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+    let out = binpick().args(["sim", "piston-cycle", "--pistons", "3", "--facing-forward", "4"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
