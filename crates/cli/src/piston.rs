@@ -24,7 +24,6 @@ use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec, 
 const PUSH_MARGIN: Real = 0.01;
 use binpick_sim::conveyor::{make_conveyor_scene, render_conveyor, ConveyorOptions};
 use binpick_sim::push::{tilt_from_upright, Belt, Pins, PistonBody, PushCommand};
-use binpick_sim::shapes::PistonParams;
 use binpick_vision::pistons::{
     classify_pistons, on_belt, Facing, PistonDetection, PistonModel, PistonOnBelt, PistonOptions,
 };
@@ -47,21 +46,6 @@ fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
         None => bad_input(e),
     })?;
     Ok(spec)
-}
-
-/// The simulator's piston for a spec.
-fn shape(spec: &PistonSpec) -> PistonParams {
-    PistonParams {
-        radius: spec.radius,
-        height: spec.height,
-        crown_height: spec.crown_height,
-        crown_step: spec.crown_step,
-        cavity_radius: spec.cavity_radius,
-        cavity_depth: spec.cavity_depth,
-        pin_hole_radius: spec.pin_hole_radius,
-        pin_hole_height: spec.pin_hole_height,
-        ..PistonParams::default()
-    }
 }
 
 /// The camera looking straight down from `distance` above the belt, image x along the belt's
@@ -337,16 +321,8 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.report {
         binpick_io::write::create_dir_all(dir).map_err(anyhow::Error::new)?;
     }
-    let mp = spec.mass_properties();
-    let body = PistonBody {
-        shape: shape(&spec),
-        mass: spec.mass,
-        com_z: mp.com_z,
-        inertia_axial: mp.inertia_axial,
-        inertia_transverse: mp.inertia_transverse,
-        friction: spec.friction,
-    };
-    let pins = Pins { radius: spec.gripper.pin_diameter / 2.0, spread: spec.gripper.spread_min };
+    let body = PistonBody::from_spec(&spec);
+    let pins = Pins::closed(&spec);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
     let bar = crate::sim::progress(a.scenes as usize, "sim piston-cycle");
     let mut reports = Vec::new();

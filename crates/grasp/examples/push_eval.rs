@@ -12,33 +12,10 @@
 //!    μ·G, orange the paper's bounds).
 use binpick_grasp::piston::{PistonSpec, PushOptions};
 use binpick_sim::push::{lying_pose, pivot_slip, push_outcome, Belt, Pins, PistonBody, PushCommand, PushOutcome};
-use binpick_sim::shapes::PistonParams;
 use rand::{RngExt, SeedableRng};
 
 fn body(spec: &PistonSpec, mass: f64, friction: f64) -> PistonBody {
-    let mp = PistonSpec { mass, ..*spec }.mass_properties();
-    PistonBody {
-        shape: shape(spec),
-        mass,
-        com_z: mp.com_z,
-        inertia_axial: mp.inertia_axial,
-        inertia_transverse: mp.inertia_transverse,
-        friction,
-    }
-}
-
-fn shape(spec: &PistonSpec) -> PistonParams {
-    PistonParams {
-        radius: spec.radius,
-        height: spec.height,
-        crown_height: spec.crown_height,
-        crown_step: spec.crown_step,
-        cavity_radius: spec.cavity_radius,
-        cavity_depth: spec.cavity_depth,
-        pin_hole_radius: spec.pin_hole_radius,
-        pin_hole_height: spec.pin_hole_height,
-        ..PistonParams::default()
-    }
+    PistonBody::from_spec(&PistonSpec { mass, friction, ..*spec })
 }
 
 /// Plans a push from the estimate and runs it on the true piston.
@@ -57,7 +34,7 @@ fn trial(
     let pose = lying_pose(&truth.shape, centre, yaw);
     let mut belt = Belt::new(truth, &[pose]).expect("valid piston");
     let start = plan.waypoints[1].position;
-    let pins = Pins { radius: spec.gripper.pin_diameter / 2.0, spread: spec.gripper.spread_min };
+    let pins = Pins::closed(spec);
     let cmd = PushCommand {
         start: binpick_core::Point3::new(start[0], start[1], start[2]),
         direction: binpick_core::Vector3::from(plan.direction),

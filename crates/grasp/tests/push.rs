@@ -2,27 +2,14 @@
 use binpick_core::{Point3, Vector3};
 use binpick_grasp::piston::{PistonSpec, PushOptions};
 use binpick_sim::push::{lying_pose, push_outcome, Belt, Pins, PistonBody, PushCommand, PushOutcome};
-use binpick_sim::shapes::PistonParams;
-
-fn body(spec: &PistonSpec) -> PistonBody {
-    let mp = spec.mass_properties();
-    PistonBody {
-        shape: PistonParams { pin_hole_height: spec.pin_hole_height, ..PistonParams::default() },
-        mass: spec.mass,
-        com_z: mp.com_z,
-        inertia_axial: mp.inertia_axial,
-        inertia_transverse: mp.inertia_transverse,
-        friction: spec.friction,
-    }
-}
 
 /// Plans with `plan_spec`, pushes the piston described by `truth` with `force` (or the plan's).
 fn push(plan_spec: &PistonSpec, truth: &PistonSpec, centre: [f64; 2], yaw: f64, force: Option<f64>) -> PushOutcome {
     let plan = plan_spec.plan_push(centre, yaw, &PushOptions::default()).unwrap();
-    let b = body(truth);
+    let b = PistonBody::from_spec(truth);
     let mut belt = Belt::new(&b, &[lying_pose(&b.shape, centre, yaw)]).unwrap();
     let s = plan.waypoints[1].position;
-    let pins = Pins { radius: plan_spec.gripper.pin_diameter / 2.0, spread: plan_spec.gripper.spread_min };
+    let pins = Pins::closed(plan_spec);
     let cmd = PushCommand {
         start: Point3::new(s[0], s[1], s[2]),
         direction: Vector3::from(plan.direction),

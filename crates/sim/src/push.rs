@@ -44,6 +44,21 @@ pub struct PistonBody {
     pub friction: Real,
 }
 
+impl PistonBody {
+    /// The body of a planned piston: its shape, exact mass properties and belt friction.
+    pub fn from_spec(spec: &binpick_grasp::PistonSpec) -> PistonBody {
+        let mp = spec.mass_properties();
+        PistonBody {
+            shape: PistonParams::from_spec(spec),
+            mass: spec.mass,
+            com_z: mp.com_z,
+            inertia_axial: mp.inertia_axial,
+            inertia_transverse: mp.inertia_transverse,
+            friction: spec.friction,
+        }
+    }
+}
+
 /// The two pins.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pins {
@@ -51,6 +66,13 @@ pub struct Pins {
     pub radius: Real,
     /// Distance between their centres, metres.
     pub spread: Real,
+}
+
+impl Pins {
+    /// The pins of a planned piston's gripper, closed.
+    pub fn closed(spec: &binpick_grasp::PistonSpec) -> Pins {
+        Pins { radius: spec.gripper.pin_diameter / 2.0, spread: spec.gripper.spread_min }
+    }
 }
 
 /// One push: the pins' tips' midpoint starts at `start` (belt frame) and is driven with

@@ -62,6 +62,22 @@ impl Default for PistonParams {
 }
 
 impl PistonParams {
+    /// The shape of a planned piston (`binpick_grasp::PistonSpec`), with the default
+    /// tessellation.
+    pub fn from_spec(spec: &binpick_grasp::PistonSpec) -> PistonParams {
+        PistonParams {
+            radius: spec.radius,
+            height: spec.height,
+            crown_height: spec.crown_height,
+            crown_step: spec.crown_step,
+            cavity_radius: spec.cavity_radius,
+            cavity_depth: spec.cavity_depth,
+            pin_hole_radius: spec.pin_hole_radius,
+            pin_hole_height: spec.pin_hole_height,
+            ..PistonParams::default()
+        }
+    }
+
     /// Checks that every size is positive and the parts fit inside each other.
     ///
     /// # Errors
