@@ -7,7 +7,8 @@
 //! (`binpick_sim::push`), each followed by its grasp where the piston should now stand → a
 //! new image of the belt as the round left it → the next round for whatever is left (a
 //! piston that landed off the planned place, one the first image missed), at most four
-//! rounds. A grasp succeeds when the pins, closed, go into
+//! rounds. The stages and rounds run on the hybrid automaton
+//! `binpick_control::automaton::piston_cycle_task`; each scene's report lists its switches. A grasp succeeds when the pins, closed, go into
 //! the true cavity of a piston standing on its crown with their clearance, and the plan's
 //! spreading force holds the weight by friction with the gripper's margin (a kinematic check:
 //! the spreading and lifting are not simulated in rapier).
@@ -17,8 +18,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
+use binpick_control::automaton::{piston_cycle_task, Automaton};
 use binpick_core::{CameraIntrinsics, Matrix3, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
 use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec, PushOptions, StretchPlan};
+
+/// Rounds of perceive, grasp, push and look again, at most.
+const MAX_ROUNDS: usize = 4;
 
 /// Free space a push needs around its path and landing place, metres.
 const PUSH_MARGIN: Real = 0.01;
@@ -298,6 +303,8 @@ struct SceneReport {
     plan_ms: Vec<Real>,
     /// Pushes put off to a later round because a neighbour was in the way.
     deferred: usize,
+    /// The cycle automaton's mode switches.
+    modes: Vec<String>,
     /// Pistons left on the belt and why.
     left: Vec<String>,
 }
@@ -350,87 +357,122 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
             detect_ms: Vec::new(),
             plan_ms: Vec::new(),
             deferred: 0,
+            modes: Vec::new(),
             left: Vec::new(),
         };
         let mut image = scene.image.clone();
         let mut first_overlay = None;
-        // Set once a round could do nothing but put off blocked pushes, and in the last.
-        let mut force_blocked = false;
-        for round in 0..4 {
-            force_blocked |= round == 3;
-            report.rounds = round + 1;
-            let p = perceive(&image, &mut detector, &scene.camera, &t_belt_cam, &spec)?;
-            report.detect_ms.push(p.detect_s * 1e3);
-            report.plan_ms.push(p.plan_s * 1e3);
-            if round == 0 && a.report.is_some() {
-                first_overlay = Some(draw(&image, &p, &scene.camera, &t_belt_cam));
-            }
-            let mut acted = false;
-            // What the cell believes is on the belt: grasps first, then the pushes whose way
-            // is clear of what is left (a blocked push waits for a later round, unless it is
-            // the last or nothing else could be done).
-            let mut present: Vec<Option<BeltPiston>> = p.pistons.iter().map(|q| q.belt).collect();
-            for (i, q) in p.pistons.iter().enumerate() {
-                if let Some(PistonAction::StretchGrasp { grasp }) = &q.action {
-                    if let Some(j) = grasp_hits(&spec, grasp, &belt.poses()) {
-                        belt.remove(j);
-                        report.picked += 1;
-                        acted = true;
-                        present[i] = None;
+        // The cycle runs on the hybrid automaton (binpick_control::automaton::piston_cycle_task).
+        let mut cycle = Automaton::new(&piston_cycle_task()).map_err(anyhow::Error::new)?;
+        let clock = Instant::now();
+        let mut perceived: Option<Perceived> = None;
+        // What the cell believes is on the belt (by index into the last image's pistons).
+        let mut present: Vec<Option<BeltPiston>> = Vec::new();
+        let (mut round, mut progress, mut deferred, mut forced) = (0usize, 0usize, 0usize, false);
+        loop {
+            match cycle.law() {
+                "perceive_and_plan" => {
+                    let p = perceive(&image, &mut detector, &scene.camera, &t_belt_cam, &spec)?;
+                    report.detect_ms.push(p.detect_s * 1e3);
+                    report.plan_ms.push(p.plan_s * 1e3);
+                    if round == 0 && a.report.is_some() {
+                        first_overlay = Some(draw(&image, &p, &scene.camera, &t_belt_cam));
+                    }
+                    present = p.pistons.iter().map(|q| q.belt).collect();
+                    (progress, deferred) = (0, 0);
+                    perceived = Some(p);
+                }
+                "stretch_grasp_standing" => {
+                    let pistons = perceived.as_ref().map_or(&[][..], |p| &p.pistons[..]);
+                    for (i, q) in pistons.iter().enumerate() {
+                        if let Some(PistonAction::StretchGrasp { grasp }) = &q.action {
+                            if let Some(j) = grasp_hits(&spec, grasp, &belt.poses()) {
+                                belt.remove(j);
+                                report.picked += 1;
+                                progress += 1;
+                                present[i] = None;
+                            }
+                        }
                     }
                 }
-            }
-            for (i, q) in p.pistons.iter().enumerate() {
-                let Some(PistonAction::PushThenStretchGrasp { push, grasp }) = &q.action else { continue };
-                let others: Vec<BeltPiston> =
-                    present.iter().enumerate().filter(|(j, _)| *j != i).filter_map(|(_, b)| *b).collect();
-                if !force_blocked && push_blocked(&spec, push, &others, PUSH_MARGIN) {
-                    report.deferred += 1;
-                    continue;
+                "push_then_grasp" => {
+                    // The pushes whose way is clear of what is left; a blocked one waits for a
+                    // later round unless this round is forced.
+                    let pistons = perceived.as_ref().map_or(&[][..], |p| &p.pistons[..]);
+                    for (i, q) in pistons.iter().enumerate() {
+                        let Some(PistonAction::PushThenStretchGrasp { push, grasp }) = &q.action else { continue };
+                        let others: Vec<BeltPiston> =
+                            present.iter().enumerate().filter(|(j, _)| *j != i).filter_map(|(_, b)| *b).collect();
+                        if !forced && push_blocked(&spec, push, &others, PUSH_MARGIN) {
+                            report.deferred += 1;
+                            deferred += 1;
+                            continue;
+                        }
+                        let s = push.waypoints[1].position;
+                        let cmd = PushCommand {
+                            start: Point3::new(s[0], s[1], s[2]),
+                            direction: Vector3::from(push.direction),
+                            force: push.force,
+                            stroke: push.stroke,
+                        };
+                        let before = belt.poses();
+                        let r = belt.push(&pins, &cmd, 1.0).map_err(anyhow::Error::new)?;
+                        let after = belt.poses();
+                        // The pushed piston: the one whose footprint was nearest the plan's.
+                        let pushed = nearest(&before, q.position, spec.height);
+                        let tilt = pushed.and_then(|j| after[j]).map(|p| tilt_from_upright(&p));
+                        report.pushes.push(PushRecord {
+                            round: round + 1,
+                            force: push.force,
+                            window: [push.window.lower, push.window.upper],
+                            travel: r.travel,
+                            stalled: r.stalled,
+                            tilt,
+                            upright: tilt.is_some_and(|t| t < 5f64.to_radians()),
+                        });
+                        progress += 1;
+                        // The pins stand where the piston's axis should now be: the grasp.
+                        present[i] =
+                            Some(BeltPiston { position: push.standing_position, facing_up: true, axis_angle: None });
+                        if let Some(j) = grasp_hits(&spec, grasp, &after) {
+                            belt.remove(j);
+                            report.picked += 1;
+                            present[i] = None;
+                        }
+                    }
                 }
-                let s = push.waypoints[1].position;
-                let cmd = PushCommand {
-                    start: Point3::new(s[0], s[1], s[2]),
-                    direction: Vector3::from(push.direction),
-                    force: push.force,
-                    stroke: push.stroke,
-                };
-                let before = belt.poses();
-                let r = belt.push(&pins, &cmd, 1.0).map_err(anyhow::Error::new)?;
-                let after = belt.poses();
-                // The pushed piston: the one whose footprint was nearest the plan's.
-                let pushed = nearest(&before, q.position, spec.height);
-                let tilt = pushed.and_then(|j| after[j]).map(|p| tilt_from_upright(&p));
-                report.pushes.push(PushRecord {
-                    round: round + 1,
-                    force: push.force,
-                    window: [push.window.lower, push.window.upper],
-                    travel: r.travel,
-                    stalled: r.stalled,
-                    tilt,
-                    upright: tilt.is_some_and(|t| t < 5f64.to_radians()),
-                });
-                acted = true;
-                // The pins stand where the piston's axis should now be: the grasp.
-                present[i] = Some(BeltPiston { position: push.standing_position, facing_up: true, axis_angle: None });
-                if let Some(j) = grasp_hits(&spec, grasp, &after) {
-                    belt.remove(j);
-                    report.picked += 1;
-                    present[i] = None;
+                "render_and_count" => {
+                    let remaining: Vec<Pose> = belt.poses().into_iter().flatten().collect();
+                    if !remaining.is_empty() {
+                        image = render_conveyor(&o, &remaining).map_err(anyhow::Error::new)?.image;
+                    }
+                }
+                _ => break,
+            }
+            let planned = perceived.as_ref().map_or(0, |p| p.pistons.iter().filter(|q| q.action.is_some()).count());
+            let signals: std::collections::BTreeMap<String, Real> = [
+                ("planned", planned as Real),
+                ("remaining", belt.poses().iter().flatten().count() as Real),
+                ("stage_done", 1.0),
+                ("rounds_done", (round + 1) as Real),
+                ("max_rounds", MAX_ROUNDS as Real),
+                ("progress", progress as Real),
+                ("deferred", deferred as Real),
+                ("forced", if forced { 1.0 } else { 0.0 }),
+            ]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
+            if let Some(switch) = cycle.step(clock.elapsed().as_secs_f64(), &signals).map_err(anyhow::Error::new)? {
+                if switch.to == "perceive" {
+                    round += 1;
+                    // A round that only put off blocked pushes, and the last, push regardless.
+                    forced = progress == 0 || round + 1 >= MAX_ROUNDS;
                 }
             }
-            let remaining: Vec<Pose> = belt.poses().into_iter().flatten().collect();
-            if remaining.is_empty() {
-                break;
-            }
-            if !acted {
-                if force_blocked || report.deferred == 0 {
-                    break;
-                }
-                force_blocked = true;
-            }
-            image = render_conveyor(&o, &remaining).map_err(anyhow::Error::new)?.image;
         }
+        report.rounds = round + 1;
+        report.modes = cycle.trace().iter().map(|s| format!("{:.3}s {} -> {}", s.time, s.from, s.to)).collect();
         for p in belt.poses().into_iter().flatten() {
             let t = tilt_from_upright(&p).to_degrees();
             let c = p * Point3::new(0.0, 0.0, spec.height / 2.0);

@@ -437,6 +437,54 @@ pub fn servoing_task() -> AutomatonSpec {
     }
 }
 
+/// The piston cell's pick cycle as an automaton: perceive the belt and plan, grasp the
+/// pistons standing, push the lying ones up (each followed by its grasp), look again, and
+/// repeat for what is left.
+///
+/// Signals: `planned` (pistons with a plan in the last image), `remaining` (pistons still on
+/// the belt), `stage_done` (1 once the current stage has run), `rounds_done`, `max_rounds`,
+/// `progress` (pistons picked or pushed in the round), `deferred` (pushes it put off because a
+/// neighbour was in the way) and `forced` (1 when the round pushed those too). A round that
+/// did nothing but put off pushes is followed by one that pushes regardless; a round that did
+/// nothing otherwise gives up.
+pub fn piston_cycle_task() -> AutomatonSpec {
+    let m = |name: &str, law: &str| ModeSpec { name: name.into(), law: law.into() };
+    let t = |from: &str, to: &str, kind, guard: &str| TransitionSpec {
+        from: from.into(),
+        to: to.into(),
+        kind,
+        guard: guard.into(),
+        resets: BTreeMap::new(),
+    };
+    use TransitionKind::{Data, Task};
+    AutomatonSpec {
+        initial: "perceive".into(),
+        modes: vec![
+            m("perceive", "perceive_and_plan"),
+            m("grasp_standing", "stretch_grasp_standing"),
+            m("push", "push_then_grasp"),
+            m("look_again", "render_and_count"),
+            m("done", "hold"),
+            m("give_up", "hold"),
+        ],
+        transitions: vec![
+            t("perceive", "done", Task, "remaining == 0"),
+            t("perceive", "give_up", Data, "planned == 0"),
+            t("perceive", "grasp_standing", Task, "stage_done > 0"),
+            t("grasp_standing", "push", Task, "stage_done > 0"),
+            t("push", "look_again", Task, "stage_done > 0"),
+            t("look_again", "done", Task, "remaining == 0"),
+            t(
+                "look_again",
+                "give_up",
+                Task,
+                "rounds_done >= max_rounds || (progress == 0 && (forced > 0 || deferred == 0))",
+            ),
+            t("look_again", "perceive", Task, "remaining > 0"),
+        ],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,6 +512,37 @@ mod tests {
         assert!(Expr::parse("a $ b").is_err());
         assert!(Expr::parse("(a > 1").is_err());
         assert!(Expr::parse("nobody").unwrap().eval(&look).is_err());
+    }
+
+    #[test]
+    fn the_piston_cycle_repeats_until_the_belt_is_empty_or_nothing_helps() {
+        let mut a = Automaton::new(&piston_cycle_task()).unwrap();
+        let go = |a: &mut Automaton, t: f64, planned: f64, remaining: f64, rounds: f64, progress: f64, forced: f64| {
+            let s = sig(&[
+                ("planned", planned),
+                ("remaining", remaining),
+                ("stage_done", 1.0),
+                ("rounds_done", rounds),
+                ("max_rounds", 4.0),
+                ("progress", progress),
+                ("forced", forced),
+                ("deferred", 1.0),
+            ]);
+            a.step(t, &s).unwrap();
+            a.mode().to_string()
+        };
+        assert_eq!(go(&mut a, 0.0, 6.0, 6.0, 0.0, 0.0, 0.0), "grasp_standing");
+        assert_eq!(go(&mut a, 1.0, 6.0, 3.0, 0.0, 3.0, 0.0), "push");
+        assert_eq!(go(&mut a, 2.0, 6.0, 1.0, 0.0, 5.0, 0.0), "look_again");
+        assert_eq!(go(&mut a, 3.0, 6.0, 1.0, 1.0, 5.0, 0.0), "perceive");
+        // A round that did nothing, forced: give up.
+        go(&mut a, 4.0, 1.0, 1.0, 1.0, 0.0, 1.0);
+        go(&mut a, 5.0, 1.0, 1.0, 1.0, 0.0, 1.0);
+        assert_eq!(go(&mut a, 6.0, 1.0, 1.0, 1.0, 0.0, 1.0), "look_again");
+        assert_eq!(go(&mut a, 7.0, 1.0, 1.0, 2.0, 0.0, 1.0), "give_up");
+        // An empty belt ends the cycle.
+        let mut b = Automaton::new(&piston_cycle_task()).unwrap();
+        assert_eq!(go(&mut b, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), "done");
     }
 
     #[test]
