@@ -1,0 +1,532 @@
+//! The robot protocol: what a robot controller and the cell say to each other, as fixed-size
+//! big-endian int32 frames (for controllers) or JSON lines (for PCs). The message table is
+//! docs/protocol.md.
+//!
+//! # Frames
+//! Every frame is [`FRAME_WORDS`] big-endian int32 words (64 bytes):
+//!
+//! | word | meaning |
+//! |---|---|
+//! | 0 | magic `0x42504B31` ("BPK1") |
+//! | 1 | frame length in words (16) |
+//! | 2 | message type ([`MessageType`]); a response has bit 15 set |
+//! | 3 | sequence number, chosen by the client, echoed by the response |
+//! | 4 | status ([`Status`]): 0 in a request |
+//! | 5–14 | payload, by message type |
+//! | 15 | checksum: the wrapping sum of words 0–14 |
+//!
+//! Poses travel in the robot base frame as x, y, z in micrometres and the fixed-axis angles
+//! roll, pitch, yaw (R = Rz(yaw)·Ry(pitch)·Rx(roll)) in micro-degrees: six words.
+//!
+//! [`FrameReader`] cuts frames from a byte stream: bytes that do not start a frame (garbage,
+//! a frame cut short and followed by another) are skipped up to the next magic word and
+//! reported once as [`FrameError::BadMagic`]; a frame whose length word is not 16 is skipped
+//! whole when it claims at most [`MAX_SKIP_WORDS`] words, else the reader resynchronises on
+//! the next magic word; a frame whose checksum does not match (a frame cut short and run into
+//! the next) is reported as [`FrameError::BadChecksum`] and the reader resynchronises after
+//! its magic word, so that the frame it ran into is still read.
+
+use binpick_core::{Pose, Real, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+/// Words in a frame.
+pub const FRAME_WORDS: usize = 16;
+/// Bytes in a frame.
+pub const FRAME_BYTES: usize = FRAME_WORDS * 4;
+/// The magic word, "BPK1".
+pub const MAGIC: i32 = 0x4250_4B31;
+/// The bit that marks a response's message type.
+pub const RESPONSE_BIT: i32 = 0x8000;
+/// Payload words.
+pub const PAYLOAD_WORDS: usize = FRAME_WORDS - 6;
+/// The longest foreign frame the reader skips whole, words (1 MiB).
+pub const MAX_SKIP_WORDS: i32 = 1 << 18;
+
+/// Message types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MessageType {
+    /// Are you there? Payload: a token, echoed.
+    Ping = 1,
+    /// The cell's state. Response: state, objects waiting, picks succeeded, picks failed.
+    Status = 2,
+    /// Take an image or scan and find the objects. Response: objects found, capture id.
+    Capture = 3,
+    /// The best object not yet handed out. Response: object id, pose (6 words), score ×1e6.
+    NextObject = 4,
+    /// A grasp for an object. Request: object id. Response: object id, grasp pose (6 words),
+    /// gripper opening (µm), approach distance (µm).
+    Grasp = 5,
+    /// The outcome of a pick. Request: object id, 1 picked / 0 failed.
+    Report = 6,
+    /// Choose the part and the gripper by index. Request: part, gripper.
+    Select = 7,
+}
+
+impl MessageType {
+    /// The type of a type word (the response bit cleared).
+    pub fn from_word(w: i32) -> Option<MessageType> {
+        Some(match w & !RESPONSE_BIT {
+            1 => MessageType::Ping,
+            2 => MessageType::Status,
+            3 => MessageType::Capture,
+            4 => MessageType::NextObject,
+            5 => MessageType::Grasp,
+            6 => MessageType::Report,
+            7 => MessageType::Select,
+            _ => return None,
+        })
+    }
+}
+
+/// Status codes of a response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Done.
+    Ok = 0,
+    /// The frame did not start with the magic word.
+    BadMagic = 1,
+    /// The message type is not known.
+    UnknownType = 2,
+    /// The frame's length word is not 16.
+    BadLength = 3,
+    /// A payload value is out of range (an object id that was never handed out, a result
+    /// other than 0 or 1, an index with nothing behind it).
+    BadPayload = 4,
+    /// No object is waiting.
+    NoObject = 5,
+    /// The request took longer than the cell's limit.
+    Timeout = 6,
+    /// Another client's request holds the resource (a capture in progress).
+    Busy = 7,
+    /// The cell failed (the message says what, in the logs).
+    Internal = 8,
+    /// The object was already reported.
+    AlreadyReported = 9,
+    /// The frame's checksum does not match its words.
+    BadChecksum = 10,
+}
+
+impl Status {
+    /// The status of a status word.
+    pub fn from_word(w: i32) -> Option<Status> {
+        Some(match w {
+            0 => Status::Ok,
+            1 => Status::BadMagic,
+            2 => Status::UnknownType,
+            3 => Status::BadLength,
+            4 => Status::BadPayload,
+            5 => Status::NoObject,
+            6 => Status::Timeout,
+            7 => Status::Busy,
+            8 => Status::Internal,
+            9 => Status::AlreadyReported,
+            10 => Status::BadChecksum,
+            _ => return None,
+        })
+    }
+}
+
+/// A decoded frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame {
+    /// The type word as sent (a response has [`RESPONSE_BIT`] set).
+    pub kind: i32,
+    /// Sequence number.
+    pub seq: i32,
+    /// Status word.
+    pub status: i32,
+    /// Payload.
+    pub payload: [i32; PAYLOAD_WORDS],
+}
+
+impl Frame {
+    /// A frame of `kind` with `payload` (the rest zero).
+    pub fn new(kind: i32, seq: i32, status: Status, payload: &[i32]) -> Frame {
+        let mut p = [0; PAYLOAD_WORDS];
+        for (d, s) in p.iter_mut().zip(payload) {
+            *d = *s;
+        }
+        Frame { kind, seq, status: status as i32, payload: p }
+    }
+
+    /// The 64 bytes.
+    pub fn encode(&self) -> [u8; FRAME_BYTES] {
+        let mut words = [0i32; FRAME_WORDS];
+        words[0] = MAGIC;
+        words[1] = FRAME_WORDS as i32;
+        words[2] = self.kind;
+        words[3] = self.seq;
+        words[4] = self.status;
+        words[5..FRAME_WORDS - 1].copy_from_slice(&self.payload);
+        words[FRAME_WORDS - 1] = checksum(&words[..FRAME_WORDS - 1]);
+        let mut out = [0u8; FRAME_BYTES];
+        for (k, w) in words.iter().enumerate() {
+            out[4 * k..4 * k + 4].copy_from_slice(&w.to_be_bytes());
+        }
+        out
+    }
+}
+
+/// The wrapping sum of the words.
+pub fn checksum(words: &[i32]) -> i32 {
+    words.iter().fold(0i32, |a, w| a.wrapping_add(*w))
+}
+
+/// What is wrong with the bytes of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FrameError {
+    /// Bytes that did not start with the magic word were skipped.
+    #[error("{skipped} bytes without the magic word 0x42504B31 skipped")]
+    BadMagic {
+        /// How many.
+        skipped: usize,
+    },
+    /// A frame's length word is not 16.
+    #[error("a frame of length {words} words (binpick's frames are 16)")]
+    BadLength {
+        /// The length word.
+        words: i32,
+    },
+    /// A frame's checksum does not match its words.
+    #[error("a frame whose checksum does not match (cut short, or corrupted)")]
+    BadChecksum,
+}
+
+impl FrameError {
+    /// The status a response to this error carries.
+    pub fn status(&self) -> Status {
+        match self {
+            FrameError::BadMagic { .. } => Status::BadMagic,
+            FrameError::BadLength { .. } => Status::BadLength,
+            FrameError::BadChecksum => Status::BadChecksum,
+        }
+    }
+}
+
+/// Cuts frames out of a byte stream (module docs).
+#[derive(Debug, Default, Clone)]
+pub struct FrameReader {
+    buf: Vec<u8>,
+    /// Bytes of a foreign frame still to be skipped.
+    skip: usize,
+}
+
+impl FrameReader {
+    /// An empty reader.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Appends received bytes.
+    pub fn push(&mut self, bytes: &[u8]) {
+        let drop = self.skip.min(bytes.len());
+        self.skip -= drop;
+        self.buf.extend_from_slice(&bytes[drop..]);
+    }
+
+    /// Bytes held that do not yet make a frame.
+    pub fn pending(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// The next frame, an error for bytes skipped, or `None` when more bytes are needed.
+    pub fn next_frame(&mut self) -> Option<Result<Frame, FrameError>> {
+        if self.buf.len() < 4 {
+            return None;
+        }
+        let word = |b: &[u8], k: usize| i32::from_be_bytes([b[4 * k], b[4 * k + 1], b[4 * k + 2], b[4 * k + 3]]);
+        if word(&self.buf, 0) != MAGIC {
+            // Skip to the next magic word (or keep the last 3 bytes, which may start one).
+            let magic = MAGIC.to_be_bytes();
+            let at = self.buf.windows(4).position(|w| w == magic).unwrap_or(self.buf.len().saturating_sub(3));
+            if at == 0 {
+                return None;
+            }
+            self.buf.drain(..at);
+            return Some(Err(FrameError::BadMagic { skipped: at }));
+        }
+        if self.buf.len() < 8 {
+            return None;
+        }
+        let words = word(&self.buf, 1);
+        if words != FRAME_WORDS as i32 {
+            if (2..=MAX_SKIP_WORDS).contains(&words) {
+                // A frame of another length: skip it whole, what has arrived and what will.
+                let total = words as usize * 4;
+                let here = total.min(self.buf.len());
+                self.buf.drain(..here);
+                self.skip += total - here;
+                let drop = self.skip.min(self.buf.len());
+                self.buf.drain(..drop);
+                self.skip -= drop;
+            } else {
+                // Nonsense: drop the magic word and resynchronise.
+                self.buf.drain(..4);
+            }
+            return Some(Err(FrameError::BadLength { words }));
+        }
+        if self.buf.len() < FRAME_BYTES {
+            return None;
+        }
+        let words: Vec<i32> = (0..FRAME_WORDS).map(|k| word(&self.buf, k)).collect();
+        if checksum(&words[..FRAME_WORDS - 1]) != words[FRAME_WORDS - 1] {
+            self.buf.drain(..4);
+            return Some(Err(FrameError::BadChecksum));
+        }
+        let mut payload = [0; PAYLOAD_WORDS];
+        payload.copy_from_slice(&words[5..FRAME_WORDS - 1]);
+        let f = Frame { kind: word(&self.buf, 2), seq: word(&self.buf, 3), status: word(&self.buf, 4), payload };
+        self.buf.drain(..FRAME_BYTES);
+        Some(Ok(f))
+    }
+}
+
+/// A pose as six fixed-point words: x, y, z in µm; roll, pitch, yaw in µdeg.
+///
+/// # Errors
+/// A position beyond ±2,147 m or a non-finite value.
+pub fn pose_to_words(p: &Pose) -> Result<[i32; 6], &'static str> {
+    let t = p.translation.vector;
+    let (roll, pitch, yaw) = p.rotation.euler_angles();
+    let mut out = [0; 6];
+    for (k, v) in
+        [t.x * 1e6, t.y * 1e6, t.z * 1e6, roll.to_degrees() * 1e6, pitch.to_degrees() * 1e6, yaw.to_degrees() * 1e6]
+            .into_iter()
+            .enumerate()
+    {
+        if !v.is_finite() || v.abs() > i32::MAX as Real {
+            return Err("a pose beyond the protocol's range (±2,147 m) or not finite");
+        }
+        out[k] = v.round() as i32;
+    }
+    Ok(out)
+}
+
+/// The pose of six fixed-point words ([`pose_to_words`]).
+pub fn pose_from_words(w: &[i32]) -> Pose {
+    let v = |k: usize| w.get(k).copied().unwrap_or(0) as Real;
+    let deg = |k: usize| (v(k) * 1e-6).to_radians();
+    Pose::from_parts(
+        Translation3::new(v(0) * 1e-6, v(1) * 1e-6, v(2) * 1e-6),
+        UnitQuaternion::from_euler_angles(deg(3), deg(4), deg(5)),
+    )
+}
+
+/// A request, whichever encoding it came in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case")]
+pub enum Request {
+    /// Are you there?
+    Ping {
+        /// Echoed.
+        #[serde(default)]
+        token: i32,
+    },
+    /// The cell's state.
+    Status,
+    /// Take an image or scan and find the objects.
+    Capture,
+    /// The best object not yet handed out.
+    NextObject,
+    /// A grasp for an object.
+    Grasp {
+        /// Its id.
+        object: i32,
+    },
+    /// The outcome of a pick.
+    Report {
+        /// Its id.
+        object: i32,
+        /// Picked or not.
+        success: bool,
+    },
+    /// Choose the part and the gripper.
+    Select {
+        /// Part index.
+        part: i32,
+        /// Gripper index.
+        gripper: i32,
+    },
+}
+
+/// A JSON request line: `{"id": 7, "cmd": "grasp", "object": 3}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JsonRequest {
+    /// Chosen by the client, echoed by the response.
+    #[serde(default)]
+    pub id: i64,
+    /// The request.
+    #[serde(flatten)]
+    pub request: Request,
+}
+
+impl Request {
+    /// The request in a frame; the status to answer with when it is not one.
+    ///
+    /// # Errors
+    /// [`Status::UnknownType`], [`Status::BadPayload`] (a report's result other than 0 or 1).
+    pub fn from_frame(f: &Frame) -> Result<Request, Status> {
+        let p = &f.payload;
+        if f.kind & RESPONSE_BIT != 0 {
+            return Err(Status::UnknownType);
+        }
+        Ok(match MessageType::from_word(f.kind).ok_or(Status::UnknownType)? {
+            MessageType::Ping => Request::Ping { token: p[0] },
+            MessageType::Status => Request::Status,
+            MessageType::Capture => Request::Capture,
+            MessageType::NextObject => Request::NextObject,
+            MessageType::Grasp => Request::Grasp { object: p[0] },
+            MessageType::Report => match p[1] {
+                0 | 1 => Request::Report { object: p[0], success: p[1] == 1 },
+                _ => return Err(Status::BadPayload),
+            },
+            MessageType::Select => Request::Select { part: p[0], gripper: p[1] },
+        })
+    }
+
+    /// Its message type.
+    pub fn kind(&self) -> MessageType {
+        match self {
+            Request::Ping { .. } => MessageType::Ping,
+            Request::Status => MessageType::Status,
+            Request::Capture => MessageType::Capture,
+            Request::NextObject => MessageType::NextObject,
+            Request::Grasp { .. } => MessageType::Grasp,
+            Request::Report { .. } => MessageType::Report,
+            Request::Select { .. } => MessageType::Select,
+        }
+    }
+
+    /// The request as a frame.
+    pub fn to_frame(&self, seq: i32) -> Frame {
+        let payload: Vec<i32> = match *self {
+            Request::Ping { token } => vec![token],
+            Request::Grasp { object } => vec![object],
+            Request::Report { object, success } => vec![object, success as i32],
+            Request::Select { part, gripper } => vec![part, gripper],
+            _ => vec![],
+        };
+        Frame::new(self.kind() as i32, seq, Status::Ok, &payload)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn frames(n: usize) -> Vec<Frame> {
+        (0..n)
+            .map(|k| {
+                let r = [
+                    Request::Ping { token: k as i32 },
+                    Request::NextObject,
+                    Request::Grasp { object: 3 },
+                    Request::Report { object: 3, success: true },
+                    Request::Select { part: 1, gripper: 2 },
+                ][k % 5];
+                r.to_frame(k as i32)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn frames_round_trip_byte_by_byte() {
+        let mut reader = FrameReader::new();
+        let sent = frames(7);
+        let bytes: Vec<u8> = sent.iter().flat_map(|f| f.encode()).collect();
+        let mut got = Vec::new();
+        for b in bytes {
+            reader.push(&[b]);
+            while let Some(f) = reader.next_frame() {
+                got.push(f.unwrap());
+            }
+        }
+        assert_eq!(got, sent);
+        assert_eq!(reader.pending(), 0);
+        for f in &got {
+            let r = Request::from_frame(f).unwrap();
+            assert_eq!(r.to_frame(f.seq), *f);
+        }
+    }
+
+    #[test]
+    fn garbage_and_foreign_lengths_are_reported_and_skipped() {
+        let mut reader = FrameReader::new();
+        let good = Request::Status.to_frame(9);
+        let mut bytes = b"hello robot".to_vec();
+        bytes.extend_from_slice(&good.encode());
+        // A frame that says it is 20 words long.
+        let mut long = good.encode().to_vec();
+        long[4..8].copy_from_slice(&20i32.to_be_bytes());
+        long.extend_from_slice(&[0u8; 16]);
+        bytes.extend_from_slice(&long);
+        // One truncated frame followed by a whole one.
+        bytes.extend_from_slice(&good.encode()[..30]);
+        bytes.extend_from_slice(&good.encode());
+        reader.push(&bytes);
+        let mut out = Vec::new();
+        while let Some(f) = reader.next_frame() {
+            out.push(f);
+        }
+        assert_eq!(out[0], Err(FrameError::BadMagic { skipped: 11 }));
+        assert_eq!(out[1], Ok(good));
+        assert_eq!(out[2], Err(FrameError::BadLength { words: 20 }));
+        // The truncated frame runs into the next: its checksum fails, and the next is read.
+        assert_eq!(out[3], Err(FrameError::BadChecksum));
+        assert_eq!(out.last(), Some(&Ok(good)));
+        assert!(out[3..out.len() - 1].iter().all(|r| r.is_err()));
+        // A report with a result of 2 and an unknown type are refused with their status.
+        let bad = Frame::new(MessageType::Report as i32, 1, Status::Ok, &[3, 2]);
+        assert_eq!(Request::from_frame(&bad), Err(Status::BadPayload));
+        assert_eq!(Request::from_frame(&Frame::new(99, 1, Status::Ok, &[])), Err(Status::UnknownType));
+    }
+
+    #[test]
+    fn json_requests_parse() {
+        let r: JsonRequest = serde_json::from_str(r#"{"id": 7, "cmd": "grasp", "object": 3}"#).unwrap();
+        assert_eq!(r, JsonRequest { id: 7, request: Request::Grasp { object: 3 } });
+        let r: JsonRequest = serde_json::from_str(r#"{"cmd": "ping"}"#).unwrap();
+        assert_eq!(r.request, Request::Ping { token: 0 });
+        assert!(serde_json::from_str::<JsonRequest>(r#"{"cmd": "fly"}"#).is_err());
+        assert!(serde_json::from_str::<JsonRequest>(r#"{"cmd": "grasp"}"#).is_err());
+    }
+
+    proptest! {
+        /// Any bytes: no panic, and every whole frame sent after them comes out.
+        #[test]
+        fn the_decoder_survives_any_bytes(noise in proptest::collection::vec(any::<u8>(), 0..300), split in 1usize..70) {
+            let mut reader = FrameReader::new();
+            let sent = frames(3);
+            let mut bytes = noise.clone();
+            for f in &sent {
+                bytes.extend_from_slice(&f.encode());
+            }
+            let mut got = Vec::new();
+            for chunk in bytes.chunks(split) {
+                reader.push(chunk);
+                while let Some(f) = reader.next_frame() {
+                    if let Ok(f) = f {
+                        got.push(f);
+                    }
+                }
+            }
+            let tail: Vec<Frame> = got.iter().rev().take(3).rev().copied().collect();
+            prop_assert_eq!(tail, sent);
+        }
+
+        #[test]
+        fn poses_round_trip_to_a_micrometre_and_a_microdegree(
+            x in -2.0f64..2.0, y in -2.0f64..2.0, z in -2.0f64..2.0,
+            r in -3.1f64..3.1, p in -1.5f64..1.5, w in -3.1f64..3.1,
+        ) {
+            let pose = Pose::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, w));
+            let back = pose_from_words(&pose_to_words(&pose).unwrap());
+            prop_assert!((back.translation.vector - pose.translation.vector).norm() < 1e-6);
+            prop_assert!((back.rotation.inverse() * pose.rotation).angle() < 3e-8);
+        }
+    }
+}
