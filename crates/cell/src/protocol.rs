@@ -64,18 +64,20 @@ pub enum MessageType {
 }
 
 impl MessageType {
+    /// Every message type.
+    pub const ALL: [MessageType; 7] = [
+        MessageType::Ping,
+        MessageType::Status,
+        MessageType::Capture,
+        MessageType::NextObject,
+        MessageType::Grasp,
+        MessageType::Report,
+        MessageType::Select,
+    ];
+
     /// The type of a type word (the response bit cleared).
     pub fn from_word(w: i32) -> Option<MessageType> {
-        Some(match w & !RESPONSE_BIT {
-            1 => MessageType::Ping,
-            2 => MessageType::Status,
-            3 => MessageType::Capture,
-            4 => MessageType::NextObject,
-            5 => MessageType::Grasp,
-            6 => MessageType::Report,
-            7 => MessageType::Select,
-            _ => return None,
-        })
+        Self::ALL.into_iter().find(|t| *t as i32 == w & !RESPONSE_BIT)
     }
 }
 
@@ -109,22 +111,24 @@ pub enum Status {
 }
 
 impl Status {
+    /// Every status.
+    pub const ALL: [Status; 11] = [
+        Status::Ok,
+        Status::BadMagic,
+        Status::UnknownType,
+        Status::BadLength,
+        Status::BadPayload,
+        Status::NoObject,
+        Status::Timeout,
+        Status::Busy,
+        Status::Internal,
+        Status::AlreadyReported,
+        Status::BadChecksum,
+    ];
+
     /// The status of a status word.
     pub fn from_word(w: i32) -> Option<Status> {
-        Some(match w {
-            0 => Status::Ok,
-            1 => Status::BadMagic,
-            2 => Status::UnknownType,
-            3 => Status::BadLength,
-            4 => Status::BadPayload,
-            5 => Status::NoObject,
-            6 => Status::Timeout,
-            7 => Status::Busy,
-            8 => Status::Internal,
-            9 => Status::AlreadyReported,
-            10 => Status::BadChecksum,
-            _ => return None,
-        })
+        Self::ALL.into_iter().find(|s| *s as i32 == w)
     }
 }
 
@@ -483,6 +487,11 @@ mod tests {
         let bad = Frame::new(MessageType::Report as i32, 1, Status::Ok, &[3, 2]);
         assert_eq!(Request::from_frame(&bad), Err(Status::BadPayload));
         assert_eq!(Request::from_frame(&Frame::new(99, 1, Status::Ok, &[])), Err(Status::UnknownType));
+        for t in MessageType::ALL {
+            assert_eq!(MessageType::from_word(t as i32 | RESPONSE_BIT), Some(t));
+        }
+        assert!(Status::ALL.iter().all(|s| Status::from_word(*s as i32) == Some(*s)));
+        assert_eq!(Status::from_word(11), None);
     }
 
     #[test]

@@ -395,6 +395,16 @@ impl Parser<'_> {
     }
 }
 
+/// A mode of a built-in task.
+fn mode(name: &str, law: &str) -> ModeSpec {
+    ModeSpec { name: name.into(), law: law.into() }
+}
+
+/// A transition of a built-in task, without resets.
+fn transition(from: &str, to: &str, kind: TransitionKind, guard: &str) -> TransitionSpec {
+    TransitionSpec { from: from.into(), to: to.into(), kind, guard: guard.into(), resets: BTreeMap::new() }
+}
+
 /// The servoing task of the paper as an automaton: approach with 4-point IBVS (falling back
 /// to centroid-only servoing while fewer than four points are seen), pre-grasp (tool
 /// perpendicular to the table, object re-centred), move the gripper to the camera's place,
@@ -404,14 +414,7 @@ impl Parser<'_> {
 /// `tilt` (rad from perpendicular), `offset` (px from the image centre), `arrived`
 /// (1 when the gripper reached the camera's place), `force` (N), `contact_force`, `closed`.
 pub fn servoing_task() -> AutomatonSpec {
-    let m = |name: &str, law: &str| ModeSpec { name: name.into(), law: law.into() };
-    let t = |from: &str, to: &str, kind, guard: &str| TransitionSpec {
-        from: from.into(),
-        to: to.into(),
-        kind,
-        guard: guard.into(),
-        resets: BTreeMap::new(),
-    };
+    let (m, t) = (mode, transition);
     use TransitionKind::{Data, Task};
     AutomatonSpec {
         initial: "approach".into(),
@@ -448,14 +451,7 @@ pub fn servoing_task() -> AutomatonSpec {
 /// did nothing but put off pushes is followed by one that pushes regardless; a round that did
 /// nothing otherwise gives up.
 pub fn piston_cycle_task() -> AutomatonSpec {
-    let m = |name: &str, law: &str| ModeSpec { name: name.into(), law: law.into() };
-    let t = |from: &str, to: &str, kind, guard: &str| TransitionSpec {
-        from: from.into(),
-        to: to.into(),
-        kind,
-        guard: guard.into(),
-        resets: BTreeMap::new(),
-    };
+    let (m, t) = (mode, transition);
     use TransitionKind::{Data, Task};
     AutomatonSpec {
         initial: "perceive".into(),
