@@ -653,7 +653,7 @@ fn piston_plan_places_every_piston_and_plans_pushes_towards_the_crown() {
         .args(["piston", "plan", "--json", "--camera"])
         .arg(dir.path().join("camera.json"))
         .arg("--piston")
-        .arg(dir.path().join("piston.toml"))
+        .arg(samples().join("piston.toml"))
         .arg("--overlay")
         .arg(&overlay)
         .arg(dir.path().join("image.png"))
