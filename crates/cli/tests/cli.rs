@@ -341,93 +341,27 @@ fn locate_rejects_bad_models_scans_and_bins_with_exit_two() {
     .unwrap();
     let depth = s.join("scan/depth.png");
     let camera = s.join("scan/camera.json");
+    // `locate --model M --scan S [--camera C] EXTRA...`
+    let call = |model: &Path, scan: &Path, camera: Option<&Path>, extra: &[&str]| {
+        let mut v: Vec<std::ffi::OsString> = vec!["--model".into(), model.into(), "--scan".into(), scan.into()];
+        if let Some(c) = camera {
+            v.extend(["--camera".into(), c.into()]);
+        }
+        v.extend(extra.iter().map(|e| e.into()));
+        v
+    };
+    let stl = s.join("part.stl");
+    let cam = Some(camera.as_path());
+    let bin = d.join("bin.toml");
     let cases: Vec<(Vec<std::ffi::OsString>, &str)> = vec![
-        (
-            vec![
-                "--model".into(),
-                d.join("fake.bpm").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-            ],
-            "not a binpick model",
-        ),
-        (
-            vec![
-                "--model".into(),
-                d.join("part.bpm").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-            ],
-            "stale",
-        ),
-        (vec!["--model".into(), s.join("part.stl").into(), "--scan".into(), depth.clone().into()], "needs --camera"),
-        (
-            vec![
-                "--model".into(),
-                s.join("part.stl").into(),
-                "--scan".into(),
-                "/nonexistent.png".into(),
-                "--camera".into(),
-                camera.clone().into(),
-            ],
-            "nonexistent",
-        ),
-        (
-            vec![
-                "--model".into(),
-                s.join("part.stl").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-                "--bin".into(),
-                d.join("bin.toml").into(),
-            ],
-            "length",
-        ),
-        (
-            vec![
-                "--model".into(),
-                s.join("part.stl").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-                "--max".into(),
-                "0".into(),
-            ],
-            "max_parts",
-        ),
-        (
-            vec![
-                "--model".into(),
-                s.join("part.stl").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-                "--mode".into(),
-                "edges".into(),
-            ],
-            "invalid value",
-        ),
-        (
-            vec![
-                "--model".into(),
-                s.join("part.stl").into(),
-                "--scan".into(),
-                depth.clone().into(),
-                "--camera".into(),
-                camera.clone().into(),
-                "--mesh-unit".into(),
-                "1000".into(),
-            ],
-            "across",
-        ),
+        (call(&d.join("fake.bpm"), &depth, cam, &[]), "not a binpick model"),
+        (call(&d.join("part.bpm"), &depth, cam, &[]), "stale"),
+        (call(&stl, &depth, None, &[]), "needs --camera"),
+        (call(&stl, Path::new("/nonexistent.png"), cam, &[]), "nonexistent"),
+        (call(&stl, &depth, cam, &["--bin", bin.to_str().unwrap()]), "length"),
+        (call(&stl, &depth, cam, &["--max", "0"]), "max_parts"),
+        (call(&stl, &depth, cam, &["--mode", "edges"]), "invalid value"),
+        (call(&stl, &depth, cam, &["--mesh-unit", "1000"]), "across"),
     ];
     for (args, needle) in cases {
         let out = binpick().arg("locate").args(&args).output().unwrap();
