@@ -9,12 +9,13 @@
 //! cylinders, frictionless (rollers), that may move only along the push direction and are
 //! driven by a constant force — a force-controlled push. The push stops when the pins have
 //! travelled the planned stroke, or when they stall (less than 0.2 mm in 0.5 s: the force
-//! cannot tip the piston), or after a time limit; then the pins hold still while the
-//! pistons settle, and are lifted away.
+//! cannot tip the piston), or after a time limit; then the pins are taken away (lifted out at
+//! once) and the pistons settle. A piston's damping of 1/s stands in for the rolling
+//! resistance rapier lacks.
 //!
-//! Rapier only locks translations along world axes, so each push is simulated in a frame
-//! turned about the belt's normal so that the push runs along +x; poses go in and come out
-//! in the belt frame.
+//! Rapier only locks translations along world axes, so the world is rebuilt for each push in
+//! a frame turned about the belt's normal so that the push runs along +x; poses go in and come
+//! out in the belt frame.
 
 use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::glamx::DVec3;
@@ -119,6 +120,8 @@ pub struct Belt {
     pistons: Vec<Option<RigidBodyHandle>>,
     body: PistonBody,
     dt: Real,
+    /// `T_belt_world`: the simulation runs in the frame of the last push.
+    t_belt_world: Pose,
 }
 
 impl std::fmt::Debug for Belt {
@@ -151,7 +154,7 @@ impl Belt {
             }
         }
         let (world, dt) = Self::empty_world(body);
-        let mut belt = Belt { world, pistons: Vec::new(), body: *body, dt };
+        let mut belt = Belt { world, pistons: Vec::new(), body: *body, dt, t_belt_world: Pose::identity() };
         for pose in poses {
             let h = belt.insert_piston(pose);
             belt.pistons.push(Some(h));
@@ -234,13 +237,10 @@ impl Belt {
 
     /// `T_belt_piston` of every piston still on the belt (`None` once removed).
     pub fn poses(&self) -> Vec<Option<Pose>> {
-        self.pistons.iter().map(|h| h.map(|h| from_rapier(self.world.bodies[h].position()))).collect()
-    }
-
-    /// The poses in the belt frame while the world is in a push frame (`from_push` maps the
-    /// push frame to the belt's).
-    fn poses_in(&self, from_push: &Pose) -> Vec<Option<Pose>> {
-        self.poses().into_iter().map(|p| p.map(|p| from_push * p)).collect()
+        self.pistons
+            .iter()
+            .map(|h| h.map(|h| self.t_belt_world * from_rapier(self.world.bodies[h].position())))
+            .collect()
     }
 
     /// Takes piston `i` off the belt (it was picked).
@@ -257,8 +257,8 @@ impl Belt {
         }
     }
 
-    /// Runs one push (module docs), then holds the pins still for `settle` seconds and
-    /// lifts them away.
+    /// Runs one push (module docs), then takes the pins away and lets the belt settle for
+    /// `settle` seconds and 0.2 s more.
     ///
     /// # Errors
     /// [`SimError::InvalidParameter`] for a non-horizontal direction or a bad force or stroke.
@@ -278,11 +278,11 @@ impl Belt {
         }
         // The push frame: +x along the push.
         let yaw = d.y.atan2(d.x);
-        let to_push =
-            Pose::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -yaw));
-        let from_push = to_push.inverse();
-        self.reframe(&to_push);
-        let start = to_push * cmd.start;
+        self.reframe(Pose::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        ));
+        let start = self.t_belt_world.inverse() * cmd.start;
         let half_len = 0.06;
         let pin_body = self.world.insert_body(
             RigidBodyBuilder::dynamic()
@@ -307,7 +307,7 @@ impl Belt {
         let window = (0.5 / self.dt) as usize;
         let (mut travel, mut stalled, mut time) = (0.0, false, 0.0);
         let sample_every = ((0.01 / self.dt).round() as usize).max(1);
-        let mut samples = vec![PushSample { time: 0.0, travel: 0.0, poses: self.poses_in(&from_push) }];
+        let mut samples = vec![PushSample { time: 0.0, travel: 0.0, poses: self.poses() }];
         let mut last = start.x;
         for step in 1..=steps_max {
             {
@@ -320,7 +320,7 @@ impl Belt {
             let x = self.world.bodies[pin_body].translation().x;
             travel = x - start.x;
             if step % sample_every == 0 {
-                samples.push(PushSample { time, travel, poses: self.poses_in(&from_push) });
+                samples.push(PushSample { time, travel, poses: self.poses() });
             }
             if travel >= cmd.stroke {
                 break;
@@ -340,20 +340,23 @@ impl Belt {
         for k in 1..=(settle / self.dt).ceil() as usize {
             self.world.step();
             if k % sample_every == 0 {
-                samples.push(PushSample { time: time + k as Real * self.dt, travel, poses: self.poses_in(&from_push) });
+                samples.push(PushSample { time: time + k as Real * self.dt, travel, poses: self.poses() });
             }
         }
         time += settle;
         self.settle(0.2);
         time += 0.2;
-        self.reframe(&from_push);
         Ok(PushResult { travel, stalled, time, samples })
     }
 
-    /// Moves every piston by `t` (a turn about the belt's normal), velocities included, into
-    /// a new world: teleporting bodies in place would leave the contact solver's cached
-    /// impulses pointing the old way, which kicks resting pistons.
-    fn reframe(&mut self, t: &Pose) {
+    /// Rebuilds the world in the frame `t_belt_world` (a turn about the belt's normal), every
+    /// piston with its pose and velocities: teleporting bodies in place would leave the contact
+    /// solver's cached impulses pointing the old way, which kicks resting pistons.
+    fn reframe(&mut self, t_belt_world: Pose) {
+        if (self.t_belt_world.inverse() * t_belt_world).rotation.angle() < 1e-12 {
+            return;
+        }
+        let t = t_belt_world.inverse() * self.t_belt_world;
         let states: Vec<Option<(Pose, RVector, RVector)>> = self
             .pistons
             .iter()
@@ -364,10 +367,11 @@ impl Belt {
                         let r = t.rotation * Vector3::new(x.x, x.y, x.z);
                         RVector::new(r.x, r.y, r.z)
                     };
-                    (*t * from_rapier(b.position()), turn(b.linvel()), turn(b.angvel()))
+                    (t * from_rapier(b.position()), turn(b.linvel()), turn(b.angvel()))
                 })
             })
             .collect();
+        self.t_belt_world = t_belt_world;
         let (world, _) = Self::empty_world(&self.body);
         self.world = world;
         self.pistons = states
