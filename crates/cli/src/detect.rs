@@ -1,5 +1,6 @@
 //! `binpick detect ellipses` and `binpick detect pistons`.
 
+use binpick_io::draw::{draw_number, put};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -219,43 +220,4 @@ fn write_overlay(path: &Path, image: &GrayImage, ellipses: &[Ellipse]) -> anyhow
         draw_number(&mut rgb, e.cx + 5.0, e.cy + 4.0, i, colour);
     }
     binpick_io::image::write_rgb8(path, &rgb).with_context(|| format!("writing the overlay {}", path.display()))
-}
-
-/// Sets the pixel nearest `(x, y)` when it lies in the image.
-pub(crate) fn put(img: &mut RgbImage, x: Real, y: Real, c: Rgb<u8>) {
-    let (x, y) = (x.round(), y.round());
-    if x >= 0.0 && y >= 0.0 && x < img.width() as Real && y < img.height() as Real {
-        img.put_pixel(x as u32, y as u32, c);
-    }
-}
-
-/// 3x5 digits, one row per entry, bit 2 = left column.
-const DIGITS: [[u8; 5]; 10] = [
-    [7, 5, 5, 5, 7],
-    [2, 6, 2, 2, 7],
-    [7, 1, 7, 4, 7],
-    [7, 1, 7, 1, 7],
-    [5, 5, 7, 1, 1],
-    [7, 4, 7, 1, 7],
-    [7, 4, 7, 5, 7],
-    [7, 1, 1, 1, 1],
-    [7, 5, 7, 5, 7],
-    [7, 5, 7, 1, 7],
-];
-
-/// Draws a number with the 3x5 digits at twice their size.
-pub(crate) fn draw_number(img: &mut RgbImage, x: Real, y: Real, n: usize, c: Rgb<u8>) {
-    for (k, ch) in n.to_string().chars().enumerate() {
-        let glyph = DIGITS[ch.to_digit(10).unwrap_or(0) as usize];
-        let x0 = x + k as Real * 8.0;
-        for (row, bits) in glyph.iter().enumerate() {
-            for col in 0..3 {
-                if bits & (4 >> col) != 0 {
-                    for (sx, sy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
-                        put(img, x0 + col as Real * 2.0 + sx, y + row as Real * 2.0 + sy, c);
-                    }
-                }
-            }
-        }
-    }
 }

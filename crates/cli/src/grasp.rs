@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use binpick_core::{pose_to_rows, Point3, RayTable, Real};
 use binpick_grasp::{plan_grasps, GraspError, GraspScene, GraspsFile, GripperFile, PlanOptions};
-use image::{Rgb, RgbImage};
+use image::Rgb;
 use serde::Serialize;
 
 use crate::cli::GraspArgs;
@@ -148,32 +148,19 @@ fn write_overlay(
     gripper: &binpick_grasp::Gripper,
     grasps: &[binpick_grasp::Grasp],
 ) -> anyhow::Result<()> {
-    let mut img = crate::locate::depth_picture(depth);
+    let mut img = binpick_io::draw::depth_picture(depth);
     let project =
         |p: &Point3| (p.z > 1e-3).then(|| (camera.fx * p.x / p.z + camera.cx, camera.fy * p.y / p.z + camera.cy));
     for (i, g) in grasps.iter().take(10).enumerate() {
         let colour = if g.feasible { Rgb([40, 230, 40]) } else { Rgb([240, 40, 40]) };
-        for part in &gripper.parts {
-            let c = part.hull_corners(&(g.pose * part.pose_at(g.opening)));
-            for (a, b) in
-                [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
-            {
-                if let (Some(p), Some(q)) = (project(&c[a]), project(&c[b])) {
-                    line(&mut img, p, q, colour);
-                }
+        for (a, b) in gripper.outline(&g.pose, g.opening) {
+            if let (Some(p), Some(q)) = (project(&a), project(&b)) {
+                binpick_io::draw::line(&mut img, p, q, colour);
             }
         }
         if let Some(p) = project(&Point3::from(g.pose.translation.vector)) {
-            crate::detect::draw_number(&mut img, p.0 + 4.0, p.1 + 4.0, i, Rgb([255, 255, 255]));
+            binpick_io::draw::draw_number(&mut img, p.0 + 4.0, p.1 + 4.0, i, Rgb([255, 255, 255]));
         }
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
-}
-
-fn line(img: &mut RgbImage, a: (Real, Real), b: (Real, Real), c: Rgb<u8>) {
-    let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 10_000);
-    for k in 0..=n {
-        let t = k as Real / n as Real;
-        crate::detect::put(img, a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, c);
-    }
 }

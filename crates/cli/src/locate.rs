@@ -13,8 +13,8 @@ use binpick_locate::{
 use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
-use crate::detect::put;
 use crate::{bad_input, emit};
+use binpick_io::draw::{depth_grey, depth_picture, put};
 
 fn user_error(e: LocateError) -> anyhow::Error {
     match e {
@@ -131,27 +131,6 @@ pub(crate) fn read_depth_scan(
         )));
     }
     Ok(depth)
-}
-
-/// The grey of a depth between `lo` and `hi` in overlays: near is bright.
-pub(crate) fn depth_grey(z: Real, lo: Real, hi: Real) -> u8 {
-    (40.0 + 200.0 * (hi - z) / (hi - lo).max(1e-6)).clamp(0.0, 255.0) as u8
-}
-
-/// A depth image drawn in grey (near bright), black where there is no return.
-pub(crate) fn depth_picture(depth: &DepthImage) -> RgbImage {
-    let mut img = RgbImage::new(depth.width(), depth.height());
-    if let Some((lo, hi)) = depth.range() {
-        for v in 0..depth.height() {
-            for u in 0..depth.width() {
-                if let Some(z) = depth.get(u, v) {
-                    let g = depth_grey(z, lo, hi);
-                    img.put_pixel(u, v, Rgb([g, g, g]));
-                }
-            }
-        }
-    }
-    img
 }
 
 /// `binpick locate`.
@@ -293,7 +272,7 @@ fn write_overlay(
             }
         }
         if let Some(px) = camera.project(&(l.pose * model.centre())) {
-            crate::detect::draw_number(&mut img, px.x + 4.0, px.y + 4.0, i, Rgb([255, 255, 255]));
+            binpick_io::draw::draw_number(&mut img, px.x + 4.0, px.y + 4.0, i, Rgb([255, 255, 255]));
         }
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))

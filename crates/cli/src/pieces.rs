@@ -8,8 +8,8 @@ use binpick_vision::puzzle::{recognise, PuzzleOptions, RgbBox, Segmentation};
 use image::Rgb;
 
 use crate::cli::MatchPiecesArgs;
-use crate::detect::put;
 use crate::{bad_input, emit};
+use binpick_io::draw::put;
 
 fn rgb_box(text: &str, what: &str) -> anyhow::Result<RgbBox> {
     let v: Vec<u8> = text
@@ -44,7 +44,7 @@ pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
                 for p in &s.contour {
                     put(&mut canvas, p.x, p.y, colour);
                 }
-                crate::detect::draw_number(
+                binpick_io::draw::draw_number(
                     &mut canvas,
                     s.centroid.x - 4.0,
                     s.centroid.y - 5.0,

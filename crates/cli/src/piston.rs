@@ -37,8 +37,8 @@ use image::{GrayImage, Rgb, RgbImage};
 use serde::Serialize;
 
 use crate::cli::{PistonPlanArgs, SimPistonCycleArgs};
-use crate::detect::{draw_number, put};
 use crate::{bad_input, emit};
+use binpick_io::draw::{draw_number, put};
 
 /// Reads `piston.toml` (or binpick's defaults) and checks it.
 fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {

@@ -106,6 +106,21 @@ impl Gripper {
     }
 }
 
+impl Gripper {
+    /// The edges of every part's bounding box at `pose` (`T_x_tcp`) and `opening`, in frame
+    /// x: what an overlay draws of the gripper.
+    pub fn outline(&self, pose: &Pose, opening: Real) -> Vec<(Point3, Point3)> {
+        const EDGES: [(usize, usize); 12] =
+            [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)];
+        let mut out = Vec::with_capacity(12 * self.parts.len());
+        for part in &self.parts {
+            let c = part.hull_corners(&(pose * part.pose_at(opening)));
+            out.extend(EDGES.iter().map(|&(a, b)| (c[a], c[b])));
+        }
+        out
+    }
+}
+
 impl GripperPart {
     /// The part's pose in the gripper frame at an opening.
     pub fn pose_at(&self, opening: Real) -> Pose {

@@ -462,20 +462,34 @@ pub fn plan_kgf(
     });
     // Re-check along the camera's rays when the scan has a depth image: the through-the-gripper
     // image takes everything behind the seen surface along the approach for unseen, which a
-    // tilted approach gets wrong both ways. The best few values are re-checked and the first
-    // that passes is taken (the re-check decides).
+    // tilted approach gets wrong both ways. Values are re-checked best first and the first that
+    // passes is taken (the re-check decides); after a value fails, its neighbours (an eighth of
+    // each DOF's range, at least two steps) are passed over, so that the re-checks visit
+    // different regions of the DOF space rather than one region that the image got wrong (next
+    // to a bin wall, whose steep faces the sensor loses, the image sees nothing in the way).
     let check = |i: usize| match &scene.depth {
         Some((d, cam)) => volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2), d, cam),
         None => volumes_ortho(gripper, kgf.opening, &grid[i].2, &img),
     };
     let tries = if scene.depth.is_some() { RECHECKS } else { 1 };
+    let (s0, s1) = ((n0 / 8).max(2), (n1 / 8).max(2));
+    let near =
+        |a: [usize; 2], b: [usize; 2]| step_dist(a[0], b[0], n0, c0) <= s0 && step_dist(a[1], b[1], n1, c1) <= s1;
     let mut chosen = None;
-    for &i in order.iter().take(tries) {
+    let mut failed: Vec<[usize; 2]> = Vec::new();
+    for &i in &order {
+        if failed.len() >= tries {
+            break;
+        }
+        if failed.iter().any(|f| near(*f, grid[i].0)) {
+            continue;
+        }
         let v = check(i);
         if v.penalty(k) <= gripper.tolerance {
             chosen = Some((i, v));
             break;
         }
+        failed.push(grid[i].0);
     }
     let (i, volumes, ok) = match chosen {
         Some((i, v)) => (i, v, true),
@@ -499,7 +513,7 @@ pub fn plan_kgf(
 }
 
 /// DOF values re-checked along the camera's rays per KGF, best first.
-const RECHECKS: usize = 8;
+const RECHECKS: usize = 24;
 
 /// Plans every KGF of every located part in parallel; grasps best first (feasible, then
 /// least penalty, then most clearance, then priority).

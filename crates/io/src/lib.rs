@@ -19,6 +19,7 @@
 
 pub mod config;
 pub mod depth;
+pub mod draw;
 pub mod error;
 pub mod image;
 pub mod inspect;
