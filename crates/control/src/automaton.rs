@@ -34,7 +34,7 @@ use serde::Deserialize;
 use crate::error::{ControlError, Result};
 
 /// Task- or data-specific.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TransitionKind {
     /// A new stage of the task.
@@ -83,7 +83,7 @@ pub struct AutomatonSpec {
 }
 
 /// One switch in the trace.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Switch {
     /// When, seconds.
     pub time: f64,
@@ -481,6 +481,43 @@ pub fn piston_cycle_task() -> AutomatonSpec {
     }
 }
 
+/// The 3D bin cell's pick cycle as an automaton, as the robot runs it: perceive (a new scan,
+/// parts located, grasps planned), take the next object, get its grasp, execute the pick,
+/// verify that the gripper holds the part, and then look again for the next one — or, after a
+/// failed pick, retry from a new scan until `max_failures` picks in a row have failed.
+///
+/// Signals: `stage_done` (1 once the current stage has run), `objects` (objects waiting
+/// with a feasible grasp), `picked` (1 when verify found the part in the gripper), `failures`
+/// (failed picks in a row, counting this one) and `max_failures`.
+pub fn bin_pick_task() -> AutomatonSpec {
+    let (m, t) = (mode, transition);
+    use TransitionKind::{Data, Task};
+    AutomatonSpec {
+        initial: "perceive".into(),
+        modes: vec![
+            m("perceive", "capture_locate_plan"),
+            m("next_object", "take_best_object"),
+            m("grasp", "request_grasp"),
+            m("execute", "approach_close_lift"),
+            m("verify", "check_gripper"),
+            m("retry", "count_failure"),
+            m("done", "hold"),
+            m("give_up", "hold"),
+        ],
+        transitions: vec![
+            t("perceive", "next_object", Task, "stage_done > 0"),
+            t("next_object", "done", Data, "objects == 0"),
+            t("next_object", "grasp", Task, "objects > 0"),
+            t("grasp", "execute", Task, "stage_done > 0"),
+            t("execute", "verify", Task, "stage_done > 0"),
+            t("verify", "perceive", Task, "picked > 0"),
+            t("verify", "retry", Data, "picked == 0"),
+            t("retry", "give_up", Task, "failures >= max_failures"),
+            t("retry", "perceive", Task, "failures < max_failures"),
+        ],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -508,6 +545,37 @@ mod tests {
         assert!(Expr::parse("a $ b").is_err());
         assert!(Expr::parse("(a > 1").is_err());
         assert!(Expr::parse("nobody").unwrap().eval(&look).is_err());
+    }
+
+    #[test]
+    fn the_bin_cycle_picks_until_nothing_is_found_and_gives_up_after_failures_in_a_row() {
+        let mut a = Automaton::new(&bin_pick_task()).unwrap();
+        let done =
+            sig(&[("stage_done", 1.0), ("objects", 3.0), ("picked", 1.0), ("failures", 0.0), ("max_failures", 2.0)]);
+        let mut time = 0.0;
+        let mut go = |a: &mut Automaton, s: &BTreeMap<String, f64>| {
+            time += 1.0;
+            a.step(time, s).unwrap().map(|sw| sw.to)
+        };
+        // A successful cycle comes back to perceive.
+        for want in ["next_object", "grasp", "execute", "verify", "perceive"] {
+            assert_eq!(go(&mut a, &done).as_deref(), Some(want));
+        }
+        // Two failures in a row: retry once, then give up.
+        let failed = |f: f64| {
+            sig(&[("stage_done", 1.0), ("objects", 3.0), ("picked", 0.0), ("failures", f), ("max_failures", 2.0)])
+        };
+        for want in ["next_object", "grasp", "execute", "verify", "retry", "perceive"] {
+            assert_eq!(go(&mut a, &failed(1.0)).as_deref(), Some(want));
+        }
+        for want in ["next_object", "grasp", "execute", "verify", "retry", "give_up"] {
+            assert_eq!(go(&mut a, &failed(2.0)).as_deref(), Some(want));
+        }
+        // Nothing found: done.
+        let mut a = Automaton::new(&bin_pick_task()).unwrap();
+        let empty = sig(&[("stage_done", 1.0), ("objects", 0.0)]);
+        assert_eq!(go(&mut a, &empty).as_deref(), Some("next_object"));
+        assert_eq!(go(&mut a, &empty).as_deref(), Some("done"));
     }
 
     #[test]

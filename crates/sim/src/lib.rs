@@ -9,6 +9,7 @@
 //! same parameters and seed give the same scene byte for byte.
 #![deny(missing_docs)]
 
+pub mod bin_world;
 pub mod conveyor;
 pub mod error;
 pub mod physics;

@@ -136,10 +136,47 @@ pub fn support_points(mesh: &Mesh, n: usize) -> Vec<Point3> {
 /// [`SimError::InvalidParameter`] for a zero count or bad times, [`SimError::Mesh`] when the
 /// part has no convex hull (fewer than 4 non-coplanar vertices).
 pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Result<Settled> {
-    bin.validate()?;
     if options.count == 0 {
         return Err(SimError::param("count", 0.0, "must be >= 1"));
     }
+    let size = part.diameter();
+    // Start poses: a jittered grid over the floor, layer above layer.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed);
+    let cell = size * 1.05;
+    let nx = ((bin.length - size * 0.5) / cell).floor().max(1.0) as usize;
+    let ny = ((bin.width - size * 0.5) / cell).floor().max(1.0) as usize;
+    let mut starts = Vec::with_capacity(options.count);
+    for k in 0..options.count {
+        let layer = k / (nx * ny);
+        let (ix, iy) = ((k % (nx * ny)) % nx, (k % (nx * ny)) / nx);
+        let jitter = |r: &mut rand_chacha::ChaCha8Rng| (r.random::<Real>() - 0.5) * 0.1 * size;
+        let x = (ix as Real + 0.5 - nx as Real / 2.0) * cell + jitter(&mut rng);
+        let y = (iy as Real + 0.5 - ny as Real / 2.0) * cell + jitter(&mut rng);
+        let z = bin.height * 0.5 + size * 0.6 + layer as Real * cell;
+        // Centre the hull on the start point so that the grid spacing is honoured.
+        let c = part.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
+        let rot = random_rotation(&mut rng);
+        starts.push(Pose::from_parts(Translation3::from(Vector3::new(x, y, z) - rot * c.coords), rot));
+    }
+    simulate(part, bin, &starts, options)
+}
+
+/// Lets parts at rest or placed by hand (`T_bin_part`, e.g. a pile with one part picked out of
+/// it) settle again under gravity, as [`settle_in_bin`] does after the drop. `options.count`
+/// and `options.seed` are not used.
+///
+/// # Errors
+/// As [`settle_in_bin`]; an empty `poses` is no error (nothing to settle).
+pub fn resettle_in_bin(part: &Mesh, bin: &BinParams, poses: &[Pose], options: &DropOptions) -> Result<Settled> {
+    if poses.is_empty() {
+        return Ok(Settled { poses: Vec::new(), time: 0.0, at_rest: true });
+    }
+    simulate(part, bin, poses, options)
+}
+
+/// The bin's world with one part at each start pose, stepped until at rest, then relaxed.
+fn simulate(part: &Mesh, bin: &BinParams, starts: &[Pose], options: &DropOptions) -> Result<Settled> {
+    bin.validate()?;
     if !(options.dt > 0.0 && options.dt <= 0.05) {
         return Err(SimError::param("dt", options.dt, "must be in (0, 0.05] s"));
     }
@@ -189,26 +226,14 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
             Some(ground),
         );
     }
-    // Start poses: a jittered grid over the floor, layer above layer.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed);
-    let cell = size * 1.05;
-    let nx = ((bin.length - size * 0.5) / cell).floor().max(1.0) as usize;
-    let ny = ((bin.width - size * 0.5) / cell).floor().max(1.0) as usize;
-    let mut handles: Vec<RigidBodyHandle> = Vec::with_capacity(options.count);
-    for k in 0..options.count {
-        let layer = k / (nx * ny);
-        let (ix, iy) = ((k % (nx * ny)) % nx, (k % (nx * ny)) / nx);
-        let jitter = |r: &mut rand_chacha::ChaCha8Rng| (r.random::<Real>() - 0.5) * 0.1 * size;
-        let x = (ix as Real + 0.5 - nx as Real / 2.0) * cell + jitter(&mut rng);
-        let y = (iy as Real + 0.5 - ny as Real / 2.0) * cell + jitter(&mut rng);
-        let z = bin.height * 0.5 + size * 0.6 + layer as Real * cell;
-        // Centre the hull on the start point so that the grid spacing is honoured.
-        let c = part.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
-        let rot = random_rotation(&mut rng);
-        let pose = Pose::from_parts(Translation3::from(Vector3::new(x, y, z) - rot * c.coords), rot);
+    let mut handles: Vec<RigidBodyHandle> = Vec::with_capacity(starts.len());
+    for pose in starts {
+        if !pose.translation.vector.iter().all(|v| v.is_finite()) {
+            return Err(SimError::param("part pose", Real::NAN, "must be finite"));
+        }
         let (h, _) = world.insert(
             RigidBodyBuilder::dynamic()
-                .pose(to_rapier(&pose))
+                .pose(to_rapier(pose))
                 .can_sleep(true)
                 // Rapier has no rolling resistance: without damping a piston on its side rolls
                 // to and fro between the walls long after the pile has settled, and parts on

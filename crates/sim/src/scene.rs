@@ -153,38 +153,60 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
         &o.bin,
         &DropOptions { count: o.count, seed: o.seed, collider: o.collider, ..Default::default() },
     )?;
+    let ids: Vec<u32> = (0..settled.poses.len() as u32).collect();
+    observe_bin(o, settled.poses, &ids, o.seed, settled.time, settled.at_rest)
+}
+
+/// Renders, senses and records the ground truth of parts at `T_world_part` = `poses` (instance
+/// ids `ids`, one per part) in the bin of `o`, with `seed` for the sensor's and the image's
+/// noise: one look of the camera at a bin whose parts are wherever physics left them.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] when `ids` and `poses` differ in length or an id is one of
+/// the reserved ones ([`BIN_INSTANCE`], [`GROUND_INSTANCE`]), and the sensor's errors.
+pub fn observe_bin(
+    o: &BinSceneOptions,
+    poses: Vec<Pose>,
+    ids: &[u32],
+    seed: u64,
+    settle_time_s: Real,
+    at_rest: bool,
+) -> Result<BinScene> {
+    o.camera.validate()?;
+    if ids.len() != poses.len() {
+        return Err(SimError::param("ids", ids.len() as Real, "must be one per part pose"));
+    }
+    if ids.iter().any(|&i| i >= GROUND_INSTANCE) {
+        return Err(SimError::param("ids", GROUND_INSTANCE as Real, "ids from GROUND_INSTANCE up are reserved"));
+    }
     let t_world_cam = camera_above(o.camera_height);
     let t_cam_world = t_world_cam.inverse();
     let bin_mesh = o.bin.mesh();
     let ropt = RenderOptions::default();
-    let mut items: Vec<RenderItem> = settled
-        .poses
-        .iter()
-        .enumerate()
-        .map(|(i, p)| RenderItem { mesh: &o.part, pose: t_cam_world * p, id: i as u32 })
-        .collect();
+    let mut items: Vec<RenderItem> =
+        poses.iter().zip(ids).map(|(p, &id)| RenderItem { mesh: &o.part, pose: t_cam_world * p, id }).collect();
     items.push(RenderItem { mesh: &bin_mesh, pose: t_cam_world, id: BIN_INSTANCE });
     // The floor under the bin, so that the sensor sees something around it as a real one does.
     let ground = crate::shapes::plane(4.0);
     let t_world_ground =
         Pose::from_parts(Translation3::new(0.0, 0.0, -o.bin.wall_thickness), UnitQuaternion::identity());
     items.push(RenderItem { mesh: &ground, pose: t_cam_world * t_world_ground, id: GROUND_INSTANCE });
-    let n_parts = settled.poses.len();
+    let n_parts = poses.len();
     let buffers = render(&o.camera, &items, &ropt);
     let metallic = o.metallic;
     let frame = sense(
         &o.camera,
         &buffers,
         &o.sensor,
-        |id| metallic && (id as usize) < n_parts,
+        |id| metallic && id < GROUND_INSTANCE,
         |id| match id {
             BIN_INSTANCE => 0.35,
             GROUND_INSTANCE => 0.5,
             _ => 0.75,
         },
-        o.seed ^ 0x5e75_0000,
+        seed ^ 0x5e75_0000,
     )?;
-    let image = shaded_image(&o.camera, &buffers, o.seed ^ 0x1a9e);
+    let image = shaded_image(&o.camera, &buffers, seed ^ 0x1a9e);
     // Visible fraction: each part's silhouette rendered alone.
     let mut alone = RenderBuffers::new(&o.camera);
     let mut instances = Vec::with_capacity(n_parts);
@@ -201,15 +223,15 @@ pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
         });
     }
     let truth = BinTruth {
-        seed: o.seed,
+        seed,
         t_world_cam: pose_to_rows(&t_world_cam),
         t_cam_bin: pose_to_rows(&t_cam_world),
         bin: o.bin,
-        settle_time_s: settled.time,
-        at_rest: settled.at_rest,
+        settle_time_s,
+        at_rest,
         instances,
     };
-    Ok(BinScene { camera: o.camera, t_world_cam, parts: settled.poses, render: buffers, frame, image, truth })
+    Ok(BinScene { camera: o.camera, t_world_cam, parts: poses, render: buffers, frame, image, truth })
 }
 
 /// A gray camera image of a render: Lambertian shading under a light above and to the side of
