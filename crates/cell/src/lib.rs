@@ -1,10 +1,22 @@
-//! binpick's cell service: what a robot controller and the cell say to each other
-//! (`protocol`: fixed-size big-endian int32 frames with fixed-point poses, and JSON lines).
-//! The TCP server, the pick cycles behind it and the simulated robot client are to come
-//! (see the issue that plans the cell); the message table is docs/protocol.md.
+//! binpick's cell service: the robot protocol ([`protocol`]: fixed-size big-endian int32
+//! frames with fixed-point poses, and JSON lines), the TCP server and the cell behind it
+//! ([`server`]), its configuration ([`config`]), scan sources ([`source`]: a watched folder or
+//! the simulator), perception and planning per capture ([`pipeline`]), the state that
+//! survives restarts ([`state`]), a client ([`client`]) and the simulated robot that runs
+//! pick cycles through it ([`robot`]), and the demo that shows it all ([`demo`]). The message table is docs/protocol.md.
 
 #![deny(missing_docs)]
 
+pub mod client;
+pub mod config;
+pub mod demo;
+pub mod error;
+pub mod pipeline;
 pub mod protocol;
+pub mod robot;
+pub mod server;
+pub mod source;
+pub mod state;
 
-pub use protocol::{Frame, FrameError, FrameReader, JsonRequest, MessageType, Request, Status};
+pub use error::{CellError, Result};
+pub use protocol::{Frame, FrameError, FrameReader, JsonRequest, JsonResponse, MessageType, Reply, Request, Status};

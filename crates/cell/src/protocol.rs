@@ -417,6 +417,137 @@ impl Request {
     }
 }
 
+/// What the cell answers to a request that succeeded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reply", rename_all = "snake_case")]
+pub enum Reply {
+    /// To ping.
+    Pong {
+        /// The request's token.
+        token: i32,
+    },
+    /// To status.
+    State {
+        /// 0 idle (nothing captured yet), 1 objects waiting, 2 nothing waiting.
+        state: i32,
+        /// Objects with a grasp not yet handed out.
+        waiting: i32,
+        /// Picks reported successful.
+        succeeded: i32,
+        /// Picks reported failed.
+        failed: i32,
+    },
+    /// To capture.
+    Captured {
+        /// Parts located.
+        found: i32,
+        /// Of which with a feasible grasp (waiting to be handed out).
+        pickable: i32,
+        /// The capture's id.
+        capture: i32,
+    },
+    /// To next object.
+    Object {
+        /// The object's id.
+        object: i32,
+        /// `T_base_part`, 4x4 row-major, metres.
+        pose: [[Real; 4]; 4],
+        /// Localisation score in [0, 1].
+        score: Real,
+    },
+    /// To grasp.
+    Grasp {
+        /// The object's id.
+        object: i32,
+        /// `T_base_tcp`, 4x4 row-major, metres.
+        pose: [[Real; 4]; 4],
+        /// Finger opening, metres.
+        opening: Real,
+        /// Distance to approach from, along the tool's −z, metres.
+        approach: Real,
+    },
+    /// To report and select.
+    Done,
+}
+
+fn micro(v: Real) -> i32 {
+    (v * 1e6).round().clamp(i32::MIN as Real, i32::MAX as Real) as i32
+}
+
+impl Reply {
+    /// The reply as a response frame to a request of `kind` with sequence number `seq`.
+    ///
+    /// # Errors
+    /// A pose beyond the protocol's range.
+    pub fn to_frame(&self, kind: MessageType, seq: i32) -> Result<Frame, &'static str> {
+        let pose = |rows: &[[Real; 4]; 4]| {
+            binpick_core::pose_from_rows(rows)
+                .map_err(|_| "a pose that is no rigid transform")
+                .and_then(|p| pose_to_words(&p))
+        };
+        let payload: Vec<i32> = match self {
+            Reply::Pong { token } => vec![*token],
+            Reply::State { state, waiting, succeeded, failed } => vec![*state, *waiting, *succeeded, *failed],
+            Reply::Captured { found, pickable, capture } => vec![*found, *capture, *pickable],
+            Reply::Object { object, pose: p, score } => {
+                let mut v = vec![*object];
+                v.extend_from_slice(&pose(p)?);
+                v.push(micro(*score));
+                v
+            }
+            Reply::Grasp { object, pose: p, opening, approach } => {
+                let mut v = vec![*object];
+                v.extend_from_slice(&pose(p)?);
+                v.push(micro(*opening));
+                v.push(micro(*approach));
+                v
+            }
+            Reply::Done => vec![],
+        };
+        Ok(Frame::new(kind as i32 | RESPONSE_BIT, seq, Status::Ok, &payload))
+    }
+
+    /// The reply in a response frame with status ok to a request of `kind`.
+    pub fn from_frame(kind: MessageType, f: &Frame) -> Reply {
+        let p = &f.payload;
+        let rows = |w: &[i32]| binpick_core::pose_to_rows(&pose_from_words(w));
+        match kind {
+            MessageType::Ping => Reply::Pong { token: p[0] },
+            MessageType::Status => Reply::State { state: p[0], waiting: p[1], succeeded: p[2], failed: p[3] },
+            MessageType::Capture => Reply::Captured { found: p[0], capture: p[1], pickable: p[2] },
+            MessageType::NextObject => Reply::Object { object: p[0], pose: rows(&p[1..7]), score: p[7] as Real * 1e-6 },
+            MessageType::Grasp => Reply::Grasp {
+                object: p[0],
+                pose: rows(&p[1..7]),
+                opening: p[7] as Real * 1e-6,
+                approach: p[8] as Real * 1e-6,
+            },
+            MessageType::Report | MessageType::Select => Reply::Done,
+        }
+    }
+}
+
+/// A JSON response line: `{"id": 7, "status": "ok", "reply": "grasp", "object": 3, ...}`, or
+/// with a status other than ok and an `error` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JsonResponse {
+    /// The request's id.
+    pub id: i64,
+    /// The status.
+    pub status: Status,
+    /// What went wrong, when something did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The reply, when the status is ok.
+    #[serde(flatten)]
+    pub reply: Option<Reply>,
+}
+
+/// An error response frame to a request of type word `kind`.
+pub fn error_frame(kind: i32, seq: i32, status: Status) -> Frame {
+    Frame::new((kind & !RESPONSE_BIT) | RESPONSE_BIT, seq, status, &[])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,6 +633,45 @@ mod tests {
         assert_eq!(r.request, Request::Ping { token: 0 });
         assert!(serde_json::from_str::<JsonRequest>(r#"{"cmd": "fly"}"#).is_err());
         assert!(serde_json::from_str::<JsonRequest>(r#"{"cmd": "grasp"}"#).is_err());
+    }
+
+    #[test]
+    fn replies_round_trip_through_frames_and_json() {
+        let pose =
+            Pose::from_parts(Translation3::new(0.512, -0.25, 0.031), UnitQuaternion::from_euler_angles(3.0, 0.2, -1.0));
+        let rows = binpick_core::pose_to_rows(&pose);
+        let cases = [
+            (MessageType::Ping, Reply::Pong { token: -5 }),
+            (MessageType::Status, Reply::State { state: 1, waiting: 4, succeeded: 10, failed: 1 }),
+            (MessageType::Capture, Reply::Captured { found: 9, pickable: 7, capture: 3 }),
+            (MessageType::NextObject, Reply::Object { object: 12, pose: rows, score: 0.875 }),
+            (MessageType::Grasp, Reply::Grasp { object: 12, pose: rows, opening: 0.08, approach: 0.1 }),
+            (MessageType::Report, Reply::Done),
+        ];
+        for (kind, reply) in cases {
+            let f = reply.to_frame(kind, 77).unwrap();
+            assert_eq!(f.seq, 77);
+            assert_eq!(MessageType::from_word(f.kind), Some(kind));
+            assert_ne!(f.kind & RESPONSE_BIT, 0);
+            let back = Reply::from_frame(kind, &f);
+            match (back, reply) {
+                (Reply::Object { pose: a, score: s, .. }, Reply::Object { pose: b, score: t, .. })
+                | (Reply::Grasp { pose: a, opening: s, .. }, Reply::Grasp { pose: b, opening: t, .. }) => {
+                    let (a, b) = (binpick_core::pose_from_rows(&a).unwrap(), binpick_core::pose_from_rows(&b).unwrap());
+                    assert!((a.translation.vector - b.translation.vector).norm() < 1e-6);
+                    assert!((a.rotation.inverse() * b.rotation).angle() < 1e-7);
+                    assert!((s - t).abs() < 1e-6);
+                }
+                (a, b) => assert_eq!(a, b),
+            }
+            let json = JsonResponse { id: 3, status: Status::Ok, error: None, reply: Some(reply) };
+            let text = serde_json::to_string(&json).unwrap();
+            assert_eq!(serde_json::from_str::<JsonResponse>(&text).unwrap(), json, "{text}");
+        }
+        let err = JsonResponse { id: 1, status: Status::NoObject, error: Some("nothing waiting".into()), reply: None };
+        let text = serde_json::to_string(&err).unwrap();
+        assert_eq!(serde_json::from_str::<JsonResponse>(&text).unwrap(), err);
+        assert_eq!(error_frame(MessageType::Grasp as i32, 4, Status::BadPayload).status, Status::BadPayload as i32);
     }
 
     proptest! {

@@ -41,6 +41,74 @@ pub enum Command {
     /// Pistons on a belt: pushes that stand lying ones up, stretch grasps.
     #[command(subcommand)]
     Piston(PistonCommand),
+    /// Pick simulated bins of gears empty through the cell's server and the simulated robot on
+    /// loopback, and write a report folder (binpick's main job).
+    Demo(DemoArgs),
+    /// Run the cell: a TCP server for robot controllers (frames) and PCs (JSON lines).
+    Serve(ServeArgs),
+    /// A simulated robot that picks a simulated bin empty through a running cell.
+    RobotSim(RobotSimArgs),
+}
+
+/// Arguments of `binpick demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Bins picked one after the other.
+    #[arg(long, default_value_t = 1)]
+    pub bins: usize,
+    /// Gears per bin.
+    #[arg(long, default_value_t = 13)]
+    pub count: usize,
+    /// Seed of the first bin (bin k gets seed + k).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The report folder (report.json, summary.txt, overlays/, cell/).
+    #[arg(long, default_value = "demo-report", value_name = "DIR")]
+    pub out: PathBuf,
+    /// The robot speaks JSON lines instead of frames.
+    #[arg(long)]
+    pub json_lines: bool,
+    /// Overlay PNGs to write (one per capture, from the first).
+    #[arg(long, default_value_t = 16)]
+    pub overlays: usize,
+}
+
+/// Arguments of `binpick serve`.
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// The cell's configuration.
+    #[arg(long, value_name = "cell.toml")]
+    pub config: PathBuf,
+    /// Listen here instead of the configuration's `server.listen`.
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub listen: Option<String>,
+}
+
+/// Arguments of `binpick robot-sim`.
+#[derive(Debug, clap::Args)]
+pub struct RobotSimArgs {
+    /// The cell's address.
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub connect: String,
+    /// The folder the cell reads scans from (its `source.dir`): the robot puts each look of its
+    /// bin there before asking for a capture.
+    #[arg(long, value_name = "DIR")]
+    pub scans: PathBuf,
+    /// Gears in the bin.
+    #[arg(long, default_value_t = 13)]
+    pub count: usize,
+    /// Seed of the bin.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The gripper (the cell's, for the simulated pick); binpick's sample if not given.
+    #[arg(long, value_name = "gripper.toml")]
+    pub gripper: Option<PathBuf>,
+    /// Speak JSON lines instead of frames.
+    #[arg(long)]
+    pub json_lines: bool,
+    /// Print the run as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The `binpick piston` subcommands.

@@ -653,3 +653,52 @@ fn sim_piston_cycle_picks_the_pistons_and_reports() {
     let out = binpick().args(["sim", "piston-cycle", "--pistons", "3", "--facing-forward", "4"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn demo_picks_a_small_bin_through_the_cell_and_writes_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("report");
+    let out = binpick()
+        .args(["demo", "--count", "3", "--seed", "2", "--overlays", "2", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("picks:") && text.contains("protocol round trips"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
+    let run = &report["runs"][0];
+    assert_eq!(run["parts_at_start"], 3);
+    let picked = run["attempts"].as_array().unwrap().iter().filter(|a| a["success"] == true).count();
+    assert!(picked >= 2, "{run}");
+    assert_eq!(run["parts_left"].as_u64().unwrap() as usize, 3 - picked);
+    assert!(out_dir.join("summary.txt").is_file());
+    assert_eq!(std::fs::read_dir(out_dir.join("overlays")).unwrap().count(), 2);
+    // The configuration it ran is there to serve again.
+    assert!(out_dir.join("cell/cell.toml").is_file());
+}
+
+#[test]
+fn cell_commands_refuse_bad_input_with_exit_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("cell.toml");
+    std::fs::write(&bad, "[source]\nkind = \"camera\"\n").unwrap();
+    let wrong = dir.path().join("wrong.toml");
+    let sample = std::fs::read_to_string(samples().join("cell.toml")).unwrap();
+    std::fs::write(&wrong, sample.replace("request_timeout_s = 10.0", "request_timeout_s = -1.0")).unwrap();
+    for args in [
+        vec!["demo".to_string(), "--count".into(), "0".into()],
+        vec!["demo".into(), "--bins".into(), "1000".into()],
+        vec!["serve".into(), "--config".into(), "/nonexistent/cell.toml".into()],
+        vec!["serve".into(), "--config".into(), bad.to_string_lossy().into()],
+        vec!["serve".into(), "--config".into(), wrong.to_string_lossy().into()],
+        vec!["robot-sim".into(), "--connect".into(), "127.0.0.1:1".into(), "--scans".into(), "/nonexistent".into()],
+    ] {
+        let out = binpick().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(!out.stderr.is_empty());
+    }
+    let out = binpick().args(["serve", "--config"]).arg(&wrong).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("request_timeout_s"));
+}

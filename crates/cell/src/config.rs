@@ -1,0 +1,280 @@
+//! The cell's configuration, `cell.toml` (paths relative to the file's folder):
+//!
+//! ```toml
+//! [server]
+//! listen = "127.0.0.1:5150"     # address and port
+//! request_timeout_s = 10.0      # a request that takes longer is answered `timeout`
+//! idle_timeout_s = 300.0        # a client silent this long (or stuck mid-frame) is closed
+//! max_clients = 64              # connections beyond this are closed at once
+//! journal = "cell-state/picks.jsonl"   # optional: objects handed out and picks reported survive a restart
+//!
+//! [source]
+//! kind = "folder"               # "folder": depth PNGs dropped into `dir`; "sim": binpick's simulated bin
+//! dir = "scans"                 # folder: the newest *.png is the scan (write it under another name, then rename)
+//! camera = "scans/camera.json"  # folder: intrinsics and depth unit (default: camera.json in dir)
+//! bin = "bin.toml"              # folder, optional: the calibrated bin (`binpick sim bin` writes one)
+//! # count = 13                  # sim: parts dropped into the bin
+//! # seed = 1                    # sim: the drop's and the sensor's seed
+//!
+//! [camera]
+//! t_base_cam = [[...], [...], [...], [0, 0, 0, 1]]  # hand-eye calibration, 4x4 row-major, metres
+//!
+//! [plan]
+//! approach = 0.1                # approach distance along the tool's -z, metres
+//! max_parts = 16                # parts located per capture
+//!
+//! [[parts]]                     # selectable by index (`select`); the first is selected at start
+//! name = "gear"
+//! mesh = "builtin:gear"         # or an STL/OBJ/PLY in metres
+//! grasps = "gear.grasps.toml"   # its key grasp frames
+//!
+//! [[grippers]]
+//! name = "parallel jaw"
+//! file = "gripper.toml"
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use binpick_core::{pose_from_rows, Pose, Real};
+use serde::Deserialize;
+
+use crate::error::{CellError, Result};
+
+/// `[server]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Address to listen on.
+    #[serde(default = "default_listen")]
+    pub listen: String,
+    /// Limit per request, seconds.
+    #[serde(default = "default_request_timeout")]
+    pub request_timeout_s: Real,
+    /// A client that sends nothing for this long is disconnected, seconds.
+    #[serde(default = "default_idle_timeout")]
+    pub idle_timeout_s: Real,
+    /// Connections served at once.
+    #[serde(default = "default_max_clients")]
+    pub max_clients: usize,
+    /// The journal of objects handed out and picks reported (none: state is lost on restart).
+    #[serde(default)]
+    pub journal: Option<PathBuf>,
+}
+
+fn default_listen() -> String {
+    "127.0.0.1:5150".into()
+}
+fn default_request_timeout() -> Real {
+    10.0
+}
+fn default_idle_timeout() -> Real {
+    300.0
+}
+fn default_max_clients() -> usize {
+    64
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            listen: default_listen(),
+            request_timeout_s: default_request_timeout(),
+            idle_timeout_s: default_idle_timeout(),
+            max_clients: default_max_clients(),
+            journal: None,
+        }
+    }
+}
+
+/// `[source]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SourceConfig {
+    /// Depth images dropped into a folder.
+    Folder {
+        /// The folder.
+        dir: PathBuf,
+        /// The camera file (default `camera.json` in the folder).
+        #[serde(default)]
+        camera: Option<PathBuf>,
+        /// The calibrated bin, if any.
+        #[serde(default)]
+        bin: Option<PathBuf>,
+    },
+    /// binpick's simulated bin of the first part.
+    Sim {
+        /// Parts dropped.
+        #[serde(default = "default_count")]
+        count: usize,
+        /// Seed.
+        #[serde(default)]
+        seed: u64,
+    },
+}
+
+fn default_count() -> usize {
+    13
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// `T_base_cam`, 4x4 row-major.
+    pub t_base_cam: [[Real; 4]; 4],
+}
+
+/// `[plan]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanConfig {
+    /// Approach distance, metres.
+    #[serde(default = "default_approach")]
+    pub approach: Real,
+    /// Parts located per capture.
+    #[serde(default = "default_max_parts")]
+    pub max_parts: usize,
+}
+
+fn default_approach() -> Real {
+    0.1
+}
+fn default_max_parts() -> usize {
+    16
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        Self { approach: default_approach(), max_parts: default_max_parts() }
+    }
+}
+
+/// `[[parts]]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartConfig {
+    /// Name.
+    pub name: String,
+    /// Mesh path, or `builtin:gear`.
+    pub mesh: String,
+    /// Key grasp frames (`*.grasps.toml`).
+    pub grasps: PathBuf,
+}
+
+/// `[[grippers]]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Name.
+    pub name: String,
+    /// The gripper file.
+    pub file: PathBuf,
+}
+
+/// `cell.toml`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellConfig {
+    /// `[server]`.
+    #[serde(default)]
+    pub server: ServerConfig,
+    /// `[source]`.
+    pub source: SourceConfig,
+    /// `[camera]`.
+    pub camera: CameraConfig,
+    /// `[plan]`.
+    #[serde(default)]
+    pub plan: PlanConfig,
+    /// `[[parts]]`.
+    pub parts: Vec<PartConfig>,
+    /// `[[grippers]]`.
+    pub grippers: Vec<GripperConfig>,
+}
+
+impl CellConfig {
+    /// Reads and checks `cell.toml`; relative paths in it become relative to its folder.
+    ///
+    /// # Errors
+    /// [`CellError::Config`] naming the file and the field.
+    pub fn read(path: &Path) -> Result<CellConfig> {
+        let mut c: CellConfig = binpick_io::config::read_toml(path).map_err(|e| CellError::Config(format!("{e}")))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        c.resolve(base);
+        c.check().map_err(|e| CellError::Config(format!("{}: {e}", path.display())))?;
+        Ok(c)
+    }
+
+    /// Makes relative paths relative to `base`.
+    pub fn resolve(&mut self, base: &Path) {
+        let fix = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
+        if let Some(j) = &mut self.server.journal {
+            fix(j);
+        }
+        if let SourceConfig::Folder { dir, camera, bin } = &mut self.source {
+            fix(dir);
+            if let Some(c) = camera {
+                fix(c);
+            }
+            if let Some(b) = bin {
+                fix(b);
+            }
+        }
+        for p in &mut self.parts {
+            fix(&mut p.grasps);
+            if !p.mesh.starts_with("builtin:") && Path::new(&p.mesh).is_relative() {
+                p.mesh = base.join(&p.mesh).to_string_lossy().into_owned();
+            }
+        }
+        for g in &mut self.grippers {
+            fix(&mut g.file);
+        }
+    }
+
+    /// Checks the values (not the files).
+    ///
+    /// # Errors
+    /// A message naming the field.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let s = &self.server;
+        if !(s.request_timeout_s > 0.0 && s.request_timeout_s <= 3600.0) {
+            return Err(format!("server.request_timeout_s = {}: must be in (0, 3600] s", s.request_timeout_s));
+        }
+        if !(s.idle_timeout_s > 0.0 && s.idle_timeout_s <= 86_400.0) {
+            return Err(format!("server.idle_timeout_s = {}: must be in (0, 86400] s", s.idle_timeout_s));
+        }
+        if !(1..=10_000).contains(&s.max_clients) {
+            return Err(format!("server.max_clients = {}: must be 1 to 10000", s.max_clients));
+        }
+        if let SourceConfig::Sim { count, .. } = self.source {
+            if !(1..=200).contains(&count) {
+                return Err(format!("source.count = {count}: must be 1 to 200"));
+            }
+        }
+        self.t_base_cam()?;
+        if !(self.plan.approach >= 0.0 && self.plan.approach <= 1.0) {
+            return Err(format!("plan.approach = {}: must be in [0, 1] m", self.plan.approach));
+        }
+        if !(1..=100).contains(&self.plan.max_parts) {
+            return Err(format!("plan.max_parts = {}: must be 1 to 100", self.plan.max_parts));
+        }
+        if self.parts.is_empty() {
+            return Err("no [[parts]]: the cell needs at least one part".into());
+        }
+        if self.grippers.is_empty() {
+            return Err("no [[grippers]]: the cell needs at least one gripper".into());
+        }
+        Ok(())
+    }
+
+    /// `T_base_cam`.
+    ///
+    /// # Errors
+    /// When the matrix is no rigid transform.
+    pub fn t_base_cam(&self) -> std::result::Result<Pose, String> {
+        pose_from_rows(&self.camera.t_base_cam).map_err(|e| format!("camera.t_base_cam: {e}"))
+    }
+}

@@ -1,0 +1,226 @@
+//! Perception and planning for one capture: depth scan → located parts (RANSAM,
+//! `binpick-locate`) → ranked collision-free grasps (key grasp frames, `binpick-grasp`).
+
+use std::path::Path;
+use std::time::Instant;
+
+use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Pose, RayTable, Real, Vector3};
+use binpick_grasp::{plan_grasps, Grasp, GraspScene, GraspsFile, Gripper, GripperFile, Kgf, PlanOptions};
+use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_sim::shapes::BinParams;
+use serde::Serialize;
+
+use crate::config::{CellConfig, GripperConfig, PartConfig};
+use crate::error::{CellError, Result};
+
+/// A part the cell can pick: its localisation model and key grasp frames per gripper.
+#[derive(Debug, Clone)]
+pub struct LoadedPart {
+    /// Its name.
+    pub name: String,
+    /// Its mesh, metres.
+    pub mesh: Mesh,
+    /// Its RANSAM model.
+    pub model: Model,
+    /// Its KGFs, one list per gripper of the configuration.
+    pub kgfs: Vec<Vec<Kgf>>,
+}
+
+/// A gripper the cell can use.
+#[derive(Debug, Clone)]
+pub struct LoadedGripper {
+    /// Its name.
+    pub name: String,
+    /// The gripper.
+    pub gripper: Gripper,
+}
+
+/// The calibrated bin: for the scan (points on the bin dropped) and for grasp planning (its
+/// walls fill the depth the sensor loses on them).
+#[derive(Debug, Clone)]
+pub struct CalibratedBin {
+    /// The bin for the scan.
+    pub model: BinModel,
+    /// Its slabs in the camera frame (half extents, pose).
+    pub slabs: Vec<(Vector3, Pose)>,
+}
+
+impl CalibratedBin {
+    /// A bin of these sizes at `T_cam_bin`.
+    pub fn new(bin: &BinParams, t_cam_bin: Pose, margin: Real) -> CalibratedBin {
+        CalibratedBin {
+            model: BinModel {
+                length: bin.length,
+                width: bin.width,
+                height: bin.height,
+                wall_slope: bin.wall_slope,
+                margin,
+                t_cam_bin,
+            },
+            slabs: bin.slabs().into_iter().map(|(h, p)| (h, t_cam_bin * p)).collect(),
+        }
+    }
+
+    /// A `bin.toml` (as `binpick sim bin` writes it).
+    ///
+    /// # Errors
+    /// [`CellError::Config`] for a missing or bad file.
+    pub fn read(path: &Path) -> Result<CalibratedBin> {
+        let (b, t_cam_bin) = binpick_io::config::read_bin(path).map_err(|e| CellError::Config(e.to_string()))?;
+        let params = BinParams {
+            length: b.length,
+            width: b.width,
+            height: b.height,
+            wall_thickness: b.wall_thickness,
+            wall_slope: b.wall_slope,
+        };
+        Ok(CalibratedBin::new(&params, t_cam_bin, b.margin))
+    }
+}
+
+/// One depth scan to perceive.
+#[derive(Debug, Clone)]
+pub struct DepthScan {
+    /// Where it came from (a file name, `sim look 3`).
+    pub name: String,
+    /// The depth image, metres.
+    pub depth: DepthImage,
+    /// Its camera.
+    pub camera: CameraIntrinsics,
+    /// The bin, when calibrated.
+    pub bin: Option<CalibratedBin>,
+}
+
+/// A located part and its best grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Planned {
+    /// `T_cam_part`.
+    pub t_cam_part: Pose,
+    /// Localisation score in [0, 1].
+    pub score: Real,
+    /// Its best feasible grasp (`T_cam_tcp` in `pose`), if it has one.
+    pub grasp: Option<Grasp>,
+}
+
+/// Where a capture's time went, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimes {
+    /// Scan preparation (points, normals, bin removal).
+    pub scan_ms: Real,
+    /// Localisation.
+    pub locate_ms: Real,
+    /// Grasp planning.
+    pub plan_ms: Real,
+    /// All of it.
+    pub total_ms: Real,
+}
+
+/// What one capture found: parts with a feasible grasp first, best grasp first; then the
+/// parts without one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Perception {
+    /// The parts.
+    pub objects: Vec<Planned>,
+    /// Its times.
+    pub times: StageTimes,
+}
+
+/// Loads the configured parts (models built once) and grippers.
+///
+/// # Errors
+/// [`CellError::Config`] naming the file that is missing or wrong.
+pub fn load(config: &CellConfig) -> Result<(Vec<LoadedPart>, Vec<LoadedGripper>)> {
+    let grippers: Vec<LoadedGripper> = config.grippers.iter().map(load_gripper).collect::<Result<_>>()?;
+    let parts = config.parts.iter().map(|p| load_part(p, &grippers)).collect::<Result<_>>()?;
+    Ok((parts, grippers))
+}
+
+fn load_gripper(g: &GripperConfig) -> Result<LoadedGripper> {
+    let file: GripperFile =
+        binpick_io::config::read_toml(&g.file).map_err(|e| CellError::Config(format!("gripper `{}`: {e}", g.name)))?;
+    let gripper = file.into_gripper().map_err(|e| CellError::Config(format!("{}: {e}", g.file.display())))?;
+    Ok(LoadedGripper { name: g.name.clone(), gripper })
+}
+
+fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
+    let mesh = match p.mesh.strip_prefix("builtin:") {
+        Some("gear") => binpick_sim::shapes::gear(&Default::default())
+            .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?,
+        Some(other) => {
+            return Err(CellError::Config(format!("part `{}`: no built-in mesh `{other}` (there is `gear`)", p.name)))
+        }
+        None => binpick_io::mesh::read_mesh(Path::new(&p.mesh))
+            .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?,
+    };
+    let size = mesh.diameter();
+    if !(size > 1e-3 && size < 2.0) {
+        return Err(CellError::Config(format!(
+            "part `{}`: the mesh is {size:.4} m across; binpick expects metres",
+            p.name
+        )));
+    }
+    let model = Model::build(&mesh, &ModelOptions::default())
+        .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?;
+    let file: GraspsFile =
+        binpick_io::config::read_toml(&p.grasps).map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?;
+    let kgfs = grippers
+        .iter()
+        .map(|g| {
+            file.clone()
+                .into_kgfs(&g.gripper)
+                .map_err(|e| CellError::Config(format!("{} with gripper `{}`: {e}", p.grasps.display(), g.name)))
+        })
+        .collect::<Result<_>>()?;
+    Ok(LoadedPart { name: p.name.clone(), mesh, model, kgfs })
+}
+
+/// Locates `part` in the scan and plans the grasps of `gripper` (the `gripper`-th KGF list).
+///
+/// # Errors
+/// [`CellError::Pipeline`] when the scan is unusable (no points, NaN) or a stage fails.
+pub fn perceive(
+    scan: &DepthScan,
+    part: &LoadedPart,
+    gripper_index: usize,
+    gripper: &Gripper,
+    max_parts: usize,
+    seed: u64,
+) -> Result<Perception> {
+    let fail = |stage: &str, e: &dyn std::fmt::Display| CellError::Pipeline(format!("{}: {stage}: {e}", scan.name));
+    let t0 = Instant::now();
+    let prepared =
+        Scan::from_depth(&scan.depth, &scan.camera, scan.bin.as_ref().map(|b| &b.model), part.model.spacing())
+            .map_err(|e| fail("scan", &e))?;
+    let scan_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let found = locate(&part.model, &prepared, &LocateOptions { max_parts, seed, ..Default::default() })
+        .map_err(|e| fail("locate", &e))?;
+    let locate_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let t2 = Instant::now();
+    let poses: Vec<Pose> = found.poses.iter().map(|l| l.pose).collect();
+    let cloud = scan.depth.to_cloud(&RayTable::new(&scan.camera)).map_err(|e| fail("cloud", &e))?;
+    let mut gs = GraspScene::new(cloud.points().to_vec(), Some((scan.depth.clone(), scan.camera)));
+    if let Some(bin) = &scan.bin {
+        gs.fill_with_boxes(&bin.slabs);
+    }
+    let kgfs = &part.kgfs[gripper_index];
+    let grasps = plan_grasps(&gs, gripper, &poses, kgfs, &PlanOptions::default()).map_err(|e| fail("grasp", &e))?;
+    let plan_ms = t2.elapsed().as_secs_f64() * 1e3;
+    // Parts in the order of their best feasible grasp, then the rest by score.
+    let mut objects: Vec<Planned> = Vec::with_capacity(poses.len());
+    let mut taken = vec![false; poses.len()];
+    for g in grasps.iter().filter(|g| g.feasible) {
+        if !taken[g.part] {
+            taken[g.part] = true;
+            let l = &found.poses[g.part];
+            objects.push(Planned { t_cam_part: l.pose, score: l.score, grasp: Some(*g) });
+        }
+    }
+    for (k, l) in found.poses.iter().enumerate() {
+        if !taken[k] {
+            objects.push(Planned { t_cam_part: l.pose, score: l.score, grasp: None });
+        }
+    }
+    let total_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(Perception { objects, times: StageTimes { scan_ms, locate_ms, plan_ms, total_ms } })
+}

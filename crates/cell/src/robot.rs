@@ -1,0 +1,279 @@
+//! binpick's simulated robot: it runs pick cycles through the cell's server against a
+//! simulated bin ([`BinWorld`]), as a robot controller would against a real one.
+//!
+//! The cycle is the hybrid automaton [`binpick_control::automaton::bin_pick_task`]: perceive
+//! (`capture`), take the next object, ask for its grasp, execute the pick in the simulator
+//! (the gripper at `T_world_base · T_base_tcp`, see [`BinWorld::execute_pick`]), verify that a
+//! part is in the gripper, report, and look again; after a failed pick it retries from a new
+//! scan until `max_failures` picks in a row have failed. Picked parts leave the bin and the
+//! rest settle again.
+//!
+//! When the server reads scans from a folder, the robot puts a fresh look of its bin there
+//! before each capture (`look_NNNN.png`, written under a temporary name and renamed).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use binpick_control::automaton::{bin_pick_task, Switch};
+use binpick_control::Automaton;
+use binpick_core::{pose_from_rows, Pose, Real};
+use binpick_grasp::Gripper;
+use binpick_sim::bin_world::{BinWorld, PickFailure};
+use serde::Serialize;
+
+use crate::client::{Client, ClientError};
+use crate::error::{CellError, Result};
+use crate::protocol::{Reply, Request, Status};
+
+/// Options of [`run_pick_cycles`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotOptions {
+    /// Failed picks in a row before giving up.
+    pub max_failures: usize,
+    /// Pick attempts at most.
+    pub max_attempts: usize,
+    /// Where to put the bin's looks for a server that reads a folder (none: the server sees
+    /// the simulated bin itself).
+    pub scans: Option<PathBuf>,
+    /// The depth unit of the looks written there, metres.
+    pub depth_unit_m: Real,
+}
+
+impl Default for RobotOptions {
+    fn default() -> Self {
+        Self { max_failures: 3, max_attempts: 500, scans: None, depth_unit_m: 1e-4 }
+    }
+}
+
+/// Round trips of one cycle's requests, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct RoundTrips {
+    /// `capture` (includes the cell's perception and planning).
+    pub capture_ms: Real,
+    /// `next_object`.
+    pub next_object_ms: Real,
+    /// `grasp`.
+    pub grasp_ms: Real,
+    /// `report`.
+    pub report_ms: Real,
+}
+
+/// One pick attempt.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Attempt {
+    /// The capture it was planned on.
+    pub capture: i32,
+    /// Parts the cell located in it.
+    pub found: i32,
+    /// Of which with a feasible grasp.
+    pub pickable: i32,
+    /// The object's id.
+    pub object: i32,
+    /// Its localisation score.
+    pub score: Real,
+    /// `T_base_tcp` of the grasp, 4x4 row-major.
+    pub grasp: [[Real; 4]; 4],
+    /// Whether a part came out.
+    pub success: bool,
+    /// The simulator's instance id of the part that came out.
+    pub picked_instance: Option<u32>,
+    /// Why not.
+    pub failure: Option<PickFailure>,
+    /// Parts left in the bin after it.
+    pub remaining: usize,
+    /// Round trips.
+    pub round_trips: RoundTrips,
+    /// Simulated settling time of the bin after the pick, seconds.
+    pub settle_time_s: Real,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// The cell found nothing more to pick.
+    Done,
+    /// Too many failed picks in a row.
+    GaveUp,
+    /// The attempt limit.
+    AttemptLimit,
+}
+
+/// What a run of pick cycles did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotReport {
+    /// The attempts.
+    pub attempts: Vec<Attempt>,
+    /// Parts in the bin at the start.
+    pub parts_at_start: usize,
+    /// Parts left at the end.
+    pub parts_left: usize,
+    /// Their true poses, `T_world_part`, 4x4 row-major (to see why they stayed).
+    pub left_poses: Vec<[[Real; 4]; 4]>,
+    /// How it ended.
+    pub ending: Ending,
+    /// The automaton's switches.
+    pub trace: Vec<Switch>,
+    /// Wall time, seconds.
+    pub wall_s: Real,
+}
+
+impl RobotReport {
+    /// Successful picks.
+    pub fn picked(&self) -> usize {
+        self.attempts.iter().filter(|a| a.success).count()
+    }
+}
+
+fn ms(t: Instant) -> Real {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn lost(e: ClientError) -> CellError {
+    CellError::Pipeline(format!("the cell: {e}"))
+}
+
+/// Runs pick cycles through `client` against `world` until the cell finds nothing to pick,
+/// the robot gives up, or the attempt limit; `t_world_base` is where the robot stands.
+///
+/// # Errors
+/// [`CellError::Pipeline`] when the connection fails or the cell refuses a step of a cycle
+/// (other than "no object", which ends the run); the simulator's errors.
+pub async fn run_pick_cycles(
+    client: &mut Client,
+    world: &Mutex<BinWorld>,
+    gripper: &Gripper,
+    t_world_base: &Pose,
+    options: &RobotOptions,
+) -> Result<RobotReport> {
+    let start = Instant::now();
+    let lock = || world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()));
+    let parts_at_start = lock()?.remaining();
+    let mut automaton =
+        Automaton::new(&bin_pick_task()).map_err(|e| CellError::Pipeline(format!("the pick cycle: {e}")))?;
+    let mut signals: BTreeMap<String, f64> = BTreeMap::new();
+    signals.insert("max_failures".into(), options.max_failures as f64);
+    signals.insert("failures".into(), 0.0);
+    let mut attempts: Vec<Attempt> = Vec::new();
+    let mut current: Option<Attempt> = None;
+    let mut captured = (0, 0, 0);
+    let mut rt = RoundTrips::default();
+    let mut grasp: Option<(Pose, Real)> = None;
+    let mut failures = 0usize;
+    let mut looks = 0usize;
+    let ending = loop {
+        if automaton.mode() == "perceive" && attempts.len() >= options.max_attempts {
+            break Ending::AttemptLimit;
+        }
+        signals.insert("stage_done".into(), 1.0);
+        match automaton.mode() {
+            "perceive" => {
+                if let Some(dir) = &options.scans {
+                    let scene =
+                        lock()?.capture().map_err(|e| CellError::Pipeline(format!("the simulated bin: {e}")))?;
+                    looks += 1;
+                    let path = dir.join(format!("look_{looks:04}.png"));
+                    binpick_io::depth::write_depth(&path, &scene.frame.depth, options.depth_unit_m)
+                        .map_err(|e| CellError::Pipeline(e.to_string()))?;
+                }
+                let t = Instant::now();
+                let reply = client.call(Request::Capture).await;
+                rt = RoundTrips { capture_ms: ms(t), ..Default::default() };
+                match reply {
+                    Ok(Reply::Captured { found, pickable, capture }) => captured = (capture, found, pickable),
+                    // Nothing to see (an empty folder, an unreadable scan): nothing to pick.
+                    Err(ClientError::Refused { status: Status::NoObject, .. }) => captured = (0, 0, 0),
+                    Ok(other) => return Err(CellError::Pipeline(format!("capture answered {other:?}"))),
+                    Err(e) => return Err(lost(e)),
+                }
+            }
+            "next_object" => {
+                let t = Instant::now();
+                let reply = client.call(Request::NextObject).await;
+                rt.next_object_ms = ms(t);
+                match reply {
+                    Ok(Reply::Object { object, score, .. }) => {
+                        signals.insert("objects".into(), 1.0);
+                        current = Some(Attempt {
+                            capture: captured.0,
+                            found: captured.1,
+                            pickable: captured.2,
+                            object,
+                            score,
+                            grasp: [[0.0; 4]; 4],
+                            success: false,
+                            picked_instance: None,
+                            failure: None,
+                            remaining: 0,
+                            round_trips: rt,
+                            settle_time_s: 0.0,
+                        });
+                    }
+                    Err(ClientError::Refused { status: Status::NoObject, .. }) => {
+                        signals.insert("objects".into(), 0.0);
+                    }
+                    Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
+                    Err(e) => return Err(lost(e)),
+                }
+            }
+            "grasp" => {
+                let a = current.as_mut().ok_or_else(|| CellError::Pipeline("grasp without an object".into()))?;
+                let t = Instant::now();
+                let reply = client.call(Request::Grasp { object: a.object }).await.map_err(lost)?;
+                a.round_trips.grasp_ms = ms(t);
+                let Reply::Grasp { pose, opening, .. } = reply else {
+                    return Err(CellError::Pipeline(format!("grasp answered {reply:?}")));
+                };
+                a.grasp = pose;
+                let t_base_tcp = pose_from_rows(&pose).map_err(|e| CellError::Pipeline(format!("grasp pose: {e}")))?;
+                grasp = Some((t_base_tcp, opening));
+            }
+            "execute" => {
+                let a = current.as_mut().ok_or_else(|| CellError::Pipeline("execute without an object".into()))?;
+                let (t_base_tcp, opening) =
+                    grasp.take().ok_or_else(|| CellError::Pipeline("execute without a grasp".into()))?;
+                let opening = opening.clamp(gripper.opening[0], gripper.opening[1]);
+                let mut w = lock()?;
+                let outcome = w
+                    .execute_pick(gripper, &(t_world_base * t_base_tcp), opening)
+                    .map_err(|e| CellError::Pipeline(format!("the simulated pick: {e}")))?;
+                a.success = outcome.picked.is_some();
+                a.picked_instance = outcome.picked;
+                a.failure = outcome.failure;
+                a.settle_time_s = outcome.settle_time_s;
+                a.remaining = w.remaining();
+            }
+            "verify" => {
+                let mut a = current.take().ok_or_else(|| CellError::Pipeline("verify without an object".into()))?;
+                let t = Instant::now();
+                client.call(Request::Report { object: a.object, success: a.success }).await.map_err(lost)?;
+                a.round_trips.report_ms = ms(t);
+                failures = if a.success { 0 } else { failures + 1 };
+                signals.insert("picked".into(), a.success as u8 as f64);
+                signals.insert("failures".into(), failures as f64);
+                attempts.push(a);
+            }
+            "retry" => {}
+            "done" => break Ending::Done,
+            "give_up" => break Ending::GaveUp,
+            other => return Err(CellError::Pipeline(format!("the pick cycle has no stage `{other}`"))),
+        }
+        let now = start.elapsed().as_secs_f64();
+        automaton.step(now, &signals).map_err(|e| CellError::Pipeline(format!("the pick cycle: {e}")))?;
+    };
+    let (parts_left, left_poses) = {
+        let w = lock()?;
+        (w.remaining(), w.poses().iter().map(binpick_core::pose_to_rows).collect())
+    };
+    Ok(RobotReport {
+        attempts,
+        parts_at_start,
+        parts_left,
+        left_poses,
+        ending,
+        trace: automaton.trace().to_vec(),
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}

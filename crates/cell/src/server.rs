@@ -1,0 +1,481 @@
+//! The cell and its TCP server.
+//!
+//! One port speaks both encodings of [`crate::protocol`]: a connection whose first byte is
+//! `B` (the magic word's) speaks frames, any other speaks JSON lines. Each connection is its
+//! own task: requests on one connection are answered in order, connections run side by side.
+//! A capture runs on a blocking thread; a second capture while one runs is answered `busy`.
+//! Every request has the configured time limit (`timeout`; the state is only changed by a
+//! request that finishes in time); a client that sends nothing for the idle limit — or stops
+//! in the middle of a frame — is disconnected. Malformed frames and lines are answered with
+//! their status and the connection goes on. Shutdown stops accepting, lets every connection
+//! finish the request it is on, and closes them.
+
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use binpick_core::{pose_to_rows, Pose};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{watch, Semaphore};
+use tokio::task::JoinSet;
+use tracing::{debug, info, warn};
+
+use crate::config::{CellConfig, PlanConfig, SourceConfig};
+use crate::error::{CellError, Result};
+use crate::pipeline::{perceive, DepthScan, LoadedGripper, LoadedPart, Perception};
+use crate::protocol::{error_frame, FrameReader, JsonRequest, JsonResponse, MessageType, Reply, Request, Status};
+use crate::source::{sim_world, FolderSource, Source};
+use crate::state::{CellState, ObjectRecord, Refusal};
+
+/// The longest JSON line accepted, bytes.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+
+/// One capture as the cell saw it (for reports and overlays).
+#[derive(Debug, Clone)]
+pub struct CaptureRecord {
+    /// Its id.
+    pub capture: i32,
+    /// The scan.
+    pub scan: DepthScan,
+    /// What was found and planned.
+    pub perception: Perception,
+    /// The part and gripper it was planned for.
+    pub selected: (usize, usize),
+}
+
+/// A function that hears about every capture.
+pub type CaptureObserver = Box<dyn Fn(&CaptureRecord) + Send + Sync>;
+
+struct Observer(Option<CaptureObserver>);
+
+impl std::fmt::Debug for Observer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "Observer(set)" } else { "Observer(none)" })
+    }
+}
+
+/// The cell: parts, grippers, the source, the calibration and the state.
+#[derive(Debug)]
+pub struct Cell {
+    parts: Vec<LoadedPart>,
+    grippers: Vec<LoadedGripper>,
+    source: Source,
+    t_base_cam: Pose,
+    plan: PlanConfig,
+    state: Mutex<CellState>,
+    capture_lock: tokio::sync::Mutex<()>,
+    looks: AtomicU64,
+    last: Mutex<Option<CaptureRecord>>,
+    observer: Mutex<Observer>,
+    request_timeout: Duration,
+    idle_timeout: Duration,
+    max_clients: usize,
+}
+
+impl Cell {
+    /// The cell of a configuration with its source (a folder source is opened, a simulated one
+    /// made with the first part, unless `source` gives one).
+    ///
+    /// # Errors
+    /// [`CellError::Config`] for files that are missing or wrong.
+    pub fn new(config: &CellConfig, source: Option<Source>) -> Result<Cell> {
+        config.check().map_err(CellError::Config)?;
+        let (parts, grippers) = crate::pipeline::load(config)?;
+        let source = match (source, &config.source) {
+            (Some(s), _) => s,
+            (None, SourceConfig::Folder { dir, camera, bin }) => {
+                Source::Folder(Box::new(FolderSource::new(dir, camera.as_deref(), bin.as_deref())?))
+            }
+            (None, SourceConfig::Sim { count, seed }) => {
+                Source::Sim(Arc::new(Mutex::new(sim_world(&parts[0].mesh, *count, *seed)?)))
+            }
+        };
+        let state = CellState::open(config.server.journal.as_deref())?;
+        Ok(Cell {
+            parts,
+            grippers,
+            source,
+            t_base_cam: config.t_base_cam().map_err(CellError::Config)?,
+            plan: config.plan.clone(),
+            state: Mutex::new(state),
+            capture_lock: tokio::sync::Mutex::new(()),
+            looks: AtomicU64::new(0),
+            last: Mutex::new(None),
+            observer: Mutex::new(Observer(None)),
+            request_timeout: Duration::from_secs_f64(config.server.request_timeout_s),
+            idle_timeout: Duration::from_secs_f64(config.server.idle_timeout_s),
+            max_clients: config.server.max_clients,
+        })
+    }
+
+    /// The parts.
+    pub fn parts(&self) -> &[LoadedPart] {
+        &self.parts
+    }
+
+    /// The grippers.
+    pub fn grippers(&self) -> &[LoadedGripper] {
+        &self.grippers
+    }
+
+    /// `T_base_cam`.
+    pub fn t_base_cam(&self) -> Pose {
+        self.t_base_cam
+    }
+
+    /// The last capture.
+    pub fn last_capture(&self) -> Option<CaptureRecord> {
+        self.last.lock().ok().and_then(|l| l.clone())
+    }
+
+    /// Sets (or clears) the function that hears about every capture (after it is committed,
+    /// before the answer goes out).
+    pub fn set_observer(&self, observer: Option<CaptureObserver>) {
+        if let Ok(mut o) = self.observer.lock() {
+            o.0 = observer;
+        }
+    }
+
+    fn state(&self) -> std::result::Result<std::sync::MutexGuard<'_, CellState>, Refusal> {
+        self.state.lock().map_err(|_| (Status::Internal, "the cell's state lock was poisoned".into()))
+    }
+
+    /// Answers a request.
+    ///
+    /// # Errors
+    /// The status to answer with and why.
+    pub async fn handle(self: &Arc<Self>, request: Request) -> std::result::Result<Reply, Refusal> {
+        match request {
+            Request::Ping { token } => Ok(Reply::Pong { token }),
+            Request::Status => Ok(self.state()?.status()),
+            Request::Capture => self.capture().await,
+            Request::NextObject => {
+                let o = self.state()?.next_object()?;
+                Ok(Reply::Object { object: o.id, pose: o.pose, score: o.score })
+            }
+            Request::Grasp { object } => self.state()?.grasp(object, self.plan.approach),
+            Request::Report { object, success } => {
+                self.state()?.report(object, success)?;
+                info!(object, success, "pick reported");
+                Ok(Reply::Done)
+            }
+            Request::Select { part, gripper } => {
+                let (p, g) = (usize::try_from(part), usize::try_from(gripper));
+                match (p, g) {
+                    (Ok(p), Ok(g)) if p < self.parts.len() && g < self.grippers.len() => {
+                        self.state()?.selected = (p, g);
+                        info!(part = %self.parts[p].name, gripper = %self.grippers[g].name, "selected");
+                        Ok(Reply::Done)
+                    }
+                    _ => Err((
+                        Status::BadPayload,
+                        format!(
+                            "part {part} / gripper {gripper}: the cell has parts 0..{} and grippers 0..{}",
+                            self.parts.len(),
+                            self.grippers.len()
+                        ),
+                    )),
+                }
+            }
+        }
+    }
+
+    async fn capture(self: &Arc<Self>) -> std::result::Result<Reply, Refusal> {
+        let Ok(_guard) = self.capture_lock.try_lock() else {
+            return Err((Status::Busy, "another capture is in progress".into()));
+        };
+        let selected = self.state()?.selected;
+        let seed = self.looks.fetch_add(1, Ordering::Relaxed);
+        let cell = Arc::clone(self);
+        let work = tokio::task::spawn_blocking(move || -> Result<(DepthScan, Perception)> {
+            let scan = cell.source.capture()?;
+            let (p, g) = selected;
+            let perception = perceive(&scan, &cell.parts[p], g, &cell.grippers[g].gripper, cell.plan.max_parts, seed)?;
+            Ok((scan, perception))
+        });
+        let (scan, perception) = match work.await {
+            Ok(Ok(r)) => r,
+            Ok(Err(e @ CellError::Source(_))) => return Err((Status::NoObject, e.to_string())),
+            Ok(Err(e)) => return Err((Status::Internal, e.to_string())),
+            Err(e) => return Err((Status::Internal, format!("the capture task failed: {e}"))),
+        };
+        let to_base = |p: &Pose| pose_to_rows(&(self.t_base_cam * p));
+        let records: Vec<ObjectRecord> = perception
+            .objects
+            .iter()
+            .filter_map(|o| {
+                let g = o.grasp?;
+                Some(ObjectRecord {
+                    id: 0,
+                    capture: 0,
+                    pose: to_base(&o.t_cam_part),
+                    score: o.score,
+                    grasp: Some(to_base(&g.pose)),
+                    opening: g.opening,
+                })
+            })
+            .collect();
+        let (found, pickable) = (perception.objects.len() as i32, records.len() as i32);
+        let capture = self.state()?.commit_capture(records);
+        let t = perception.times;
+        info!(
+            capture,
+            scan = %scan.name,
+            found,
+            pickable,
+            scan_ms = format!("{:.1}", t.scan_ms),
+            locate_ms = format!("{:.1}", t.locate_ms),
+            plan_ms = format!("{:.1}", t.plan_ms),
+            "captured"
+        );
+        let record = CaptureRecord { capture, scan, perception, selected };
+        if let Ok(o) = self.observer.lock() {
+            if let Some(f) = &o.0 {
+                f(&record);
+            }
+        }
+        if let Ok(mut last) = self.last.lock() {
+            *last = Some(record);
+        }
+        Ok(Reply::Captured { found, pickable, capture })
+    }
+}
+
+/// A bound server.
+#[derive(Debug)]
+pub struct Server {
+    listener: TcpListener,
+    cell: Arc<Cell>,
+}
+
+impl Server {
+    /// Binds to `addr` (`127.0.0.1:0` for any free port).
+    ///
+    /// # Errors
+    /// [`CellError::Io`] when the address cannot be bound.
+    pub async fn bind(cell: Arc<Cell>, addr: &str) -> Result<Server> {
+        let listener =
+            TcpListener::bind(addr).await.map_err(|e| CellError::Config(format!("cannot listen on {addr}: {e}")))?;
+        Ok(Server { listener, cell })
+    }
+
+    /// The address it listens on.
+    ///
+    /// # Errors
+    /// The socket's.
+    pub fn local_addr(&self) -> Result<SocketAddr> {
+        Ok(self.listener.local_addr()?)
+    }
+
+    /// Serves until `shutdown` completes, then lets the connections finish their request.
+    ///
+    /// # Errors
+    /// None in practice: failed accepts are logged and serving goes on.
+    pub async fn run(self, shutdown: impl std::future::Future<Output = ()>) -> Result<()> {
+        let (stop_tx, stop_rx) = watch::channel(false);
+        let slots = Arc::new(Semaphore::new(self.cell.max_clients));
+        let mut tasks = JoinSet::new();
+        tokio::pin!(shutdown);
+        info!(addr = %self.local_addr()?, "serving");
+        loop {
+            tokio::select! {
+                () = &mut shutdown => break,
+                accepted = self.listener.accept() => match accepted {
+                    Ok((stream, peer)) => {
+                        let Ok(permit) = Arc::clone(&slots).try_acquire_owned() else {
+                            warn!(%peer, max = self.cell.max_clients, "too many clients: connection closed");
+                            drop(stream);
+                            continue;
+                        };
+                        let cell = Arc::clone(&self.cell);
+                        let stop = stop_rx.clone();
+                        tasks.spawn(async move {
+                            let _permit = permit;
+                            let _ = stream.set_nodelay(true);
+                            info!(%peer, "client connected");
+                            match serve_connection(cell, stream, stop).await {
+                                Ok(why) => info!(%peer, why, "client disconnected"),
+                                Err(e) => info!(%peer, error = %e, "client dropped"),
+                            }
+                        });
+                    }
+                    Err(e) => warn!(error = %e, "accept failed"),
+                },
+                Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
+            }
+        }
+        info!(connections = tasks.len(), "shutting down");
+        let _ = stop_tx.send(true);
+        while tasks.join_next().await.is_some() {}
+        info!("stopped");
+        Ok(())
+    }
+}
+
+/// Serves one connection until it closes, idles out or the server stops; returns why.
+async fn serve_connection(
+    cell: Arc<Cell>,
+    mut stream: TcpStream,
+    mut stop: watch::Receiver<bool>,
+) -> std::io::Result<&'static str> {
+    let mut frames = None::<FrameReader>;
+    let mut lines = LineReader::default();
+    let mut buf = vec![0u8; 16 * 1024];
+    loop {
+        let n = tokio::select! {
+            r = tokio::time::timeout(cell.idle_timeout, stream.read(&mut buf)) => match r {
+                Err(_) => return Ok("idle"),
+                Ok(r) => r?,
+            },
+            _ = stop.changed() => return Ok("server shutting down"),
+        };
+        if n == 0 {
+            return Ok("closed by the client");
+        }
+        let bytes = &buf[..n];
+        if frames.is_none() && lines.is_empty() && bytes[0] == b'B' {
+            frames = Some(FrameReader::new());
+        }
+        let mut out: Vec<u8> = Vec::new();
+        if let Some(reader) = &mut frames {
+            reader.push(bytes);
+            while let Some(next) = reader.next_frame() {
+                let frame = match next {
+                    Ok(f) => f,
+                    Err(e) => {
+                        warn!(error = %e, "bad frame");
+                        out.extend_from_slice(&error_frame(0, 0, e.status()).encode());
+                        continue;
+                    }
+                };
+                let response = match Request::from_frame(&frame) {
+                    Err(status) => {
+                        warn!(kind = frame.kind, ?status, "refused frame");
+                        error_frame(frame.kind, frame.seq, status)
+                    }
+                    Ok(request) => {
+                        let kind = request.kind();
+                        match answer(&cell, request).await {
+                            Ok(reply) => reply.to_frame(kind, frame.seq).unwrap_or_else(|e| {
+                                warn!(error = e, "reply does not fit a frame");
+                                error_frame(frame.kind, frame.seq, Status::Internal)
+                            }),
+                            Err((status, _)) => error_frame(frame.kind, frame.seq, status),
+                        }
+                    }
+                };
+                out.extend_from_slice(&response.encode());
+            }
+        } else {
+            lines.push(bytes);
+            while let Some(line) = lines.next_line() {
+                let response = match line {
+                    Err(too_long) => refusal(0, Status::BadLength, too_long),
+                    Ok(text) => match parse_json(&text) {
+                        Err((id, status, why)) => refusal(id, status, why),
+                        Ok(r) => match answer(&cell, r.request).await {
+                            Ok(reply) => JsonResponse { id: r.id, status: Status::Ok, error: None, reply: Some(reply) },
+                            Err((status, why)) => refusal(r.id, status, why),
+                        },
+                    },
+                };
+                let mut text = serde_json::to_string(&response).unwrap_or_else(|_| "{}".into());
+                text.push('\n');
+                out.extend_from_slice(text.as_bytes());
+            }
+        }
+        if !out.is_empty() {
+            match tokio::time::timeout(cell.idle_timeout, stream.write_all(&out)).await {
+                Err(_) => return Ok("not reading its answers"),
+                Ok(r) => r?,
+            }
+        }
+    }
+}
+
+fn refusal(id: i64, status: Status, why: String) -> JsonResponse {
+    JsonResponse { id, status, error: Some(why), reply: None }
+}
+
+/// A request within the cell's time limit.
+async fn answer(cell: &Arc<Cell>, request: Request) -> std::result::Result<Reply, Refusal> {
+    debug!(?request, "request");
+    match tokio::time::timeout(cell.request_timeout, cell.handle(request)).await {
+        Ok(r) => {
+            if let Err((status, why)) = &r {
+                debug!(?status, why, "refused");
+            }
+            r
+        }
+        Err(_) => {
+            warn!(?request, limit_s = cell.request_timeout.as_secs_f64(), "request timed out");
+            Err((Status::Timeout, format!("took longer than {:.1} s", cell.request_timeout.as_secs_f64())))
+        }
+    }
+}
+
+/// A JSON line as a request; else its id (when it has one), the status and why.
+fn parse_json(text: &str) -> std::result::Result<JsonRequest, (i64, Status, String)> {
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| (0, Status::BadPayload, format!("not JSON: {e}")))?;
+    let id = value.get("id").and_then(|v| v.as_i64()).unwrap_or(0);
+    let Some(cmd) = value.get("cmd").and_then(|c| c.as_str()).map(str::to_owned) else {
+        return Err((id, Status::UnknownType, "no \"cmd\"".into()));
+    };
+    let known = MessageType::ALL
+        .iter()
+        .any(|t| serde_json::to_value(t).ok().and_then(|v| v.as_str().map(|s| s == cmd)) == Some(true));
+    if !known {
+        return Err((id, Status::UnknownType, format!("unknown cmd `{cmd}`")));
+    }
+    serde_json::from_value(value).map_err(|e| (id, Status::BadPayload, format!("{cmd}: {e}")))
+}
+
+/// Cuts `\n`-terminated lines; a line longer than [`MAX_LINE_BYTES`] is reported and skipped.
+#[derive(Debug, Default)]
+struct LineReader {
+    buf: Vec<u8>,
+    skipping: bool,
+}
+
+impl LineReader {
+    fn is_empty(&self) -> bool {
+        self.buf.is_empty() && !self.skipping
+    }
+
+    fn push(&mut self, bytes: &[u8]) {
+        self.buf.extend_from_slice(bytes);
+    }
+
+    fn next_line(&mut self) -> Option<std::result::Result<String, String>> {
+        loop {
+            match self.buf.iter().position(|&b| b == b'\n') {
+                Some(k) => {
+                    let line: Vec<u8> = self.buf.drain(..=k).collect();
+                    if std::mem::take(&mut self.skipping) {
+                        continue;
+                    }
+                    if k > MAX_LINE_BYTES {
+                        return Some(Err(format!("a line longer than {MAX_LINE_BYTES} bytes")));
+                    }
+                    let text = String::from_utf8_lossy(&line[..k]).trim().to_string();
+                    if text.is_empty() {
+                        continue;
+                    }
+                    return Some(Ok(text));
+                }
+                None if self.buf.len() > MAX_LINE_BYTES => {
+                    self.buf.clear();
+                    if !self.skipping {
+                        self.skipping = true;
+                        return Some(Err(format!("a line longer than {MAX_LINE_BYTES} bytes")));
+                    }
+                    return None;
+                }
+                None => return None,
+            }
+        }
+    }
+}

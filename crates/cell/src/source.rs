@@ -1,0 +1,182 @@
+//! Where the cell's scans come from: a folder that a sensor's driver (or `binpick robot-sim`)
+//! drops depth images into, or binpick's simulated bin.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
+
+use binpick_core::{pose_from_rows, CameraIntrinsics, Mesh, Pose, Real};
+use binpick_sim::bin_world::BinWorld;
+use binpick_sim::scene::BinSceneOptions;
+
+use crate::error::{CellError, Result};
+use crate::pipeline::{CalibratedBin, DepthScan};
+
+/// A source of depth scans.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// The newest depth PNG in a folder.
+    Folder(Box<FolderSource>),
+    /// A simulated bin (shared with whoever picks from it).
+    Sim(Arc<Mutex<BinWorld>>),
+}
+
+impl Source {
+    /// The next scan.
+    ///
+    /// # Errors
+    /// [`CellError::Source`]: no scan in the folder, an unreadable file, a simulator failure.
+    pub fn capture(&self) -> Result<DepthScan> {
+        match self {
+            Source::Folder(f) => f.capture(),
+            Source::Sim(world) => {
+                let mut w = world.lock().map_err(|_| CellError::Source("the simulated bin was poisoned".into()))?;
+                let scene = w.capture().map_err(|e| CellError::Source(format!("the simulated bin: {e}")))?;
+                let t_cam_bin =
+                    pose_from_rows(&scene.truth.t_cam_bin).map_err(|e| CellError::Source(format!("simulator: {e}")))?;
+                Ok(DepthScan {
+                    name: format!("sim look (seed {})", scene.truth.seed),
+                    depth: scene.frame.depth,
+                    camera: scene.camera,
+                    bin: Some(CalibratedBin::new(&scene.truth.bin, t_cam_bin, BIN_MARGIN)),
+                })
+            }
+        }
+    }
+}
+
+/// Points this close to a calibrated bin's floor or walls are dropped from scans, metres.
+pub const BIN_MARGIN: Real = 0.004;
+
+/// A simulated bin of `count` copies of `part` (binpick's default bin, camera and sensor).
+///
+/// # Errors
+/// [`CellError::Source`] when the simulator refuses the part or the count.
+pub fn sim_world(part: &Mesh, count: usize, seed: u64) -> Result<BinWorld> {
+    BinWorld::new(&BinSceneOptions::new(part.clone(), count, seed))
+        .map_err(|e| CellError::Source(format!("the simulated bin: {e}")))
+}
+
+/// Depth images in a folder: a capture reads the newest `*.png` (by modification time, then
+/// name). Writers should write under another name and rename, so that a capture never reads
+/// half a file. The camera file (and the bin file, when one is configured) is read at every
+/// capture, so that a recalibration is picked up as new scans are.
+#[derive(Debug, Clone)]
+pub struct FolderSource {
+    dir: PathBuf,
+    camera: PathBuf,
+    bin: Option<PathBuf>,
+}
+
+impl FolderSource {
+    /// A folder source, created when missing; `camera` defaults to `camera.json` in the folder.
+    ///
+    /// # Errors
+    /// [`CellError::Config`] when the folder cannot be created.
+    pub fn new(dir: &Path, camera: Option<&Path>, bin: Option<&Path>) -> Result<FolderSource> {
+        if !dir.is_dir() {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| CellError::Config(format!("source.dir {}: {e}", dir.display())))?;
+        }
+        Ok(FolderSource {
+            dir: dir.to_path_buf(),
+            camera: camera.map(Path::to_path_buf).unwrap_or_else(|| dir.join("camera.json")),
+            bin: bin.map(Path::to_path_buf),
+        })
+    }
+
+    /// The newest scan's path.
+    ///
+    /// # Errors
+    /// [`CellError::Source`] when there is none or the folder cannot be read.
+    pub fn newest(&self) -> Result<PathBuf> {
+        let entries =
+            std::fs::read_dir(&self.dir).map_err(|e| CellError::Source(format!("{}: {e}", self.dir.display())))?;
+        let mut best: Option<(SystemTime, PathBuf)> = None;
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.extension().and_then(|x| x.to_str()).map(|x| x.eq_ignore_ascii_case("png")) != Some(true) {
+                continue;
+            }
+            let Ok(meta) = e.metadata() else { continue };
+            if !meta.is_file() {
+                continue;
+            }
+            let t = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
+            if best.as_ref().is_none_or(|(bt, bp)| (t, &p) > (*bt, bp)) {
+                best = Some((t, p));
+            }
+        }
+        best.map(|(_, p)| p).ok_or_else(|| CellError::Source(format!("{}: no depth PNG yet", self.dir.display())))
+    }
+
+    /// Reads the newest scan with the camera (and bin) files as they are now.
+    ///
+    /// # Errors
+    /// As [`Self::newest`]; a missing or bad camera or bin file; a file that is no depth image
+    /// of the camera's size.
+    pub fn capture(&self) -> Result<DepthScan> {
+        let path = self.newest()?;
+        let cam = binpick_io::json::read_camera(&self.camera).map_err(|e| CellError::Source(e.to_string()))?;
+        let unit = cam.require_depth_unit(&self.camera).map_err(|e| CellError::Source(e.to_string()))?;
+        let camera: CameraIntrinsics = cam.intrinsics;
+        let bin = match &self.bin {
+            Some(b) => Some(CalibratedBin::read(b).map_err(|e| CellError::Source(e.to_string()))?),
+            None => None,
+        };
+        let depth = binpick_io::depth::read_depth(&path, unit).map_err(|e| CellError::Source(e.to_string()))?;
+        if depth.width() != camera.width || depth.height() != camera.height {
+            return Err(CellError::Source(format!(
+                "{}: the image is {}x{} but the camera is {}x{}",
+                path.display(),
+                depth.width(),
+                depth.height(),
+                camera.width,
+                camera.height
+            )));
+        }
+        Ok(DepthScan {
+            name: path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            depth,
+            camera,
+            bin,
+        })
+    }
+}
+
+/// Where binpick's simulated robot stands: `T_world_base` (world = the bin frame). Its base is
+/// 0.65 m from the bin's centre along the bin's −x, 0.25 m below its floor, and turned a
+/// quarter turn about z: a transform that no frame mix-up survives.
+pub fn sim_t_world_base() -> Pose {
+    Pose::from_parts(
+        binpick_core::Translation3::new(-0.65, 0.0, -0.25),
+        binpick_core::UnitQuaternion::from_euler_angles(0.0, 0.0, -std::f64::consts::FRAC_PI_2),
+    )
+}
+
+/// `T_base_cam` of the simulated cell (the camera above the bin, [`sim_t_world_base`]).
+pub fn sim_t_base_cam(world: &BinWorld) -> Pose {
+    sim_t_world_base().inverse() * world.t_world_cam()
+}
+
+/// Writes what a folder-source cell needs to know about a simulated bin into `dir`: the depth
+/// camera (`camera.json`, depth unit `depth_unit_m`) and the calibrated bin (`bin.toml`).
+///
+/// # Errors
+/// [`CellError::Config`] when the folder cannot be written.
+pub fn write_sim_calibration(dir: &Path, world: &BinWorld, depth_unit_m: Real) -> Result<()> {
+    let fail = |e: binpick_io::IoError| CellError::Config(e.to_string());
+    binpick_io::json::write_camera(&dir.join("camera.json"), &world.options().camera, Some(depth_unit_m))
+        .map_err(fail)?;
+    let b = world.options().bin;
+    let file = binpick_io::config::BinFile {
+        length: b.length,
+        width: b.width,
+        height: b.height,
+        wall_slope: b.wall_slope,
+        margin: BIN_MARGIN,
+        wall_thickness: b.wall_thickness,
+        t_cam_bin: binpick_core::pose_to_rows(&world.t_world_cam().inverse()),
+    };
+    binpick_io::config::write_bin(&dir.join("bin.toml"), &file).map_err(fail)
+}

@@ -1,0 +1,100 @@
+//! A cell that reads scans from a folder, and the simulated robot that puts them there.
+
+use std::sync::{Arc, Mutex};
+
+use binpick_cell::client::{Client, Encoding};
+use binpick_cell::config::SourceConfig;
+use binpick_cell::demo::{sample_gripper, write_demo_config};
+use binpick_cell::protocol::{Request, Status};
+use binpick_cell::robot::{run_pick_cycles, RobotOptions};
+use binpick_cell::server::{Cell, Server};
+use binpick_cell::source::{sim_t_base_cam, sim_t_world_base, sim_world, write_sim_calibration, FolderSource};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robot_drops_looks_into_the_folder_and_the_cell_picks_them_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let scans = dir.path().join("scans");
+    std::fs::create_dir_all(&scans).unwrap();
+    let mesh = binpick_sim::shapes::gear(&Default::default()).unwrap();
+    let world = Mutex::new(sim_world(&mesh, 4, 12).unwrap());
+    write_sim_calibration(&scans, &world.lock().unwrap(), 1e-4).unwrap();
+    let t_base_cam = binpick_core::pose_to_rows(&sim_t_base_cam(&world.lock().unwrap()));
+    let mut config = write_demo_config(dir.path(), t_base_cam, 4, 12).unwrap();
+    config.source = SourceConfig::Folder { dir: scans.clone(), camera: None, bin: Some(scans.join("bin.toml")) };
+    let cell = Arc::new(Cell::new(&config, None).unwrap());
+    let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
+    let addr = server.local_addr().unwrap().to_string();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(server.run(async {
+        let _ = rx.await;
+    }));
+    let mut robot = Client::connect(&addr, Encoding::Frames).await.unwrap();
+    // Nothing in the folder yet: nothing to pick, and the cell says why.
+    match robot.call(Request::Capture).await {
+        Err(e) => {
+            assert_eq!(e.status(), Some(Status::NoObject));
+            assert!(e.to_string().contains("NoObject"), "{e}");
+        }
+        Ok(r) => panic!("{r:?}"),
+    }
+    let o = RobotOptions { scans: Some(scans.clone()), ..Default::default() };
+    let report =
+        run_pick_cycles(&mut robot, &world, &sample_gripper().unwrap(), &sim_t_world_base(), &o).await.unwrap();
+    assert!(report.picked() >= 3, "{report:?}");
+    assert_eq!(world.lock().unwrap().remaining(), 4 - report.picked());
+    // One look per capture, the newest read each time.
+    let looks = std::fs::read_dir(&scans)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .count();
+    assert_eq!(looks, report.attempts.len() + 1);
+    let src = FolderSource::new(&scans, None, None).unwrap();
+    assert_eq!(src.newest().unwrap().file_name().unwrap(), format!("look_{looks:04}.png").as_str());
+    // An 8-bit PNG, and a depth PNG of the wrong size, are refused with their names.
+    image::GrayImage::new(8, 8).save(scans.join("look_9998.png")).unwrap();
+    let e = src.capture().unwrap_err().to_string();
+    assert!(e.contains("look_9998.png") && e.contains("16-bit"), "{e}");
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(8, 8).save(scans.join("look_9999.png")).unwrap();
+    let e = src.capture().unwrap_err().to_string();
+    assert!(e.contains("look_9999.png") && e.contains("8x8"), "{e}");
+    let _ = tx.send(());
+    task.await.unwrap().unwrap();
+}
+
+#[test]
+fn a_folder_source_makes_its_folder_and_names_what_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let scans = dir.path().join("new/scans");
+    let src = FolderSource::new(&scans, None, None).unwrap();
+    assert!(scans.is_dir());
+    let e = src.capture().unwrap_err().to_string();
+    assert!(e.contains("no depth PNG yet"), "{e}");
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(8, 8).save(scans.join("a.png")).unwrap();
+    let e = src.capture().unwrap_err().to_string();
+    assert!(e.contains("camera.json"), "{e}");
+    let file = dir.path().join("file");
+    std::fs::write(&file, b"x").unwrap();
+    assert!(FolderSource::new(&file.join("sub"), None, None).is_err());
+}
+
+#[test]
+fn the_sample_cell_configuration_reads_and_runs() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/cell.toml");
+    let mut config = binpick_cell::config::CellConfig::read(&path).unwrap();
+    assert!(matches!(config.source, SourceConfig::Folder { .. }));
+    assert_eq!(config.server.listen, "127.0.0.1:5150");
+    // Its T_base_cam is the simulated robot's.
+    let mesh = binpick_sim::shapes::gear(&Default::default()).unwrap();
+    let world = sim_world(&mesh, 1, 0).unwrap();
+    let want = sim_t_base_cam(&world);
+    let got = config.t_base_cam().unwrap();
+    assert!((want.translation.vector - got.translation.vector).norm() < 1e-12);
+    assert!((want.rotation.inverse() * got.rotation).angle() < 1e-12);
+    // Served from a temporary folder, it starts.
+    let dir = tempfile::tempdir().unwrap();
+    config.source = SourceConfig::Folder { dir: dir.path().join("scans"), camera: None, bin: None };
+    config.server.journal = Some(dir.path().join("picks.jsonl"));
+    let cell = Cell::new(&config, None).unwrap();
+    assert_eq!(cell.parts()[0].name, "gear");
+    assert_eq!(cell.grippers()[0].name, "parallel jaw");
+}

@@ -1,0 +1,141 @@
+//! `binpick demo`, `binpick serve`, `binpick robot-sim`.
+
+use std::sync::{Arc, Mutex};
+
+use anyhow::Context;
+use binpick_cell::client::{Client, Encoding};
+use binpick_cell::config::CellConfig;
+use binpick_cell::demo::{run_demo as demo, sample_gripper, DemoOptions};
+use binpick_cell::robot::{run_pick_cycles, RobotOptions};
+use binpick_cell::server::{Cell, Server};
+use binpick_cell::source::{sim_t_base_cam, sim_t_world_base, sim_world, write_sim_calibration};
+use binpick_cell::CellError;
+use binpick_grasp::GripperFile;
+
+use crate::cli::{DemoArgs, RobotSimArgs, ServeArgs};
+use crate::{bad_input, emit};
+
+/// The cell's log to stderr: `RUST_LOG` picks the level (default: info for the cell).
+fn init_logging(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ =
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")
+}
+
+/// A configuration error is the user's; the rest are failures.
+fn cell_error(e: CellError) -> anyhow::Error {
+    match e {
+        CellError::Config(_) => bad_input(e),
+        other => anyhow::Error::new(other),
+    }
+}
+
+/// `binpick demo`.
+pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
+    init_logging("warn");
+    let o = DemoOptions {
+        bins: a.bins,
+        count: a.count,
+        seed: a.seed,
+        out: a.out.clone(),
+        encoding: if a.json_lines { Encoding::Json } else { Encoding::Frames },
+        overlays: a.overlays,
+    };
+    if !(1..=100).contains(&o.bins) {
+        return Err(bad_input(anyhow::anyhow!("--bins {}: must be 1 to 100", o.bins)));
+    }
+    if !(1..=60).contains(&o.count) {
+        return Err(bad_input(anyhow::anyhow!("--count {}: must be 1 to 60", o.count)));
+    }
+    eprintln!(
+        "binpick demo: {} bin(s) of {} gears through the cell on loopback; report in {}",
+        o.bins,
+        o.count,
+        o.out.display()
+    );
+    let report = runtime()?
+        .block_on(demo(&o, |bin, r| {
+            eprintln!(
+                "  bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
+                r.picked(),
+                r.parts_at_start,
+                r.attempts.len(),
+                r.wall_s
+            )
+        }))
+        .map_err(cell_error)?;
+    emit(&report.summary())?;
+    emit(&format!("report: {}\n", o.out.join("summary.txt").display()))
+}
+
+/// `binpick serve`.
+pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
+    init_logging("info");
+    let config = CellConfig::read(&a.config).map_err(cell_error)?;
+    let listen = a.listen.clone().unwrap_or_else(|| config.server.listen.clone());
+    let rt = runtime()?;
+    rt.block_on(async {
+        let cell = Arc::new(Cell::new(&config, None).map_err(cell_error)?);
+        let server = Server::bind(cell, &listen).await.map_err(cell_error)?;
+        eprintln!("binpick serve: listening on {} (Ctrl-C stops)", server.local_addr().map_err(cell_error)?);
+        server
+            .run(async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await
+            .map_err(cell_error)
+    })
+}
+
+/// `binpick robot-sim`.
+pub fn run_robot_sim(a: &RobotSimArgs) -> anyhow::Result<()> {
+    init_logging("warn");
+    if !(1..=60).contains(&a.count) {
+        return Err(bad_input(anyhow::anyhow!("--count {}: must be 1 to 60", a.count)));
+    }
+    if !a.scans.is_dir() {
+        return Err(bad_input(anyhow::anyhow!("--scans {}: no such folder", a.scans.display())));
+    }
+    let gripper = match &a.gripper {
+        Some(p) => {
+            let file: GripperFile = binpick_io::config::read_toml(p).map_err(bad_input)?;
+            file.into_gripper().map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", p.display())))?
+        }
+        None => sample_gripper().map_err(cell_error)?,
+    };
+    let mesh = binpick_sim::shapes::gear(&Default::default()).context("the built-in gear")?;
+    let world = sim_world(&mesh, a.count, a.seed).map_err(cell_error)?;
+    // The camera the cell must be calibrated for, and where the robot stands.
+    write_sim_calibration(&a.scans, &world, RobotOptions::default().depth_unit_m).map_err(cell_error)?;
+    eprintln!(
+        "binpick robot-sim: {} gears; camera.json and bin.toml in {}; the cell's camera.t_base_cam must be {:?}",
+        a.count,
+        a.scans.display(),
+        binpick_core::pose_to_rows(&sim_t_base_cam(&world))
+    );
+    let world = Mutex::new(world);
+    let encoding = if a.json_lines { Encoding::Json } else { Encoding::Frames };
+    let report = runtime()?.block_on(async {
+        let mut client =
+            Client::connect(&a.connect, encoding).await.with_context(|| format!("connecting to {}", a.connect))?;
+        let o = RobotOptions { scans: Some(a.scans.clone()), ..Default::default() };
+        run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &o).await.map_err(anyhow::Error::new)
+    })?;
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    }
+    emit(&format!(
+        "{}/{} picked in {} attempts, {} left, {:?}, {:.1} s\n",
+        report.picked(),
+        report.parts_at_start,
+        report.attempts.len(),
+        report.parts_left,
+        report.ending,
+        report.wall_s
+    ))
+}
