@@ -15,6 +15,7 @@
 //! bin = "bin.toml"              # folder, optional: the calibrated bin (`binpick sim bin` writes one)
 //! # count = 13                  # sim: parts dropped into the bin
 //! # seed = 1                    # sim: the drop's and the sensor's seed
+//! # kind = "sim_belt"           # or a simulated belt of pistons: pistons = 6, facing_forward = 3, seed
 //!
 //! [camera]
 //! t_base_cam = [[...], [...], [...], [0, 0, 0, 1]]  # hand-eye calibration, 4x4 row-major, metres
@@ -27,6 +28,7 @@
 //! name = "gear"
 //! mesh = "builtin:gear"         # or an STL/OBJ/PLY in metres
 //! grasps = "gear.grasps.toml"   # its key grasp frames
+//! # kind = "piston"             # a piston cell's part: piston = "piston.toml" (optional)
 //!
 //! [[grippers]]
 //! name = "parallel jaw"
@@ -110,6 +112,26 @@ pub enum SourceConfig {
         #[serde(default)]
         seed: u64,
     },
+    /// binpick's simulated belt of pistons (the first part must be a piston), seen by a gray
+    /// camera from above.
+    SimBelt {
+        /// Pistons on the belt.
+        #[serde(default = "default_pistons")]
+        pistons: usize,
+        /// Of which lying on their side.
+        #[serde(default = "default_facing_forward")]
+        facing_forward: usize,
+        /// Seed.
+        #[serde(default)]
+        seed: u64,
+    },
+}
+
+fn default_pistons() -> usize {
+    6
+}
+fn default_facing_forward() -> usize {
+    3
 }
 
 fn default_count() -> usize {
@@ -149,16 +171,36 @@ impl Default for PlanConfig {
     }
 }
 
+/// What kind of cell a part makes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PartKind {
+    /// Parts in a bin, seen by a depth camera, picked with key grasp frames.
+    #[default]
+    Bin,
+    /// Pistons on a belt, seen by a gray camera, pushed up and stretch-grasped.
+    Piston,
+}
+
 /// `[[parts]]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PartConfig {
     /// Name.
     pub name: String,
-    /// Mesh path, or `builtin:gear`.
-    pub mesh: String,
-    /// Key grasp frames (`*.grasps.toml`).
-    pub grasps: PathBuf,
+    /// `bin` (default) or `piston`.
+    #[serde(default)]
+    pub kind: PartKind,
+    /// Bin parts: the mesh path, or `builtin:gear`.
+    #[serde(default)]
+    pub mesh: Option<String>,
+    /// Bin parts: key grasp frames (`*.grasps.toml`).
+    #[serde(default)]
+    pub grasps: Option<PathBuf>,
+    /// Pistons: `piston.toml` (sizes, mass, friction, the pin gripper); binpick's default
+    /// piston when not given.
+    #[serde(default)]
+    pub piston: Option<PathBuf>,
 }
 
 /// `[[grippers]]`.
@@ -224,9 +266,16 @@ impl CellConfig {
             }
         }
         for p in &mut self.parts {
-            fix(&mut p.grasps);
-            if !p.mesh.starts_with("builtin:") && Path::new(&p.mesh).is_relative() {
-                p.mesh = base.join(&p.mesh).to_string_lossy().into_owned();
+            if let Some(g) = &mut p.grasps {
+                fix(g);
+            }
+            if let Some(f) = &mut p.piston {
+                fix(f);
+            }
+            if let Some(m) = &mut p.mesh {
+                if !m.starts_with("builtin:") && Path::new(m.as_str()).is_relative() {
+                    *m = base.join(m.as_str()).to_string_lossy().into_owned();
+                }
             }
         }
         for g in &mut self.grippers {
@@ -249,10 +298,18 @@ impl CellConfig {
         if !(1..=10_000).contains(&s.max_clients) {
             return Err(format!("server.max_clients = {}: must be 1 to 10000", s.max_clients));
         }
-        if let SourceConfig::Sim { count, .. } = self.source {
-            if !(1..=200).contains(&count) {
+        match self.source {
+            SourceConfig::Sim { count, .. } if !(1..=200).contains(&count) => {
                 return Err(format!("source.count = {count}: must be 1 to 200"));
             }
+            SourceConfig::SimBelt { pistons, facing_forward, .. }
+                if !(1..=12).contains(&pistons) || facing_forward > pistons =>
+            {
+                return Err(format!(
+                    "source.pistons = {pistons}, facing_forward = {facing_forward}: 1 to 12 pistons, at most all lying"
+                ));
+            }
+            _ => {}
         }
         self.t_base_cam()?;
         if !(self.plan.approach >= 0.0 && self.plan.approach <= 1.0) {
@@ -263,6 +320,30 @@ impl CellConfig {
         }
         if self.parts.is_empty() {
             return Err("no [[parts]]: the cell needs at least one part".into());
+        }
+        for (k, p) in self.parts.iter().enumerate() {
+            match p.kind {
+                PartKind::Bin if p.mesh.is_none() || p.grasps.is_none() => {
+                    return Err(format!("parts[{k}] `{}`: a bin part needs `mesh` and `grasps`", p.name));
+                }
+                PartKind::Piston if p.mesh.is_some() || p.grasps.is_some() => {
+                    return Err(format!(
+                        "parts[{k}] `{}`: a piston has `piston` (piston.toml), not `mesh` or `grasps`",
+                        p.name
+                    ));
+                }
+                _ => {}
+            }
+        }
+        let first = self.parts[0].kind;
+        match (&self.source, first) {
+            (SourceConfig::Sim { .. } | SourceConfig::Folder { .. }, PartKind::Piston) => {
+                return Err("source: depth scans of a bin, but parts[0] is a piston (use kind = \"sim_belt\")".into())
+            }
+            (SourceConfig::SimBelt { .. }, PartKind::Bin) => {
+                return Err("source: a belt of pistons, but parts[0] is a bin part".into())
+            }
+            _ => {}
         }
         if self.grippers.is_empty() {
             return Err("no [[grippers]]: the cell needs at least one gripper".into());

@@ -20,14 +20,17 @@ use crate::client::{Client, Encoding};
 use crate::config::CellConfig;
 use crate::error::{CellError, Result};
 use crate::pipeline::StageTimes;
-use crate::robot::{run_pick_cycles, RobotOptions, RobotReport};
-use crate::server::{CaptureRecord, Cell, Server};
+use crate::piston::BeltWorld;
+use crate::robot::{run_pick_cycles, run_piston_cycles, PistonRobotReport, RobotOptions, RobotReport};
+use crate::server::{CaptureRecord, CaptureView, Cell, Server};
 use crate::source::{sim_t_base_cam, sim_t_world_base, sim_world, Source};
 
 /// binpick's sample parallel-jaw gripper.
 pub const SAMPLE_GRIPPER: &str = include_str!("../../../samples/gripper.toml");
 /// binpick's sample key grasp frames of the built-in gear.
 pub const SAMPLE_GEAR_GRASPS: &str = include_str!("../../../samples/gear.grasps.toml");
+/// binpick's default piston and its pin gripper.
+pub const SAMPLE_PISTON: &str = include_str!("../../../samples/piston.toml");
 
 /// binpick's sample gripper, parsed.
 ///
@@ -52,8 +55,14 @@ pub struct DemoOptions {
     pub out: PathBuf,
     /// How the robot talks to the cell.
     pub encoding: Encoding,
-    /// Overlay PNGs written (per capture, from the first).
+    /// Overlay PNGs written per cell (per capture, from the first).
     pub overlays: usize,
+    /// Belts of pistons picked by the piston cell after the bins.
+    pub belts: usize,
+    /// Pistons per belt.
+    pub pistons: usize,
+    /// Of which lying on their side.
+    pub facing_forward: usize,
 }
 
 impl Default for DemoOptions {
@@ -65,6 +74,9 @@ impl Default for DemoOptions {
             out: PathBuf::from("demo-report"),
             encoding: Encoding::Frames,
             overlays: 16,
+            belts: 1,
+            pistons: 6,
+            facing_forward: 3,
         }
     }
 }
@@ -72,7 +84,9 @@ impl Default for DemoOptions {
 /// One capture in the report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CaptureSummary {
-    /// The bin.
+    /// `bin` or `belt`.
+    pub cell: &'static str,
+    /// The bin's (or belt's) index.
     pub bin: usize,
     /// The capture's id.
     pub capture: i32,
@@ -99,6 +113,10 @@ pub struct DemoReport {
     pub captures: Vec<CaptureSummary>,
     /// Every bin's robot run.
     pub runs: Vec<RobotReport>,
+    /// Pistons per belt and lying ones.
+    pub pistons: (usize, usize),
+    /// Every belt's robot run.
+    pub belt_runs: Vec<PistonRobotReport>,
 }
 
 impl DemoReport {
@@ -116,15 +134,22 @@ impl DemoReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "binpick demo: {} bin(s) of {} gears (seed {}), robot speaking {}",
-            self.bins, self.count, self.seed, self.encoding
+            "binpick demo: {} bin(s) of {} gears and {} belt(s) of {} pistons (seed {}), robot speaking {}",
+            self.bins,
+            self.count,
+            self.belt_runs.len(),
+            self.pistons.0,
+            self.seed,
+            self.encoding
         );
-        let _ = writeln!(
-            s,
-            "picks: {picked} of {attempts} attempts succeeded ({:.1} %); {} of {parts} parts out of the bins, {left} left",
-            100.0 * picked as Real / attempts.max(1) as Real,
-            parts - left
-        );
+        if !self.runs.is_empty() {
+            let _ = writeln!(
+                s,
+                "picks: {picked} of {attempts} attempts succeeded ({:.1} %); {} of {parts} parts out of the bins, {left} left",
+                100.0 * picked as Real / attempts.max(1) as Real,
+                parts - left
+            );
+        }
         for (k, r) in self.runs.iter().enumerate() {
             let failures: Vec<String> = r
                 .attempts
@@ -143,26 +168,80 @@ impl DemoReport {
                 if failures.is_empty() { String::new() } else { format!("; failed: {}", failures.join(", ")) }
             );
         }
-        let col = |f: fn(&StageTimes) -> Real| -> Vec<Real> { self.captures.iter().map(|c| f(&c.times)).collect() };
-        let _ = writeln!(s, "cell compute per capture (ms, median / max over {} captures):", self.captures.len());
-        for (name, v) in [
-            ("scan", col(|t| t.scan_ms)),
-            ("locate", col(|t| t.locate_ms)),
-            ("grasp plan", col(|t| t.plan_ms)),
-            ("total", col(|t| t.total_ms)),
-        ] {
-            let _ = writeln!(s, "  {name:<11} {:8.1} / {:8.1}", median(&v), v.iter().copied().fold(0.0, Real::max));
+        let col = |cell: &str, f: fn(&StageTimes) -> Real| -> Vec<Real> {
+            self.captures.iter().filter(|c| c.cell == cell).map(|c| f(&c.times)).collect()
+        };
+        let n_bin = self.captures.iter().filter(|c| c.cell == "bin").count();
+        if n_bin > 0 {
+            let _ = writeln!(s, "bin cell compute per capture (ms, median / max over {n_bin} captures):");
+            for (name, v) in [
+                ("scan", col("bin", |t| t.scan_ms)),
+                ("locate", col("bin", |t| t.locate_ms)),
+                ("grasp plan", col("bin", |t| t.plan_ms)),
+                ("total", col("bin", |t| t.total_ms)),
+            ] {
+                let _ = writeln!(s, "  {name:<11} {:8.1} / {:8.1}", median(&v), v.iter().copied().fold(0.0, Real::max));
+            }
+        }
+        if !self.belt_runs.is_empty() {
+            let total: usize = self.belt_runs.iter().map(|r| r.pistons_at_start).sum();
+            let picked: usize = self.belt_runs.iter().map(PistonRobotReport::picked).sum();
+            let pushes: Vec<&crate::robot::PistonAttempt> =
+                self.belt_runs.iter().flat_map(|r| r.attempts.iter().filter(|a| a.pushed)).collect();
+            let _ = writeln!(
+                s,
+                "piston cell: {} belt(s) of {} pistons ({} lying): {picked} of {total} picked ({:.1} %), {} of {} pushed pistons picked after their push",
+                self.belt_runs.len(),
+                self.pistons.0,
+                self.pistons.1,
+                100.0 * picked as Real / total.max(1) as Real,
+                pushes.iter().filter(|a| a.success).count(),
+                pushes.len()
+            );
+            for (k, r) in self.belt_runs.iter().enumerate() {
+                let _ = writeln!(
+                    s,
+                    "  belt {k}: {}/{} picked in {} rounds, {} left, {:?}, {:.1} s",
+                    r.picked(),
+                    r.pistons_at_start,
+                    r.rounds,
+                    r.pistons_left,
+                    r.ending,
+                    r.wall_s
+                );
+            }
+            let _ = writeln!(s, "piston cell compute per capture (ms, median / max):");
+            for (name, v) in [("detect", col("belt", |t| t.locate_ms)), ("plan", col("belt", |t| t.plan_ms))] {
+                let _ = writeln!(s, "  {name:<11} {:8.2} / {:8.2}", median(&v), v.iter().copied().fold(0.0, Real::max));
+            }
         }
         let rt: Vec<&crate::robot::RoundTrips> =
             self.runs.iter().flat_map(|r| r.attempts.iter().map(|a| &a.round_trips)).collect();
-        let _ = writeln!(s, "protocol round trips on loopback (ms, median / max):");
-        for (name, v) in [
-            ("capture", rt.iter().map(|r| r.capture_ms).collect::<Vec<_>>()),
-            ("next_object", rt.iter().map(|r| r.next_object_ms).collect()),
-            ("grasp", rt.iter().map(|r| r.grasp_ms).collect()),
-            ("report", rt.iter().map(|r| r.report_ms).collect()),
-        ] {
-            let _ = writeln!(s, "  {name:<11} {:8.3} / {:8.3}", median(&v), v.iter().copied().fold(0.0, Real::max));
+        if !rt.is_empty() {
+            let _ = writeln!(s, "bin cell protocol round trips on loopback (ms, median / max):");
+            for (name, v) in [
+                ("capture", rt.iter().map(|r| r.capture_ms).collect::<Vec<_>>()),
+                ("next_object", rt.iter().map(|r| r.next_object_ms).collect()),
+                ("grasp", rt.iter().map(|r| r.grasp_ms).collect()),
+                ("report", rt.iter().map(|r| r.report_ms).collect()),
+            ] {
+                let _ = writeln!(s, "  {name:<11} {:8.3} / {:8.3}", median(&v), v.iter().copied().fold(0.0, Real::max));
+            }
+        }
+        let prt: Vec<&crate::robot::RoundTrips> =
+            self.belt_runs.iter().flat_map(|r| r.attempts.iter().map(|a| &a.round_trips)).collect();
+        if !prt.is_empty() {
+            let captures: Vec<Real> = self.belt_runs.iter().flat_map(|r| r.capture_ms.iter().copied()).collect();
+            let pushes: Vec<Real> = prt.iter().map(|r| r.next_object_ms).filter(|&t| t > 0.0).collect();
+            let _ = writeln!(s, "piston cell protocol round trips on loopback (ms, median / max):");
+            for (name, v) in [
+                ("capture", captures),
+                ("push", pushes),
+                ("grasp", prt.iter().map(|r| r.grasp_ms).collect()),
+                ("report", prt.iter().map(|r| r.report_ms).collect()),
+            ] {
+                let _ = writeln!(s, "  {name:<11} {:8.3} / {:8.3}", median(&v), v.iter().copied().fold(0.0, Real::max));
+            }
         }
         s
     }
@@ -191,101 +270,225 @@ pub fn median(v: &[Real]) -> Real {
 /// The demo's cell configuration, with its files written into `dir`.
 ///
 /// # Errors
-/// [`CellError::Io`] when the folder cannot be written.
+/// [`CellError::Config`] when the folder cannot be written.
 pub fn write_demo_config(dir: &Path, t_base_cam: [[Real; 4]; 4], count: usize, seed: u64) -> Result<CellConfig> {
+    write_config(
+        dir,
+        &[("gripper.toml", SAMPLE_GRIPPER), ("gear.grasps.toml", SAMPLE_GEAR_GRASPS)],
+        "the simulated bin",
+        &format!("kind = \"sim\"\ncount = {count}\nseed = {seed}"),
+        &t_base_cam,
+        "[plan]\napproach = 0.1\nmax_parts = 16\n\n\
+         [[parts]]\nname = \"gear\"\nmesh = \"builtin:gear\"\ngrasps = \"gear.grasps.toml\"\n",
+    )
+}
+
+/// The piston demo's cell configuration (`sim_belt` source, binpick's default piston), with its
+/// files written into `dir`.
+///
+/// # Errors
+/// [`CellError::Config`] when the folder cannot be written.
+pub fn write_piston_demo_config(
+    dir: &Path,
+    t_base_cam: [[Real; 4]; 4],
+    pistons: usize,
+    facing_forward: usize,
+    seed: u64,
+) -> Result<CellConfig> {
+    write_config(
+        dir,
+        &[("gripper.toml", SAMPLE_GRIPPER), ("piston.toml", SAMPLE_PISTON)],
+        "a simulated belt of pistons",
+        &format!("kind = \"sim_belt\"\npistons = {pistons}\nfacing_forward = {facing_forward}\nseed = {seed}"),
+        &t_base_cam,
+        "[[parts]]\nname = \"piston\"\nkind = \"piston\"\npiston = \"piston.toml\"\n\n\
+         # The piston's own pin gripper is in piston.toml; the cell still names a gripper for `select`.\n",
+    )
+}
+
+/// Writes `files` and a `cell.toml` (server on a free loopback port, `source`, `T_base_cam`,
+/// `body`, the sample gripper) into `dir`, and reads it back.
+fn write_config(
+    dir: &Path,
+    files: &[(&str, &str)],
+    what: &str,
+    source: &str,
+    t_base_cam: &[[Real; 4]; 4],
+    body: &str,
+) -> Result<CellConfig> {
     let fail = |e: binpick_io::IoError| CellError::Config(e.to_string());
     binpick_io::write::create_dir_all(dir).map_err(fail)?;
-    binpick_io::write::write_bytes(&dir.join("gripper.toml"), SAMPLE_GRIPPER.as_bytes()).map_err(fail)?;
-    binpick_io::write::write_bytes(&dir.join("gear.grasps.toml"), SAMPLE_GEAR_GRASPS.as_bytes()).map_err(fail)?;
-    let rows = |r: &[Real; 4]| format!("[{}, {}, {}, {}]", r[0], r[1], r[2], r[3]);
+    for (name, text) in files {
+        binpick_io::write::write_bytes(&dir.join(name), text.as_bytes()).map_err(fail)?;
+    }
+    let rows: Vec<String> =
+        t_base_cam.iter().map(|r| format!("    [{}, {}, {}, {}],", r[0], r[1], r[2], r[3])).collect();
     let text = format!(
-        "# The cell of `binpick demo`: the simulated bin as the source, the robot's base where binpick's\n\
-         # simulated robot stands. `binpick serve --config` this file to run the same cell.\n\
+        "# A cell of `binpick demo`: {what} as the source, the robot's base where binpick's simulated\n\
+         # robot stands. `binpick serve --config` this file to run the same cell.\n\
          [server]\nlisten = \"127.0.0.1:0\"\nrequest_timeout_s = 30.0\nidle_timeout_s = 120.0\n\n\
-         [source]\nkind = \"sim\"\ncount = {count}\nseed = {seed}\n\n\
-         [camera]\nt_base_cam = [\n    {},\n    {},\n    {},\n    {},\n]\n\n\
-         [plan]\napproach = 0.1\nmax_parts = 16\n\n\
-         [[parts]]\nname = \"gear\"\nmesh = \"builtin:gear\"\ngrasps = \"gear.grasps.toml\"\n\n\
+         [source]\n{source}\n\n[camera]\nt_base_cam = [\n{}\n]\n\n{body}\n\
          [[grippers]]\nname = \"parallel jaw\"\nfile = \"gripper.toml\"\n",
-        rows(&t_base_cam[0]),
-        rows(&t_base_cam[1]),
-        rows(&t_base_cam[2]),
-        rows(&t_base_cam[3]),
+        rows.join("\n"),
     );
     let path = dir.join("cell.toml");
     binpick_io::write::write_bytes(&path, text.as_bytes()).map_err(fail)?;
     CellConfig::read(&path)
 }
 
-/// Runs the demo (module docs); `progress` hears about every bin as it finishes.
-///
-/// # Errors
-/// [`CellError`] when the report folder cannot be written or the cell fails.
-pub async fn run_demo(o: &DemoOptions, progress: impl Fn(usize, &RobotReport)) -> Result<DemoReport> {
-    if !(1..=100).contains(&o.bins) {
-        return Err(CellError::Config(format!("bins = {}: must be 1 to 100", o.bins)));
-    }
-    if !(1..=60).contains(&o.count) {
-        return Err(CellError::Config(format!("count = {}: must be 1 to 60", o.count)));
-    }
-    let cell_dir = o.out.join("cell");
-    // The bin's camera is the same for every bin: T_base_cam from the first.
-    let mesh = binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?;
-    let first = sim_world(&mesh, o.count, o.seed)?;
-    let config = write_demo_config(&cell_dir, pose_to_rows(&sim_t_base_cam(&first)), o.count, o.seed)?;
-    let world = Arc::new(Mutex::new(first));
-    let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
-    let gripper = cell.grippers()[0].gripper.clone();
-    let server = Server::bind(Arc::clone(&cell), "127.0.0.1:0").await?;
+/// A server for a cell, on a free loopback port: its address and how to stop it.
+async fn start_server(
+    cell: &Arc<Cell>,
+) -> Result<(String, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<Result<()>>)> {
+    let server = Server::bind(Arc::clone(cell), "127.0.0.1:0").await?;
     let addr = server.local_addr()?.to_string();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let serving = tokio::spawn(server.run(async {
         let _ = stop_rx.await;
     }));
+    Ok((addr, stop_tx, serving))
+}
+
+/// Collects the captures a cell makes while set.
+fn observe(cell: &Cell) -> Arc<Mutex<Vec<CaptureRecord>>> {
+    let observed = Arc::new(Mutex::new(Vec::<CaptureRecord>::new()));
+    cell.set_observer(Some(Box::new({
+        let observed = Arc::clone(&observed);
+        move |c: &CaptureRecord| {
+            if let Ok(mut v) = observed.lock() {
+                v.push(c.clone());
+            }
+        }
+    })));
+    observed
+}
+
+/// Runs the demo (module docs); `progress` hears about every bin and belt as it finishes.
+///
+/// # Errors
+/// [`CellError`] when the report folder cannot be written or the cell fails.
+pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoReport> {
+    if !(o.bins <= 100 && o.belts <= 100 && o.bins + o.belts >= 1) {
+        return Err(CellError::Config(format!("bins = {}, belts = {}: 0 to 100 each, not both 0", o.bins, o.belts)));
+    }
+    if !(1..=60).contains(&o.count) {
+        return Err(CellError::Config(format!("count = {}: must be 1 to 60", o.count)));
+    }
+    if !(1..=12).contains(&o.pistons) || o.facing_forward > o.pistons {
+        return Err(CellError::Config(format!(
+            "pistons = {}, facing forward = {}: 1 to 12 pistons, at most all lying",
+            o.pistons, o.facing_forward
+        )));
+    }
     let overlay_dir = o.out.join("overlays");
     if o.overlays > 0 {
         binpick_io::write::create_dir_all(&overlay_dir).map_err(|e| CellError::Config(e.to_string()))?;
     }
     let mut captures = Vec::new();
     let mut runs = Vec::new();
-    let mut client = Client::connect(&addr, o.encoding).await?;
-    for bin in 0..o.bins {
-        if bin > 0 {
-            let w = sim_world(&mesh, o.count, o.seed + bin as u64)?;
-            *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
-        }
-        let observed = Arc::new(Mutex::new(Vec::<CaptureRecord>::new()));
-        cell.set_observer(Some(Box::new({
-            let observed = Arc::clone(&observed);
-            move |c: &CaptureRecord| {
-                if let Ok(mut v) = observed.lock() {
-                    v.push(c.clone());
+    if o.bins > 0 {
+        // The bin's camera is the same for every bin: T_base_cam from the first.
+        let mesh = binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?;
+        let first = sim_world(&mesh, o.count, o.seed)?;
+        let config = write_demo_config(&o.out.join("cell"), pose_to_rows(&sim_t_base_cam(&first)), o.count, o.seed)?;
+        let world = Arc::new(Mutex::new(first));
+        let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
+        let gripper = cell.grippers()[0].gripper.clone();
+        let (addr, stop, serving) = start_server(&cell).await?;
+        let mut client = Client::connect(&addr, o.encoding).await?;
+        for bin in 0..o.bins {
+            if bin > 0 {
+                let w = sim_world(&mesh, o.count, o.seed + bin as u64)?;
+                *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
+            }
+            let observed = observe(&cell);
+            let report =
+                run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
+            cell.set_observer(None);
+            let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
+            for c in &records {
+                let (found, pickable) = c.view.counts();
+                captures.push(CaptureSummary {
+                    cell: "bin",
+                    bin,
+                    capture: c.capture,
+                    found,
+                    pickable,
+                    times: c.view.times(),
+                });
+                if captures.len() <= o.overlays {
+                    write_overlay(&overlay_dir.join(format!("bin{bin:02}_capture{:03}.png", c.capture)), c, &cell)?;
                 }
             }
-        })));
-        let report =
-            run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
-        cell.set_observer(None);
-        let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
-        for c in &records {
-            captures.push(CaptureSummary {
-                bin,
-                capture: c.capture,
-                found: c.perception.objects.len(),
-                pickable: c.perception.objects.iter().filter(|p| p.grasp.is_some()).count(),
-                times: c.perception.times,
-            });
-            if captures.len() <= o.overlays {
-                let path = overlay_dir.join(format!("bin{bin:02}_capture{:03}.png", c.capture));
-                write_overlay(&path, c, &cell)?;
-            }
+            progress(&format!(
+                "bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
+                report.picked(),
+                report.parts_at_start,
+                report.attempts.len(),
+                report.wall_s
+            ));
+            runs.push(report);
         }
-        progress(bin, &report);
-        runs.push(report);
+        drop(client);
+        let _ = stop.send(());
+        let _ = serving.await;
     }
-    drop(client);
-    let _ = stop_tx.send(());
-    let _ = serving.await;
+    let mut belt_runs = Vec::new();
+    if o.belts > 0 {
+        let spec: binpick_grasp::piston::PistonSpec =
+            toml::from_str(SAMPLE_PISTON).map_err(|e| CellError::Config(format!("the sample piston: {e}")))?;
+        let first = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed)?;
+        // The belt frame is the piston cell's world; the robot stands where it stands by the bin.
+        let t_base_cam = sim_t_world_base().inverse() * first.t_belt_cam();
+        let config = write_piston_demo_config(
+            &o.out.join("piston-cell"),
+            pose_to_rows(&t_base_cam),
+            o.pistons,
+            o.facing_forward,
+            o.seed,
+        )?;
+        let world = Arc::new(Mutex::new(first));
+        let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
+        let (addr, stop, serving) = start_server(&cell).await?;
+        let mut client = Client::connect(&addr, o.encoding).await?;
+        let mut overlays = 0;
+        for belt in 0..o.belts {
+            if belt > 0 {
+                let w = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed + belt as u64)?;
+                *world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))? = w;
+            }
+            let observed = observe(&cell);
+            let report = run_piston_cycles(&mut client, &world, &sim_t_world_base(), crate::piston::MAX_ROUNDS).await?;
+            cell.set_observer(None);
+            let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
+            for c in &records {
+                let (found, pickable) = c.view.counts();
+                captures.push(CaptureSummary {
+                    cell: "belt",
+                    bin: belt,
+                    capture: c.capture,
+                    found,
+                    pickable,
+                    times: c.view.times(),
+                });
+                if overlays < o.overlays {
+                    overlays += 1;
+                    write_overlay(&overlay_dir.join(format!("belt{belt:02}_capture{:03}.png", c.capture)), c, &cell)?;
+                }
+            }
+            progress(&format!(
+                "belt {belt}: {}/{} pistons picked in {} rounds ({:.1} s)",
+                report.picked(),
+                report.pistons_at_start,
+                report.rounds,
+                report.wall_s
+            ));
+            belt_runs.push(report);
+        }
+        drop(client);
+        let _ = stop.send(());
+        let _ = serving.await;
+    }
     let report = DemoReport {
         bins: o.bins,
         count: o.count,
@@ -296,6 +499,8 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(usize, &RobotReport)) -
         },
         captures,
         runs,
+        pistons: (o.pistons, o.facing_forward),
+        belt_runs,
     };
     let json = serde_json::to_string_pretty(&report).map_err(|e| CellError::Pipeline(e.to_string()))?;
     let fail = |e: binpick_io::IoError| CellError::Config(e.to_string());
@@ -304,38 +509,47 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(usize, &RobotReport)) -
     Ok(report)
 }
 
-/// The depth image in grey, each located part's visible model points in a colour (the first,
-/// the one handed out next, in green) with its rank, and the gripper of the first grasp.
+/// A bin capture: the depth image in grey, each located part's visible model points in a colour
+/// (the first, the one handed out next, in green) with its rank, and the gripper of the first
+/// grasp. A belt capture: the image with each piston's ellipse and plan.
 fn write_overlay(path: &Path, c: &CaptureRecord, cell: &Cell) -> Result<()> {
-    let cam = &c.scan.camera;
-    let mut img = binpick_io::draw::depth_picture(&c.scan.depth);
-    let part = &cell.parts()[c.selected.0];
-    let gripper = &cell.grippers()[c.selected.1].gripper;
-    let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
-    for (k, o) in c.perception.objects.iter().enumerate() {
-        let colour = match (k, o.grasp.is_some()) {
-            (0, true) => Rgb([40, 230, 40]),
-            (_, true) => Rgb([60, 140, 255]),
-            _ => Rgb([240, 60, 40]),
-        };
-        for (p, n) in part.model.points().iter().zip(part.model.normals()) {
-            let q = o.t_cam_part * p;
-            if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
-                if let Some((u, v)) = project(&q) {
-                    binpick_io::draw::put(&mut img, u, v, colour);
+    let img = match &c.view {
+        CaptureView::Belt { look, perception } => {
+            crate::piston::draw_plans(&look.image, perception, &look.camera, &look.t_belt_cam)
+        }
+        CaptureView::Bin { scan, perception } => {
+            let cam = &scan.camera;
+            let mut img = binpick_io::draw::depth_picture(&scan.depth);
+            let Some(part) = cell.parts()[c.selected.0].bin() else { return Ok(()) };
+            let gripper = &cell.grippers()[c.selected.1].gripper;
+            let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
+            for (k, o) in perception.objects.iter().enumerate() {
+                let colour = match (k, o.grasp.is_some()) {
+                    (0, true) => Rgb([40, 230, 40]),
+                    (_, true) => Rgb([60, 140, 255]),
+                    _ => Rgb([240, 60, 40]),
+                };
+                for (p, n) in part.model.points().iter().zip(part.model.normals()) {
+                    let q = o.t_cam_part * p;
+                    if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
+                        if let Some((u, v)) = project(&q) {
+                            binpick_io::draw::put(&mut img, u, v, colour);
+                        }
+                    }
+                }
+                if let Some((u, v)) = project(&(o.t_cam_part * part.model.centre())) {
+                    binpick_io::draw::draw_number(&mut img, u + 4.0, v + 4.0, k, Rgb([255, 255, 255]));
                 }
             }
-        }
-        if let Some((u, v)) = project(&(o.t_cam_part * part.model.centre())) {
-            binpick_io::draw::draw_number(&mut img, u + 4.0, v + 4.0, k, Rgb([255, 255, 255]));
-        }
-    }
-    if let Some(g) = c.perception.objects.first().and_then(|o| o.grasp) {
-        for (a, b) in gripper.outline(&g.pose, g.opening) {
-            if let (Some(p), Some(q)) = (project(&a), project(&b)) {
-                binpick_io::draw::line(&mut img, p, q, Rgb([255, 220, 0]));
+            if let Some(g) = perception.objects.first().and_then(|o| o.grasp) {
+                for (a, b) in gripper.outline(&g.pose, g.opening) {
+                    if let (Some(p), Some(q)) = (project(&a), project(&b)) {
+                        binpick_io::draw::line(&mut img, p, q, Rgb([255, 220, 0]));
+                    }
+                }
             }
+            img
         }
-    }
+    };
     binpick_io::image::write_rgb8(path, &img).map_err(|e| CellError::Config(e.to_string()))
 }

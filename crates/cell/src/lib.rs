@@ -12,6 +12,7 @@ pub mod config;
 pub mod demo;
 pub mod error;
 pub mod pipeline;
+pub mod piston;
 pub mod protocol;
 pub mod robot;
 pub mod server;

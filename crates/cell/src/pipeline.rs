@@ -5,25 +5,60 @@ use std::path::Path;
 use std::time::Instant;
 
 use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Pose, RayTable, Real, Vector3};
+use binpick_grasp::piston::PistonSpec;
 use binpick_grasp::{plan_grasps, Grasp, GraspScene, GraspsFile, Gripper, GripperFile, Kgf, PlanOptions};
 use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::shapes::BinParams;
 use serde::Serialize;
 
-use crate::config::{CellConfig, GripperConfig, PartConfig};
+use crate::config::{CellConfig, GripperConfig, PartConfig, PartKind};
 use crate::error::{CellError, Result};
 
-/// A part the cell can pick: its localisation model and key grasp frames per gripper.
+/// A part the cell can pick.
 #[derive(Debug, Clone)]
 pub struct LoadedPart {
     /// Its name.
     pub name: String,
+    /// What the cell knows of it.
+    pub kind: LoadedKind,
+}
+
+/// A bin part or a piston.
+#[derive(Debug, Clone)]
+pub enum LoadedKind {
+    /// A part in a bin.
+    Bin(Box<BinPart>),
+    /// A piston on a belt (its sizes, mass, friction and pin gripper).
+    Piston(Box<PistonSpec>),
+}
+
+/// A bin part: its localisation model and key grasp frames per gripper.
+#[derive(Debug, Clone)]
+pub struct BinPart {
     /// Its mesh, metres.
     pub mesh: Mesh,
     /// Its RANSAM model.
     pub model: Model,
     /// Its KGFs, one list per gripper of the configuration.
     pub kgfs: Vec<Vec<Kgf>>,
+}
+
+impl LoadedPart {
+    /// The bin part, if it is one.
+    pub fn bin(&self) -> Option<&BinPart> {
+        match &self.kind {
+            LoadedKind::Bin(b) => Some(b),
+            LoadedKind::Piston(_) => None,
+        }
+    }
+
+    /// The piston, if it is one.
+    pub fn piston(&self) -> Option<&PistonSpec> {
+        match &self.kind {
+            LoadedKind::Piston(p) => Some(p),
+            LoadedKind::Bin(_) => None,
+        }
+    }
 }
 
 /// A gripper the cell can use.
@@ -143,35 +178,38 @@ fn load_gripper(g: &GripperConfig) -> Result<LoadedGripper> {
 }
 
 fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
-    let mesh = match p.mesh.strip_prefix("builtin:") {
-        Some("gear") => binpick_sim::shapes::gear(&Default::default())
-            .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?,
-        Some(other) => {
-            return Err(CellError::Config(format!("part `{}`: no built-in mesh `{other}` (there is `gear`)", p.name)))
-        }
-        None => binpick_io::mesh::read_mesh(Path::new(&p.mesh))
-            .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?,
+    let bad = |e: &dyn std::fmt::Display| CellError::Config(format!("part `{}`: {e}", p.name));
+    if p.kind == PartKind::Piston {
+        let spec: PistonSpec = match &p.piston {
+            Some(path) => binpick_io::config::read_toml(path).map_err(|e| bad(&e))?,
+            None => PistonSpec::default(),
+        };
+        spec.validate().map_err(|e| bad(&e))?;
+        return Ok(LoadedPart { name: p.name.clone(), kind: LoadedKind::Piston(Box::new(spec)) });
+    }
+    let (Some(mesh_name), Some(grasps)) = (&p.mesh, &p.grasps) else {
+        return Err(bad(&"a bin part needs `mesh` and `grasps`"));
+    };
+    let mesh = match mesh_name.strip_prefix("builtin:") {
+        Some("gear") => binpick_sim::shapes::gear(&Default::default()).map_err(|e| bad(&e))?,
+        Some(other) => return Err(bad(&format!("no built-in mesh `{other}` (there is `gear`)"))),
+        None => binpick_io::mesh::read_mesh(Path::new(mesh_name)).map_err(|e| bad(&e))?,
     };
     let size = mesh.diameter();
     if !(size > 1e-3 && size < 2.0) {
-        return Err(CellError::Config(format!(
-            "part `{}`: the mesh is {size:.4} m across; binpick expects metres",
-            p.name
-        )));
+        return Err(bad(&format!("the mesh is {size:.4} m across; binpick expects metres")));
     }
-    let model = Model::build(&mesh, &ModelOptions::default())
-        .map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?;
-    let file: GraspsFile =
-        binpick_io::config::read_toml(&p.grasps).map_err(|e| CellError::Config(format!("part `{}`: {e}", p.name)))?;
+    let model = Model::build(&mesh, &ModelOptions::default()).map_err(|e| bad(&e))?;
+    let file: GraspsFile = binpick_io::config::read_toml(grasps).map_err(|e| bad(&e))?;
     let kgfs = grippers
         .iter()
         .map(|g| {
             file.clone()
                 .into_kgfs(&g.gripper)
-                .map_err(|e| CellError::Config(format!("{} with gripper `{}`: {e}", p.grasps.display(), g.name)))
+                .map_err(|e| CellError::Config(format!("{} with gripper `{}`: {e}", grasps.display(), g.name)))
         })
         .collect::<Result<_>>()?;
-    Ok(LoadedPart { name: p.name.clone(), mesh, model, kgfs })
+    Ok(LoadedPart { name: p.name.clone(), kind: LoadedKind::Bin(Box::new(BinPart { mesh, model, kgfs })) })
 }
 
 /// Locates `part` in the scan and plans the grasps of `gripper` (the `gripper`-th KGF list).
@@ -180,7 +218,7 @@ fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
 /// [`CellError::Pipeline`] when the scan is unusable (no points, NaN) or a stage fails.
 pub fn perceive(
     scan: &DepthScan,
-    part: &LoadedPart,
+    part: &BinPart,
     gripper_index: usize,
     gripper: &Gripper,
     max_parts: usize,

@@ -61,11 +61,15 @@ pub enum MessageType {
     Report = 6,
     /// Choose the part and the gripper by index. Request: part, gripper.
     Select = 7,
+    /// The push that stands a lying piston up. Request: object id. Response: object id, pose
+    /// of the pins at the start of the push (6 words; tool x along the push, z down), force
+    /// (mN), stroke (µm).
+    Push = 8,
 }
 
 impl MessageType {
     /// Every message type.
-    pub const ALL: [MessageType; 7] = [
+    pub const ALL: [MessageType; 8] = [
         MessageType::Ping,
         MessageType::Status,
         MessageType::Capture,
@@ -73,6 +77,7 @@ impl MessageType {
         MessageType::Grasp,
         MessageType::Report,
         MessageType::Select,
+        MessageType::Push,
     ];
 
     /// The type of a type word (the response bit cleared).
@@ -108,11 +113,13 @@ pub enum Status {
     AlreadyReported = 9,
     /// The frame's checksum does not match its words.
     BadChecksum = 10,
+    /// The object (a lying piston) must be pushed up before it can be grasped.
+    NeedsPush = 11,
 }
 
 impl Status {
     /// Every status.
-    pub const ALL: [Status; 11] = [
+    pub const ALL: [Status; 12] = [
         Status::Ok,
         Status::BadMagic,
         Status::UnknownType,
@@ -124,6 +131,7 @@ impl Status {
         Status::Internal,
         Status::AlreadyReported,
         Status::BadChecksum,
+        Status::NeedsPush,
     ];
 
     /// The status of a status word.
@@ -354,6 +362,11 @@ pub enum Request {
         /// Gripper index.
         gripper: i32,
     },
+    /// The push that stands a lying piston up.
+    Push {
+        /// Its id.
+        object: i32,
+    },
 }
 
 /// A JSON request line: `{"id": 7, "cmd": "grasp", "object": 3}`.
@@ -388,6 +401,7 @@ impl Request {
                 _ => return Err(Status::BadPayload),
             },
             MessageType::Select => Request::Select { part: p[0], gripper: p[1] },
+            MessageType::Push => Request::Push { object: p[0] },
         })
     }
 
@@ -401,6 +415,7 @@ impl Request {
             Request::Grasp { .. } => MessageType::Grasp,
             Request::Report { .. } => MessageType::Report,
             Request::Select { .. } => MessageType::Select,
+            Request::Push { .. } => MessageType::Push,
         }
     }
 
@@ -408,7 +423,7 @@ impl Request {
     pub fn to_frame(&self, seq: i32) -> Frame {
         let payload: Vec<i32> = match *self {
             Request::Ping { token } => vec![token],
-            Request::Grasp { object } => vec![object],
+            Request::Grasp { object } | Request::Push { object } => vec![object],
             Request::Report { object, success } => vec![object, success as i32],
             Request::Select { part, gripper } => vec![part, gripper],
             _ => vec![],
@@ -465,6 +480,20 @@ pub enum Reply {
         opening: Real,
         /// Distance to approach from, along the tool's −z, metres.
         approach: Real,
+        /// Gripping force, newtons (for a stretch grasp, per pin; 0 when the gripper's own).
+        #[serde(default)]
+        force: Real,
+    },
+    /// To push.
+    Push {
+        /// The object's id.
+        object: i32,
+        /// `T_base_pins` at the start of the push: tool x along the push, z down.
+        pose: [[Real; 4]; 4],
+        /// Push force, newtons.
+        force: Real,
+        /// How far to push, metres.
+        stroke: Real,
     },
     /// To report and select.
     Done,
@@ -495,11 +524,19 @@ impl Reply {
                 v.push(micro(*score));
                 v
             }
-            Reply::Grasp { object, pose: p, opening, approach } => {
+            Reply::Grasp { object, pose: p, opening, approach, force } => {
                 let mut v = vec![*object];
                 v.extend_from_slice(&pose(p)?);
                 v.push(micro(*opening));
                 v.push(micro(*approach));
+                v.push((force * 1e3).round().clamp(0.0, i32::MAX as Real) as i32);
+                v
+            }
+            Reply::Push { object, pose: p, force, stroke } => {
+                let mut v = vec![*object];
+                v.extend_from_slice(&pose(p)?);
+                v.push((force * 1e3).round().clamp(0.0, i32::MAX as Real) as i32);
+                v.push(micro(*stroke));
                 v
             }
             Reply::Done => vec![],
@@ -521,6 +558,13 @@ impl Reply {
                 pose: rows(&p[1..7]),
                 opening: p[7] as Real * 1e-6,
                 approach: p[8] as Real * 1e-6,
+                force: p[9] as Real * 1e-3,
+            },
+            MessageType::Push => Reply::Push {
+                object: p[0],
+                pose: rows(&p[1..7]),
+                force: p[7] as Real * 1e-3,
+                stroke: p[8] as Real * 1e-6,
             },
             MessageType::Report | MessageType::Select => Reply::Done,
         }
@@ -622,7 +666,7 @@ mod tests {
             assert_eq!(MessageType::from_word(t as i32 | RESPONSE_BIT), Some(t));
         }
         assert!(Status::ALL.iter().all(|s| Status::from_word(*s as i32) == Some(*s)));
-        assert_eq!(Status::from_word(11), None);
+        assert_eq!(Status::from_word(12), None);
     }
 
     #[test]
@@ -645,7 +689,8 @@ mod tests {
             (MessageType::Status, Reply::State { state: 1, waiting: 4, succeeded: 10, failed: 1 }),
             (MessageType::Capture, Reply::Captured { found: 9, pickable: 7, capture: 3 }),
             (MessageType::NextObject, Reply::Object { object: 12, pose: rows, score: 0.875 }),
-            (MessageType::Grasp, Reply::Grasp { object: 12, pose: rows, opening: 0.08, approach: 0.1 }),
+            (MessageType::Grasp, Reply::Grasp { object: 12, pose: rows, opening: 0.08, approach: 0.1, force: 12.5 }),
+            (MessageType::Push, Reply::Push { object: 13, pose: rows, force: 1.58, stroke: 0.031 }),
             (MessageType::Report, Reply::Done),
         ];
         for (kind, reply) in cases {
@@ -656,7 +701,8 @@ mod tests {
             let back = Reply::from_frame(kind, &f);
             match (back, reply) {
                 (Reply::Object { pose: a, score: s, .. }, Reply::Object { pose: b, score: t, .. })
-                | (Reply::Grasp { pose: a, opening: s, .. }, Reply::Grasp { pose: b, opening: t, .. }) => {
+                | (Reply::Grasp { pose: a, opening: s, .. }, Reply::Grasp { pose: b, opening: t, .. })
+                | (Reply::Push { pose: a, stroke: s, .. }, Reply::Push { pose: b, stroke: t, .. }) => {
                     let (a, b) = (binpick_core::pose_from_rows(&a).unwrap(), binpick_core::pose_from_rows(&b).unwrap());
                     assert!((a.translation.vector - b.translation.vector).norm() < 1e-6);
                     assert!((a.rotation.inverse() * b.rotation).angle() < 1e-7);

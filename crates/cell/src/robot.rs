@@ -277,3 +277,211 @@ pub async fn run_pick_cycles(
         wall_s: start.elapsed().as_secs_f64(),
     })
 }
+
+/// One piston handled by [`run_piston_cycles`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PistonAttempt {
+    /// The round (1 = the first image).
+    pub round: usize,
+    /// The object's id.
+    pub object: i32,
+    /// It lay and was pushed first.
+    pub pushed: bool,
+    /// How far the pins travelled in the push, metres.
+    pub push_travel: Option<Real>,
+    /// Whether a piston came out with the stretch grasp.
+    pub success: bool,
+    /// Pistons left on the belt after it.
+    pub remaining: usize,
+    /// Round trips, milliseconds: `push` (as `next_object_ms`, 0 when it stood), `grasp` (for
+    /// a lying piston, the one after its push), `report`.
+    pub round_trips: RoundTrips,
+}
+
+/// What a run of piston cycles did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PistonRobotReport {
+    /// Every piston handled.
+    pub attempts: Vec<PistonAttempt>,
+    /// Pistons on the belt at the start.
+    pub pistons_at_start: usize,
+    /// Left at the end.
+    pub pistons_left: usize,
+    /// Rounds of perceive, grasp, push and look again.
+    pub rounds: usize,
+    /// Capture round trips (detection and planning included), milliseconds.
+    pub capture_ms: Vec<Real>,
+    /// How it ended.
+    pub ending: Ending,
+    /// The automaton's switches.
+    pub trace: Vec<Switch>,
+    /// Wall time, seconds.
+    pub wall_s: Real,
+}
+
+impl PistonRobotReport {
+    /// Pistons picked.
+    pub fn picked(&self) -> usize {
+        self.attempts.iter().filter(|a| a.success).count()
+    }
+}
+
+/// Runs the piston cell's cycle through `client` against a simulated belt, on the automaton
+/// [`binpick_control::automaton::piston_cycle_task`]: perceive (capture; every planned piston
+/// handed out), grasp the pistons standing (a lying one is refused with `needs_push`), push the
+/// lying ones and grasp each where it now stands, look again; at most `max_rounds` rounds.
+/// Every pick is reported.
+///
+/// # Errors
+/// [`CellError::Pipeline`] when the connection fails or the cell refuses a step it should not.
+pub async fn run_piston_cycles(
+    client: &mut Client,
+    world: &Mutex<crate::piston::BeltWorld>,
+    t_world_base: &Pose,
+    max_rounds: usize,
+) -> Result<PistonRobotReport> {
+    use binpick_control::automaton::piston_cycle_task;
+    let start = Instant::now();
+    let lock = || world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()));
+    let pistons_at_start = lock()?.remaining();
+    let mut automaton =
+        Automaton::new(&piston_cycle_task()).map_err(|e| CellError::Pipeline(format!("the piston cycle: {e}")))?;
+    let mut attempts: Vec<PistonAttempt> = Vec::new();
+    let mut capture_ms = Vec::new();
+    let (mut round, mut planned, mut progress) = (0usize, 0usize, 0usize);
+    let mut handed: Vec<i32> = Vec::new();
+    let mut lying: Vec<i32> = Vec::new();
+    // Executes the stretch grasp of `object` (after its push, if it lay) and reports it.
+    async fn grasp_and_report(
+        client: &mut Client,
+        world: &Mutex<crate::piston::BeltWorld>,
+        t_world_base: &Pose,
+        object: i32,
+        rt: &mut RoundTrips,
+    ) -> Result<Option<bool>> {
+        let t = Instant::now();
+        let reply = client.call(Request::Grasp { object }).await;
+        rt.grasp_ms += ms(t);
+        let (pose, force) = match reply {
+            Ok(Reply::Grasp { pose, force, .. }) => (pose, force),
+            Err(ClientError::Refused { status: Status::NeedsPush, .. }) => return Ok(None),
+            Ok(other) => return Err(CellError::Pipeline(format!("grasp answered {other:?}"))),
+            Err(e) => return Err(lost(e)),
+        };
+        let at = (t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?).translation;
+        let success = world
+            .lock()
+            .map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))?
+            .stretch_grasp([at.x, at.y, at.z], force)
+            .is_some();
+        let t = Instant::now();
+        client.call(Request::Report { object, success }).await.map_err(lost)?;
+        rt.report_ms = ms(t);
+        Ok(Some(success))
+    }
+    let ending = loop {
+        match automaton.law() {
+            "perceive_and_plan" => {
+                round += 1;
+                progress = 0;
+                handed.clear();
+                lying.clear();
+                let t = Instant::now();
+                let reply = client.call(Request::Capture).await;
+                capture_ms.push(ms(t));
+                planned = match reply {
+                    Ok(Reply::Captured { pickable, .. }) => pickable as usize,
+                    Err(ClientError::Refused { status: Status::NoObject, .. }) => 0,
+                    Ok(other) => return Err(CellError::Pipeline(format!("capture answered {other:?}"))),
+                    Err(e) => return Err(lost(e)),
+                };
+                loop {
+                    match client.call(Request::NextObject).await {
+                        Ok(Reply::Object { object, .. }) => handed.push(object),
+                        Err(ClientError::Refused { status: Status::NoObject, .. }) => break,
+                        Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
+                        Err(e) => return Err(lost(e)),
+                    }
+                }
+            }
+            "stretch_grasp_standing" => {
+                for &object in &handed {
+                    let mut rt = RoundTrips::default();
+                    match grasp_and_report(client, world, t_world_base, object, &mut rt).await? {
+                        None => lying.push(object),
+                        Some(success) => {
+                            progress += success as usize;
+                            attempts.push(PistonAttempt {
+                                round,
+                                object,
+                                pushed: false,
+                                push_travel: None,
+                                success,
+                                remaining: lock()?.remaining(),
+                                round_trips: rt,
+                            });
+                        }
+                    }
+                }
+            }
+            "push_then_grasp" => {
+                for &object in &lying {
+                    let mut rt = RoundTrips::default();
+                    let t = Instant::now();
+                    let reply = client.call(Request::Push { object }).await.map_err(lost)?;
+                    rt.next_object_ms = ms(t);
+                    let Reply::Push { pose, force, stroke, .. } = reply else {
+                        return Err(CellError::Pipeline(format!("push answered {reply:?}")));
+                    };
+                    let p = t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?;
+                    let start = binpick_core::Point3::from(p.translation.vector);
+                    let r = lock()?.push(start, p.rotation * binpick_core::Vector3::x(), force, stroke)?;
+                    progress += 1;
+                    let success = grasp_and_report(client, world, t_world_base, object, &mut rt)
+                        .await?
+                        .ok_or_else(|| CellError::Pipeline(format!("object {object}: no grasp after its push")))?;
+                    attempts.push(PistonAttempt {
+                        round,
+                        object,
+                        pushed: true,
+                        push_travel: Some(r.travel),
+                        success,
+                        remaining: lock()?.remaining(),
+                        round_trips: rt,
+                    });
+                }
+            }
+            "render_and_count" => {}
+            _ => {
+                break if automaton.mode() == "done" { Ending::Done } else { Ending::GaveUp };
+            }
+        }
+        let remaining = lock()?.remaining();
+        let signals: BTreeMap<String, f64> = [
+            ("planned", planned as f64),
+            ("remaining", remaining as f64),
+            ("stage_done", 1.0),
+            ("rounds_done", round as f64),
+            ("max_rounds", max_rounds as f64),
+            ("progress", progress as f64),
+            ("deferred", 0.0),
+            ("forced", 0.0),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        automaton
+            .step(start.elapsed().as_secs_f64(), &signals)
+            .map_err(|e| CellError::Pipeline(format!("the piston cycle: {e}")))?;
+    };
+    Ok(PistonRobotReport {
+        attempts,
+        pistons_at_start,
+        pistons_left: lock()?.remaining(),
+        rounds: round,
+        capture_ms,
+        ending,
+        trace: automaton.trace().to_vec(),
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}

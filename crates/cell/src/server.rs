@@ -24,10 +24,12 @@ use tracing::{debug, info, warn};
 
 use crate::config::{CellConfig, PlanConfig, SourceConfig};
 use crate::error::{CellError, Result};
-use crate::pipeline::{perceive, DepthScan, LoadedGripper, LoadedPart, Perception};
+use crate::pipeline::{perceive, DepthScan, LoadedGripper, LoadedKind, LoadedPart, Perception, StageTimes};
+use crate::piston::{perceive_pistons, piston_records, BeltWorld, PistonPerception};
 use crate::protocol::{error_frame, FrameReader, JsonRequest, JsonResponse, MessageType, Reply, Request, Status};
-use crate::source::{sim_world, FolderSource, Source};
+use crate::source::{sim_world, BeltImage, FolderSource, Source};
 use crate::state::{CellState, ObjectRecord, Refusal};
+use binpick_vision::{DetectOptions, EllipseDetector};
 
 /// The longest JSON line accepted, bytes.
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
@@ -37,12 +39,64 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 pub struct CaptureRecord {
     /// Its id.
     pub capture: i32,
-    /// The scan.
-    pub scan: DepthScan,
-    /// What was found and planned.
-    pub perception: Perception,
+    /// What was seen and planned.
+    pub view: CaptureView,
     /// The part and gripper it was planned for.
     pub selected: (usize, usize),
+}
+
+/// What a capture saw and planned.
+#[derive(Debug, Clone)]
+pub enum CaptureView {
+    /// A bin: the depth scan, the located parts and their grasps.
+    Bin {
+        /// The scan.
+        scan: DepthScan,
+        /// What was found and planned.
+        perception: Perception,
+    },
+    /// A belt: the image, the pistons and their plans.
+    Belt {
+        /// The image.
+        look: BeltImage,
+        /// What was found and planned.
+        perception: PistonPerception,
+    },
+}
+
+impl CaptureView {
+    /// Where it came from.
+    pub fn name(&self) -> String {
+        match self {
+            CaptureView::Bin { scan, .. } => scan.name.clone(),
+            CaptureView::Belt { .. } => "belt camera".into(),
+        }
+    }
+
+    /// Its stage times (a belt: detection as `locate_ms`).
+    pub fn times(&self) -> StageTimes {
+        match self {
+            CaptureView::Bin { perception, .. } => perception.times,
+            CaptureView::Belt { perception, .. } => StageTimes {
+                scan_ms: 0.0,
+                locate_ms: perception.detect_s * 1e3,
+                plan_ms: perception.plan_s * 1e3,
+                total_ms: (perception.detect_s + perception.plan_s) * 1e3,
+            },
+        }
+    }
+
+    /// Objects found, and of them with a plan.
+    pub fn counts(&self) -> (usize, usize) {
+        match self {
+            CaptureView::Bin { perception, .. } => {
+                (perception.objects.len(), perception.objects.iter().filter(|o| o.grasp.is_some()).count())
+            }
+            CaptureView::Belt { perception, .. } => {
+                (perception.pistons.len(), perception.pistons.iter().filter(|p| p.action.is_some()).count())
+            }
+        }
+    }
 }
 
 /// A function that hears about every capture.
@@ -89,7 +143,12 @@ impl Cell {
                 Source::Folder(Box::new(FolderSource::new(dir, camera.as_deref(), bin.as_deref())?))
             }
             (None, SourceConfig::Sim { count, seed }) => {
-                Source::Sim(Arc::new(Mutex::new(sim_world(&parts[0].mesh, *count, *seed)?)))
+                let part = parts[0].bin().ok_or_else(|| CellError::Config("parts[0] is no bin part".into()))?;
+                Source::Sim(Arc::new(Mutex::new(sim_world(&part.mesh, *count, *seed)?)))
+            }
+            (None, SourceConfig::SimBelt { pistons, facing_forward, seed }) => {
+                let spec = parts[0].piston().ok_or_else(|| CellError::Config("parts[0] is no piston".into()))?;
+                Source::Belt(Arc::new(Mutex::new(BeltWorld::new(spec, *pistons, *facing_forward, *seed)?)))
             }
         };
         let state = CellState::open(config.server.journal.as_deref())?;
@@ -156,6 +215,7 @@ impl Cell {
                 Ok(Reply::Object { object: o.id, pose: o.pose, score: o.score })
             }
             Request::Grasp { object } => self.state()?.grasp(object, self.plan.approach),
+            Request::Push { object } => self.state()?.push(object),
             Request::Report { object, success } => {
                 self.state()?.report(object, success)?;
                 info!(object, success, "pick reported");
@@ -189,40 +249,65 @@ impl Cell {
         let selected = self.state()?.selected;
         let seed = self.looks.fetch_add(1, Ordering::Relaxed);
         let cell = Arc::clone(self);
-        let work = tokio::task::spawn_blocking(move || -> Result<(DepthScan, Perception)> {
-            let scan = cell.source.capture()?;
+        let work = tokio::task::spawn_blocking(move || -> Result<CaptureView> {
             let (p, g) = selected;
-            let perception = perceive(&scan, &cell.parts[p], g, &cell.grippers[g].gripper, cell.plan.max_parts, seed)?;
-            Ok((scan, perception))
+            match &cell.parts[p].kind {
+                LoadedKind::Bin(part) => {
+                    let scan = cell.source.capture()?;
+                    let perception = perceive(&scan, part, g, &cell.grippers[g].gripper, cell.plan.max_parts, seed)?;
+                    Ok(CaptureView::Bin { scan, perception })
+                }
+                LoadedKind::Piston(spec) => {
+                    let look = cell.source.capture_belt()?;
+                    let mut detector = EllipseDetector::new(DetectOptions::default())
+                        .map_err(|e| CellError::Pipeline(format!("the ellipse detector: {e}")))?;
+                    let perception =
+                        perceive_pistons(&look.image, &mut detector, &look.camera, &look.t_belt_cam, spec)?;
+                    Ok(CaptureView::Belt { look, perception })
+                }
+            }
         });
-        let (scan, perception) = match work.await {
+        let view = match work.await {
             Ok(Ok(r)) => r,
             Ok(Err(e @ CellError::Source(_))) => return Err((Status::NoObject, e.to_string())),
             Ok(Err(e)) => return Err((Status::Internal, e.to_string())),
             Err(e) => return Err((Status::Internal, format!("the capture task failed: {e}"))),
         };
-        let to_base = |p: &Pose| pose_to_rows(&(self.t_base_cam * p));
-        let records: Vec<ObjectRecord> = perception
-            .objects
-            .iter()
-            .filter_map(|o| {
-                let g = o.grasp?;
-                Some(ObjectRecord {
-                    id: 0,
-                    capture: 0,
-                    pose: to_base(&o.t_cam_part),
-                    score: o.score,
-                    grasp: Some(to_base(&g.pose)),
-                    opening: g.opening,
-                })
-            })
-            .collect();
-        let (found, pickable) = (perception.objects.len() as i32, records.len() as i32);
+        let (records, found) = match &view {
+            CaptureView::Bin { perception, .. } => {
+                let to_base = |p: &Pose| pose_to_rows(&(self.t_base_cam * p));
+                let records: Vec<ObjectRecord> = perception
+                    .objects
+                    .iter()
+                    .filter_map(|o| {
+                        let g = o.grasp?;
+                        Some(ObjectRecord {
+                            id: 0,
+                            capture: 0,
+                            pose: to_base(&o.t_cam_part),
+                            score: o.score,
+                            grasp: Some(to_base(&g.pose)),
+                            opening: g.opening,
+                            force: 0.0,
+                            approach: None,
+                            push: None,
+                            pushed: false,
+                        })
+                    })
+                    .collect();
+                (records, perception.objects.len())
+            }
+            CaptureView::Belt { look, perception } => {
+                let t_base_belt = self.t_base_cam * look.t_belt_cam.inverse();
+                (piston_records(&perception.pistons, &t_base_belt), perception.pistons.len())
+            }
+        };
+        let (found, pickable) = (found as i32, records.len() as i32);
         let capture = self.state()?.commit_capture(records);
-        let t = perception.times;
+        let t = view.times();
         info!(
             capture,
-            scan = %scan.name,
+            source = %view.name(),
             found,
             pickable,
             scan_ms = format!("{:.1}", t.scan_ms),
@@ -230,7 +315,7 @@ impl Cell {
             plan_ms = format!("{:.1}", t.plan_ms),
             "captured"
         );
-        let record = CaptureRecord { capture, scan, perception, selected };
+        let record = CaptureRecord { capture, view, selected };
         if let Ok(o) = self.observer.lock() {
             if let Some(f) = &o.0 {
                 f(&record);

@@ -19,6 +19,19 @@ pub enum Source {
     Folder(Box<FolderSource>),
     /// A simulated bin (shared with whoever picks from it).
     Sim(Arc<Mutex<BinWorld>>),
+    /// A simulated belt of pistons (shared with whoever pushes and picks on it).
+    Belt(Arc<Mutex<crate::piston::BeltWorld>>),
+}
+
+/// One look at a belt: the gray image, its camera, `T_belt_cam`.
+#[derive(Debug, Clone)]
+pub struct BeltImage {
+    /// The image.
+    pub image: image::GrayImage,
+    /// Its camera.
+    pub camera: CameraIntrinsics,
+    /// `T_belt_cam`.
+    pub t_belt_cam: Pose,
 }
 
 impl Source {
@@ -28,6 +41,7 @@ impl Source {
     /// [`CellError::Source`]: no scan in the folder, an unreadable file, a simulator failure.
     pub fn capture(&self) -> Result<DepthScan> {
         match self {
+            Source::Belt(_) => Err(CellError::Source("the source is a belt camera, not a depth camera".into())),
             Source::Folder(f) => f.capture(),
             Source::Sim(world) => {
                 let mut w = world.lock().map_err(|_| CellError::Source("the simulated bin was poisoned".into()))?;
@@ -42,6 +56,20 @@ impl Source {
                 })
             }
         }
+    }
+}
+
+impl Source {
+    /// The next belt image.
+    ///
+    /// # Errors
+    /// [`CellError::Source`]: a depth source, an empty belt.
+    pub fn capture_belt(&self) -> Result<BeltImage> {
+        let Source::Belt(world) = self else {
+            return Err(CellError::Source("the source is a depth camera, not a belt camera".into()));
+        };
+        let mut w = world.lock().map_err(|_| CellError::Source("the simulated belt was poisoned".into()))?;
+        Ok(BeltImage { image: w.capture()?, camera: w.camera(), t_belt_cam: w.t_belt_cam() })
     }
 }
 

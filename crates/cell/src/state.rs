@@ -31,8 +31,31 @@ pub struct ObjectRecord {
     pub score: Real,
     /// `T_base_tcp` of its best grasp, 4x4 row-major.
     pub grasp: Option<[[Real; 4]; 4]>,
-    /// The grasp's finger opening, metres.
+    /// The grasp's finger opening (a stretch grasp's spread), metres.
     pub opening: Real,
+    /// The grasp's force, newtons (0: the gripper's own).
+    #[serde(default)]
+    pub force: Real,
+    /// The approach distance, metres (none: the cell's `plan.approach`).
+    #[serde(default)]
+    pub approach: Option<Real>,
+    /// The push that must come before the grasp (a lying piston).
+    #[serde(default)]
+    pub push: Option<PushRecord>,
+    /// Whether that push was handed out.
+    #[serde(default)]
+    pub pushed: bool,
+}
+
+/// A push, in the robot's base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PushRecord {
+    /// `T_base_pins` at the start, 4x4 row-major.
+    pub pose: [[Real; 4]; 4],
+    /// Force, newtons.
+    pub force: Real,
+    /// Stroke, metres.
+    pub stroke: Real,
 }
 
 // Written one at a time, never stored: the size difference does not matter.
@@ -42,6 +65,7 @@ pub struct ObjectRecord {
 enum Event {
     Handed { object: ObjectRecord },
     Report { id: i32, success: bool },
+    Pushed { id: i32 },
 }
 
 /// A refusal: the status and the message.
@@ -97,6 +121,11 @@ impl CellState {
                         s.next_id = s.next_id.max(object.id + 1);
                         s.capture = s.capture.max(object.capture);
                         s.handed.insert(object.id, (object, None));
+                    }
+                    Ok(Event::Pushed { id }) => {
+                        if let Some(entry) = s.handed.get_mut(&id) {
+                            entry.0.pushed = true;
+                        }
                     }
                     Ok(Event::Report { id, success }) => {
                         if let Some(entry) = s.handed.get_mut(&id) {
@@ -179,8 +208,37 @@ impl CellState {
         if result.is_some() {
             return Err((Status::AlreadyReported, format!("object {id} was picked or given up already")));
         }
+        if o.push.is_some() && !o.pushed {
+            return Err((Status::NeedsPush, format!("object {id} lies on its side: push it up first (push)")));
+        }
         let Some(g) = o.grasp else { return Err((Status::NoObject, format!("object {id} has no feasible grasp"))) };
-        Ok(Reply::Grasp { object: id, pose: g, opening: o.opening, approach })
+        Ok(Reply::Grasp {
+            object: id,
+            pose: g,
+            opening: o.opening,
+            approach: o.approach.unwrap_or(approach),
+            force: o.force,
+        })
+    }
+
+    /// The push of a handed-out object that lies; it may be grasped after.
+    ///
+    /// # Errors
+    /// [`Status::BadPayload`] for an id never handed out or an object that needs no push;
+    /// [`Status::AlreadyReported`]; [`Status::Internal`] when the journal fails.
+    pub fn push(&mut self, id: i32) -> std::result::Result<Reply, Refusal> {
+        let Some((o, result)) = self.handed.get(&id) else {
+            return Err((Status::BadPayload, format!("object {id} was never handed out (ask next_object first)")));
+        };
+        if result.is_some() {
+            return Err((Status::AlreadyReported, format!("object {id} was picked or given up already")));
+        }
+        let Some(p) = o.push else { return Err((Status::BadPayload, format!("object {id} needs no push: grasp it"))) };
+        self.log(&Event::Pushed { id })?;
+        if let Some(entry) = self.handed.get_mut(&id) {
+            entry.0.pushed = true;
+        }
+        Ok(Reply::Push { object: id, pose: p.pose, force: p.force, stroke: p.stroke })
     }
 
     /// Records a pick's outcome, once per object.
@@ -235,7 +293,18 @@ mod tests {
 
     fn object(score: Real) -> ObjectRecord {
         let id = binpick_core::pose_to_rows(&binpick_core::Pose::identity());
-        ObjectRecord { id: 0, capture: 0, pose: id, score, grasp: Some(id), opening: 0.05 }
+        ObjectRecord {
+            id: 0,
+            capture: 0,
+            pose: id,
+            score,
+            grasp: Some(id),
+            opening: 0.05,
+            force: 0.0,
+            approach: None,
+            push: None,
+            pushed: false,
+        }
     }
 
     #[test]
@@ -264,14 +333,27 @@ mod tests {
         let c = s.next_object().unwrap();
         assert!(c.id > b.id);
         assert_eq!(s.counts(), (1, 1));
+        // A lying piston: no grasp before its push, the push once handed out survives a restart.
+        let mut lying = object(0.6);
+        lying.push = Some(PushRecord { pose: lying.pose, force: 1.5, stroke: 0.03 });
+        s.commit_capture(vec![lying]);
+        let l = s.next_object().unwrap();
+        assert_eq!(s.grasp(l.id, 0.1).unwrap_err().0, Status::NeedsPush);
+        assert_eq!(s.push(c.id).unwrap_err().0, Status::BadPayload);
+        assert!(matches!(s.push(l.id), Ok(Reply::Push { force, .. }) if force == 1.5));
+        drop(s);
+        let mut s = CellState::open(Some(&path)).unwrap();
+        assert!(matches!(s.grasp(l.id, 0.1), Ok(Reply::Grasp { .. })));
+        s.report(l.id, true).unwrap();
+        assert_eq!(s.counts(), (2, 1));
         // A torn last line (a crash mid-write) is cut off and the journal goes on after it.
         drop(s);
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(b"{\"event\": \"rep").unwrap();
         let mut s = CellState::open(Some(&path)).unwrap();
-        assert_eq!(s.counts(), (1, 1));
+        assert_eq!(s.counts(), (2, 1));
         s.report(c.id, true).unwrap();
         drop(s);
-        assert_eq!(CellState::open(Some(&path)).unwrap().counts(), (2, 1));
+        assert_eq!(CellState::open(Some(&path)).unwrap().counts(), (3, 1));
         // Garbage in the middle is an error naming the line.
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(b"garbage\n{}\n").unwrap();
         let e = CellState::open(Some(&path)).unwrap_err().to_string();

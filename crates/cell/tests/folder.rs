@@ -90,6 +90,18 @@ fn the_sample_cell_configuration_reads_and_runs() {
     let got = config.t_base_cam().unwrap();
     assert!((want.translation.vector - got.translation.vector).norm() < 1e-12);
     assert!((want.rotation.inverse() * got.rotation).angle() < 1e-12);
+    // Parts and sources of the wrong kind for each other are refused with the field named.
+    let mut wrong = config.clone();
+    wrong.parts[0].kind = binpick_cell::config::PartKind::Piston;
+    assert!(wrong.check().unwrap_err().contains("parts[0]"));
+    wrong.parts[0].mesh = None;
+    wrong.parts[0].grasps = None;
+    assert!(wrong.check().unwrap_err().contains("piston"));
+    let mut wrong = config.clone();
+    wrong.source = SourceConfig::SimBelt { pistons: 6, facing_forward: 3, seed: 0 };
+    assert!(wrong.check().unwrap_err().contains("bin part"));
+    wrong.source = SourceConfig::SimBelt { pistons: 6, facing_forward: 7, seed: 0 };
+    assert!(wrong.check().unwrap_err().contains("facing_forward"));
     // Served from a temporary folder, it starts.
     let dir = tempfile::tempdir().unwrap();
     config.source = SourceConfig::Folder { dir: dir.path().join("scans"), camera: None, bin: None };

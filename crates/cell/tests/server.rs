@@ -45,7 +45,7 @@ async fn pick_cycles_in_both_encodings_empty_the_bins() {
         // The cycle ran on the automaton: perceive ... verify, and back.
         assert!(report.trace.iter().any(|s| s.from == "verify" && s.to == "perceive"));
         let last = cell.cell.last_capture().expect("a capture");
-        assert!(last.perception.times.total_ms > 0.0);
+        assert!(last.view.times().total_ms > 0.0);
         cell.stop().await;
     }
 }

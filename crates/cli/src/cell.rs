@@ -45,30 +45,32 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         out: a.out.clone(),
         encoding: if a.json_lines { Encoding::Json } else { Encoding::Frames },
         overlays: a.overlays,
+        belts: a.belts,
+        pistons: a.pistons,
+        facing_forward: a.facing_forward,
     };
-    if !(1..=100).contains(&o.bins) {
-        return Err(bad_input(anyhow::anyhow!("--bins {}: must be 1 to 100", o.bins)));
+    if o.bins > 100 || o.belts > 100 || o.bins + o.belts == 0 {
+        return Err(bad_input(anyhow::anyhow!("--bins {} --belts {}: 0 to 100 each, not both 0", o.bins, o.belts)));
     }
     if !(1..=60).contains(&o.count) {
         return Err(bad_input(anyhow::anyhow!("--count {}: must be 1 to 60", o.count)));
     }
+    if !(1..=12).contains(&o.pistons) || o.facing_forward > o.pistons {
+        return Err(bad_input(anyhow::anyhow!(
+            "--pistons {} --facing-forward {}: 1 to 12 pistons, at most all lying",
+            o.pistons,
+            o.facing_forward
+        )));
+    }
     eprintln!(
-        "binpick demo: {} bin(s) of {} gears through the cell on loopback; report in {}",
+        "binpick demo: {} bin(s) of {} gears and {} belt(s) of {} pistons through the cell on loopback; report in {}",
         o.bins,
         o.count,
+        o.belts,
+        o.pistons,
         o.out.display()
     );
-    let report = runtime()?
-        .block_on(demo(&o, |bin, r| {
-            eprintln!(
-                "  bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
-                r.picked(),
-                r.parts_at_start,
-                r.attempts.len(),
-                r.wall_s
-            )
-        }))
-        .map_err(cell_error)?;
+    let report = runtime()?.block_on(demo(&o, |line| eprintln!("  {line}"))).map_err(cell_error)?;
     emit(&report.summary())?;
     emit(&format!("report: {}\n", o.out.join("summary.txt").display()))
 }

@@ -53,7 +53,7 @@ pub enum Command {
 /// Arguments of `binpick demo`.
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
-    /// Bins picked one after the other.
+    /// Bins picked one after the other (0: the piston cell only).
     #[arg(long, default_value_t = 1)]
     pub bins: usize,
     /// Gears per bin.
@@ -68,9 +68,18 @@ pub struct DemoArgs {
     /// The robot speaks JSON lines instead of frames.
     #[arg(long)]
     pub json_lines: bool,
-    /// Overlay PNGs to write (one per capture, from the first).
+    /// Overlay PNGs to write per cell (one per capture, from the first).
     #[arg(long, default_value_t = 16)]
     pub overlays: usize,
+    /// Belts of pistons the piston cell picks after the bins (0: the bin cell only).
+    #[arg(long, default_value_t = 1)]
+    pub belts: usize,
+    /// Pistons per belt.
+    #[arg(long, default_value_t = 6)]
+    pub pistons: usize,
+    /// Of which lying on their side.
+    #[arg(long, default_value_t = 3)]
+    pub facing_forward: usize,
 }
 
 /// Arguments of `binpick serve`.

@@ -18,27 +18,19 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
+use binpick_cell::piston::{
+    draw_plans, nearest, perceive_pistons, stretch_grasp_hits, PistonPerception, MAX_ROUNDS, PUSH_MARGIN,
+};
 use binpick_control::automaton::{piston_cycle_task, Automaton};
-use binpick_core::{CameraIntrinsics, Matrix3, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
-use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec, PushOptions, StretchPlan};
-
-/// Rounds of perceive, grasp, push and look again, at most.
-const MAX_ROUNDS: usize = 4;
-
-/// Free space a push needs around its path and landing place, metres.
-const PUSH_MARGIN: Real = 0.01;
+use binpick_core::{Matrix3, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec};
 use binpick_sim::conveyor::{make_conveyor_scene, render_conveyor, ConveyorOptions};
 use binpick_sim::push::{tilt_from_upright, Belt, Pins, PistonBody, PushCommand};
-use binpick_vision::pistons::{
-    classify_pistons, on_belt, Facing, PistonDetection, PistonModel, PistonOnBelt, PistonOptions,
-};
 use binpick_vision::{DetectOptions, EllipseDetector};
-use image::{GrayImage, Rgb, RgbImage};
 use serde::Serialize;
 
 use crate::cli::{PistonPlanArgs, SimPistonCycleArgs};
 use crate::{bad_input, emit};
-use binpick_io::draw::{draw_number, put};
 
 /// Reads `piston.toml` (or binpick's defaults) and checks it.
 fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
@@ -60,143 +52,6 @@ fn camera_above(distance: Real) -> Pose {
     Pose::from_parts(Translation3::new(0.0, 0.0, distance), UnitQuaternion::from_matrix(&r))
 }
 
-/// One perceived piston and what to do with it.
-#[derive(Debug, Clone, Serialize)]
-struct PlannedPiston {
-    facing: &'static str,
-    /// Image centre (the rim's or the pin hole's), pixels.
-    pixel: [Real; 2],
-    /// Footprint centre on the belt, metres.
-    position: [Real; 2],
-    /// Lying: axis direction on the belt (open end to crown), radians; `null` if unknown.
-    crown_angle: Option<Real>,
-    /// The plan, or why there is none.
-    #[serde(flatten)]
-    action: Option<PistonAction>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    no_plan: Option<String>,
-    /// The push would run into another piston (it waits until that one is gone).
-    blocked: bool,
-    #[serde(skip)]
-    belt: Option<BeltPiston>,
-}
-
-/// Pistons in an image and their plans; the time spent detecting and planning, seconds.
-struct Perceived {
-    pistons: Vec<PlannedPiston>,
-    ellipses: Vec<binpick_core::Ellipse>,
-    detect_s: Real,
-    plan_s: Real,
-}
-
-fn perceive(
-    image: &GrayImage,
-    detector: &mut EllipseDetector,
-    camera: &CameraIntrinsics,
-    t_belt_cam: &Pose,
-    spec: &PistonSpec,
-) -> anyhow::Result<Perceived> {
-    let t0 = Instant::now();
-    let found = detector.detect(image).map_err(|e| bad_input(anyhow::Error::new(e)))?;
-    let model = PistonModel {
-        focal_px: (camera.fx + camera.fy) / 2.0,
-        belt_distance: t_belt_cam.translation.z,
-        radius: spec.radius,
-        cavity_radius: spec.cavity_radius,
-        pin_hole_radius: spec.pin_hole_radius,
-        height: spec.height,
-        pin_hole_height: spec.pin_hole_height,
-    };
-    model.validate().map_err(|e| bad_input(anyhow::anyhow!("the camera over the belt: {e}")))?;
-    let detections: Vec<PistonDetection> =
-        classify_pistons(image, &found.ellipses, &PistonOptions { model: Some(model), ..Default::default() });
-    let detect_s = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
-    let o = PushOptions::default();
-    let mut pistons = Vec::with_capacity(detections.len());
-    for d in &detections {
-        let Some(b) = on_belt(d, camera, t_belt_cam, spec.radius, spec.height, spec.pin_hole_height) else { continue };
-        let (action, no_plan) = plan_one(spec, &b, &o);
-        let belt = (b.facing == Facing::Up || b.crown_angle.is_some()).then_some(BeltPiston {
-            position: b.position,
-            facing_up: b.facing == Facing::Up,
-            axis_angle: b.crown_angle,
-        });
-        pistons.push(PlannedPiston {
-            facing: d.facing.as_str(),
-            pixel: [d.center.x, d.center.y],
-            position: b.position,
-            crown_angle: b.crown_angle,
-            action,
-            no_plan,
-            blocked: false,
-            belt,
-        });
-    }
-    // Pushes that would run into a neighbour (as the image shows the belt).
-    for i in 0..pistons.len() {
-        if let Some(PistonAction::PushThenStretchGrasp { push, .. }) = &pistons[i].action {
-            let others: Vec<BeltPiston> =
-                pistons.iter().enumerate().filter(|(j, _)| *j != i).filter_map(|(_, q)| q.belt).collect();
-            pistons[i].blocked = push_blocked(spec, push, &others, PUSH_MARGIN);
-        }
-    }
-    let plan_s = t1.elapsed().as_secs_f64();
-    Ok(Perceived { pistons, ellipses: detections.iter().map(|d| d.ellipse).collect(), detect_s, plan_s })
-}
-
-fn plan_one(spec: &PistonSpec, b: &PistonOnBelt, o: &PushOptions) -> (Option<PistonAction>, Option<String>) {
-    if b.facing == Facing::Forward && b.crown_angle.is_none() {
-        return (None, Some("lying, but the image does not tell which end is the crown".into()));
-    }
-    let bp = BeltPiston { position: b.position, facing_up: b.facing == Facing::Up, axis_angle: b.crown_angle };
-    match spec.plan(&bp, o) {
-        Ok(a) => (Some(a), None),
-        Err(e) => (None, Some(e.to_string())),
-    }
-}
-
-/// Draws each piston's ellipse and its plan: a push as a line from the first contact along
-/// the push, a grasp as a cross where the pins go in.
-fn draw(image: &GrayImage, p: &Perceived, camera: &CameraIntrinsics, t_belt_cam: &Pose) -> RgbImage {
-    let mut rgb: RgbImage = image::DynamicImage::ImageLuma8(image.clone()).into_rgb8();
-    let t_cam_belt = t_belt_cam.inverse();
-    let to_px = |q: [Real; 3]| camera.project(&(t_cam_belt * Point3::new(q[0], q[1], q[2])));
-    for e in &p.ellipses {
-        let n = (e.perimeter() * 2.0).ceil().max(32.0) as usize;
-        for k in 0..n {
-            let q = e.point_at(std::f64::consts::TAU * k as Real / n as Real);
-            put(&mut rgb, q.x, q.y, Rgb([60, 140, 255]));
-        }
-    }
-    for (i, piston) in p.pistons.iter().enumerate() {
-        let (colour, grasp) = match &piston.action {
-            Some(PistonAction::StretchGrasp { grasp }) => (Rgb([40, 220, 40]), Some(grasp)),
-            Some(PistonAction::PushThenStretchGrasp { push, grasp }) => {
-                let c = Rgb([255, 170, 0]);
-                if let (Some(a), Some(b)) = (to_px(push.contact), to_px(push.waypoints[2].position)) {
-                    let steps = (a - b).norm().ceil().max(1.0) as usize;
-                    for k in 0..=steps {
-                        let q = a + (b - a) * (k as Real / steps as Real);
-                        put(&mut rgb, q.x, q.y, c);
-                        put(&mut rgb, q.x + 0.5, q.y + 0.5, c);
-                    }
-                }
-                (c, Some(grasp))
-            }
-            None => (Rgb([255, 40, 40]), None),
-        };
-        if let Some(px) = grasp.and_then(|g| to_px(g.waypoints[1].position)) {
-            for d in -5..=5 {
-                put(&mut rgb, px.x + d as Real, px.y, colour);
-                put(&mut rgb, px.x, px.y + d as Real, colour);
-            }
-        }
-        draw_number(&mut rgb, piston.pixel[0] + 6.0, piston.pixel[1] + 6.0, i, colour);
-    }
-    rgb
-}
-
 /// `binpick piston plan`.
 pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
@@ -210,9 +65,9 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     }
     let t_belt_cam = camera_above(a.belt_distance);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
-    let p = perceive(&image, &mut detector, &camera, &t_belt_cam, &spec)?;
+    let p = perceive_pistons(&image, &mut detector, &camera, &t_belt_cam, &spec).map_err(bad_input)?;
     if let Some(out) = &a.overlay {
-        binpick_io::image::write_rgb8(out, &draw(&image, &p, &camera, &t_belt_cam))
+        binpick_io::image::write_rgb8(out, &draw_plans(&image, &p, &camera, &t_belt_cam))
             .with_context(|| format!("writing the overlay {}", out.display()))?;
     }
     let mut text = String::new();
@@ -260,22 +115,6 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
         }
     }
     emit(&text)
-}
-
-/// The piston (index into the belt) a stretch grasp picks, if any (module docs).
-fn grasp_hits(spec: &PistonSpec, g: &StretchPlan, poses: &[Option<Pose>]) -> Option<usize> {
-    let at = g.waypoints[1].position;
-    let pins = spec.gripper.spread_min / 2.0 + spec.gripper.pin_diameter / 2.0;
-    poses.iter().enumerate().find_map(|(i, p)| {
-        let p = p.as_ref()?;
-        if tilt_from_upright(p) > 5f64.to_radians() {
-            return None;
-        }
-        // The open end's centre, on top.
-        let top = p * Point3::origin();
-        let off = (top.x - at[0]).hypot(top.y - at[1]);
-        (off + pins <= spec.cavity_radius - 0.0005 && g.force <= spec.gripper.max_force).then_some(i)
-    })
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -365,18 +204,19 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         // The cycle runs on the hybrid automaton (binpick_control::automaton::piston_cycle_task).
         let mut cycle = Automaton::new(&piston_cycle_task()).map_err(anyhow::Error::new)?;
         let clock = Instant::now();
-        let mut perceived: Option<Perceived> = None;
+        let mut perceived: Option<PistonPerception> = None;
         // What the cell believes is on the belt (by index into the last image's pistons).
         let mut present: Vec<Option<BeltPiston>> = Vec::new();
         let (mut round, mut progress, mut deferred, mut forced) = (0usize, 0usize, 0usize, false);
         loop {
             match cycle.law() {
                 "perceive_and_plan" => {
-                    let p = perceive(&image, &mut detector, &scene.camera, &t_belt_cam, &spec)?;
+                    let p = perceive_pistons(&image, &mut detector, &scene.camera, &t_belt_cam, &spec)
+                        .map_err(bad_input)?;
                     report.detect_ms.push(p.detect_s * 1e3);
                     report.plan_ms.push(p.plan_s * 1e3);
                     if round == 0 && a.report.is_some() {
-                        first_overlay = Some(draw(&image, &p, &scene.camera, &t_belt_cam));
+                        first_overlay = Some(draw_plans(&image, &p, &scene.camera, &t_belt_cam));
                     }
                     present = p.pistons.iter().map(|q| q.belt).collect();
                     (progress, deferred) = (0, 0);
@@ -386,7 +226,9 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
                     let pistons = perceived.as_ref().map_or(&[][..], |p| &p.pistons[..]);
                     for (i, q) in pistons.iter().enumerate() {
                         if let Some(PistonAction::StretchGrasp { grasp }) = &q.action {
-                            if let Some(j) = grasp_hits(&spec, grasp, &belt.poses()) {
+                            if let Some(j) =
+                                stretch_grasp_hits(&spec, grasp.waypoints[1].position, grasp.force, &belt.poses())
+                            {
                                 belt.remove(j);
                                 report.picked += 1;
                                 progress += 1;
@@ -434,7 +276,7 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
                         // The pins stand where the piston's axis should now be: the grasp.
                         present[i] =
                             Some(BeltPiston { position: push.standing_position, facing_up: true, axis_angle: None });
-                        if let Some(j) = grasp_hits(&spec, grasp, &after) {
+                        if let Some(j) = stretch_grasp_hits(&spec, grasp.waypoints[1].position, grasp.force, &after) {
                             belt.remove(j);
                             report.picked += 1;
                             present[i] = None;
@@ -538,18 +380,4 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     }
     let text = if a.json { format!("{}\n", serde_json::to_string_pretty(&json)?) } else { summary };
     emit(&text)
-}
-
-/// The piston whose footprint centre lies nearest `position`, within half a height.
-fn nearest(poses: &[Option<Pose>], position: [Real; 2], height: Real) -> Option<usize> {
-    poses
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| {
-            let c = p.as_ref()? * Point3::new(0.0, 0.0, height / 2.0);
-            Some((i, (c.x - position[0]).hypot(c.y - position[1])))
-        })
-        .filter(|(_, d)| *d < height / 2.0)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
 }

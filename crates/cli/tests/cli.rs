@@ -674,9 +674,21 @@ fn demo_picks_a_small_bin_through_the_cell_and_writes_its_report() {
     assert!(picked >= 2, "{run}");
     assert_eq!(run["parts_left"].as_u64().unwrap() as usize, 3 - picked);
     assert!(out_dir.join("summary.txt").is_file());
-    assert_eq!(std::fs::read_dir(out_dir.join("overlays")).unwrap().count(), 2);
-    // The configuration it ran is there to serve again.
+    // And a belt of pistons through the piston cell.
+    let belt = &report["belt_runs"][0];
+    assert_eq!(belt["pistons_at_start"], 6);
+    assert!(belt["pistons_left"].as_u64().unwrap() <= 1, "{belt}");
+    assert!(text.contains("piston cell:"), "{text}");
+    // At most two overlays per cell (a belt picked in one round has one capture).
+    let names: Vec<String> = std::fs::read_dir(out_dir.join("overlays"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.iter().filter(|n| n.starts_with("bin")).count(), 2, "{names:?}");
+    assert!((1..=2).contains(&names.iter().filter(|n| n.starts_with("belt")).count()), "{names:?}");
+    // The configurations it ran are there to serve again.
     assert!(out_dir.join("cell/cell.toml").is_file());
+    assert!(out_dir.join("piston-cell/cell.toml").is_file());
 }
 
 #[test]
@@ -690,6 +702,8 @@ fn cell_commands_refuse_bad_input_with_exit_two() {
     for args in [
         vec!["demo".to_string(), "--count".into(), "0".into()],
         vec!["demo".into(), "--bins".into(), "1000".into()],
+        vec!["demo".into(), "--bins".into(), "0".into(), "--belts".into(), "0".into()],
+        vec!["demo".into(), "--pistons".into(), "4".into(), "--facing-forward".into(), "5".into()],
         vec!["serve".into(), "--config".into(), "/nonexistent/cell.toml".into()],
         vec!["serve".into(), "--config".into(), bad.to_string_lossy().into()],
         vec!["serve".into(), "--config".into(), wrong.to_string_lossy().into()],

@@ -1,0 +1,88 @@
+//! The piston cell through the server: a simulated belt, pushes that stand lying pistons up,
+//! stretch grasps, in the robot's base frame.
+
+use std::sync::{Arc, Mutex};
+
+use binpick_cell::client::{Client, Encoding};
+use binpick_cell::demo::write_piston_demo_config;
+use binpick_cell::piston::{BeltWorld, MAX_ROUNDS};
+use binpick_cell::protocol::{Reply, Request, Status};
+use binpick_cell::robot::run_piston_cycles;
+use binpick_cell::server::{Cell, Server};
+use binpick_cell::source::{sim_t_world_base, Source};
+use binpick_grasp::piston::PistonSpec;
+
+async fn serve(dir: &std::path::Path, seed: u64) -> (String, Arc<Mutex<BeltWorld>>, tokio::sync::oneshot::Sender<()>) {
+    let world = BeltWorld::new(&PistonSpec::default(), 6, 3, seed).unwrap();
+    let t_base_cam = sim_t_world_base().inverse() * world.t_belt_cam();
+    let config = write_piston_demo_config(dir, binpick_core::pose_to_rows(&t_base_cam), 6, 3, seed).unwrap();
+    let world = Arc::new(Mutex::new(world));
+    let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world)))).unwrap());
+    let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
+    let addr = server.local_addr().unwrap().to_string();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(server.run(async {
+        let _ = rx.await;
+    }));
+    (addr, world, tx)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robot_pushes_lying_pistons_up_and_picks_every_one() {
+    let dir = tempfile::tempdir().unwrap();
+    for (seed, enc) in [(1000, Encoding::Frames), (1001, Encoding::Json)] {
+        let (addr, world, stop) = serve(dir.path(), seed).await;
+        let mut robot = Client::connect(&addr, enc).await.unwrap();
+        let report = run_piston_cycles(&mut robot, &world, &sim_t_world_base(), MAX_ROUNDS).await.unwrap();
+        // Ground truth: the simulated belt.
+        let left = world.lock().unwrap().remaining();
+        assert_eq!(left, report.pistons_left);
+        assert!(left <= 1, "seed {seed}: {left} of 6 left: {report:?}");
+        assert_eq!(report.picked(), 6 - left);
+        let pushed: Vec<_> = report.attempts.iter().filter(|a| a.pushed).collect();
+        assert!(pushed.len() >= 3, "{report:?}");
+        assert!(pushed.iter().filter(|a| a.success).count() >= 2);
+        assert!(report.trace.iter().any(|s| s.to == "push"));
+        let _ = stop.send(());
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lying_piston_is_pushed_before_it_is_grasped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (addr, _world, stop) = serve(dir.path(), 1002).await;
+    let mut c = Client::connect(&addr, Encoding::Frames).await.unwrap();
+    let Reply::Captured { pickable, .. } = c.call(Request::Capture).await.unwrap() else { panic!() };
+    assert!(pickable >= 5, "{pickable}");
+    // Standing pistons come first; the lying ones after.
+    let (mut standing, mut lying) = (Vec::new(), Vec::new());
+    while let Ok(Reply::Object { object, .. }) = c.call(Request::NextObject).await {
+        match c.call(Request::Grasp { object }).await {
+            Ok(Reply::Grasp { opening, force, approach, .. }) => {
+                assert!(lying.is_empty(), "a standing piston after a lying one");
+                assert!(opening > 0.02 && force > 0.0 && approach > 0.0, "{opening} {force} {approach}");
+                standing.push(object);
+            }
+            Err(e) => {
+                assert_eq!(e.status(), Some(Status::NeedsPush));
+                lying.push(object);
+            }
+            Ok(r) => panic!("{r:?}"),
+        }
+    }
+    assert_eq!(standing.len(), 3);
+    assert_eq!(lying.len(), 3);
+    let e = c.call(Request::Push { object: standing[0] }).await.unwrap_err();
+    assert_eq!(e.status(), Some(Status::BadPayload));
+    let Reply::Push { force, stroke, pose, .. } = c.call(Request::Push { object: lying[0] }).await.unwrap() else {
+        panic!()
+    };
+    // The window's middle for binpick's default piston, a stroke of a few centimetres, the
+    // pins pointing down in the base frame.
+    assert!(force > 1.0 && force < 2.5, "{force}");
+    assert!(stroke > 0.01 && stroke < 0.2, "{stroke}");
+    let down = binpick_core::pose_from_rows(&pose).unwrap().rotation * binpick_core::Vector3::z();
+    assert!(down.z < -0.999, "{down:?}");
+    assert!(matches!(c.call(Request::Grasp { object: lying[0] }).await.unwrap(), Reply::Grasp { .. }));
+    let _ = stop.send(());
+}
