@@ -236,6 +236,13 @@ pub fn perceive(
     let locate_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
     let poses: Vec<Pose> = found.poses.iter().map(|l| l.pose).collect();
+    if poses.is_empty() {
+        let total_ms = t0.elapsed().as_secs_f64() * 1e3;
+        return Ok(Perception {
+            objects: Vec::new(),
+            times: StageTimes { scan_ms, locate_ms, plan_ms: 0.0, total_ms },
+        });
+    }
     let cloud = scan.depth.to_cloud(&RayTable::new(&scan.camera)).map_err(|e| fail("cloud", &e))?;
     let mut gs = GraspScene::new(cloud.points().to_vec(), Some((scan.depth.clone(), scan.camera)));
     if let Some(bin) = &scan.bin {
