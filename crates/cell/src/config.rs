@@ -16,6 +16,7 @@
 //! # count = 13                  # sim: parts dropped into the bin
 //! # seed = 1                    # sim: the drop's and the sensor's seed
 //! # kind = "sim_belt"           # or a simulated belt of pistons: pistons = 6, facing_forward = 3, seed
+//! # kind = "belt_folder"        # or gray belt images in dir (camera straight down): camera, belt_distance
 //!
 //! [camera]
 //! t_base_cam = [[...], [...], [...], [0, 0, 0, 1]]  # hand-eye calibration, 4x4 row-major, metres
@@ -111,6 +112,17 @@ pub enum SourceConfig {
         /// Seed.
         #[serde(default)]
         seed: u64,
+    },
+    /// Gray belt images dropped into a folder (the first part must be a piston), from a camera
+    /// looking straight down, image x along the belt's x.
+    BeltFolder {
+        /// The folder.
+        dir: PathBuf,
+        /// The camera file (default `camera.json` in the folder).
+        #[serde(default)]
+        camera: Option<PathBuf>,
+        /// The camera's height above the belt, metres.
+        belt_distance: Real,
     },
     /// binpick's simulated belt of pistons (the first part must be a piston), seen by a gray
     /// camera from above.
@@ -256,14 +268,23 @@ impl CellConfig {
         if let Some(j) = &mut self.server.journal {
             fix(j);
         }
-        if let SourceConfig::Folder { dir, camera, bin } = &mut self.source {
-            fix(dir);
-            if let Some(c) = camera {
-                fix(c);
+        match &mut self.source {
+            SourceConfig::Folder { dir, camera, bin } => {
+                fix(dir);
+                if let Some(c) = camera {
+                    fix(c);
+                }
+                if let Some(b) = bin {
+                    fix(b);
+                }
             }
-            if let Some(b) = bin {
-                fix(b);
+            SourceConfig::BeltFolder { dir, camera, .. } => {
+                fix(dir);
+                if let Some(c) = camera {
+                    fix(c);
+                }
             }
+            SourceConfig::Sim { .. } | SourceConfig::SimBelt { .. } => {}
         }
         for p in &mut self.parts {
             if let Some(g) = &mut p.grasps {
@@ -301,6 +322,9 @@ impl CellConfig {
         match self.source {
             SourceConfig::Sim { count, .. } if !(1..=200).contains(&count) => {
                 return Err(format!("source.count = {count}: must be 1 to 200"));
+            }
+            SourceConfig::BeltFolder { belt_distance, .. } if !(belt_distance > 0.05 && belt_distance < 10.0) => {
+                return Err(format!("source.belt_distance = {belt_distance}: must be in (0.05, 10) m"));
             }
             SourceConfig::SimBelt { pistons, facing_forward, .. }
                 if !(1..=12).contains(&pistons) || facing_forward > pistons =>
@@ -340,7 +364,7 @@ impl CellConfig {
             (SourceConfig::Sim { .. } | SourceConfig::Folder { .. }, PartKind::Piston) => {
                 return Err("source: depth scans of a bin, but parts[0] is a piston (use kind = \"sim_belt\")".into())
             }
-            (SourceConfig::SimBelt { .. }, PartKind::Bin) => {
+            (SourceConfig::SimBelt { .. } | SourceConfig::BeltFolder { .. }, PartKind::Bin) => {
                 return Err("source: a belt of pistons, but parts[0] is a bin part".into())
             }
             _ => {}

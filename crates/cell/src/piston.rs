@@ -207,6 +207,13 @@ pub fn nearest(poses: &[Option<Pose>], position: [Real; 2], height: Real) -> Opt
         .map(|(i, _)| i)
 }
 
+/// `T_belt_cam` of a camera looking straight down from `distance` above the belt, image x
+/// along the belt's x and image y against its y.
+pub fn belt_camera_above(distance: Real) -> Pose {
+    let r = binpick_core::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+    Pose::from_parts(binpick_core::Translation3::new(0.0, 0.0, distance), binpick_core::UnitQuaternion::from_matrix(&r))
+}
+
 /// A simulated belt of pistons that a robot pushes and picks (rapier, `binpick_sim::push`):
 /// the piston cell's world, as [`binpick_sim::bin_world::BinWorld`] is the bin cell's.
 #[derive(Debug)]

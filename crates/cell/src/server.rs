@@ -146,6 +146,9 @@ impl Cell {
                 let part = parts[0].bin().ok_or_else(|| CellError::Config("parts[0] is no bin part".into()))?;
                 Source::Sim(Arc::new(Mutex::new(sim_world(&part.mesh, *count, *seed)?)))
             }
+            (None, SourceConfig::BeltFolder { dir, camera, belt_distance }) => {
+                Source::BeltFolder(Box::new(FolderSource::new(dir, camera.as_deref(), None)?), *belt_distance)
+            }
             (None, SourceConfig::SimBelt { pistons, facing_forward, seed }) => {
                 let spec = parts[0].piston().ok_or_else(|| CellError::Config("parts[0] is no piston".into()))?;
                 Source::Belt(Arc::new(Mutex::new(BeltWorld::new(spec, *pistons, *facing_forward, *seed)?)))

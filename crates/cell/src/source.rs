@@ -21,6 +21,9 @@ pub enum Source {
     Sim(Arc<Mutex<BinWorld>>),
     /// A simulated belt of pistons (shared with whoever pushes and picks on it).
     Belt(Arc<Mutex<crate::piston::BeltWorld>>),
+    /// The newest gray PNG in a folder, from a camera `belt_distance` metres straight above
+    /// the belt.
+    BeltFolder(Box<FolderSource>, Real),
 }
 
 /// One look at a belt: the gray image, its camera, `T_belt_cam`.
@@ -41,7 +44,9 @@ impl Source {
     /// [`CellError::Source`]: no scan in the folder, an unreadable file, a simulator failure.
     pub fn capture(&self) -> Result<DepthScan> {
         match self {
-            Source::Belt(_) => Err(CellError::Source("the source is a belt camera, not a depth camera".into())),
+            Source::Belt(_) | Source::BeltFolder(..) => {
+                Err(CellError::Source("the source is a belt camera, not a depth camera".into()))
+            }
             Source::Folder(f) => f.capture(),
             Source::Sim(world) => {
                 let mut w = world.lock().map_err(|_| CellError::Source("the simulated bin was poisoned".into()))?;
@@ -65,6 +70,9 @@ impl Source {
     /// # Errors
     /// [`CellError::Source`]: a depth source, an empty belt.
     pub fn capture_belt(&self) -> Result<BeltImage> {
+        if let Source::BeltFolder(f, distance) = self {
+            return f.capture_belt(*distance);
+        }
         let Source::Belt(world) = self else {
             return Err(CellError::Source("the source is a depth camera, not a belt camera".into()));
         };
@@ -136,6 +144,28 @@ impl FolderSource {
             }
         }
         best.map(|(_, p)| p).ok_or_else(|| CellError::Source(format!("{}: no depth PNG yet", self.dir.display())))
+    }
+
+    /// Reads the newest image as a gray belt image, the camera `distance` straight above the
+    /// belt, with the camera file as it is now.
+    ///
+    /// # Errors
+    /// As [`Self::newest`]; a missing or bad camera file; an image of another size.
+    pub fn capture_belt(&self, distance: Real) -> Result<BeltImage> {
+        let path = self.newest()?;
+        let cam = binpick_io::json::read_camera(&self.camera).map_err(|e| CellError::Source(e.to_string()))?;
+        let image = binpick_io::image::read_gray8(&path).map_err(|e| CellError::Source(e.to_string()))?;
+        if image.width() != cam.intrinsics.width || image.height() != cam.intrinsics.height {
+            return Err(CellError::Source(format!(
+                "{}: the image is {}x{} but the camera is {}x{}",
+                path.display(),
+                image.width(),
+                image.height(),
+                cam.intrinsics.width,
+                cam.intrinsics.height
+            )));
+        }
+        Ok(BeltImage { image, camera: cam.intrinsics, t_belt_cam: crate::piston::belt_camera_above(distance) })
     }
 
     /// Reads the newest scan with the camera (and bin) files as they are now.

@@ -86,3 +86,36 @@ async fn a_lying_piston_is_pushed_before_it_is_grasped() {
     assert!(matches!(c.call(Request::Grasp { object: lying[0] }).await.unwrap(), Reply::Grasp { .. }));
     let _ = stop.send(());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_piston_cell_reads_belt_images_from_a_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let images = dir.path().join("belt");
+    std::fs::create_dir_all(&images).unwrap();
+    let o = binpick_sim::conveyor::ConveyorOptions::new(6, 3, 1003);
+    let scene = binpick_sim::conveyor::make_conveyor_scene(&o).unwrap();
+    binpick_io::json::write_camera(&images.join("camera.json"), &scene.camera, None).unwrap();
+    binpick_io::image::write_gray8(&images.join("belt_0001.png"), &scene.image).unwrap();
+    let mut config =
+        write_piston_demo_config(dir.path(), binpick_core::pose_to_rows(&binpick_core::Pose::identity()), 6, 3, 0)
+            .unwrap();
+    config.source =
+        binpick_cell::config::SourceConfig::BeltFolder { dir: images, camera: None, belt_distance: o.camera_height };
+    config.check().unwrap();
+    let cell = Arc::new(Cell::new(&config, None).unwrap());
+    let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
+    let addr = server.local_addr().unwrap().to_string();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(server.run(async {
+        let _ = rx.await;
+    }));
+    let mut c = Client::connect(&addr, Encoding::Json).await.unwrap();
+    let Reply::Captured { found, pickable, .. } = c.call(Request::Capture).await.unwrap() else { panic!() };
+    assert_eq!(found, 6);
+    assert!(pickable >= 5, "{pickable}");
+    // With T_base_cam the identity, poses are in the camera frame: a piston's place lies the
+    // belt distance below the camera.
+    let Reply::Object { pose, .. } = c.call(Request::NextObject).await.unwrap() else { panic!() };
+    assert!((pose[2][3] - o.camera_height).abs() < 1e-6, "{pose:?}");
+    let _ = tx.send(());
+}

@@ -19,10 +19,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 use binpick_cell::piston::{
-    draw_plans, nearest, perceive_pistons, stretch_grasp_hits, PistonPerception, MAX_ROUNDS, PUSH_MARGIN,
+    belt_camera_above, draw_plans, nearest, perceive_pistons, stretch_grasp_hits, PistonPerception, MAX_ROUNDS,
+    PUSH_MARGIN,
 };
 use binpick_control::automaton::{piston_cycle_task, Automaton};
-use binpick_core::{Matrix3, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use binpick_core::{Point3, Pose, Real, Vector3};
 use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec};
 use binpick_sim::conveyor::{make_conveyor_scene, render_conveyor, ConveyorOptions};
 use binpick_sim::push::{tilt_from_upright, Belt, Pins, PistonBody, PushCommand};
@@ -45,13 +46,6 @@ fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
     Ok(spec)
 }
 
-/// The camera looking straight down from `distance` above the belt, image x along the belt's
-/// x and image y against its y.
-fn camera_above(distance: Real) -> Pose {
-    let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
-    Pose::from_parts(Translation3::new(0.0, 0.0, distance), UnitQuaternion::from_matrix(&r))
-}
-
 /// `binpick piston plan`.
 pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
@@ -63,7 +57,7 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
             a.belt_distance
         )));
     }
-    let t_belt_cam = camera_above(a.belt_distance);
+    let t_belt_cam = belt_camera_above(a.belt_distance);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
     let p = perceive_pistons(&image, &mut detector, &camera, &t_belt_cam, &spec).map_err(bad_input)?;
     if let Some(out) = &a.overlay {
