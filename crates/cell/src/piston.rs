@@ -375,6 +375,7 @@ pub fn piston_records(pistons: &[PlannedPiston], t_base_belt: &Pose) -> Vec<crat
                 approach: Some((above[2] - at[2]).abs()),
                 push,
                 pushed: false,
+                kind: i32::from(rank) + 1,
             },
         ));
     }

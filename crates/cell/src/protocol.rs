@@ -469,6 +469,10 @@ pub enum Reply {
         pose: [[Real; 4]; 4],
         /// Localisation score in [0, 1].
         score: Real,
+        /// What it is: 0 a bin part; a piston 1 standing, 2 lying, 3 lying with its push
+        /// touching a neighbour the image shows (push it when that one is gone).
+        #[serde(default)]
+        kind: i32,
     },
     /// To grasp.
     Grasp {
@@ -518,10 +522,11 @@ impl Reply {
             Reply::Pong { token } => vec![*token],
             Reply::State { state, waiting, succeeded, failed } => vec![*state, *waiting, *succeeded, *failed],
             Reply::Captured { found, pickable, capture } => vec![*found, *capture, *pickable],
-            Reply::Object { object, pose: p, score } => {
+            Reply::Object { object, pose: p, score, kind } => {
                 let mut v = vec![*object];
                 v.extend_from_slice(&pose(p)?);
                 v.push(micro(*score));
+                v.push(*kind);
                 v
             }
             Reply::Grasp { object, pose: p, opening, approach, force } => {
@@ -552,7 +557,9 @@ impl Reply {
             MessageType::Ping => Reply::Pong { token: p[0] },
             MessageType::Status => Reply::State { state: p[0], waiting: p[1], succeeded: p[2], failed: p[3] },
             MessageType::Capture => Reply::Captured { found: p[0], capture: p[1], pickable: p[2] },
-            MessageType::NextObject => Reply::Object { object: p[0], pose: rows(&p[1..7]), score: p[7] as Real * 1e-6 },
+            MessageType::NextObject => {
+                Reply::Object { object: p[0], pose: rows(&p[1..7]), score: p[7] as Real * 1e-6, kind: p[8] }
+            }
             MessageType::Grasp => Reply::Grasp {
                 object: p[0],
                 pose: rows(&p[1..7]),
@@ -688,7 +695,7 @@ mod tests {
             (MessageType::Ping, Reply::Pong { token: -5 }),
             (MessageType::Status, Reply::State { state: 1, waiting: 4, succeeded: 10, failed: 1 }),
             (MessageType::Capture, Reply::Captured { found: 9, pickable: 7, capture: 3 }),
-            (MessageType::NextObject, Reply::Object { object: 12, pose: rows, score: 0.875 }),
+            (MessageType::NextObject, Reply::Object { object: 12, pose: rows, score: 0.875, kind: 3 }),
             (MessageType::Grasp, Reply::Grasp { object: 12, pose: rows, opening: 0.08, approach: 0.1, force: 12.5 }),
             (MessageType::Push, Reply::Push { object: 13, pose: rows, force: 1.58, stroke: 0.031 }),
             (MessageType::Report, Reply::Done),

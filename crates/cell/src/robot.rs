@@ -329,8 +329,10 @@ impl PistonRobotReport {
 /// Runs the piston cell's cycle through `client` against a simulated belt, on the automaton
 /// [`binpick_control::automaton::piston_cycle_task`]: perceive (capture; every planned piston
 /// handed out), grasp the pistons standing (a lying one is refused with `needs_push`), push the
-/// lying ones and grasp each where it now stands, look again; at most `max_rounds` rounds.
-/// Every pick is reported.
+/// lying ones and grasp each where it now stands, look again; at most `max_rounds` rounds. A
+/// push that would touch a neighbour (`kind` 3) waits for a later round, unless the round
+/// before did nothing else or this is the last. Every pick is reported; an object whose push
+/// waited is left unreported (the next capture hands the piston out again).
 ///
 /// # Errors
 /// [`CellError::Pipeline`] when the connection fails or the cell refuses a step it should not.
@@ -348,9 +350,9 @@ pub async fn run_piston_cycles(
         Automaton::new(&piston_cycle_task()).map_err(|e| CellError::Pipeline(format!("the piston cycle: {e}")))?;
     let mut attempts: Vec<PistonAttempt> = Vec::new();
     let mut capture_ms = Vec::new();
-    let (mut round, mut planned, mut progress) = (0usize, 0usize, 0usize);
-    let mut handed: Vec<i32> = Vec::new();
-    let mut lying: Vec<i32> = Vec::new();
+    let (mut round, mut planned, mut progress, mut deferred, mut forced) = (0usize, 0usize, 0usize, 0usize, false);
+    let mut handed: Vec<(i32, i32)> = Vec::new();
+    let mut lying: Vec<(i32, i32)> = Vec::new();
     // Executes the stretch grasp of `object` (after its push, if it lay) and reports it.
     async fn grasp_and_report(
         client: &mut Client,
@@ -383,7 +385,11 @@ pub async fn run_piston_cycles(
         match automaton.law() {
             "perceive_and_plan" => {
                 round += 1;
+                // A round after one that did nothing but put off blocked pushes, and the last
+                // round, push regardless.
+                forced = round > 1 && (progress == 0 || round >= max_rounds);
                 progress = 0;
+                deferred = 0;
                 handed.clear();
                 lying.clear();
                 let t = Instant::now();
@@ -397,7 +403,7 @@ pub async fn run_piston_cycles(
                 };
                 loop {
                     match client.call(Request::NextObject).await {
-                        Ok(Reply::Object { object, .. }) => handed.push(object),
+                        Ok(Reply::Object { object, kind, .. }) => handed.push((object, kind)),
                         Err(ClientError::Refused { status: Status::NoObject, .. }) => break,
                         Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
                         Err(e) => return Err(lost(e)),
@@ -405,10 +411,10 @@ pub async fn run_piston_cycles(
                 }
             }
             "stretch_grasp_standing" => {
-                for &object in &handed {
+                for &(object, kind) in &handed {
                     let mut rt = RoundTrips::default();
                     match grasp_and_report(client, world, t_world_base, object, &mut rt).await? {
-                        None => lying.push(object),
+                        None => lying.push((object, kind)),
                         Some(success) => {
                             progress += success as usize;
                             attempts.push(PistonAttempt {
@@ -425,7 +431,13 @@ pub async fn run_piston_cycles(
                 }
             }
             "push_then_grasp" => {
-                for &object in &lying {
+                for &(object, kind) in &lying {
+                    // A push the image says would touch a neighbour waits for a later round
+                    // (the piston is handed out again under a new id then).
+                    if kind == 3 && !forced {
+                        deferred += 1;
+                        continue;
+                    }
                     let mut rt = RoundTrips::default();
                     let t = Instant::now();
                     let reply = client.call(Request::Push { object }).await.map_err(lost)?;
@@ -464,8 +476,8 @@ pub async fn run_piston_cycles(
             ("rounds_done", round as f64),
             ("max_rounds", max_rounds as f64),
             ("progress", progress as f64),
-            ("deferred", 0.0),
-            ("forced", 0.0),
+            ("deferred", deferred as f64),
+            ("forced", if forced { 1.0 } else { 0.0 }),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))

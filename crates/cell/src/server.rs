@@ -215,7 +215,7 @@ impl Cell {
             Request::Capture => self.capture().await,
             Request::NextObject => {
                 let o = self.state()?.next_object()?;
-                Ok(Reply::Object { object: o.id, pose: o.pose, score: o.score })
+                Ok(Reply::Object { object: o.id, pose: o.pose, score: o.score, kind: o.kind })
             }
             Request::Grasp { object } => self.state()?.grasp(object, self.plan.approach),
             Request::Push { object } => self.state()?.push(object),
@@ -295,6 +295,7 @@ impl Cell {
                             approach: None,
                             push: None,
                             pushed: false,
+                            kind: 0,
                         })
                     })
                     .collect();

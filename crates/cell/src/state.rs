@@ -45,6 +45,9 @@ pub struct ObjectRecord {
     /// Whether that push was handed out.
     #[serde(default)]
     pub pushed: bool,
+    /// What it is (the `kind` of the next-object reply).
+    #[serde(default)]
+    pub kind: i32,
 }
 
 /// A push, in the robot's base frame.
@@ -304,6 +307,7 @@ mod tests {
             approach: None,
             push: None,
             pushed: false,
+            kind: 0,
         }
     }
 
