@@ -72,12 +72,14 @@ pub struct BinWorld {
 }
 
 impl BinWorld {
-    /// Drops `options.count` parts into the bin (as [`crate::scene::make_bin_scene`]).
+    /// Drops `options.count` parts into the bin ([`crate::scene::make_bin_scene`] is its first
+    /// look).
     ///
     /// # Errors
     /// The scene's and the physics' errors; [`SimError::Mesh`] when the part mesh is no valid
     /// triangle mesh for the collision tests.
     pub fn new(options: &BinSceneOptions) -> Result<BinWorld> {
+        options.camera.validate()?;
         if !(options.camera_height > options.bin.height && options.camera_height.is_finite()) {
             return Err(SimError::param("camera_height", options.camera_height, "must be above the bin's walls"));
         }

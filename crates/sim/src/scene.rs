@@ -23,7 +23,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::physics::{settle_in_bin, DropOptions, PartCollider};
+use crate::physics::PartCollider;
 use crate::render::{camera_side_light, render, render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::sensor::{sense, DepthSensorModel, SensorFrame};
 use crate::shapes::BinParams;
@@ -141,20 +141,8 @@ pub fn camera_above(height: Real) -> Pose {
 /// # Errors
 /// [`SimError::InvalidParameter`] for bad options, and the physics' errors.
 pub fn make_bin_scene(o: &BinSceneOptions) -> Result<BinScene> {
-    o.camera.validate()?;
-    if !(o.camera_height > o.bin.height && o.camera_height.is_finite()) {
-        return Err(SimError::param("camera_height", o.camera_height, "must be above the bin's walls"));
-    }
-    if o.part.is_empty() {
-        return Err(SimError::Mesh("the part mesh has no triangles".into()));
-    }
-    let settled = settle_in_bin(
-        &o.part,
-        &o.bin,
-        &DropOptions { count: o.count, seed: o.seed, collider: o.collider, ..Default::default() },
-    )?;
-    let ids: Vec<u32> = (0..settled.poses.len() as u32).collect();
-    observe_bin(o, settled.poses, &ids, o.seed, settled.time, settled.at_rest)
+    // The first look at a freshly dropped bin.
+    crate::bin_world::BinWorld::new(o)?.capture()
 }
 
 /// Renders, senses and records the ground truth of parts at `T_world_part` = `poses` (instance
