@@ -363,6 +363,36 @@ fn observe(cell: &Cell) -> Arc<Mutex<Vec<CaptureRecord>>> {
     observed
 }
 
+/// Stops collecting a cell's captures and adds them to the report (`kind`, the bin's or belt's
+/// index), writing overlays while fewer than the limit have been written for this cell.
+fn record_captures(
+    cell: &Cell,
+    observed: &Mutex<Vec<CaptureRecord>>,
+    (kind, index): (&'static str, usize),
+    captures: &mut Vec<CaptureSummary>,
+    (written, limit): (&mut usize, usize),
+    dir: &Path,
+) -> Result<()> {
+    cell.set_observer(None);
+    let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
+    for c in &records {
+        let (found, pickable) = c.view.counts();
+        captures.push(CaptureSummary {
+            cell: kind,
+            bin: index,
+            capture: c.capture,
+            found,
+            pickable,
+            times: c.view.times(),
+        });
+        if *written < limit {
+            *written += 1;
+            write_overlay(&dir.join(format!("{kind}{index:02}_capture{:03}.png", c.capture)), c, cell)?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs the demo (module docs); `progress` hears about every bin and belt as it finishes.
 ///
 /// # Errors
@@ -396,6 +426,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         let gripper = cell.grippers()[0].gripper.clone();
         let (addr, stop, serving) = start_server(&cell).await?;
         let mut client = Client::connect(&addr, o.encoding).await?;
+        let mut overlays = 0;
         for bin in 0..o.bins {
             if bin > 0 {
                 let w = sim_world(&mesh, o.count, o.seed + bin as u64)?;
@@ -404,22 +435,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
             let observed = observe(&cell);
             let report =
                 run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
-            cell.set_observer(None);
-            let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
-            for c in &records {
-                let (found, pickable) = c.view.counts();
-                captures.push(CaptureSummary {
-                    cell: "bin",
-                    bin,
-                    capture: c.capture,
-                    found,
-                    pickable,
-                    times: c.view.times(),
-                });
-                if captures.len() <= o.overlays {
-                    write_overlay(&overlay_dir.join(format!("bin{bin:02}_capture{:03}.png", c.capture)), c, &cell)?;
-                }
-            }
+            record_captures(&cell, &observed, ("bin", bin), &mut captures, (&mut overlays, o.overlays), &overlay_dir)?;
             progress(&format!(
                 "bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
                 report.picked(),
@@ -459,23 +475,14 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
             }
             let observed = observe(&cell);
             let report = run_piston_cycles(&mut client, &world, &sim_t_world_base(), crate::piston::MAX_ROUNDS).await?;
-            cell.set_observer(None);
-            let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
-            for c in &records {
-                let (found, pickable) = c.view.counts();
-                captures.push(CaptureSummary {
-                    cell: "belt",
-                    bin: belt,
-                    capture: c.capture,
-                    found,
-                    pickable,
-                    times: c.view.times(),
-                });
-                if overlays < o.overlays {
-                    overlays += 1;
-                    write_overlay(&overlay_dir.join(format!("belt{belt:02}_capture{:03}.png", c.capture)), c, &cell)?;
-                }
-            }
+            record_captures(
+                &cell,
+                &observed,
+                ("belt", belt),
+                &mut captures,
+                (&mut overlays, o.overlays),
+                &overlay_dir,
+            )?;
             progress(&format!(
                 "belt {belt}: {}/{} pistons picked in {} rounds ({:.1} s)",
                 report.picked(),

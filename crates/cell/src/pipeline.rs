@@ -99,9 +99,9 @@ impl CalibratedBin {
     /// A `bin.toml` (as `binpick sim bin` writes it).
     ///
     /// # Errors
-    /// [`CellError::Config`] for a missing or bad file.
-    pub fn read(path: &Path) -> Result<CalibratedBin> {
-        let (b, t_cam_bin) = binpick_io::config::read_bin(path).map_err(|e| CellError::Config(e.to_string()))?;
+    /// binpick-io's, naming the file and the field, for a missing or bad file.
+    pub fn read(path: &Path) -> binpick_io::Result<CalibratedBin> {
+        let (b, t_cam_bin) = binpick_io::config::read_bin(path)?;
         let params = BinParams {
             length: b.length,
             width: b.width,

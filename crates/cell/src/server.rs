@@ -123,6 +123,8 @@ pub struct Cell {
     looks: AtomicU64,
     last: Mutex<Option<CaptureRecord>>,
     observer: Mutex<Observer>,
+    /// The piston cell's ellipse detector, kept between captures with its buffers.
+    detector: Mutex<EllipseDetector>,
     request_timeout: Duration,
     idle_timeout: Duration,
     max_clients: usize,
@@ -166,6 +168,10 @@ impl Cell {
             looks: AtomicU64::new(0),
             last: Mutex::new(None),
             observer: Mutex::new(Observer(None)),
+            detector: Mutex::new(
+                EllipseDetector::new(DetectOptions::default())
+                    .map_err(|e| CellError::Config(format!("the ellipse detector: {e}")))?,
+            ),
             request_timeout: Duration::from_secs_f64(config.server.request_timeout_s),
             idle_timeout: Duration::from_secs_f64(config.server.idle_timeout_s),
             max_clients: config.server.max_clients,
@@ -262,8 +268,10 @@ impl Cell {
                 }
                 LoadedKind::Piston(spec) => {
                     let look = cell.source.capture_belt()?;
-                    let mut detector = EllipseDetector::new(DetectOptions::default())
-                        .map_err(|e| CellError::Pipeline(format!("the ellipse detector: {e}")))?;
+                    let mut detector = cell
+                        .detector
+                        .lock()
+                        .map_err(|_| CellError::Pipeline("the ellipse detector's lock was poisoned".into()))?;
                     let perception =
                         perceive_pistons(&look.image, &mut detector, &look.camera, &look.t_belt_cam, spec)?;
                     Ok(CaptureView::Belt { look, perception })
@@ -276,10 +284,10 @@ impl Cell {
             Ok(Err(e)) => return Err((Status::Internal, e.to_string())),
             Err(e) => return Err((Status::Internal, format!("the capture task failed: {e}"))),
         };
-        let (records, found) = match &view {
+        let records: Vec<ObjectRecord> = match &view {
             CaptureView::Bin { perception, .. } => {
                 let to_base = |p: &Pose| pose_to_rows(&(self.t_base_cam * p));
-                let records: Vec<ObjectRecord> = perception
+                perception
                     .objects
                     .iter()
                     .filter_map(|o| {
@@ -298,15 +306,14 @@ impl Cell {
                             kind: 0,
                         })
                     })
-                    .collect();
-                (records, perception.objects.len())
+                    .collect()
             }
             CaptureView::Belt { look, perception } => {
                 let t_base_belt = self.t_base_cam * look.t_belt_cam.inverse();
-                (piston_records(&perception.pistons, &t_base_belt), perception.pistons.len())
+                piston_records(&perception.pistons, &t_base_belt)
             }
         };
-        let (found, pickable) = (found as i32, records.len() as i32);
+        let (found, pickable) = (view.counts().0 as i32, records.len() as i32);
         let capture = self.state()?.commit_capture(records);
         let t = view.times();
         info!(
@@ -513,10 +520,7 @@ fn parse_json(text: &str) -> std::result::Result<JsonRequest, (i64, Status, Stri
     let Some(cmd) = value.get("cmd").and_then(|c| c.as_str()).map(str::to_owned) else {
         return Err((id, Status::UnknownType, "no \"cmd\"".into()));
     };
-    let known = MessageType::ALL
-        .iter()
-        .any(|t| serde_json::to_value(t).ok().and_then(|v| v.as_str().map(|s| s == cmd)) == Some(true));
-    if !known {
+    if serde_json::from_value::<MessageType>(serde_json::Value::String(cmd.clone())).is_err() {
         return Err((id, Status::UnknownType, format!("unknown cmd `{cmd}`")));
     }
     serde_json::from_value(value).map_err(|e| (id, Status::BadPayload, format!("{cmd}: {e}")))

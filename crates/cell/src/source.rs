@@ -1,18 +1,19 @@
-//! Where the cell's scans come from: a folder that a sensor's driver (or `binpick robot-sim`)
-//! drops depth images into, or binpick's simulated bin.
+//! Where the cell's scans and images come from: a folder that a sensor's driver (or
+//! `binpick robot-sim`) drops depth images or belt images into, or binpick's simulated bin and
+//! belt.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
-use binpick_core::{pose_from_rows, CameraIntrinsics, Mesh, Pose, Real};
+use binpick_core::{CameraIntrinsics, Mesh, Pose, Real};
 use binpick_sim::bin_world::BinWorld;
 use binpick_sim::scene::BinSceneOptions;
 
 use crate::error::{CellError, Result};
 use crate::pipeline::{CalibratedBin, DepthScan};
 
-/// A source of depth scans.
+/// A source of depth scans (bin cells) or belt images (piston cells).
 #[derive(Debug, Clone)]
 pub enum Source {
     /// The newest depth PNG in a folder.
@@ -51,8 +52,7 @@ impl Source {
             Source::Sim(world) => {
                 let mut w = world.lock().map_err(|_| CellError::Source("the simulated bin was poisoned".into()))?;
                 let scene = w.capture().map_err(|e| CellError::Source(format!("the simulated bin: {e}")))?;
-                let t_cam_bin =
-                    pose_from_rows(&scene.truth.t_cam_bin).map_err(|e| CellError::Source(format!("simulator: {e}")))?;
+                let t_cam_bin = w.t_world_cam().inverse();
                 Ok(DepthScan {
                     name: format!("sim look (seed {})", scene.truth.seed),
                     depth: scene.frame.depth,
@@ -62,22 +62,22 @@ impl Source {
             }
         }
     }
-}
 
-impl Source {
     /// The next belt image.
     ///
     /// # Errors
-    /// [`CellError::Source`]: a depth source, an empty belt.
+    /// [`CellError::Source`]: a depth source, an empty belt, an unreadable file.
     pub fn capture_belt(&self) -> Result<BeltImage> {
-        if let Source::BeltFolder(f, distance) = self {
-            return f.capture_belt(*distance);
+        match self {
+            Source::BeltFolder(f, distance) => f.capture_belt(*distance),
+            Source::Belt(world) => {
+                let mut w = world.lock().map_err(|_| CellError::Source("the simulated belt was poisoned".into()))?;
+                Ok(BeltImage { image: w.capture()?, camera: w.camera(), t_belt_cam: w.t_belt_cam() })
+            }
+            Source::Folder(_) | Source::Sim(_) => {
+                Err(CellError::Source("the source is a depth camera, not a belt camera".into()))
+            }
         }
-        let Source::Belt(world) = self else {
-            return Err(CellError::Source("the source is a depth camera, not a belt camera".into()));
-        };
-        let mut w = world.lock().map_err(|_| CellError::Source("the simulated belt was poisoned".into()))?;
-        Ok(BeltImage { image: w.capture()?, camera: w.camera(), t_belt_cam: w.t_belt_cam() })
     }
 }
 

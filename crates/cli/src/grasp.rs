@@ -63,16 +63,8 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     let overlay_depth = if a.overlay.is_some() { depth.clone() } else { None };
     let mut scene = GraspScene::new(points, depth);
     if let Some(p) = &a.bin {
-        let (b, t_cam_bin) = binpick_io::config::read_bin(p).map_err(bad_input)?;
-        let params = binpick_sim::shapes::BinParams {
-            length: b.length,
-            width: b.width,
-            height: b.height,
-            wall_thickness: b.wall_thickness,
-            wall_slope: b.wall_slope,
-        };
-        let slabs: Vec<_> = params.slabs().into_iter().map(|(h, pose)| (h, t_cam_bin * pose)).collect();
-        scene.fill_with_boxes(&slabs);
+        let bin = binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?;
+        scene.fill_with_boxes(&bin.slabs);
     }
     let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
     let o = PlanOptions { pixel: a.pixel };

@@ -146,17 +146,7 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
     let model = load_model(&a.model, a.mesh_unit)?;
     let t_model = t0.elapsed();
     let bin = match &a.bin {
-        Some(p) => {
-            let (b, pose) = binpick_io::config::read_bin(p).map_err(bad_input)?;
-            Some(BinModel {
-                length: b.length,
-                width: b.width,
-                height: b.height,
-                wall_slope: b.wall_slope,
-                margin: b.margin,
-                t_cam_bin: pose,
-            })
-        }
+        Some(p) => Some(binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?.model),
         None => None,
     };
     let t1 = Instant::now();

@@ -106,32 +106,6 @@ impl BinWorld {
         })
     }
 
-    /// A bin with parts placed at `T_world_part` = `poses` by hand, settled under gravity
-    /// ([`resettle_in_bin`]) when `settle`, as they are when not (the caller's poses must then
-    /// rest on something for the scene to be physical).
-    ///
-    /// # Errors
-    /// As [`Self::new`].
-    pub fn from_poses(options: &BinSceneOptions, poses: &[Pose], settle: bool) -> Result<BinWorld> {
-        let mut w = BinWorld::new(&BinSceneOptions { count: 1, ..options.clone() })?;
-        w.ids = (0..poses.len() as u32).collect();
-        w.poses = poses.to_vec();
-        w.settle_time_s = 0.0;
-        w.at_rest = true;
-        if settle {
-            let s = resettle_in_bin(
-                &options.part,
-                &options.bin,
-                poses,
-                &DropOptions { collider: options.collider, ..Default::default() },
-            )?;
-            w.poses = s.poses;
-            w.settle_time_s = s.time;
-            w.at_rest = s.at_rest;
-        }
-        Ok(w)
-    }
-
     /// The scene's options (part, bin, camera, sensor).
     pub fn options(&self) -> &BinSceneOptions {
         &self.options
