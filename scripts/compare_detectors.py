@@ -41,6 +41,8 @@ import numpy as np
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 BINPICK = os.path.join(ROOT, "target", "release", "binpick")
 REAL = os.path.join(ROOT, "crates", "vision", "tests", "fixtures", "real")
+# The real photographs (scripts/real_truth.py).
+REAL_PHOTOS = ("coins", "coffee", "smarties", "stuff", "dualCircles")
 # Each detector runs this many times per image; the median time is reported.
 REPEAT = 5
 
@@ -184,8 +186,10 @@ def datasets(scenes, tmp):
                 t.append(((e["cx"], e["cy"], e["a"], e["b"], e["angle"]), counts))
         sim.append((os.path.join(d, "image.png"), t))
     real = []
-    for name in ("coins", "coffee"):
-        t = [((e["cx"], e["cy"], e["a"], e["b"], e["angle"]), True) for e in json.load(open(os.path.join(REAL, name + ".json")))]
+    for name in REAL_PHOTOS:
+        # score 0 marks a "don't care" ellipse (scripts/real_truth.py).
+        t = [((e["cx"], e["cy"], e["a"], e["b"], e["angle"]), e["score"] > 0)
+             for e in json.load(open(os.path.join(REAL, name + ".json")))]
         real.append((os.path.join(REAL, name + ".png"), t))
     return [("simulated conveyor", sim), ("real photographs", real)]
 
@@ -194,6 +198,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--hough", action="store_true")
+    ap.add_argument("--per-image", action="store_true", help="also a line for each real photograph")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     detectors = [("binpick", None), ("opencv EdgeDrawing", edge_drawing), ("opencv contours+fitEllipseDirect", contour_fits)]
@@ -214,6 +219,9 @@ def main():
                     a, b, c = match(truth, found)
                     tp, fp, fnn = tp + a, fp + b, fnn + c
                     times.append(ms)
+                    if args.per_image and set_name == "real photographs":
+                        image = os.path.splitext(os.path.basename(path))[0]
+                        print(f"{'':36} {'  ' + image:20} {a:4} {b:4} {c:4} {'':6} {'':6} {'':6} {ms:10.2f}")
                 p = tp / (tp + fp) if tp + fp else 1.0
                 r = tp / (tp + fnn) if tp + fnn else 1.0
                 f = 2 * p * r / (p + r) if p + r else 0.0

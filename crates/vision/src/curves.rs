@@ -6,10 +6,12 @@
 //!   junction) ends the curves that meet there and belongs to none of them, so every curve is
 //!   branch-free;
 //! - tracing starts at curve ends (one neighbour), then takes what is left (closed loops);
-//! - a curve is split where it turns sharply — the direction between points `k` pixels behind
-//!   and ahead differs by more than [`CurveOptions::max_turn`] — and at inflections, where the
-//!   signed turning, averaged over ±`k` points, changes sign with both sides beyond
-//!   [`CurveOptions::inflection_turn`] (a curve of an ellipse bends one way only);
+//! - a closed chain that follows its direct ellipse fit all round (RMS 0.75 px) stays whole: a
+//!   small hole or a calibration dot turns by more than the corner limit everywhere;
+//! - otherwise a curve is split where it turns sharply — the direction between points `k`
+//!   pixels behind and ahead differs by more than [`CurveOptions::max_turn`] — and at
+//!   inflections, where the signed turning, averaged over ±`k` points, changes sign with both
+//!   sides beyond [`CurveOptions::inflection_turn`] (a curve of an ellipse bends one way only);
 //! - curves shorter than [`CurveOptions::min_length_fraction`] of the image diagonal (and
 //!   [`CurveOptions::min_length`] pixels) are dropped; the paper's fixed 100 px is 5.7 % of the
 //!   diagonal of its 1264x1234 images, binpick's default 1.5 % keeps the arcs of small holes.
@@ -266,10 +268,30 @@ fn zhang_suen_tables() -> [[bool; 256]; 2] {
     t
 }
 
-/// Splits a chain at sharp turns and inflections.
+/// Largest RMS distance, pixels, of a closed chain's pixels to its direct fit for the chain
+/// to be kept whole.
+const CLOSED_RESIDUAL: Real = 0.75;
+
+/// Whether a chain closes on itself (its ends are neighbours) and follows its direct ellipse
+/// fit all round: a small hole's rim, whose constant turning the corner test would otherwise
+/// cut to pieces (a circle of 6 px radius turns 0.8 rad every 5 px). A closed chain that is
+/// not one ellipse — a rounded square, a rim with a shadow's corner — is split as usual.
+fn closed_ellipse(chain: &[Point2]) -> bool {
+    let (first, last) = (chain[0], chain[chain.len() - 1]);
+    if (first.x - last.x).abs() > 1.0 || (first.y - last.y).abs() > 1.0 {
+        return false;
+    }
+    let Ok(e) = crate::fit::fit_ellipse_direct(chain) else {
+        return false;
+    };
+    let ms = chain.iter().map(|p| e.sampson_distance(p).powi(2)).sum::<Real>() / chain.len() as Real;
+    ms <= CLOSED_RESIDUAL * CLOSED_RESIDUAL
+}
+
+/// Splits a chain at sharp turns and inflections, unless it is a closed ellipse.
 fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
     let k = o.window.max(1);
-    if chain.len() < 2 * k + 2 {
+    if chain.len() < 2 * k + 2 || closed_ellipse(chain) {
         return vec![chain.to_vec()];
     }
     // Signed turn at each interior point: the angle from the direction behind to the one

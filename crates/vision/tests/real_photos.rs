@@ -1,6 +1,10 @@
 //! Real photographs with ground truth made independently of binpick (OpenCV's Canny and
-//! `fitEllipse`, seeded by hand: `scripts/real_truth.py`): scikit-image's `coins` (24 coins)
-//! and `coffee` (a cup's two rims and its saucer's rim, which the cup partly hides).
+//! `fitEllipse`, seeded by hand, by OpenCV's Hough circles or by thresholded blobs:
+//! `scripts/real_truth.py`): scikit-image's `coins` (24 coins) and `coffee` (a cup's two rims
+//! and its saucer's rim, which the cup partly hides), OpenCV's `smarties` (12 sweets, two more
+//! cut by the image's edge), `stuff` (a lid, a ball and a coin through a webcam) and
+//! `dualCircles` (70 dots of two circle-grid calibration patterns; 17 more that drawn lines or
+//! a tape measure cross are "don't care", truth score 0).
 
 use std::path::Path;
 
@@ -14,14 +18,14 @@ fn score(name: &str, options: &DetectOptions) -> MatchCounts {
     let truth: Vec<(Ellipse, bool)> = binpick_io::json::read_ellipses(&dir.join(format!("{name}.json")))
         .unwrap()
         .into_iter()
-        .map(|(e, _)| (e, true))
+        .map(|(e, score)| (e, score > 0.0))
         .collect();
     let found = detect_ellipses(&image, options).unwrap();
     let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
     let m = match_ellipses(&truth, &detected, 0.8);
     eprintln!(
         "{name}: {} true, {} found: TP {} FP {} FN {}, F {:.3}",
-        truth.len(),
+        truth.iter().filter(|t| t.1).count(),
         detected.len(),
         m.true_positives,
         m.false_positives,
@@ -32,18 +36,37 @@ fn score(name: &str, options: &DetectOptions) -> MatchCounts {
 }
 
 #[test]
-fn coins_and_a_coffee_cup() {
+fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
     let defaults = DetectOptions::default();
-    let coins = score("coins", &defaults);
-    let coffee = score("coffee", &defaults);
-    let mut all = coins;
-    all += coffee;
-    eprintln!("both: F {:.3}", all.f_score());
-    assert!(coins.recall() >= 0.95, "coins recall {:.3}", coins.recall());
-    assert!(all.f_score() >= 0.9, "F {:.3}", all.f_score());
-    // Coins on a plain tray: one contrast all round the rim rejects chance ellipses in the
-    // relief without losing a coin.
-    let plain = DetectOptions { min_polarity: 0.95, ..defaults };
+    let mut all = MatchCounts::default();
+    for name in ["coins", "coffee", "smarties", "stuff", "dualCircles"] {
+        let m = score(name, &defaults);
+        // Every image: most of what is there is found.
+        assert!(m.recall() >= 0.66, "{name}: recall {:.3}", m.recall());
+        all += m;
+    }
+    eprintln!(
+        "all: TP {} FP {} FN {}, F {:.3}",
+        all.true_positives,
+        all.false_positives,
+        all.false_negatives,
+        all.f_score()
+    );
+    assert!(all.f_score() >= 0.97, "F {:.3}", all.f_score());
+}
+
+#[test]
+fn small_calibration_dots_are_found_whole() {
+    // Dots of 6.5–7 px radius: the corner test alone would cut each rim into 10 px pieces.
+    let m = score("dualCircles", &DetectOptions::default());
+    assert_eq!(m.false_negatives, 0, "{m:?}");
+}
+
+#[test]
+fn coins_on_a_plain_tray() {
+    // One contrast all round the rim rejects chance ellipses in the relief without losing a
+    // coin.
+    let plain = DetectOptions { min_polarity: 0.95, ..DetectOptions::default() };
     let coins = score("coins", &plain);
     assert_eq!(coins.false_negatives, 0);
     assert!(coins.false_positives < 2, "{coins:?}");
