@@ -70,6 +70,8 @@ pub struct CurveBuffers {
     height: usize,
     grid: Vec<u8>,
     set: Vec<usize>,
+    /// `set[rows[y]..rows[y + 1]]` are row y's pixels.
+    rows: Vec<usize>,
     remove: Vec<usize>,
     free: Vec<bool>,
 }
@@ -88,6 +90,7 @@ impl CurveBuffers {
                 }
             }
         }
+        self.index_rows();
     }
 
     /// Loads an edge map given as its set pixels (row-major indices, increasing) of a
@@ -100,6 +103,32 @@ impl CurveBuffers {
         for &i in pixels {
             self.mark(i);
         }
+        self.index_rows();
+    }
+
+    /// Where each row's pixels start in the (sorted) list of set pixels.
+    fn index_rows(&mut self) {
+        let pw = self.width + 2;
+        self.rows.clear();
+        let mut j = 0;
+        for y in 0..=self.height {
+            let bound = (y + 1) * pw;
+            j += self.set[j..].partition_point(|&k| k < bound);
+            self.rows.push(j);
+        }
+    }
+
+    /// The x of the set pixels of row `y` from `x0` to `x1` (inclusive), in increasing order;
+    /// nothing for a row outside the image.
+    pub fn row_pixels(&self, y: i64, x0: i64, x1: i64) -> impl Iterator<Item = i64> + '_ {
+        let (row, base) = if y >= 0 && (y as usize) < self.height {
+            let y = y as usize;
+            (&self.set[self.rows[y]..self.rows[y + 1]], ((y + 1) * (self.width + 2) + 1) as i64)
+        } else {
+            (&self.set[..0], 0)
+        };
+        let start = row.partition_point(|&k| (k as i64) < base + x0.max(0));
+        row[start..].iter().map(move |&k| k as i64 - base).take_while(move |&x| x <= x1)
     }
 
     fn reset(&mut self, width: usize, height: usize) {
@@ -108,6 +137,7 @@ impl CurveBuffers {
         self.grid.clear();
         self.grid.resize((width + 2) * (height + 2), 0);
         self.set.clear();
+        self.rows.clear();
     }
 
     /// Sets the pixel of row-major index `i` (of the unpadded image).
@@ -200,6 +230,7 @@ impl CurveBuffers {
         }
         let grid = &self.grid;
         self.set.retain(|&k| grid[k] != 0);
+        self.index_rows();
     }
 
     /// The branch-free curves of the (thinned) map; see [`neat_curves`].
@@ -516,6 +547,30 @@ mod tests {
             let pos = c.iter().filter(|p| side(p) > 1.5 * (b - a).norm()).count();
             let neg = c.iter().filter(|p| side(p) < -1.5 * (b - a).norm()).count();
             assert!(pos == 0 || neg == 0, "curve of {} px bends both ways", c.len());
+        }
+    }
+
+    #[test]
+    fn row_pixels_lists_a_rows_set_pixels_in_a_range() {
+        let mut state = 5u32;
+        let img = GrayImage::from_fn(37, 23, |_, _| {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            image::Luma([if (state >> 29) == 0 { 255 } else { 0 }])
+        });
+        let mut b = CurveBuffers::default();
+        b.load(img.as_raw(), 37, 23);
+        for y in -2..26i64 {
+            for (x0, x1) in [(-5, 40), (0, 36), (3, 17), (20, 19), (36, 36)] {
+                let ours: Vec<i64> = b.row_pixels(y, x0, x1).collect();
+                let theirs: Vec<i64> = (x0..=x1).filter(|&x| b.is_set(x, y)).collect();
+                assert_eq!(ours, theirs, "row {y}, {x0}..={x1}");
+            }
+        }
+        b.thin();
+        for y in 0..23 {
+            let ours: Vec<i64> = b.row_pixels(y, 0, 36).collect();
+            let theirs: Vec<i64> = (0..37).filter(|&x| b.is_set(x, y)).collect();
+            assert_eq!(ours, theirs, "thinned row {y}");
         }
     }
 }

@@ -347,8 +347,6 @@ pub struct EllipseDetector {
     options: DetectOptions,
     edges: EdgeBuffers,
     map: CurveBuffers,
-    stamp: Vec<u32>,
-    epoch: u32,
 }
 
 impl EllipseDetector {
@@ -358,7 +356,7 @@ impl EllipseDetector {
     /// [`VisionError::InvalidOption`] for an option out of range.
     pub fn new(options: DetectOptions) -> Result<Self, VisionError> {
         options.validate()?;
-        Ok(Self { options, edges: EdgeBuffers::default(), map: CurveBuffers::default(), stamp: Vec::new(), epoch: 0 })
+        Ok(Self { options, edges: EdgeBuffers::default(), map: CurveBuffers::default() })
     }
 
     /// The options.
@@ -425,17 +423,11 @@ impl EllipseDetector {
         out.candidates = candidates.len();
         out.timings.grouping = t.elapsed();
 
-        // Stage 6: targets. The stamps of pixels already taken carry an epoch that grows from
-        // pass to pass and frame to frame, so they are never cleared.
+        // Stage 6: targets.
         let t = Instant::now();
-        if self.stamp.len() != w * h || self.epoch > u32::MAX - 1024 {
-            self.stamp.clear();
-            self.stamp.resize(w * h, 0);
-            self.epoch = 0;
-        }
         let mut targets: Vec<Detection> = Vec::new();
         for (ellipse, n_curves) in &candidates {
-            let d = refine_target(ellipse, *n_curves, &lookup, &mut self.stamp, &mut self.epoch, options, &plausible);
+            let d = refine_target(ellipse, *n_curves, &lookup, options, &plausible);
             targets.extend(d);
         }
         targets.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -612,8 +604,6 @@ fn refine_target(
     candidate: &Ellipse,
     curves: usize,
     edges: &EdgeLookup,
-    stamp: &mut [u32],
-    epoch: &mut u32,
     o: &DetectOptions,
     plausible: &dyn Fn(&Ellipse) -> bool,
 ) -> Option<Detection> {
@@ -622,8 +612,7 @@ fn refine_target(
     // shrinks towards its chord) reach the rest of it; the narrow one then drops strays.
     for tol in [3.0, 1.5] {
         let conic = ellipse.to_conic();
-        *epoch += 1;
-        let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, tol);
+        let pixels = pixels_near(&ellipse, &conic, edges, tol);
         if pixels.len() < 6 {
             return None;
         }
@@ -654,8 +643,7 @@ fn refine_target(
     let hit = brighter_out + brighter_in;
     let support = hit as Real / n as Real;
     let polarity = brighter_out.max(brighter_in) as Real / hit.max(1) as Real;
-    *epoch += 1;
-    let pixels = pixels_near(&ellipse, &conic, edges, stamp, *epoch, 1.5);
+    let pixels = pixels_near(&ellipse, &conic, edges, 1.5);
     let residual = rms_residual(&conic, &pixels);
     if support < o.min_support || !(residual <= o.max_residual) || polarity < o.min_polarity {
         return None;
@@ -663,37 +651,20 @@ fn refine_target(
     Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves })
 }
 
-/// Edge pixels within `tol` (Sampson distance) of an ellipse, each once (`stamp` marks those
-/// taken in pass `pass`).
-fn pixels_near(
-    ellipse: &Ellipse,
-    conic: &Conic,
-    edges: &EdgeLookup,
-    stamp: &mut [u32],
-    pass: u32,
-    tol: Real,
-) -> Vec<Point2> {
-    // Samples two pixels apart with windows reaching `tol` (and one pixel along the curve)
-    // each way cover the band.
-    let n = ((ellipse.perimeter() / 2.0).ceil() as usize).max(16);
-    let r = tol.ceil() as i64;
+/// Edge pixels within `tol` (Sampson distance) of an ellipse whose gradient runs across it,
+/// in raster order: the edge pixels of each row of the ellipse's bounding box (grown by
+/// `tol`), tested one by one.
+fn pixels_near(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, tol: Real) -> Vec<Point2> {
+    let (half_w, half_h) = bounding_half_extents(ellipse);
+    let (half_w, half_h) = (half_w + tol + 1.0, half_h + tol + 1.0);
+    let (x0, x1) = ((ellipse.cx - half_w).floor() as i64, (ellipse.cx + half_w).ceil() as i64);
+    let (y0, y1) = ((ellipse.cy - half_h).floor() as i64, (ellipse.cy + half_h).ceil() as i64);
     let mut out = Vec::new();
-    for p in ellipse_samples(ellipse, n) {
-        let (x0, y0) = (p.x.round() as i64, p.y.round() as i64);
-        for y in y0 - r..=y0 + r {
-            for x in x0 - r..=x0 + r {
-                if !edges.get(x, y) {
-                    continue;
-                }
-                let i = y as usize * edges.gradients.width as usize + x as usize;
-                if stamp[i] == pass {
-                    continue;
-                }
-                stamp[i] = pass;
-                let q = Point2::new(x as Real, y as Real);
-                if conic.sampson_distance(&q) <= tol && edges.aligned(x, y, conic_normal(conic, &q)) {
-                    out.push(q);
-                }
+    for y in y0..=y1 {
+        for x in edges.map.row_pixels(y, x0, x1) {
+            let q = Point2::new(x as Real, y as Real);
+            if conic.sampson_distance(&q) <= tol && edges.aligned(x, y, conic_normal(conic, &q)) {
+                out.push(q);
             }
         }
     }

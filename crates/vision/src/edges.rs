@@ -58,13 +58,13 @@ impl Gradients {
     /// Sobel's [1 2 1] ⊗ [−1 0 1].
     pub fn of(image: &GrayImage) -> Self {
         let mut g = Self::default();
-        g.compute(image, &mut Vec::new(), &mut Vec::new());
+        g.compute(image, &mut Vec::new(), &mut Vec::new(), &mut Vec::new());
         g
     }
 
-    /// [`Self::of`] into these buffers (and two scratch ones), allocating nothing once they
-    /// have grown to the image's size.
-    fn compute(&mut self, image: &GrayImage, tmp: &mut Vec<u16>, blurred: &mut Vec<u8>) {
+    /// [`Self::of`] into these buffers (and two scratch ones), with the squared magnitudes
+    /// into `mag2`, allocating nothing once they have grown to the image's size.
+    fn compute(&mut self, image: &GrayImage, tmp: &mut Vec<u16>, blurred: &mut Vec<u8>, mag2: &mut Vec<u32>) {
         let (w, h) = (image.width() as usize, image.height() as usize);
         let src = image.as_raw();
         // Gaussian σ 1.4, 9 taps, summing to 256. Each pass sums at most 255 · 256 and fits
@@ -72,7 +72,7 @@ impl Gradients {
         // back to 8 bits.
         const K: [u16; 9] = [1, 7, 26, 57, 74, 57, 26, 7, 1];
         // Horizontal: each row padded by 4 replicated pixels a side, then a straight 9-tap sum.
-        reuse(tmp, w * h);
+        fit(tmp, w * h);
         let mut padded = vec![0u16; w + 8];
         for y in 0..h {
             let row = &src[y * w..(y + 1) * w];
@@ -83,10 +83,14 @@ impl Gradients {
             padded[..4].fill(first);
             padded[w + 4..].fill(last);
             let out = &mut tmp[y * w..(y + 1) * w];
-            out.fill(128);
-            for (k, &c) in K.iter().enumerate() {
-                for (o, &p) in out.iter_mut().zip(&padded[k..k + w]) {
-                    *o += c * p;
+            // The kernel is symmetric: one multiply per pair of taps.
+            for (o, &p) in out.iter_mut().zip(&padded[4..4 + w]) {
+                *o = 128 + K[4] * p;
+            }
+            for (k, &c) in K[..4].iter().enumerate() {
+                let (near, far) = (&padded[k..k + w], &padded[8 - k..8 - k + w]);
+                for ((o, &p), &q) in out.iter_mut().zip(near).zip(far) {
+                    *o += c * (p + q);
                 }
             }
             for o in out.iter_mut() {
@@ -94,14 +98,16 @@ impl Gradients {
             }
         }
         // Vertical: whole rows at a time.
-        reuse(blurred, w * h);
+        fit(blurred, w * h);
         let mut acc = vec![0u16; w];
+        let row = |r: usize| &tmp[r.saturating_sub(4).min(h - 1) * w..][..w];
         for y in 0..h {
-            acc.fill(128);
-            for (k, &c) in K.iter().enumerate() {
-                let r = (y + k).saturating_sub(4).min(h - 1);
-                for (a, &t) in acc.iter_mut().zip(&tmp[r * w..(r + 1) * w]) {
-                    *a += c * t;
+            for (a, &t) in acc.iter_mut().zip(row(y + 4)) {
+                *a = 128 + K[4] * t;
+            }
+            for (k, &c) in K[..4].iter().enumerate() {
+                for ((a, &p), &q) in acc.iter_mut().zip(row(y + k)).zip(row(y + 8 - k)) {
+                    *a += c * (p + q);
                 }
             }
             for (o, &a) in blurred[y * w..(y + 1) * w].iter_mut().zip(&acc) {
@@ -110,8 +116,9 @@ impl Gradients {
         }
         // Sobel, separable: the vertical [1 2 1] and [−1 0 1] sums of each row, then the
         // horizontal ones, on rows padded by one replicated pixel.
-        reuse(&mut self.gx, w * h);
-        reuse(&mut self.gy, w * h);
+        fit(&mut self.gx, w * h);
+        fit(&mut self.gy, w * h);
+        fit(mag2, w * h);
         let (gx, gy) = (&mut self.gx, &mut self.gy);
         let mut smooth = vec![0i16; w + 2];
         let mut diff = vec![0i16; w + 2];
@@ -135,18 +142,13 @@ impl Gradients {
             for (((o, &a), &b), &c) in oy.iter_mut().zip(&diff[..w]).zip(&diff[1..]).zip(&diff[2..]) {
                 *o = a + 2 * b + c;
             }
+            for ((m, &x), &y) in mag2[y * w..(y + 1) * w].iter_mut().zip(ox.iter()).zip(oy.iter()) {
+                let (x, y) = (x as i32, y as i32);
+                *m = (x * x + y * y) as u32;
+            }
         }
         self.width = image.width();
         self.height = image.height();
-    }
-
-    /// Squared gradient magnitudes, into `out`.
-    fn magnitudes2(&self, out: &mut Vec<u32>) {
-        out.clear();
-        out.extend(self.gx.iter().zip(&self.gy).map(|(&x, &y)| {
-            let (x, y) = (x as i32, y as i32);
-            (x * x + y * y) as u32
-        }));
     }
 
     /// The gradient at a pixel, `(gx, gy)`; zero outside the image.
@@ -159,6 +161,11 @@ impl Gradients {
     }
 }
 
+/// Resizes a buffer to `n` elements for a pass that overwrites every one (no zeroing).
+fn fit<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
+    v.resize(n, T::default());
+}
+
 /// Resizes a buffer to `n` zeros, keeping its allocation.
 fn reuse<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
     v.clear();
@@ -167,25 +174,28 @@ fn reuse<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
 
 /// The thresholds [`edge_map`] would choose for an image: `(low, high)`.
 pub fn auto_thresholds(image: &GrayImage, options: &EdgeOptions) -> (f32, f32) {
-    let g = Gradients::of(image);
     let mut mag = Vec::new();
-    g.magnitudes2(&mut mag);
+    Gradients::default().compute(image, &mut Vec::new(), &mut Vec::new(), &mut mag);
     thresholds_of(&mag, options, &mut Vec::new())
 }
 
+/// Bins of the histogram of squared magnitudes that finds their median: 16 KB, which stays
+/// in the L1 cache while the image streams past.
+const HIST_BINS: usize = 1 << 12;
+
 /// The thresholds from the median gradient magnitude, taken over every second pixel: a
-/// histogram of squared magnitudes below 2¹⁶ (a median above 256 Sobel units, an image that is
+/// histogram of squared magnitudes below 2¹² (a median above 64 Sobel units, an image that is
 /// all texture, falls back to a selection).
 fn thresholds_of(mag2: &[u32], options: &EdgeOptions, hist: &mut Vec<u32>) -> (f32, f32) {
-    reuse(hist, 1 << 16);
+    reuse(hist, HIST_BINS);
     let mut n = 0u32;
     for &m in mag2.iter().step_by(2) {
-        hist[(m as usize).min((1 << 16) - 1)] += 1;
+        hist[(m as usize).min(HIST_BINS - 1)] += 1;
         n += 1;
     }
     let mut acc = 0;
     let mut median2 = None;
-    for (v, &c) in hist.iter().enumerate().take((1 << 16) - 1) {
+    for (v, &c) in hist.iter().enumerate().take(HIST_BINS - 1) {
         acc += c;
         if acc * 2 >= n {
             median2 = Some(v as u32);
@@ -254,6 +264,8 @@ pub struct EdgeBuffers {
 /// Canny's steps: Gaussian smoothing (σ 1.4) and Sobel derivatives ([`Gradients::of`]), then
 /// non-maximum suppression along the gradient direction (quantised to 0°, 45°, 90°, 135°) and
 /// hysteresis from pixels above the high threshold through 8-connected pixels above the low one.
+/// Suppression is decided only where hysteresis asks (the strong pixels and the neighbours of
+/// edge pixels): the same map as suppressing everywhere first, for a fraction of the work.
 ///
 /// # Errors
 /// As [`edge_map`].
@@ -273,54 +285,62 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
             });
         }
     }
-    buf.gradients.compute(image, &mut buf.tmp, &mut buf.blurred);
+    buf.gradients.compute(image, &mut buf.tmp, &mut buf.blurred, &mut buf.mag);
     let g = &buf.gradients;
-    g.magnitudes2(&mut buf.mag);
     let mag = &buf.mag;
     let (low, high) = options.thresholds.unwrap_or_else(|| thresholds_of(mag, options, &mut buf.hist));
     buf.thresholds = (low, high);
     let (w, h) = (image.width() as usize, image.height() as usize);
-    // Non-maximum suppression on squared magnitudes; 1 = weak candidate, 2 = strong.
+    // Hysteresis first, suppression on demand: non-maximum suppression is decided only for
+    // the strong pixels (the seeds) and for the neighbours that the growth from them reaches,
+    // not for every pixel above the low threshold (in a noisy image a tenth of all pixels).
+    // The edges are the same: suppressed pixels above the low threshold, 8-connected to a
+    // suppressed pixel above the high one. `class`: 0 undecided, 1 not an edge, 2 edge.
     let (low2, high2) = ((low * low).ceil() as u32, (high * high).ceil() as u32);
-    reuse(&mut buf.class, w * h);
-    let class = &mut buf.class;
-    // Strong pixels, the seeds of hysteresis.
-    let stack = &mut buf.stack;
-    stack.clear();
     let floor = low2.max(1);
-    let offsets = [1, w, w + 1, w - 1];
+    let seed_floor = high2.max(floor);
+    reuse(&mut buf.class, w * h);
+    reuse(&mut buf.edges, w * h);
+    let (class, out, stack, pixels) = (&mut buf.class, &mut buf.edges, &mut buf.stack, &mut buf.pixels);
+    stack.clear();
+    pixels.clear();
+    // Across-edge neighbour offset by (not horizontal, not vertical, falling): horizontal,
+    // vertical, or one of the diagonals (both bits clear cannot happen above the floor).
+    let offsets = [1, w, 1, w + 1, 1, w, 1, w - 1];
+    // Whether interior pixel i is a maximum along its gradient (quantised to 0°, 45°, 90°,
+    // 135°; tan 22.5° in 8-bit fixed point, 106/256 = 0.414). Ties: a pixel wins against its
+    // predecessor only, so a plateau stays one wide.
+    let maximum = |i: usize| {
+        let m = mag[i];
+        let (gx, gy) = (g.gx[i] as i32, g.gy[i] as i32);
+        let (ax, ay) = (gx.abs(), gy.abs());
+        let not_horizontal = (ay * 256 > 106 * ax) as usize;
+        let not_vertical = (ax * 256 > 106 * ay) as usize;
+        let falling = ((gx > 0) != (gy > 0)) as usize;
+        let off = offsets[not_horizontal | not_vertical << 1 | falling << 2];
+        m > mag[i - off] && m >= mag[i + off]
+    };
+    let mut accept = |i: usize, class: &mut [u8], stack: &mut Vec<usize>| {
+        class[i] = 2;
+        out[i] = 255;
+        stack.push(i);
+        pixels.push(i);
+    };
+    // Seeds: runs of 16 pixels below the high threshold are skipped with one vectorised
+    // test.
     for y in 1..h - 1 {
         let row = &mag[y * w..(y + 1) * w];
-        // Most of an image is flat: skip runs of 16 pixels below the low threshold with one
-        // vectorised maximum.
         let mut x0 = 1;
         while x0 < w - 1 {
             let x1 = (x0 + 16).min(w - 1);
-            if row[x0..x1].iter().fold(0, |a, &m| a.max(m)) < floor {
-                x0 = x1;
-                continue;
-            }
-            for x in x0..x1 {
-                let i = y * w + x;
-                let m = mag[i];
-                if m < floor {
-                    continue;
-                }
-                let (gx, gy) = (g.gx[i] as i32, g.gy[i] as i32);
-                let (ax, ay) = (gx.abs(), gy.abs());
-                // The neighbours across the edge, chosen without branches: horizontal,
-                // vertical, or one of the diagonals (tan 22.5° in 8-bit fixed point,
-                // 106/256 = 0.414).
-                let not_horizontal = (ay * 256 > 106 * ax) as usize;
-                let not_vertical = (ax * 256 > 106 * ay) as usize;
-                let falling = ((gx > 0) != (gy > 0)) as usize;
-                let off = offsets[not_horizontal * (1 + not_vertical * (1 + falling))];
-                let (a, b) = (mag[i - off], mag[i + off]);
-                // Ties: keep the pixel against its predecessor only, so a plateau stays one wide.
-                if m > a && m >= b {
-                    if m >= high2 {
-                        class[i] = 2;
-                        stack.push(i);
+            if row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+                for (x, &m) in (x0..x1).zip(&row[x0..x1]) {
+                    if m < seed_floor {
+                        continue;
+                    }
+                    let i = y * w + x;
+                    if maximum(i) {
+                        accept(i, class, stack);
                     } else {
                         class[i] = 1;
                     }
@@ -329,23 +349,19 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
             x0 = x1;
         }
     }
-    // Hysteresis: from every strong pixel through 8-connected candidates.
-    reuse(&mut buf.edges, w * h);
-    let out = &mut buf.edges;
-    for &i in stack.iter() {
-        out[i] = 255;
-    }
-    buf.pixels.clear();
-    buf.pixels.extend_from_slice(stack);
+    // Growth through 8-connected interior pixels above the low threshold that are maxima.
     while let Some(j) = stack.pop() {
         let (x, y) = (j % w, j / w);
-        for ny in y.saturating_sub(1)..(y + 2).min(h) {
-            for nx in x.saturating_sub(1)..(x + 2).min(w) {
+        for ny in (y - 1).max(1)..(y + 2).min(h - 1) {
+            for nx in (x - 1).max(1)..(x + 2).min(w - 1) {
                 let k = ny * w + nx;
-                if class[k] != 0 && out[k] == 0 {
-                    out[k] = 255;
-                    stack.push(k);
-                    buf.pixels.push(k);
+                if class[k] != 0 {
+                    continue;
+                }
+                if mag[k] >= floor && maximum(k) {
+                    accept(k, class, stack);
+                } else {
+                    class[k] = 1;
                 }
             }
         }
@@ -378,5 +394,79 @@ mod tests {
         );
         assert!(edge_map(&GrayImage::new(2, 10), &EdgeOptions::default()).is_err());
         assert!(edge_map(&img, &EdgeOptions { thresholds: Some((5.0, 1.0)), ..Default::default() }).is_err());
+    }
+
+    /// Canny as textbooks write it: suppression at every pixel, then hysteresis.
+    fn reference_canny(image: &GrayImage, low: f32, high: f32) -> Vec<u8> {
+        let g = Gradients::of(image);
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let m2 = |i: usize| magnitude2_ref(g.gx[i], g.gy[i]);
+        let (low2, high2) = ((low * low).ceil() as u32, (high * high).ceil() as u32);
+        let mut class = vec![0u8; w * h];
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                let i = y * w + x;
+                let m = m2(i);
+                if m < low2.max(1) {
+                    continue;
+                }
+                let angle = (g.gy[i] as f64).atan2(g.gx[i] as f64).to_degrees().rem_euclid(180.0);
+                let off = if !(22.5..157.5).contains(&angle) {
+                    1
+                } else if (67.5..112.5).contains(&angle) {
+                    w
+                } else if angle < 90.0 {
+                    w + 1
+                } else {
+                    w - 1
+                };
+                if m > m2(i - off) && m >= m2(i + off) {
+                    class[i] = if m >= high2 { 2 } else { 1 };
+                }
+            }
+        }
+        let mut out = vec![0u8; w * h];
+        let mut stack: Vec<usize> = (0..w * h).filter(|&i| class[i] == 2).collect();
+        for &i in &stack {
+            out[i] = 255;
+        }
+        while let Some(j) = stack.pop() {
+            let (x, y) = (j % w, j / w);
+            for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let k = ny * w + nx;
+                    if class[k] != 0 && out[k] == 0 {
+                        out[k] = 255;
+                        stack.push(k);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn magnitude2_ref(x: i16, y: i16) -> u32 {
+        (x as i32 * x as i32 + y as i32 * y as i32) as u32
+    }
+
+    #[test]
+    fn suppression_on_demand_gives_textbook_canny() {
+        // Discs and a ramp under heavy noise: many weak pixels, chains of every length.
+        let mut state = 7u32;
+        let img = GrayImage::from_fn(203, 151, |x, y| {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            let noise = (state >> 24) as i32 % 41 - 20;
+            let (dx, dy) = (x as f64 - 80.0, y as f64 - 70.0);
+            let disc = dx.hypot(dy) < 40.0 || (x as f64 - 160.0).hypot(y as f64 - 100.0) < 25.0;
+            let base = if disc { 150 } else { 90 + (x as i32) / 8 };
+            image::Luma([(base + noise).clamp(0, 255) as u8])
+        });
+        for thresholds in [None, Some((10.0, 40.0)), Some((0.0, 0.0)), Some((30.0, 30.0))] {
+            let options = EdgeOptions { thresholds, ..Default::default() };
+            let (low, high) = thresholds.unwrap_or_else(|| auto_thresholds(&img, &options));
+            let ours = edge_map(&img, &options).unwrap();
+            let theirs = reference_canny(&img, low, high);
+            assert_eq!(ours.as_raw(), &theirs, "thresholds {thresholds:?}");
+        }
     }
 }
