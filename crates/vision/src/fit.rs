@@ -52,20 +52,25 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
     let n = points.len() as Real;
     let (mx, my) = points.iter().fold((0.0, 0.0), |(sx, sy), p| (sx + p.x, sy + p.y));
     let (mx, my) = (mx / n, my / n);
-    let scale = points.iter().map(|p| (p.x - mx).hypot(p.y - my)).sum::<Real>() / n;
+    let scale = points.iter().map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt()).sum::<Real>() / n;
     if !(scale > 0.0) {
         return Err(VisionError::Degenerate { what, why: "all points coincide".into() });
     }
-    // Scatter blocks: S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with D1 = [x², xy, y²], D2 = [x, y, 1].
-    let (mut s1, mut s2, mut s3) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    // Scatter blocks: S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with D1 = [x², xy, y²], D2 = [x, y, 1],
+    // from the 15 moments Σ xⁱyʲ (i + j ≤ 4) of the normalised points.
+    let mut mom = [0.0; 14];
     for p in points {
         let (x, y) = ((p.x - mx) / scale, (p.y - my) / scale);
-        let d1 = Vector3::new(x * x, x * y, y * y);
-        let d2 = Vector3::new(x, y, 1.0);
-        s1 += d1 * d1.transpose();
-        s2 += d1 * d2.transpose();
-        s3 += d2 * d2.transpose();
+        let (x2, xy, y2) = (x * x, x * y, y * y);
+        let terms = [x, y, x2, xy, y2, x2 * x, x2 * y, x * y2, y2 * y, x2 * x2, x2 * xy, x2 * y2, xy * y2, y2 * y2];
+        for (m, t) in mom.iter_mut().zip(terms) {
+            *m += t;
+        }
     }
+    let [m10, m01, m20, m11, m02, m30, m21, m12, m03, m40, m31, m22, m13, m04] = mom;
+    let s1 = Matrix3::new(m40, m31, m22, m31, m22, m13, m22, m13, m04);
+    let s2 = Matrix3::new(m30, m21, m20, m21, m12, m11, m12, m03, m02);
+    let s3 = Matrix3::new(m20, m11, m10, m11, m02, m01, m10, m01, n);
     let s3_inv =
         s3.try_inverse().ok_or_else(|| VisionError::Degenerate { what, why: "points are collinear".into() })?;
     let t = -s3_inv * s2.transpose();
@@ -82,13 +87,25 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
         m[(0, 1)] / 2.0,
         m[(0, 2)] / 2.0,
     );
-    let eig = m
-        .eigenvalues()
-        .map(|e| vec![e[0], e[1], e[2]])
-        .or_else(|| real_eigenvalues(&m))
-        .ok_or_else(|| VisionError::Degenerate { what, why: "no real eigenvalues".into() })?;
+    let best = elliptic_eigenvector(&m, &cubic_eigenvalues(&m)).or_else(|| {
+        // The closed form lost a root (a nearly repeated one): the iterative solver.
+        let eig = m.eigenvalues().map(|e| vec![e[0], e[1], e[2]]).or_else(|| real_eigenvalues(&m))?;
+        elliptic_eigenvector(&m, &eig)
+    });
+    let a1 = best.ok_or_else(|| VisionError::Degenerate { what, why: "no elliptic solution".into() })?;
+    let a2 = t * a1;
+    let normalised = Conic::new([a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]]);
+    // Back to pixels: p' = N p with N = [[1/s, 0, −mx/s], [0, 1/s, −my/s], [0, 0, 1]].
+    let nmat = Matrix3::new(1.0 / scale, 0.0, -mx / scale, 0.0, 1.0 / scale, -my / scale, 0.0, 0.0, 1.0);
+    let q = nmat.transpose() * normalised.matrix() * nmat;
+    Ok(Conic::from_matrix(&q).normalized())
+}
+
+/// Of the eigenvectors of `m` for these eigenvalues, the one that describes an ellipse
+/// (4ac − b² > 0), scaled so that 4ac − b² = 1; the smallest eigenvalue's if several.
+fn elliptic_eigenvector(m: &Matrix3, eigenvalues: &[Real]) -> Option<Vector3> {
     let mut best: Option<(Real, Vector3)> = None;
-    for lambda in eig {
+    for &lambda in eigenvalues {
         let Some(v) = null_vector(&(m - Matrix3::identity() * lambda)) else { continue };
         let cond = 4.0 * v[0] * v[2] - v[1] * v[1];
         if cond > 0.0 {
@@ -99,13 +116,51 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
             }
         }
     }
-    let (_, a1) = best.ok_or_else(|| VisionError::Degenerate { what, why: "no elliptic solution".into() })?;
-    let a2 = t * a1;
-    let normalised = Conic::new([a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]]);
-    // Back to pixels: p' = N p with N = [[1/s, 0, −mx/s], [0, 1/s, −my/s], [0, 0, 1]].
-    let nmat = Matrix3::new(1.0 / scale, 0.0, -mx / scale, 0.0, 1.0 / scale, -my / scale, 0.0, 0.0, 1.0);
-    let q = nmat.transpose() * normalised.matrix() * nmat;
-    Ok(Conic::from_matrix(&q).normalized())
+    best.map(|(_, v)| v)
+}
+
+/// The real eigenvalues of a 3x3 matrix in closed form: the roots of its characteristic
+/// polynomial (trigonometric form for three real roots, Cardano's for one), each polished by
+/// two Newton steps. Much cheaper than an iterative Schur decomposition for the one small
+/// matrix of each fit.
+fn cubic_eigenvalues(m: &Matrix3) -> Vec<Real> {
+    // λ³ + c2 λ² + c1 λ + c0 = 0.
+    let c2 = -m.trace();
+    let c1 = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)]
+        + m[(1, 1)] * m[(2, 2)]
+        - m[(1, 2)] * m[(2, 1)];
+    let c0 = -m.determinant();
+    let f = |l: Real| ((l + c2) * l + c1) * l + c0;
+    let df = |l: Real| (3.0 * l + 2.0 * c2) * l + c1;
+    // Depressed: λ = t − c2/3, t³ + p t + q = 0.
+    let shift = c2 / 3.0;
+    let p = c1 - c2 * shift;
+    let q = (2.0 * shift * shift - c1) * shift + c0;
+    let mut roots = Vec::with_capacity(3);
+    let disc = (q / 2.0).powi(2) + (p / 3.0).powi(3);
+    if disc < 0.0 {
+        let r = (-p / 3.0).sqrt();
+        let phi = (-q / (2.0 * r * r * r)).clamp(-1.0, 1.0).acos() / 3.0;
+        for k in 0..3 {
+            roots.push(2.0 * r * (phi - k as Real * std::f64::consts::TAU / 3.0).cos() - shift);
+        }
+    } else {
+        let sq = disc.sqrt();
+        roots.push((-q / 2.0 + sq).cbrt() + (-q / 2.0 - sq).cbrt() - shift);
+    }
+    for l in &mut roots {
+        for _ in 0..2 {
+            let d = df(*l);
+            if d != 0.0 && d.is_finite() {
+                let step = f(*l) / d;
+                if step.is_finite() {
+                    *l -= step;
+                }
+            }
+        }
+    }
+    roots.retain(|l| l.is_finite());
+    roots
 }
 
 /// Real eigenvalues of a 3x3 matrix from its real Schur form (when `eigenvalues()` declines
@@ -143,6 +198,30 @@ mod tests {
             prop_assert!((f.a - e.a).abs() < tol && (f.b - e.b).abs() < tol, "{:?} vs {:?}", f, e);
             let d = (f.angle - e.angle).rem_euclid(std::f64::consts::PI);
             prop_assert!(d.min(std::f64::consts::PI - d) < 1e-6, "{:?} vs {:?}", f, e);
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn closed_form_eigenvalues_are_the_matrixs(d in proptest::array::uniform3(-50.0f64..50.0),
+                                                    p in proptest::array::uniform9(-2.0f64..2.0)) {
+            // M = P D P⁻¹ has eigenvalues D.
+            let pm = Matrix3::from_row_slice(&p) + Matrix3::identity() * 3.0;
+            let Some(inv) = pm.try_inverse() else { return Ok(()) };
+            let m = pm * Matrix3::from_diagonal(&Vector3::new(d[0], d[1], d[2])) * inv;
+            let mut ours = cubic_eigenvalues(&m);
+            let mut want = d.to_vec();
+            want.sort_by(f64::total_cmp);
+            ours.sort_by(f64::total_cmp);
+            let spread = want[2] - want[0];
+            // Three well-separated roots come back; nearly repeated ones may merge (the fit
+            // then falls back to the iterative solver).
+            if want[1] - want[0] > 1e-3 * spread.max(1.0) && want[2] - want[1] > 1e-3 * spread.max(1.0) {
+                prop_assert_eq!(ours.len(), 3, "{:?} vs {:?}", ours, want);
+                for (o, w) in ours.iter().zip(&want) {
+                    prop_assert!((o - w).abs() < 1e-7 * (1.0 + w.abs() + spread), "{:?} vs {:?}", ours, want);
+                }
+            }
         }
     }
 
