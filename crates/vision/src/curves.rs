@@ -73,6 +73,7 @@ pub struct CurveBuffers {
     /// `set[rows[y]..rows[y + 1]]` are row y's pixels.
     rows: Vec<usize>,
     remove: Vec<usize>,
+    remove_tmp: Vec<usize>,
     free: Vec<bool>,
 }
 
@@ -223,7 +224,7 @@ impl CurveBuffers {
                     }
                 }
             }
-            visit.sort_unstable();
+            crate::sort_indices(&mut visit, &mut self.remove_tmp, self.grid.len());
             visit.dedup();
             std::mem::swap(&mut removed_before, &mut self.remove);
             pass += 1;
@@ -312,10 +313,13 @@ fn closed_ellipse(chain: &[Point2]) -> bool {
     if (first.x - last.x).abs() > 1.0 || (first.y - last.y).abs() > 1.0 {
         return false;
     }
-    let Ok(e) = crate::fit::fit_ellipse_direct(chain) else {
+    let Ok(conic) = crate::fit::fit_conic_direct(chain) else {
         return false;
     };
-    let ms = chain.iter().map(|p| e.sampson_distance(p).powi(2)).sum::<Real>() / chain.len() as Real;
+    if conic.to_ellipse().is_err() {
+        return false;
+    }
+    let ms = chain.iter().map(|p| conic.sampson_distance(p).powi(2)).sum::<Real>() / chain.len() as Real;
     ms <= CLOSED_RESIDUAL * CLOSED_RESIDUAL
 }
 

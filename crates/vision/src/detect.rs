@@ -411,7 +411,7 @@ impl EllipseDetector {
         let mut fitted: Vec<FittedCurve> = Vec::new();
         let min_piece = options.curves.min_length.max(8);
         for points in curves {
-            elliptic_pieces(points, min_piece, options.curve_residual, &plausible, &mut fitted);
+            elliptic_pieces(&points, min_piece, options.curve_residual, &plausible, &mut fitted);
         }
         fitted.sort_by_key(|c| std::cmp::Reverse(c.points.len()));
         out.elliptic_curves = fitted.len();
@@ -451,7 +451,7 @@ impl EllipseDetector {
 /// tangent to it, two rims meeting without a corner) is halved and each half tried again, down
 /// to `min_len` pixels.
 fn elliptic_pieces(
-    points: Vec<Point2>,
+    points: &[Point2],
     min_len: usize,
     max_residual: Real,
     plausible: &dyn Fn(&Ellipse) -> bool,
@@ -460,19 +460,21 @@ fn elliptic_pieces(
     if points.len() < min_len.max(5) {
         return;
     }
-    if let Ok(conic) = fit_conic_direct(&points) {
+    if let Ok(conic) = fit_conic_direct(points) {
         if let Ok(ellipse) = conic.to_ellipse() {
-            let residual = rms_residual(&conic, &points);
-            if plausible(&ellipse) && residual <= max_residual {
-                let desc = CurveDescriptor::of(&ellipse, &points);
-                out.push(FittedCurve { points, desc, residual });
-                return;
+            // The size test first: it costs nothing, the residual a pass over the points.
+            if plausible(&ellipse) {
+                let residual = rms_residual(&conic, points);
+                if residual <= max_residual {
+                    let desc = CurveDescriptor::of(&ellipse, points);
+                    out.push(FittedCurve { points: points.to_vec(), desc, residual });
+                    return;
+                }
             }
         }
     }
     if points.len() >= 2 * min_len {
-        let mut first = points;
-        let second = first.split_off(first.len() / 2);
+        let (first, second) = points.split_at(points.len() / 2);
         elliptic_pieces(first, min_len, max_residual, plausible, out);
         elliptic_pieces(second, min_len, max_residual, plausible, out);
     }

@@ -257,6 +257,7 @@ pub struct EdgeBuffers {
     class: Vec<u8>,
     hist: Vec<u32>,
     stack: Vec<usize>,
+    sort_tmp: Vec<usize>,
 }
 
 /// The edge map of [`edge_map`] into reusable buffers (`buf.edges`, `buf.gradients`).
@@ -318,7 +319,9 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
         let not_vertical = (ax * 256 > 106 * ay) as usize;
         let falling = ((gx > 0) != (gy > 0)) as usize;
         let off = offsets[not_horizontal | not_vertical << 1 | falling << 2];
-        m > mag[i - off] && m >= mag[i + off]
+        // m > a and m >= b as one sign test: noise makes a branch on either unpredictable.
+        let (m, a, b) = (m as i64, mag[i - off] as i64, mag[i + off] as i64);
+        ((m - a - 1) | (m - b)) >= 0
     };
     let mut accept = |i: usize, class: &mut [u8], stack: &mut Vec<usize>| {
         class[i] = 2;
@@ -350,23 +353,28 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
         }
     }
     // Growth through 8-connected interior pixels above the low threshold that are maxima.
+    // Every pixel grown from is interior, so its eight neighbours are fixed offsets; the
+    // border, never an edge, is decided beforehand.
+    for x in 0..w {
+        (class[x], class[(h - 1) * w + x]) = (1, 1);
+    }
+    for y in 0..h {
+        (class[y * w], class[y * w + w - 1]) = (1, 1);
+    }
+    let ring = [w + 1, w, w - 1, 1];
     while let Some(j) = stack.pop() {
-        let (x, y) = (j % w, j / w);
-        for ny in (y - 1).max(1)..(y + 2).min(h - 1) {
-            for nx in (x - 1).max(1)..(x + 2).min(w - 1) {
-                let k = ny * w + nx;
-                if class[k] != 0 {
-                    continue;
-                }
-                if mag[k] >= floor && maximum(k) {
-                    accept(k, class, stack);
-                } else {
-                    class[k] = 1;
-                }
+        for k in ring.iter().flat_map(|&o| [j - o, j + o]) {
+            if class[k] != 0 {
+                continue;
+            }
+            if mag[k] >= floor && maximum(k) {
+                accept(k, class, stack);
+            } else {
+                class[k] = 1;
             }
         }
     }
-    buf.pixels.sort_unstable();
+    crate::sort_indices(&mut buf.pixels, &mut buf.sort_tmp, w * h);
     Ok(())
 }
 

@@ -87,8 +87,13 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
         m[(0, 1)] / 2.0,
         m[(0, 2)] / 2.0,
     );
-    let best = elliptic_eigenvector(&m, &cubic_eigenvalues(&m)).or_else(|| {
-        // The closed form lost a root (a nearly repeated one): the iterative solver.
+    let (roots, near_double) = cubic_eigenvalues(&m);
+    let best = elliptic_eigenvector(&m, &roots).or_else(|| {
+        // The closed form may have merged a nearly repeated pair of roots: the iterative
+        // solver then.
+        if !near_double {
+            return None;
+        }
         let eig = m.eigenvalues().map(|e| vec![e[0], e[1], e[2]]).or_else(|| real_eigenvalues(&m))?;
         elliptic_eigenvector(&m, &eig)
     });
@@ -121,9 +126,10 @@ fn elliptic_eigenvector(m: &Matrix3, eigenvalues: &[Real]) -> Option<Vector3> {
 
 /// The real eigenvalues of a 3x3 matrix in closed form: the roots of its characteristic
 /// polynomial (trigonometric form for three real roots, Cardano's for one), each polished by
-/// two Newton steps. Much cheaper than an iterative Schur decomposition for the one small
-/// matrix of each fit.
-fn cubic_eigenvalues(m: &Matrix3) -> Vec<Real> {
+/// two Newton steps, and whether a pair of roots is nearly repeated (the discriminant close to
+/// zero, where rounding may have merged two real roots into a complex pair). Much cheaper than
+/// an iterative Schur decomposition for the one small matrix of each fit.
+fn cubic_eigenvalues(m: &Matrix3) -> (Vec<Real>, bool) {
     // λ³ + c2 λ² + c1 λ + c0 = 0.
     let c2 = -m.trace();
     let c1 = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)]
@@ -138,6 +144,7 @@ fn cubic_eigenvalues(m: &Matrix3) -> Vec<Real> {
     let q = (2.0 * shift * shift - c1) * shift + c0;
     let mut roots = Vec::with_capacity(3);
     let disc = (q / 2.0).powi(2) + (p / 3.0).powi(3);
+    let near_double = disc.abs() <= 1e-6 * ((q / 2.0).powi(2) + (p / 3.0).powi(3).abs());
     if disc < 0.0 {
         let r = (-p / 3.0).sqrt();
         let phi = (-q / (2.0 * r * r * r)).clamp(-1.0, 1.0).acos() / 3.0;
@@ -160,7 +167,7 @@ fn cubic_eigenvalues(m: &Matrix3) -> Vec<Real> {
         }
     }
     roots.retain(|l| l.is_finite());
-    roots
+    (roots, near_double)
 }
 
 /// Real eigenvalues of a 3x3 matrix from its real Schur form (when `eigenvalues()` declines
@@ -209,7 +216,7 @@ mod tests {
             let pm = Matrix3::from_row_slice(&p) + Matrix3::identity() * 3.0;
             let Some(inv) = pm.try_inverse() else { return Ok(()) };
             let m = pm * Matrix3::from_diagonal(&Vector3::new(d[0], d[1], d[2])) * inv;
-            let mut ours = cubic_eigenvalues(&m);
+            let (mut ours, _) = cubic_eigenvalues(&m);
             let mut want = d.to_vec();
             want.sort_by(f64::total_cmp);
             ours.sort_by(f64::total_cmp);

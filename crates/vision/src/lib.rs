@@ -25,6 +25,58 @@ pub use detect::{detect_ellipses, DetectOptions, Detection, Detections, EllipseD
 pub use error::VisionError;
 pub use fit::fit_ellipse_direct;
 
+/// Sorts pixel indices (least significant digit first, 11 bits a pass, as many passes as
+/// `max` needs), using `tmp` as scratch: a few times faster than a comparison sort for the
+/// tens of thousands of edge pixels of a frame.
+pub(crate) fn sort_indices(v: &mut Vec<usize>, tmp: &mut Vec<usize>, max: usize) {
+    const BITS: u32 = 11;
+    if v.len() < 256 {
+        v.sort_unstable();
+        return;
+    }
+    let passes = (usize::BITS - max.leading_zeros()).div_ceil(BITS);
+    tmp.clear();
+    tmp.resize(v.len(), 0);
+    let mut count = [0usize; 1 << BITS];
+    for pass in 0..passes {
+        let shift = pass * BITS;
+        count.fill(0);
+        for &k in v.iter() {
+            count[(k >> shift) & ((1 << BITS) - 1)] += 1;
+        }
+        let mut start = 0;
+        for c in count.iter_mut() {
+            (*c, start) = (start, start + *c);
+        }
+        for &k in v.iter() {
+            let d = (k >> shift) & ((1 << BITS) - 1);
+            tmp[count[d]] = k;
+            count[d] += 1;
+        }
+        std::mem::swap(v, tmp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn index_sort_sorts() {
+        let mut state = 3u64;
+        for (n, max) in [(10usize, 100usize), (5000, 1 << 20), (3000, 37), (20_000, (1 << 27) + 5)] {
+            let mut v: Vec<usize> = (0..n)
+                .map(|_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    (state >> 33) as usize % (max + 1)
+                })
+                .collect();
+            let mut want = v.clone();
+            want.sort_unstable();
+            super::sort_indices(&mut v, &mut Vec::new(), max);
+            assert_eq!(v, want, "{n} up to {max}");
+        }
+    }
+}
+
 #[cfg(test)]
 mod test_util {
     use binpick_core::{Ellipse, Point2, Real};
