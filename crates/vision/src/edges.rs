@@ -66,6 +66,15 @@ impl Gradients {
     /// into `mag2`, allocating nothing once they have grown to the image's size.
     fn compute(&mut self, image: &GrayImage, tmp: &mut Vec<u16>, blurred: &mut Vec<u8>, mag2: &mut Vec<u32>) {
         let (w, h) = (image.width() as usize, image.height() as usize);
+        self.width = image.width();
+        self.height = image.height();
+        if w == 0 || h == 0 {
+            // No pixels, no gradients.
+            self.gx.clear();
+            self.gy.clear();
+            mag2.clear();
+            return;
+        }
         let src = image.as_raw();
         // Gaussian σ 1.4, 9 taps, summing to 256. Each pass sums at most 255 · 256 and fits
         // 16 bits, which baseline x86-64 (SSE2) multiplies eight at a time; each pass rounds
@@ -455,6 +464,16 @@ mod tests {
 
     fn magnitude2_ref(x: i16, y: i16) -> u32 {
         (x as i32 * x as i32 + y as i32 * y as i32) as u32
+    }
+
+    #[test]
+    fn gradients_of_empty_and_single_pixel_images() {
+        for (w, h) in [(0, 0), (0, 5), (5, 0)] {
+            let g = Gradients::of(&GrayImage::new(w, h));
+            assert!(g.gx.is_empty() && g.gy.is_empty());
+        }
+        let g = Gradients::of(&GrayImage::from_pixel(1, 1, image::Luma([200])));
+        assert_eq!((g.gx[0], g.gy[0]), (0, 0));
     }
 
     #[test]
