@@ -654,23 +654,52 @@ fn refine_target(
 }
 
 /// Edge pixels within `tol` (Sampson distance) of an ellipse whose gradient runs across it,
-/// in raster order: the edge pixels of each row of the ellipse's bounding box (grown by
-/// `tol`), tested one by one.
+/// in raster order. Each row of the ellipse's bounding box is searched only where the band can
+/// reach: between the ellipses with the same centre and axes shrunk and grown by
+/// `2 (tol + 1)` (a scaled ellipse's normal distance from the original is at least 0.67 of the
+/// change for the aspect ratios the detector keeps, so the band lies well inside), which skips
+/// the texture inside a rim.
 fn pixels_near(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, tol: Real) -> Vec<Point2> {
-    let (half_w, half_h) = bounding_half_extents(ellipse);
-    let (half_w, half_h) = (half_w + tol + 1.0, half_h + tol + 1.0);
-    let (x0, x1) = ((ellipse.cx - half_w).floor() as i64, (ellipse.cx + half_w).ceil() as i64);
-    let (y0, y1) = ((ellipse.cy - half_h).floor() as i64, (ellipse.cy + half_h).ceil() as i64);
+    let grow = 2.0 * (tol + 1.0);
+    let outer = Ellipse { a: ellipse.a + grow, b: ellipse.b + grow, ..*ellipse }.to_conic();
+    let inner = (ellipse.b > grow).then(|| Ellipse { a: ellipse.a - grow, b: ellipse.b - grow, ..*ellipse }.to_conic());
+    let (_, half_h) = bounding_half_extents(ellipse);
+    let (y0, y1) = ((ellipse.cy - half_h - grow).floor() as i64, (ellipse.cy + half_h + grow).ceil() as i64);
     let mut out = Vec::new();
-    for y in y0..=y1 {
+    let take = |y: i64, x0: i64, x1: i64, out: &mut Vec<Point2>| {
         for x in edges.map.row_pixels(y, x0, x1) {
             let q = Point2::new(x as Real, y as Real);
             if conic.sampson_distance(&q) <= tol && edges.aligned(x, y, conic_normal(conic, &q)) {
                 out.push(q);
             }
         }
+    };
+    for y in y0..=y1 {
+        let Some((xo0, xo1)) = row_span(&outer, y as Real) else { continue };
+        let (xo0, xo1) = (xo0.floor() as i64, xo1.ceil() as i64);
+        match inner.as_ref().and_then(|c| row_span(c, y as Real)) {
+            Some((xi0, xi1)) if xi0.ceil() < xi1.floor() => {
+                take(y, xo0, xi0.ceil() as i64, &mut out);
+                take(y, xi1.floor() as i64, xo1, &mut out);
+            }
+            _ => take(y, xo0, xo1, &mut out),
+        }
     }
     out
+}
+
+/// Where the row `y` crosses an ellipse's conic: the x of the two crossings, smaller first.
+fn row_span(conic: &Conic, y: Real) -> Option<(Real, Real)> {
+    let [a, b, c, d, e, f] = conic.coeffs;
+    // a x² + (b y + d) x + (c y² + e y + f) = 0.
+    let (p, q) = (b * y + d, (c * y + e) * y + f);
+    let disc = p * p - 4.0 * a * q;
+    if !(disc > 0.0) || a == 0.0 {
+        return None;
+    }
+    let r = disc.sqrt();
+    let (x0, x1) = ((-p - r) / (2.0 * a), (-p + r) / (2.0 * a));
+    Some((x0.min(x1), x0.max(x1)))
 }
 
 #[cfg(test)]
