@@ -197,6 +197,7 @@ impl Conic {
     }
 
     /// The algebraic value at a point.
+    #[inline]
     pub fn eval(&self, p: &Point2) -> Real {
         let [a, b, c, d, e, f] = self.coeffs;
         let (x, y) = (p.x, p.y);
@@ -205,12 +206,14 @@ impl Conic {
 
     /// The gradient of [`Self::eval`] at a point: normal to the conic there, pointing to
     /// where the value grows (outwards for an ellipse, whose inside is negative).
+    #[inline]
     pub fn gradient(&self, p: &Point2) -> Vector2 {
         let [a, b, c, d, e, _] = self.coeffs;
         Vector2::new(2.0 * a * p.x + b * p.y + d, b * p.x + 2.0 * c * p.y + e)
     }
 
     /// Sampson distance of a point, in the units of the coordinates.
+    #[inline]
     pub fn sampson_distance(&self, p: &Point2) -> Real {
         let g = self.gradient(p).norm();
         let v = self.eval(p).abs();
