@@ -262,21 +262,33 @@ impl CurveBuffers {
                 if !free[start] || (pass == 0 && (0..8).filter(|&i| free[at(start, i)]).count() > 1) {
                     continue;
                 }
-                let mut chain = vec![point(start)];
+                let mut p = point(start);
+                let mut chain = vec![p];
                 free[start] = false;
                 let mut k = start;
-                // Prefer 4-neighbours, so that a staircase is walked pixel by pixel.
-                while let Some(n) = [0usize, 2, 4, 6, 1, 3, 5, 7].iter().map(|&i| at(k, i)).find(|&n| free[n]) {
-                    free[n] = false;
-                    chain.push(point(n));
-                    k = n;
+                // Prefer 4-neighbours, so that a staircase is walked pixel by pixel. The
+                // position follows the steps (no division per pixel).
+                while let Some(i) = [0usize, 2, 4, 6, 1, 3, 5, 7].into_iter().find(|&i| free[at(k, i)]) {
+                    k = at(k, i);
+                    free[k] = false;
+                    let (dx, dy) = NEIGHBOURS[i];
+                    p = Point2::new(p.x + dx as Real, p.y + dy as Real);
+                    chain.push(p);
                 }
                 chains.push(chain);
             }
         }
         let diag = ((w * w + h * h) as Real).sqrt();
         let min_len = (options.min_length_fraction * diag).max(options.min_length as Real) as usize;
-        chains.into_iter().flat_map(|c| split(&c, options)).filter(|c| c.len() >= min_len).collect()
+        let mut out = Vec::new();
+        for chain in chains {
+            // A chain shorter than the shortest curve kept gives no curve: not even its
+            // corners are worth finding.
+            if chain.len() >= min_len {
+                split(chain, options, min_len, &mut out);
+            }
+        }
+        out
     }
 }
 
@@ -324,10 +336,14 @@ fn closed_ellipse(chain: &[Point2]) -> bool {
 }
 
 /// Splits a chain at sharp turns and inflections, unless it is a closed ellipse.
-fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
+/// The pieces of at least `min_len` points go to `out`.
+fn split(chain: Vec<Point2>, o: &CurveOptions, min_len: usize, out: &mut Vec<Vec<Point2>>) {
     let k = o.window.max(1);
-    if chain.len() < 2 * k + 2 || closed_ellipse(chain) {
-        return vec![chain.to_vec()];
+    if chain.len() < 2 * k + 2 || closed_ellipse(&chain) {
+        if chain.len() >= min_len {
+            out.push(chain);
+        }
+        return;
     }
     // Signed turn at each interior point: the angle from the direction behind to the one
     // ahead, in (−π, π].
@@ -385,18 +401,19 @@ fn split(chain: &[Point2], o: &CurveOptions) -> Vec<Vec<Point2>> {
         }
         i += 1;
     }
-    let mut out = Vec::new();
+    if cuts.is_empty() {
+        if chain.len() >= min_len {
+            out.push(chain);
+        }
+        return;
+    }
     let mut start = 0;
-    for c in cuts {
-        if c > start {
+    for c in cuts.into_iter().chain([chain.len()]) {
+        if c >= start + min_len.max(1) {
             out.push(chain[start..c].to_vec());
         }
         start = c + 1;
     }
-    if start < chain.len() {
-        out.push(chain[start..].to_vec());
-    }
-    out
 }
 
 #[cfg(test)]
