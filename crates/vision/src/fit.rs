@@ -50,9 +50,16 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
         return Err(VisionError::Degenerate { what, why: "non-finite point".into() });
     }
     let n = points.len() as Real;
-    let (mx, my) = points.iter().fold((0.0, 0.0), |(sx, sy), p| (sx + p.x, sy + p.y));
-    let (mx, my) = (mx / n, my / n);
-    let scale = points.iter().map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt()).sum::<Real>() / n;
+    // Centroid and RMS distance from it in one pass, about the first point (which keeps the
+    // sums small: no cancellation for image coordinates far from the origin).
+    let o = points[0];
+    let (sx, sy, sxx) = points.iter().fold((0.0, 0.0, 0.0), |(sx, sy, sxx), p| {
+        let (x, y) = (p.x - o.x, p.y - o.y);
+        (sx + x, sy + y, sxx + x * x + y * y)
+    });
+    let (dx, dy) = (sx / n, sy / n);
+    let (mx, my) = (o.x + dx, o.y + dy);
+    let scale = (sxx / n - dx * dx - dy * dy).max(0.0).sqrt();
     if !(scale > 0.0) {
         return Err(VisionError::Degenerate { what, why: "all points coincide".into() });
     }
