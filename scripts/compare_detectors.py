@@ -14,15 +14,16 @@ Detectors:
 All run on one thread.
 
 Images: simulated conveyor scenes (`binpick sim conveyor`, 8 pistons, 4 lying, 3 bars, noise
-σ 8, blur σ 1) and the real photographs in crates/vision/tests/fixtures/real/. Scoring: greedy
-matching at IoU ≥ 0.8; on the simulated scenes a true ellipse counts when at most 30 % of it
+σ 8, blur σ 1) and the real photographs in crates/vision/tests/fixtures/real/ (coins, a cup,
+sweets, a desk, two circle-grid calibration patterns; truth from scripts/real_truth.py, where a
+score of 0 marks "don't care"). Scoring: greedy matching at IoU ≥ 0.8; on the simulated scenes a true ellipse counts when at most 30 % of it
 is occluded and at most 30 % faint (no contrast in the noise-free image), it is at least 10 px
 in semi-minor axis and it is not the crown band's seam (others are "don't care"), as in
 crates/vision/examples/conveyor_eval.rs.
 
     cargo build --release -p binpick
     pip install opencv-contrib-python-headless scikit-image
-    python3 scripts/compare_detectors.py [--scenes 10] [--hough]
+    python3 scripts/compare_detectors.py [--scenes 10] [--hough] [--per-image]
 """
 
 import argparse

@@ -31,6 +31,7 @@ fn agrees_with_opencv_fit_ellipse_direct_to_1e6_relative() {
     let text = include_str!("fixtures/fit_direct_opencv.json");
     let fixture: Fixture = serde_json::from_str(text).unwrap();
     assert!(fixture.cases.len() >= 7);
+    let mut worst: f64 = 0.0;
     for case in &fixture.cases {
         let pts: Vec<Point2> = case.points.iter().map(|p| Point2::new(p[0], p[1])).collect();
         let ours = fit_ellipse_direct(&pts).unwrap();
@@ -46,10 +47,12 @@ fn agrees_with_opencv_fit_ellipse_direct_to_1e6_relative() {
             ("b", ours.b, theirs.b, theirs.a),
         ] {
             assert!(rel(x, y, s) < 1e-6, "{}: {what} {x} vs OpenCV {y}", case.name);
+            worst = worst.max(rel(x, y, s));
         }
         if theirs.b / theirs.a < 0.995 {
             let d = (ours.angle - theirs.angle).rem_euclid(std::f64::consts::PI);
             assert!(d.min(std::f64::consts::PI - d) < 1e-6, "{}: angle {} vs {}", case.name, ours.angle, theirs.angle);
         }
     }
+    eprintln!("largest relative difference from OpenCV: {worst:.1e}");
 }
