@@ -156,8 +156,6 @@ impl Gradients {
                 *m = (x * x + y * y) as u32;
             }
         }
-        self.width = image.width();
-        self.height = image.height();
     }
 
     /// The gradient at a pixel, `(gx, gy)`; zero outside the image.
