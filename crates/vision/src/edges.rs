@@ -342,8 +342,20 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
         let row = &mag[y * w..(y + 1) * w];
         let mut x0 = 1;
         while x0 < w - 1 {
-            let x1 = (x0 + 16).min(w - 1);
-            if row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+            let x1 = (x0 + RUN).min(w - 1);
+            if x1 - x0 == RUN && row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+                // A whole run: every pixel's suppression at once, without branches (the strong
+                // pixels of a blurred rim come in bands where a branch is a coin toss).
+                let i0 = y * w + x0;
+                let rows = [&mag[i0 - w - 1..][..RUN + 2], &mag[i0 - 1..][..RUN + 2], &mag[i0 + w - 1..][..RUN + 2]];
+                let (c, mut seeds) = suppress_run(rows, &g.gx[i0..i0 + RUN], &g.gy[i0..i0 + RUN], seed_floor);
+                class[i0..i0 + RUN].copy_from_slice(&c);
+                while seeds != 0 {
+                    let i = i0 + seeds.trailing_zeros() as usize;
+                    seeds &= seeds - 1;
+                    accept(i, class, stack);
+                }
+            } else if row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
                 for (x, &m) in (x0..x1).zip(&row[x0..x1]) {
                     if m < seed_floor {
                         continue;
@@ -383,6 +395,48 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
     }
     crate::sort_indices(&mut buf.pixels, &mut buf.sort_tmp, w * h);
     Ok(())
+}
+
+/// Pixels of a row that the seed search takes at once.
+const RUN: usize = 16;
+
+/// Non-maximum suppression of a run of [`RUN`] interior pixels, branch-free so that it
+/// vectorises: `rows` are the squared magnitudes of the rows above, of and below the run, each
+/// from one pixel before it to one after; `gx`, `gy` the run's gradients. Returns each
+/// pixel's class (0 below `seed_floor`, 1 suppressed, 2 a seed) and a bit mask of the seeds.
+/// The same tests as [`edge_map_into`]'s one-pixel suppression, for all four directions, with
+/// the one the gradient picks kept.
+#[inline]
+fn suppress_run(rows: [&[u32]; 3], gx: &[i16], gy: &[i16], seed_floor: u32) -> ([u8; RUN], u32) {
+    let [up, mid, down] = rows;
+    let (up, mid, down): (&[u32; RUN + 2], &[u32; RUN + 2], &[u32; RUN + 2]) =
+        (up.try_into().expect("run"), mid.try_into().expect("run"), down.try_into().expect("run"));
+    let (gx, gy): (&[i16; RUN], &[i16; RUN]) = (gx.try_into().expect("run"), gy.try_into().expect("run"));
+    let mut class = [0u8; RUN];
+    for k in 0..RUN {
+        let m = mid[k + 1];
+        // m > a and m >= b, across the edge in each direction.
+        let across = |a: u32, b: u32| (m > a) & (m >= b);
+        let horizontal = across(mid[k], mid[k + 2]);
+        let vertical = across(up[k + 1], down[k + 1]);
+        let rising = across(up[k], down[k + 2]);
+        let falling_diag = across(up[k + 2], down[k]);
+        let (x, y) = (gx[k] as i32, gy[k] as i32);
+        let (ax, ay) = (x.abs(), y.abs());
+        let not_horizontal = ay * 256 > 106 * ax;
+        let not_vertical = ax * 256 > 106 * ay;
+        let falling = (x > 0) != (y > 0);
+        let keep = (!not_horizontal & horizontal)
+            | (not_horizontal & !not_vertical & vertical)
+            | (not_horizontal & not_vertical & !falling & rising)
+            | (not_horizontal & not_vertical & falling & falling_diag);
+        class[k] = (m >= seed_floor) as u8 * (1 + keep as u8);
+    }
+    let mut seeds = 0u32;
+    for (k, &c) in class.iter().enumerate() {
+        seeds |= ((c == 2) as u32) << k;
+    }
+    (class, seeds)
 }
 
 #[cfg(test)]
