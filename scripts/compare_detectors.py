@@ -2,10 +2,10 @@
 """binpick's ellipse detector beside OpenCV's, on the same images, scored the same way.
 
 Detectors:
-- binpick: `binpick detect ellipses --json --timings --repeat 5` (time: the median of the
-  detector's own totals over 5 runs with its buffers kept, image loading excluded);
+- binpick: `binpick detect ellipses --json --timings --repeat 15` (time: the median of the
+  detector's own totals over 15 runs with its buffers kept, image loading excluded);
 - OpenCV EdgeDrawing (EDCircles ellipses, `cv2.ximgproc`): detectEdges + detectEllipses, the
-  median of 5 runs on one EdgeDrawing object;
+  median of 15 runs on one EdgeDrawing object;
 - OpenCV Canny + findContours + fitEllipseDirect on each contour of 20+ points, kept when the
   contour follows its fit (RMS distance under 1.5 px): the direct fit on curves, without
   grouping;
@@ -45,7 +45,7 @@ REAL = os.path.join(ROOT, "crates", "vision", "tests", "fixtures", "real")
 # The real photographs (scripts/real_truth.py).
 REAL_PHOTOS = ("coins", "coffee", "smarties", "stuff", "dualCircles")
 # Each detector runs this many times per image; the median time is reported.
-REPEAT = 5
+REPEAT = 15
 
 
 def iou(e1, e2):
