@@ -331,18 +331,15 @@ fn closed_ellipse(chain: &[Point2]) -> bool {
     if conic.to_ellipse().is_err() {
         return false;
     }
-    let ms = chain.iter().map(|p| conic.sampson_distance(p).powi(2)).sum::<Real>() / chain.len() as Real;
-    ms <= CLOSED_RESIDUAL * CLOSED_RESIDUAL
+    crate::fit::rms_residual(&conic, chain) <= CLOSED_RESIDUAL
 }
 
-/// Splits a chain at sharp turns and inflections, unless it is a closed ellipse.
-/// The pieces of at least `min_len` points go to `out`.
+/// Splits a chain of at least `min_len` points at sharp turns and inflections, unless it is a
+/// closed ellipse. The pieces of at least `min_len` points go to `out`.
 fn split(chain: Vec<Point2>, o: &CurveOptions, min_len: usize, out: &mut Vec<Vec<Point2>>) {
     let k = o.window.max(1);
     if chain.len() < 2 * k + 2 || closed_ellipse(&chain) {
-        if chain.len() >= min_len {
-            out.push(chain);
-        }
+        out.push(chain);
         return;
     }
     // Signed turn at each interior point: the angle from the direction behind to the one
@@ -402,9 +399,7 @@ fn split(chain: Vec<Point2>, o: &CurveOptions, min_len: usize, out: &mut Vec<Vec
         i += 1;
     }
     if cuts.is_empty() {
-        if chain.len() >= min_len {
-            out.push(chain);
-        }
+        out.push(chain);
         return;
     }
     let mut start = 0;

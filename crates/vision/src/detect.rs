@@ -54,7 +54,7 @@ use crate::curves::{CurveBuffers, CurveOptions};
 use crate::descriptor::{similar_size, CurveDescriptor};
 use crate::edges::{edge_map_into, EdgeBuffers, EdgeOptions, Gradients};
 use crate::error::VisionError;
-use crate::fit::{fit_conic_direct, fit_ellipse_direct};
+use crate::fit::{fit_conic_direct, fit_ellipse_direct, rms_residual};
 
 /// Options of [`detect_ellipses`]; the defaults suit 8-bit camera images of 0.3–5 Mpx.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -260,14 +260,6 @@ struct FittedCurve {
     desc: CurveDescriptor,
     /// RMS Sampson distance of the points to the fit.
     residual: Real,
-}
-
-/// Root-mean-square Sampson distance of points to a conic.
-fn rms_residual(conic: &Conic, points: &[Point2]) -> Real {
-    if points.is_empty() {
-        return Real::INFINITY;
-    }
-    (points.iter().map(|p| conic.sampson_distance(p).powi(2)).sum::<Real>() / points.len() as Real).sqrt()
 }
 
 fn mean_distance(conic: &Conic, points: &[Point2]) -> Real {

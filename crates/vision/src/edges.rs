@@ -315,17 +315,12 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
     // Across-edge neighbour offset by (not horizontal, not vertical, falling): horizontal,
     // vertical, or one of the diagonals (both bits clear cannot happen above the floor).
     let offsets = [1, w, 1, w + 1, 1, w, 1, w - 1];
-    // Whether interior pixel i is a maximum along its gradient (quantised to 0°, 45°, 90°,
-    // 135°; tan 22.5° in 8-bit fixed point, 106/256 = 0.414). Ties: a pixel wins against its
-    // predecessor only, so a plateau stays one wide.
+    // Whether interior pixel i is a maximum along its gradient ([`direction`]). Ties: a pixel
+    // wins against its predecessor only, so a plateau stays one wide.
     let maximum = |i: usize| {
         let m = mag[i];
-        let (gx, gy) = (g.gx[i] as i32, g.gy[i] as i32);
-        let (ax, ay) = (gx.abs(), gy.abs());
-        let not_horizontal = (ay * 256 > 106 * ax) as usize;
-        let not_vertical = (ax * 256 > 106 * ay) as usize;
-        let falling = ((gx > 0) != (gy > 0)) as usize;
-        let off = offsets[not_horizontal | not_vertical << 1 | falling << 2];
+        let (not_horizontal, not_vertical, falling) = direction(g.gx[i], g.gy[i]);
+        let off = offsets[not_horizontal as usize | (not_vertical as usize) << 1 | (falling as usize) << 2];
         // m > a and m >= b as one sign test: noise makes a branch on either unpredictable.
         let (m, a, b) = (m as i64, mag[i - off] as i64, mag[i + off] as i64);
         ((m - a - 1) | (m - b)) >= 0
@@ -343,7 +338,11 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
         let mut x0 = 1;
         while x0 < w - 1 {
             let x1 = (x0 + RUN).min(w - 1);
-            if x1 - x0 == RUN && row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+            if !row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+                x0 = x1;
+                continue;
+            }
+            if x1 - x0 == RUN {
                 // A whole run: every pixel's suppression at once, without branches (the strong
                 // pixels of a blurred rim come in bands where a branch is a coin toss).
                 let i0 = y * w + x0;
@@ -355,7 +354,7 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
                     seeds &= seeds - 1;
                     accept(i, class, stack);
                 }
-            } else if row[x0..x1].iter().fold(false, |a, &m| a | (m >= seed_floor)) {
+            } else {
                 for (x, &m) in (x0..x1).zip(&row[x0..x1]) {
                     if m < seed_floor {
                         continue;
@@ -397,6 +396,17 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
     Ok(())
 }
 
+/// The gradient's direction quantised to 0°, 45°, 90° or 135°, as `(not horizontal, not
+/// vertical, falling)`: the across-edge neighbours are horizontal unless the first, vertical
+/// unless the second, else the diagonal the third picks (tan 22.5° in 8-bit fixed point,
+/// 106/256 = 0.414).
+#[inline]
+fn direction(gx: i16, gy: i16) -> (bool, bool, bool) {
+    let (x, y) = (gx as i32, gy as i32);
+    let (ax, ay) = (x.abs(), y.abs());
+    (ay * 256 > 106 * ax, ax * 256 > 106 * ay, (x > 0) != (y > 0))
+}
+
 /// Pixels of a row that the seed search takes at once.
 const RUN: usize = 16;
 
@@ -421,11 +431,7 @@ fn suppress_run(rows: [&[u32]; 3], gx: &[i16], gy: &[i16], seed_floor: u32) -> (
         let vertical = across(up[k + 1], down[k + 1]);
         let rising = across(up[k], down[k + 2]);
         let falling_diag = across(up[k + 2], down[k]);
-        let (x, y) = (gx[k] as i32, gy[k] as i32);
-        let (ax, ay) = (x.abs(), y.abs());
-        let not_horizontal = ay * 256 > 106 * ax;
-        let not_vertical = ax * 256 > 106 * ay;
-        let falling = (x > 0) != (y > 0);
+        let (not_horizontal, not_vertical, falling) = direction(gx[k], gy[k]);
         let keep = (!not_horizontal & horizontal)
             | (not_horizontal & !not_vertical & vertical)
             | (not_horizontal & not_vertical & !falling & rising)

@@ -9,9 +9,10 @@
 //! conditioned when the points lie exactly on an ellipse.
 //!
 //! Choices the papers leave open: points are first moved to their centroid and scaled to unit
-//! mean distance (so that pixel coordinates in the thousands do not square to 1e12 beside 1);
-//! the 3x3 eigenvectors come from a real Schur decomposition and the null space of
-//! `M − λI`, computed as the largest cross product of two of its rows.
+//! RMS distance (so that pixel coordinates in the thousands do not square to 1e12 beside 1);
+//! the 3x3 eigenvalues come in closed form (a real Schur decomposition when two nearly
+//! coincide) and each eigenvector from the null space of `M − λI`, computed as the largest
+//! cross product of two of its rows.
 
 use binpick_core::{Conic, Ellipse, Matrix3, Point2, Real, Vector3};
 
@@ -64,7 +65,7 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
         return Err(VisionError::Degenerate { what, why: "all points coincide".into() });
     }
     // Scatter blocks: S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with D1 = [x², xy, y²], D2 = [x, y, 1],
-    // from the 15 moments Σ xⁱyʲ (i + j ≤ 4) of the normalised points.
+    // from the 14 moments Σ xⁱyʲ (1 ≤ i + j ≤ 4) of the normalised points and their count.
     let mut mom = [0.0; 14];
     for p in points {
         let (x, y) = ((p.x - mx) / scale, (p.y - my) / scale);
@@ -111,6 +112,14 @@ pub fn fit_conic_direct(points: &[Point2]) -> Result<Conic, VisionError> {
     let nmat = Matrix3::new(1.0 / scale, 0.0, -mx / scale, 0.0, 1.0 / scale, -my / scale, 0.0, 0.0, 1.0);
     let q = nmat.transpose() * normalised.matrix() * nmat;
     Ok(Conic::from_matrix(&q).normalized())
+}
+
+/// Root-mean-square Sampson distance of points to a conic (infinite for no points).
+pub(crate) fn rms_residual(conic: &Conic, points: &[Point2]) -> Real {
+    if points.is_empty() {
+        return Real::INFINITY;
+    }
+    (points.iter().map(|p| conic.sampson_distance(p).powi(2)).sum::<Real>() / points.len() as Real).sqrt()
 }
 
 /// Of the eigenvectors of `m` for these eigenvalues, the one that describes an ellipse
