@@ -342,7 +342,7 @@ pub async fn run_piston_cycles(
     t_world_base: &Pose,
     max_rounds: usize,
 ) -> Result<PistonRobotReport> {
-    use binpick_control::automaton::piston_cycle_task;
+    use binpick_control::automaton::{piston_cycle_task, PistonCycleSignals};
     let start = Instant::now();
     let lock = || world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()));
     let pistons_at_start = lock()?.remaining();
@@ -469,19 +469,9 @@ pub async fn run_piston_cycles(
             }
         }
         let remaining = lock()?.remaining();
-        let signals: BTreeMap<String, f64> = [
-            ("planned", planned as f64),
-            ("remaining", remaining as f64),
-            ("stage_done", 1.0),
-            ("rounds_done", round as f64),
-            ("max_rounds", max_rounds as f64),
-            ("progress", progress as f64),
-            ("deferred", deferred as f64),
-            ("forced", if forced { 1.0 } else { 0.0 }),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
+        let signals =
+            PistonCycleSignals { planned, remaining, rounds_done: round, max_rounds, progress, deferred, forced }
+                .to_map();
         automaton
             .step(start.elapsed().as_secs_f64(), &signals)
             .map_err(|e| CellError::Pipeline(format!("the piston cycle: {e}")))?;

@@ -22,7 +22,7 @@ use binpick_cell::piston::{
     belt_camera_above, draw_plans, nearest, perceive_pistons, stretch_grasp_hits, PistonPerception, MAX_ROUNDS,
     PUSH_MARGIN,
 };
-use binpick_control::automaton::{piston_cycle_task, Automaton};
+use binpick_control::automaton::{piston_cycle_task, Automaton, PistonCycleSignals};
 use binpick_core::{Point3, Pose, Real, Vector3};
 use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec};
 use binpick_sim::conveyor::{make_conveyor_scene, render_conveyor, ConveyorOptions};
@@ -286,19 +286,16 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
                 _ => break,
             }
             let planned = perceived.as_ref().map_or(0, |p| p.pistons.iter().filter(|q| q.action.is_some()).count());
-            let signals: std::collections::BTreeMap<String, Real> = [
-                ("planned", planned as Real),
-                ("remaining", belt.poses().iter().flatten().count() as Real),
-                ("stage_done", 1.0),
-                ("rounds_done", (round + 1) as Real),
-                ("max_rounds", MAX_ROUNDS as Real),
-                ("progress", progress as Real),
-                ("deferred", deferred as Real),
-                ("forced", if forced { 1.0 } else { 0.0 }),
-            ]
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect();
+            let signals = PistonCycleSignals {
+                planned,
+                remaining: belt.poses().iter().flatten().count(),
+                rounds_done: round + 1,
+                max_rounds: MAX_ROUNDS,
+                progress,
+                deferred,
+                forced,
+            }
+            .to_map();
             if let Some(switch) = cycle.step(clock.elapsed().as_secs_f64(), &signals).map_err(anyhow::Error::new)? {
                 if switch.to == "perceive" {
                     round += 1;

@@ -481,6 +481,45 @@ pub fn piston_cycle_task() -> AutomatonSpec {
     }
 }
 
+/// What a driver of [`piston_cycle_task`] knows after running a stage, as the signals its
+/// guards read (`stage_done` is 1: the stage has run).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PistonCycleSignals {
+    /// Pistons the last perception planned an action for.
+    pub planned: usize,
+    /// Pistons still on the belt.
+    pub remaining: usize,
+    /// Rounds done.
+    pub rounds_done: usize,
+    /// Rounds allowed.
+    pub max_rounds: usize,
+    /// Pistons picked or pushed in the round.
+    pub progress: usize,
+    /// Pushes put off because a neighbour was in the way.
+    pub deferred: usize,
+    /// Whether the round pushed those too.
+    pub forced: bool,
+}
+
+impl PistonCycleSignals {
+    /// The signals by name, for [`Automaton::step`].
+    pub fn to_map(&self) -> BTreeMap<String, f64> {
+        [
+            ("planned", self.planned as f64),
+            ("remaining", self.remaining as f64),
+            ("stage_done", 1.0),
+            ("rounds_done", self.rounds_done as f64),
+            ("max_rounds", self.max_rounds as f64),
+            ("progress", self.progress as f64),
+            ("deferred", self.deferred as f64),
+            ("forced", if self.forced { 1.0 } else { 0.0 }),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+}
+
 /// The 3D bin cell's pick cycle as an automaton, as the robot runs it: perceive (a new scan,
 /// parts located, grasps planned), take the next object, get its grasp, execute the pick,
 /// verify that the gripper holds the part, and then look again for the next one — or, after a
