@@ -168,6 +168,36 @@ impl Mesh {
         }
     }
 
+    /// The mesh with coincident vertices merged: vertices closer than `tol` metres share one
+    /// index (the first of them, in file order), and triangles that collapse (two corners
+    /// merged) are dropped. Many exporters write each face with its own three vertices (STL
+    /// by construction, PLY and OBJ often); the shared edges, and so the creases between
+    /// faces, exist only after welding. Vertex normals are dropped (a flat-shaded file's
+    /// copies of one vertex carry different normals).
+    ///
+    /// A hash grid of cell `tol` is searched over the 27 cells around each vertex, so two
+    /// vertices within `tol` are always merged; chains of vertices each within `tol` of the
+    /// next can merge over more than `tol`, as with every tolerance weld. `tol` ≤ 0 or NaN
+    /// merges exact duplicates only.
+    pub fn welded(&self, tol: Real) -> Mesh {
+        let remap = weld_map(&self.vertices, tol);
+        let mut index = vec![u32::MAX; self.vertices.len()];
+        let mut vertices = Vec::new();
+        for (i, &r) in remap.iter().enumerate() {
+            if r as usize == i {
+                index[i] = vertices.len() as u32;
+                vertices.push(self.vertices[i]);
+            }
+        }
+        let faces = self
+            .faces
+            .iter()
+            .map(|f| f.map(|k| index[remap[k as usize] as usize]))
+            .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
+            .collect();
+        Mesh { vertices, faces, normals: None }
+    }
+
     /// The largest distance between two vertices (exact; see the module docs). 0 for fewer
     /// than two vertices.
     pub fn diameter(&self) -> Real {
@@ -206,6 +236,46 @@ impl Mesh {
         }
         Ok(OrientedCloud::from_parts_unchecked(points, normals, None))
     }
+}
+
+/// For each vertex, the index of the first vertex within `tol` of it (itself when none
+/// comes before): see [`Mesh::welded`].
+fn weld_map(vertices: &[Point3], tol: Real) -> Vec<u32> {
+    use std::collections::HashMap;
+    let mut remap: Vec<u32> = (0..vertices.len() as u32).collect();
+    if !(tol > 0.0 && tol.is_finite()) {
+        let mut seen: HashMap<[u64; 3], u32> = HashMap::with_capacity(vertices.len());
+        for (i, p) in vertices.iter().enumerate() {
+            let key = [p.x, p.y, p.z].map(|v| (v + 0.0).to_bits());
+            remap[i] = *seen.entry(key).or_insert(i as u32);
+        }
+        return remap;
+    }
+    let inv = 1.0 / tol;
+    let key = |p: &Point3| [p.x, p.y, p.z].map(|v| (v * inv).floor() as i64);
+    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::with_capacity(vertices.len());
+    let tol2 = tol * tol;
+    for (i, p) in vertices.iter().enumerate() {
+        let c = key(p);
+        let mut found = None;
+        'search: for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    if let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
+                        if let Some(&j) = list.iter().find(|&&j| (vertices[j as usize] - p).norm_squared() <= tol2) {
+                            found = Some(j);
+                            break 'search;
+                        }
+                    }
+                }
+            }
+        }
+        match found {
+            Some(j) => remap[i] = j,
+            None => grid.entry(c).or_default().push(i as u32),
+        }
+    }
+    remap
 }
 
 /// A node of the kd-tree used by [`farthest_pair`].
@@ -338,6 +408,45 @@ mod tests {
         assert!(Mesh::new(vec![Point3::origin()], vec![[0, 0, 1]]).is_err());
         assert!(Mesh::new(vec![Point3::new(f64::NAN, 0.0, 0.0)], vec![]).is_err());
         assert_eq!(Mesh::default().diameter(), 0.0);
+    }
+
+    /// A mesh with three vertices per face, as many exporters write it.
+    fn unshared(m: &Mesh) -> Mesh {
+        let vertices = (0..m.faces().len()).flat_map(|f| m.triangle(f)).collect();
+        let faces = (0..m.faces().len() as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+        Mesh::new(vertices, faces).unwrap()
+    }
+
+    #[test]
+    fn welding_restores_shared_vertices() {
+        let m = cube(0.02);
+        let loose = unshared(&m);
+        assert_eq!(loose.vertices().len(), 36);
+        for tol in [0.0, 1e-9, 1e-6] {
+            let w = loose.welded(tol);
+            assert_eq!(w.vertices().len(), 8, "tol {tol}");
+            assert_eq!(w.faces().len(), 12);
+            assert!((w.area() - m.area()).abs() < 1e-15);
+            // Same triangles, same orientation.
+            for f in 0..12 {
+                assert_eq!(w.triangle(f), m.triangle(f));
+            }
+        }
+        // Rounding noise below the tolerance is welded; -0.0 and 0.0 are one coordinate.
+        let mut v = loose.vertices().to_vec();
+        v[0].x += 1e-10;
+        let noisy = Mesh::new(v, loose.faces().to_vec()).unwrap();
+        assert_eq!(noisy.welded(1e-8).vertices().len(), 8);
+        assert_eq!(noisy.welded(0.0).vertices().len(), 9);
+        let signed = Mesh::new(vec![Point3::new(0.0, 0.0, 0.0), Point3::new(-0.0, 0.0, 0.0)], vec![]).unwrap();
+        assert_eq!(signed.welded(0.0).vertices().len(), 1);
+        // A face that collapses is dropped.
+        let sliver = Mesh::new(
+            vec![Point3::origin(), Point3::new(1e-12, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)],
+            vec![[0, 1, 2]],
+        )
+        .unwrap();
+        assert!(sliver.welded(1e-9).is_empty());
     }
 
     proptest! {
