@@ -3,9 +3,9 @@
 //!
 //! A single-view scan of a part made of faces shows its outline and creases as depth
 //! discontinuities: the faces that meet at a crease are either seen at very different
-//! angles (one too steep to return) or one hides the other. The model side is its crease
-//! edges — mesh edges between faces at more than [`CREASE_COS`] apart, and open boundaries
-//! — sampled densely; the scan side is the map of pixels on the near side of a depth jump,
+//! angles (one too steep to return) or one hides the other. The model side is its edges —
+//! mesh edges between faces at more than [`CONTOUR_COS`] apart (so that the contour of a
+//! fillet or a curved surface is among them), and open boundaries — sampled densely; the scan side is the map of pixels on the near side of a depth jump,
 //! and its distance transform. The mean distance from a pose's visible crease samples,
 //! projected, to the nearest scan edge (the chamfer distance) is smooth around the true pose
 //! where depth agreement is not (a tooth either hits its pixel or the floor), so it serves
@@ -18,8 +18,16 @@ use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vecto
 
 use crate::search::faces;
 
-/// Two faces meeting at less than this cosine of their normals make a crease (~50°).
+/// Two faces meeting at less than this cosine of their normals make a sharp crease (~50°):
+/// the tripole search's edge points.
 pub const CREASE_COS: Real = 0.65;
+
+/// Two faces meeting at less than this cosine (~4°) may carry the occluding contour. A
+/// filleted or curved surface turns through many small steps, none of them a sharp crease;
+/// its contour in a view is the mesh edge whose one face turns towards the sensor and the
+/// other away ([`visible_creases`]), so the edge check and alignment sample every edge but
+/// those within a flat face (a triangulation's diagonals).
+pub const CONTOUR_COS: Real = 0.9976;
 
 /// A crease sample: the normals of the faces on either side (the same twice on an open
 /// boundary) and, in each face's plane, the unit direction across the edge into that face.
@@ -31,8 +39,24 @@ pub struct CreaseSide {
     pub inward: [Vector3; 2],
 }
 
-/// Samples along the crease edges of a mesh every `step`, with their [`CreaseSide`]s.
-pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<CreaseSide>) {
+impl CreaseSide {
+    /// A sharp crease ([`CREASE_COS`]) or an open boundary.
+    pub fn is_sharp(&self) -> bool {
+        self.normals[0].dot(&self.normals[1]) < CREASE_COS || self.inward[0] == self.inward[1]
+    }
+}
+
+/// Most crease samples of a model: a mesh with more crease length than `budget × step` is
+/// sampled at a wider step instead (a tessellated CAD part's creases are fine detail; the
+/// edge alignment's cost grows with their number).
+pub const CREASE_BUDGET: usize = 40_000;
+
+/// Samples along the edges of a mesh whose faces meet at less than `min_cos` (and its open
+/// boundaries) every `step` (wider where more than `budget` samples would be needed: see
+/// [`CREASE_BUDGET`]), with their [`CreaseSide`]s. The mesh should be welded
+/// ([`Mesh::welded`]): an edge counts as shared only between faces that index the same two
+/// vertices.
+pub fn crease_samples(mesh: &Mesh, step: Real, budget: usize, min_cos: Real) -> (Vec<Point3>, Vec<CreaseSide>) {
     let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
     for (f, face) in mesh.faces().iter().enumerate() {
         for (a, b) in [(face[0], face[1]), (face[1], face[2]), (face[2], face[0])] {
@@ -41,8 +65,8 @@ pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<CreaseSide>)
     }
     let mut keys: Vec<(u32, u32)> = edges.keys().copied().collect();
     keys.sort_unstable();
-    let (mut pts, mut sides) = (Vec::new(), Vec::new());
     let v = mesh.vertices();
+    let mut creases: Vec<(Point3, Vector3, CreaseSide)> = Vec::new();
     for k in keys {
         let (a, b) = (v[k.0 as usize], v[k.1 as usize]);
         let e = b - a;
@@ -57,14 +81,37 @@ pub fn crease_samples(mesh: &Mesh, step: Real) -> (Vec<Point3>, Vec<CreaseSide>)
         let s: Vec<(Vector3, Vector3)> = fs.iter().filter_map(|&f| side(f)).collect();
         let crease = match s.as_slice() {
             [x] => CreaseSide { normals: [x.0, x.0], inward: [x.1, x.1] },
-            [x, y] if x.0.dot(&y.0) < CREASE_COS => CreaseSide { normals: [x.0, y.0], inward: [x.1, y.1] },
+            [x, y] if x.0.dot(&y.0) < min_cos => CreaseSide { normals: [x.0, y.0], inward: [x.1, y.1] },
             _ => continue,
         };
-        let len = e.norm();
-        let n = (len / step).ceil().max(1.0) as usize;
-        for i in 0..n {
-            pts.push(a + e * ((i as Real + 0.5) / n as Real));
-            sides.push(crease);
+        creases.push((a, e, crease));
+    }
+    let per_edge = |len: Real| (len / step).ceil().max(1.0) as usize;
+    let wanted: usize = creases.iter().map(|(_, e, _)| per_edge(e.norm())).sum();
+    let (mut pts, mut sides) = (Vec::new(), Vec::new());
+    if wanted <= budget {
+        // Every edge evenly, at least one sample each.
+        for (a, e, crease) in &creases {
+            let n = per_edge(e.norm());
+            for i in 0..n {
+                pts.push(a + e * ((i as Real + 0.5) / n as Real));
+                sides.push(*crease);
+            }
+        }
+    } else {
+        // Evenly along the creases laid end to end: edges shorter than the step may get none.
+        let total: Real = creases.iter().map(|(_, e, _)| e.norm()).sum();
+        let wide = total / budget.max(1) as Real;
+        let mut next = 0.5 * wide;
+        let mut at = 0.0;
+        for (a, e, crease) in &creases {
+            let len = e.norm();
+            while next < at + len && pts.len() < budget {
+                pts.push(a + e * ((next - at) / len));
+                sides.push(*crease);
+                next += wide;
+            }
+            at += len;
         }
     }
     (pts, sides)
@@ -241,7 +288,7 @@ mod tests {
     #[test]
     fn cube_creases_are_its_twelve_edges() {
         let m = Mesh::cuboid(Vector3::new(0.01, 0.01, 0.01));
-        let (p, n) = crease_samples(&m, 0.001);
+        let (p, n) = crease_samples(&m, 0.001, CREASE_BUDGET, CONTOUR_COS);
         // 12 edges of 20 mm at 1 mm steps; the face diagonals are not creases.
         assert_eq!(p.len(), 12 * 20);
         assert!(n.iter().all(|s| s.normals[0].dot(&s.normals[1]).abs() < 1e-9));
@@ -250,6 +297,31 @@ mod tests {
             .iter()
             .all(|s| (s.inward[0] + s.normals[1]).norm() < 1e-9 && (s.inward[1] + s.normals[0]).norm() < 1e-9));
         assert!(p.iter().all(|q| q.coords.iter().filter(|v| (v.abs() - 0.01).abs() < 1e-12).count() >= 2));
+    }
+
+    #[test]
+    fn creases_need_welded_vertices_and_fit_the_budget() {
+        let m = Mesh::cuboid(Vector3::new(0.01, 0.01, 0.01));
+        // Three vertices per face: every edge looks open until welded.
+        let vertices = (0..m.faces().len()).flat_map(|f| m.triangle(f)).collect();
+        let faces = (0..m.faces().len() as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+        let loose = Mesh::new(vertices, faces).unwrap();
+        assert_eq!(crease_samples(&loose, 0.001, CREASE_BUDGET, CONTOUR_COS).0.len(), 12 * (2 * 20 + 29));
+        // Welded, the same samples (in another order: edges are visited by vertex index).
+        let key = |p: &Point3| [p.x, p.y, p.z].map(|v| (v * 1e9).round() as i64);
+        let sorted = |m: &Mesh| {
+            let mut v: Vec<[i64; 3]> = crease_samples(m, 0.001, CREASE_BUDGET, CONTOUR_COS).0.iter().map(key).collect();
+            v.sort_unstable();
+            v
+        };
+        let (a, b) = (sorted(&loose.welded(1e-9)), sorted(&m));
+        assert!(a == b, "{} vs {} samples", a.len(), b.len());
+        // Past the budget the step widens; the samples stay on the creases, evenly spread.
+        let (p, _) = crease_samples(&m, 0.0001, 600, CONTOUR_COS);
+        assert_eq!(p.len(), 600);
+        assert!(p.iter().all(|q| q.coords.iter().filter(|v| (v.abs() - 0.01).abs() < 1e-12).count() >= 2));
+        let x_edges = p.iter().filter(|q| q.x.abs() < 0.0099).count();
+        assert!((x_edges as i64 - 200).abs() <= 2, "{x_edges}");
     }
 
     #[test]

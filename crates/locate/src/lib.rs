@@ -20,10 +20,11 @@ pub mod occupancy;
 pub mod refine;
 pub mod scan;
 pub mod search;
+pub mod visibility;
 pub mod voxel;
 
 pub use error::{LocateError, Result};
 pub use icp::{IcpOptions, IcpResult};
-pub use model::{mesh_fingerprint, Model, ModelOptions};
+pub use model::{check_part_size, mesh_fingerprint, Model, ModelOptions};
 pub use scan::{BinModel, Scan};
-pub use search::{locate, LocateOptions, LocateReport, LocateTimings, Located, SearchMode};
+pub use search::{check_pose, locate, LocateOptions, LocateReport, LocateTimings, Located, PoseCheck, SearchMode};

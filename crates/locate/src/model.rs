@@ -10,6 +10,10 @@
 //! - samples are spaced `sampling × diameter` apart (voxel thinning of a dense area-weighted
 //!   sample, keeping the sample nearest each voxel's centre, so normals at sharp edges stay
 //!   exact); the distance cells are one spacing wide, the angle cells `angle_step`;
+//! - no mesh is refused for its size or layout: the spacing adapts so that the samples number
+//!   [`MIN_SAMPLES`] to [`MAX_SAMPLES`], crease samples are spread to a budget
+//!   ([`crate::edges::CREASE_BUDGET`]), and coincident vertices are welded before creases are
+//!   sought (an exporter that writes three vertices per face has the same creases);
 //! - pairs shorter than `min_pair × diameter` carry little information about the pose and are
 //!   left out, as are pairs whose normals point away from each other by more than ~135°: a
 //!   single-view scan never sees both (opposite faces of a plate);
@@ -26,7 +30,9 @@ use crate::voxel::thin_nearest;
 /// How a model is built.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelOptions {
-    /// Sample spacing as a fraction of the part's diameter.
+    /// Sample spacing as a fraction of the part's diameter, widened or narrowed where that
+    /// would give more than [`MAX_SAMPLES`] or fewer than [`MIN_SAMPLES`] samples
+    /// ([`Model::spacing`] is the one used).
     pub sampling: Real,
     /// Width of an angle cell of the relation table, radians.
     pub angle_step: Real,
@@ -69,10 +75,44 @@ impl ModelOptions {
 
 /// Normals of a pair this far from antiparallel (cosine) are never seen together.
 const COVISIBLE_COS: Real = -0.7;
-/// At most this many samples: the table grows with the square.
-const MAX_SAMPLES: usize = 6000;
-/// At most this many crease samples.
+/// At most this many samples (the table grows with the square): a part with more surface
+/// than that at the asked spacing is sampled more coarsely.
+pub const MAX_SAMPLES: usize = 6000;
+/// At least this many samples: a slender part (a pin, a thin bracket) is sampled more
+/// finely than the asked spacing, or its few samples would not describe it.
+pub const MIN_SAMPLES: usize = 200;
+/// A cache file may hold at most this many crease samples.
 const MAX_EDGE_SAMPLES: usize = 200_000;
+/// The smallest and largest parts binpick models, metres across.
+pub const PART_SIZE: std::ops::RangeInclusive<Real> = 0.001..=3.0;
+
+/// Checks a part's size (its diameter, metres) against [`PART_SIZE`], with a hint about the
+/// mesh's unit: CAD files are often in millimetres, which read as metres make a 40 mm part
+/// 40 m across.
+///
+/// # Errors
+/// [`LocateError::Model`] saying what is wrong and how to fix it.
+pub fn check_part_size(diameter: Real) -> Result<()> {
+    if !diameter.is_finite() || diameter <= 0.0 {
+        return Err(LocateError::Model(format!("the mesh is degenerate (diameter {diameter:e} m)")));
+    }
+    if diameter > *PART_SIZE.end() {
+        return Err(LocateError::Model(format!(
+            "the part is {diameter:.4} m across: binpick takes meshes in metres, and this looks like {} \
+             (give the mesh unit: --mesh-unit {}, or mesh_unit in cell.toml)",
+            if diameter > 3000.0 { "micrometres" } else { "millimetres" },
+            if diameter > 3000.0 { "0.000001" } else { "0.001" },
+        )));
+    }
+    if diameter < *PART_SIZE.start() {
+        return Err(LocateError::Model(format!(
+            "the part is {:.4} mm across, under 1 mm: binpick takes meshes in metres; a mesh in other units \
+             needs its unit (--mesh-unit, or mesh_unit in cell.toml)",
+            diameter * 1e3
+        )));
+    }
+    Ok(())
+}
 
 /// A part ready for localisation.
 #[derive(Clone)]
@@ -92,6 +132,8 @@ pub struct Model {
     /// shows much the same faces, so the search tries those turns.
     pub(crate) centroid: Point3,
     pub(crate) turn_axes: Vec<Vector3>,
+    /// The part's wall thickness ([`crate::visibility::wall_thickness`]), metres.
+    pub(crate) wall: Real,
     /// Crease-edge samples and the normals of their two faces ([`crate::edges`]).
     pub(crate) edge_points: Vec<Point3>,
     pub(crate) edge_sides: Vec<crate::edges::CreaseSide>,
@@ -104,6 +146,9 @@ pub struct Model {
     /// Every other sample in a seeded random order (ICP's coarse passes).
     pub(crate) half_points: Vec<Point3>,
     pub(crate) half_normals: Vec<Vector3>,
+    /// Per sample, the view directions from which the part itself does not hide it
+    /// ([`crate::visibility`]).
+    pub(crate) masks: Vec<[u64; crate::visibility::WORDS]>,
 }
 
 impl std::fmt::Debug for Model {
@@ -154,11 +199,14 @@ impl Model {
         starts: Vec<u32>,
         pairs: Vec<[u32; 2]>,
         edges: (Vec<Point3>, Vec<crate::edges::CreaseSide>),
+        masks: Vec<[u64; crate::visibility::WORDS]>,
+        wall: Real,
     ) -> Model {
         let tree = tree_of(&points);
         let (half_points, half_normals) = half_of(&points, &normals, options.seed);
-        let tri_points: Vec<Point3> =
-            crate::voxel::thin_nearest(&edges.0, spacing).iter().map(|&i| edges.0[i]).collect();
+        // Tripoles on the sharp creases only: the depth edges of a scan of planar faces.
+        let sharp: Vec<Point3> = edges.0.iter().zip(&edges.1).filter(|(_, s)| s.is_sharp()).map(|(p, _)| *p).collect();
+        let tri_points: Vec<Point3> = crate::voxel::thin_nearest(&sharp, spacing).iter().map(|&i| sharp[i]).collect();
         let tri_grid = TripoleGrid { step: spacing, cells: (diameter / spacing).floor() as u32 + 1 };
         let (tri_starts, tri_triples) =
             build_tripoles(&tri_points, &tri_grid, options.min_pair * diameter, options.seed);
@@ -196,6 +244,7 @@ impl Model {
             pairs,
             tree,
             centroid,
+            wall,
             turn_axes,
             edge_points: edges.0,
             tri_points,
@@ -205,6 +254,7 @@ impl Model {
             edge_sides: edges.1,
             half_points,
             half_normals,
+            masks,
         }
     }
 
@@ -224,32 +274,25 @@ impl Model {
                 "the mesh is degenerate (area {area:e} m², diameter {diameter:e} m)"
             )));
         }
-        let spacing = options.sampling * diameter;
-        // Twenty dense samples per final sample, then one per voxel.
-        let expected = (area / (spacing * spacing)).ceil() as usize;
-        let dense = mesh.sample_surface((20 * expected).clamp(2000, 2_000_000), options.seed)?;
-        let keep = thin_nearest(dense.points(), spacing);
-        if keep.len() > MAX_SAMPLES {
-            return Err(LocateError::Model(format!(
-                "{} samples at spacing {spacing:.4} m: more than {MAX_SAMPLES}; use a coarser sampling",
-                keep.len()
-            )));
-        }
-        if keep.len() < 8 {
-            return Err(LocateError::Model(format!("only {} samples: use a finer sampling", keep.len())));
-        }
-        let points: Vec<Point3> = keep.iter().map(|&i| dense.points()[i]).collect();
-        let normals: Vec<Vector3> = keep.iter().map(|&i| dense.normals()[i]).collect();
+        check_part_size(diameter)?;
+        let (spacing, points, normals) = sample_to_budget(mesh, area, options.sampling * diameter, options.seed)?;
         let centre = mesh.bounds().map(|b| b.center()).unwrap_or_else(Point3::origin);
         let grid = DipoleGrid::new(spacing, diameter, options.angle_step);
         let (starts, pairs) = build_table(&points, &normals, &grid, options.min_pair * diameter);
-        let edges = crate::edges::crease_samples(mesh, spacing / 3.0);
-        if edges.0.len() > MAX_EDGE_SAMPLES {
-            return Err(LocateError::Model(format!(
-                "{} crease samples: more than {MAX_EDGE_SAMPLES}; is the mesh a scan rather than a CAD model?",
-                edges.0.len()
-            )));
-        }
+        // Creases exist only between faces that share their vertices.
+        let welded = mesh.welded(WELD_TOLERANCE * diameter);
+        let edges = crate::edges::crease_samples(
+            &welded,
+            spacing / 3.0,
+            crate::edges::CREASE_BUDGET,
+            crate::edges::CONTOUR_COS,
+        );
+        let masks = crate::visibility::masks(mesh, &points, &normals, crate::visibility::directions());
+        // On an even sample of the surface (the thinned samples under-represent a thin
+        // part's faces: both fall into one voxel). An open surface (no other side): the
+        // spacing.
+        let even = mesh.sample_surface(2000, options.seed ^ 0x3a11)?;
+        let wall = crate::visibility::wall_thickness(mesh, even.points(), even.normals()).unwrap_or(spacing);
         Ok(Model::assemble(
             *options,
             mesh_fingerprint(mesh),
@@ -262,6 +305,8 @@ impl Model {
             starts,
             pairs,
             edges,
+            masks,
+            wall,
         ))
     }
 
@@ -310,6 +355,32 @@ impl Model {
         self.tri_triples.len()
     }
 
+    /// The part's wall thickness: the median distance through the part from its surface
+    /// along the inward normal (a plate's thickness, a tube's wall), metres.
+    pub fn wall(&self) -> Real {
+        self.wall
+    }
+
+    /// Number of crease samples (edge alignment and check).
+    pub fn crease_count(&self) -> usize {
+        self.edge_points.len()
+    }
+
+    /// The sensor's position in the part frame for `T_cam_part` = `pose`, and the index of
+    /// the nearest view direction of the self-occlusion masks.
+    #[inline]
+    pub(crate) fn view_of(&self, pose: &binpick_core::Pose) -> (Vector3, usize) {
+        let cam = pose.rotation.inverse() * -pose.translation.vector;
+        let d = (cam - self.centroid.coords).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        (cam, crate::visibility::directions().nearest(&d))
+    }
+
+    /// Whether sample `i` is unobstructed by the part from view direction `k`.
+    #[inline(always)]
+    pub(crate) fn unhidden(&self, i: usize, k: usize) -> bool {
+        crate::visibility::open(&self.masks[i], k)
+    }
+
     /// The model tripoles in a table cell (vertices in canonical order).
     #[inline]
     pub(crate) fn cell_triples(&self, cell: u32) -> &[[u32; 3]] {
@@ -323,6 +394,42 @@ impl Model {
         let (a, b) = (self.starts[cell as usize] as usize, self.starts[cell as usize + 1] as usize);
         &self.pairs[a..b]
     }
+}
+
+/// Vertices closer than this fraction of the diameter are one vertex (1 µm on a 1 m part:
+/// far below any CAD feature, far above an exporter's rounding).
+const WELD_TOLERANCE: Real = 1e-6;
+
+/// Surface samples `spacing` apart, the spacing widened or narrowed until their number lies
+/// within [`MIN_SAMPLES`]..=[`MAX_SAMPLES`]: the spacing used and the samples.
+fn sample_to_budget(
+    mesh: &Mesh,
+    area: Real,
+    mut spacing: Real,
+    seed: u64,
+) -> Result<(Real, Vec<Point3>, Vec<Vector3>)> {
+    for _ in 0..8 {
+        // Twenty dense samples per final sample, then one per voxel.
+        let expected = (area / (spacing * spacing)).ceil().min(1e7) as usize;
+        let dense = mesh.sample_surface((20 * expected).clamp(2000, 2_000_000), seed)?;
+        let keep = thin_nearest(dense.points(), spacing);
+        let n = keep.len();
+        // The count falls with the square of the spacing; aim inside the bounds.
+        let scale = if n > MAX_SAMPLES {
+            (n as Real / (0.95 * MAX_SAMPLES as Real)).sqrt()
+        } else if n < MIN_SAMPLES {
+            (n.max(1) as Real / (1.1 * MIN_SAMPLES as Real)).sqrt()
+        } else {
+            let points = keep.iter().map(|&i| dense.points()[i]).collect();
+            let normals = keep.iter().map(|&i| dense.normals()[i]).collect();
+            return Ok((spacing, points, normals));
+        };
+        spacing *= scale;
+    }
+    Err(LocateError::Model(format!(
+        "no sample spacing gives {MIN_SAMPLES} to {MAX_SAMPLES} surface samples (last tried {:.3} mm)",
+        spacing * 1e3
+    )))
 }
 
 /// Every other point of a seeded random permutation.
@@ -429,7 +536,7 @@ fn build_tripoles(points: &[Point3], grid: &TripoleGrid, min_d: Real, seed: u64)
 
 const MAGIC: &[u8; 8] = b"BPMODEL\n";
 /// Version of the `.bpm` format; a file of another version is rejected (rebuild it).
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -441,7 +548,8 @@ fn fnv(bytes: &[u8]) -> u64 {
 
 impl Model {
     /// The model as a `.bpm` cache file: magic, format version, the mesh fingerprint, the
-    /// options, samples and relation table, little-endian, and a trailing checksum.
+    /// options, samples and relation table, crease samples, the samples' self-occlusion
+    /// masks, little-endian, and a trailing checksum.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(64 + self.points.len() * 48 + self.starts.len() * 4 + self.pairs.len() * 8);
         b.extend_from_slice(MAGIC);
@@ -484,6 +592,12 @@ impl Model {
                 b.extend_from_slice(&v.to_le_bytes());
             }
         }
+        for m in &self.masks {
+            for w in m {
+                b.extend_from_slice(&w.to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&self.wall.to_le_bytes());
         let sum = fnv(&b);
         b.extend_from_slice(&sum.to_le_bytes());
         b
@@ -580,6 +694,18 @@ impl Model {
             }
             edge_sides.push(crate::edges::CreaseSide { normals: [v[0], v[1]], inward: [v[2], v[3]] });
         }
+        let mut masks = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut m = [0u64; crate::visibility::WORDS];
+            for w in &mut m {
+                *w = r.u64()?;
+            }
+            masks.push(m);
+        }
+        let wall = r.f64()?;
+        if !(wall.is_finite() && wall > 0.0 && wall <= 2.0 * diameter) {
+            return Err(bad("implausible wall thickness"));
+        }
         if r.at != body.len() {
             return Err(bad("trailing bytes"));
         }
@@ -595,6 +721,8 @@ impl Model {
             starts,
             pairs,
             (edge_points, edge_sides),
+            masks,
+            wall,
         ))
     }
 }
@@ -669,9 +797,13 @@ mod tests {
         let mut flipped = bytes.clone();
         flipped[200] ^= 1;
         assert!(err(&flipped, None).contains("corrupt"));
-        let mut v2 = bytes.clone();
-        v2[8] = 2;
-        assert!(err(&v2, None).contains("version 2"));
+        // A file of another version (the first, without self-occlusion masks, or a later one).
+        for v in [1u8, 3] {
+            let mut other = bytes.clone();
+            other[8] = v;
+            assert!(err(&other, None).contains(&format!("version {v}")), "{v}");
+        }
+        assert_eq!(back.masks, m.masks);
         assert!(err(&bytes, Some(1234)).contains("stale"));
     }
 

@@ -1,0 +1,380 @@
+//! Self-occlusion: which model samples the part itself hides from a view direction.
+//!
+//! A sample whose face turns towards the sensor is not seen when the part lies in between: a
+//! bearing's balls behind its rings, a tube's inner wall, the flanks deep between a gear's
+//! teeth, a flange's bore. Counting such samples as visible lowers the score of the true
+//! pose of every part that is not convex (contacts over visible samples), until true poses
+//! fail the quality bound. At build time each sample gets a bit per direction of a fixed set
+//! of [`DIRECTIONS`] view directions (a Fibonacci lattice, about 11° apart): set when a ray
+//! from the sample towards that direction leaves the part without hitting it (a bounding
+//! volume hierarchy over the mesh's triangles, Möller–Trumbore tests). At run time a
+//! hypothesis looks up its view direction in the part frame — the direction from the part's
+//! centre to the sensor: a part seen from 20 diameters away spans under 3° — in a grid of
+//! nearest directions, and tests a bit per sample.
+
+use binpick_core::{Mesh, Point3, Real, Vector3};
+use rayon::prelude::*;
+
+/// View directions of the table.
+pub const DIRECTIONS: usize = 256;
+/// Words of a sample's mask.
+pub(crate) const WORDS: usize = DIRECTIONS / 64;
+/// Rows (θ from +z) and columns (φ) of the nearest-direction grid.
+const GRID_Z: usize = 128;
+const GRID_PHI: usize = 256;
+
+/// The view directions and the nearest-direction grid.
+#[derive(Debug, Clone)]
+pub(crate) struct Directions {
+    pub(crate) dirs: Vec<Vector3>,
+    grid: Vec<u16>,
+}
+
+impl Directions {
+    pub(crate) fn new() -> Directions {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let dirs: Vec<Vector3> = (0..DIRECTIONS)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as Real + 0.5) / DIRECTIONS as Real;
+                let r = (1.0 - z * z).sqrt();
+                Vector3::new(r * (golden * i as Real).cos(), r * (golden * i as Real).sin(), z)
+            })
+            .collect();
+        let mut grid = Vec::with_capacity(GRID_Z * GRID_PHI);
+        for iz in 0..GRID_Z {
+            for ip in 0..GRID_PHI {
+                let d = Self::cell_centre(iz, ip);
+                let best = (0..DIRECTIONS).max_by(|&a, &b| dirs[a].dot(&d).total_cmp(&dirs[b].dot(&d))).unwrap_or(0);
+                grid.push(best as u16);
+            }
+        }
+        Directions { dirs, grid }
+    }
+
+    fn cell_centre(iz: usize, ip: usize) -> Vector3 {
+        let theta = std::f64::consts::PI * (iz as Real + 0.5) / GRID_Z as Real;
+        let phi = std::f64::consts::TAU * (ip as Real + 0.5) / GRID_PHI as Real;
+        let (r, z) = (theta.sin(), theta.cos());
+        Vector3::new(r * phi.cos(), r * phi.sin(), z)
+    }
+
+    /// The index of the table direction nearest to the unit vector `d` (to within a grid
+    /// cell: about 1°, a tenth of the lattice's spacing).
+    #[inline]
+    pub(crate) fn nearest(&self, d: &Vector3) -> usize {
+        let iz = ((d.z.clamp(-1.0, 1.0).acos() / std::f64::consts::PI * GRID_Z as Real) as usize).min(GRID_Z - 1);
+        let phi = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU);
+        let ip = ((phi / std::f64::consts::TAU * GRID_PHI as Real) as usize).min(GRID_PHI - 1);
+        self.grid[iz * GRID_PHI + ip] as usize
+    }
+}
+
+/// The table's directions (built once).
+pub(crate) fn directions() -> &'static Directions {
+    static DIRS: std::sync::OnceLock<Directions> = std::sync::OnceLock::new();
+    DIRS.get_or_init(Directions::new)
+}
+
+/// Whether direction `k` of a sample's mask is unobstructed.
+#[inline(always)]
+pub(crate) fn open(mask: &[u64; WORDS], k: usize) -> bool {
+    mask[k >> 6] >> (k & 63) & 1 == 1
+}
+
+/// The masks of `points` (outward `normals`) on `mesh`: bit `k` set when the ray towards
+/// direction `k` leaves the part. Directions behind the sample's face are left clear (the
+/// face test already hides them).
+pub(crate) fn masks(mesh: &Mesh, points: &[Point3], normals: &[Vector3], dirs: &Directions) -> Vec<[u64; WORDS]> {
+    let bvh = Bvh::new(mesh);
+    let scale = mesh.diameter().max(Real::MIN_POSITIVE);
+    // Off the sample's own face, so that it is not its own occluder.
+    let lift = 1e-5 * scale;
+    points
+        .par_iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            let mut m = [0u64; WORDS];
+            let o = p + n * lift;
+            for (k, d) in dirs.dirs.iter().enumerate() {
+                if d.dot(n) > 0.0 && !bvh.hits(&o, d) {
+                    m[k >> 6] |= 1 << (k & 63);
+                }
+            }
+            m
+        })
+        .collect()
+}
+
+/// The part's wall thickness: the median, over the samples (spread evenly over the
+/// surface), of the distance from a sample through the part along its inward normal to the
+/// surface on the other side — a plate's or a sheet-metal part's thickness, a tube's wall, a
+/// solid part's thickness across its largest faces. `None` when no ray finds the other side
+/// (an open surface).
+pub(crate) fn wall_thickness(mesh: &Mesh, points: &[Point3], normals: &[Vector3]) -> Option<Real> {
+    let bvh = Bvh::new(mesh);
+    let lift = 1e-5 * mesh.diameter().max(Real::MIN_POSITIVE);
+    let mut d: Vec<Real> = points
+        .par_iter()
+        .zip(normals)
+        .filter_map(|(p, n)| bvh.first_hit(&(p - n * lift), &-n).map(|t| t + lift))
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    Some(*m)
+}
+
+/// A bounding volume hierarchy over a mesh's triangles, for ray queries.
+struct Bvh {
+    nodes: Vec<Node>,
+    tris: Vec<[Point3; 3]>,
+}
+
+#[derive(Clone, Copy)]
+struct Node {
+    lo: Vector3,
+    hi: Vector3,
+    /// A leaf's first triangle, or an inner node's left child.
+    start: u32,
+    /// A leaf's triangles; 0 for an inner node.
+    count: u32,
+    /// An inner node's right child.
+    right: u32,
+}
+
+const LEAF_TRIS: usize = 4;
+
+impl Bvh {
+    fn new(mesh: &Mesh) -> Bvh {
+        let mut tris: Vec<[Point3; 3]> =
+            (0..mesh.faces().len()).filter(|&f| mesh.face_area(f) > 0.0).map(|f| mesh.triangle(f)).collect();
+        let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_TRIS + 1);
+        if !tris.is_empty() {
+            let n = tris.len();
+            build(&mut tris, 0, n, &mut nodes);
+        }
+        Bvh { nodes, tris }
+    }
+
+    /// Whether the ray `o + t d`, t > 0, hits a triangle.
+    fn hits(&self, o: &Point3, d: &Vector3) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if !slab(o, &inv, &node.lo, &node.hi) {
+                continue;
+            }
+            if node.count > 0 {
+                let (a, b) = (node.start as usize, (node.start + node.count) as usize);
+                if self.tris[a..b].iter().any(|t| ray_triangle(o, d, t)) {
+                    return true;
+                }
+            } else if top + 2 <= stack.len() {
+                stack[top] = node.start;
+                stack[top + 1] = node.right;
+                top += 2;
+            }
+        }
+        false
+    }
+}
+
+fn build(tris: &mut [[Point3; 3]], offset: usize, n: usize, nodes: &mut Vec<Node>) -> u32 {
+    let (mut lo, mut hi) = (Vector3::repeat(Real::INFINITY), Vector3::repeat(Real::NEG_INFINITY));
+    for t in tris.iter() {
+        for p in t {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+    }
+    let id = nodes.len() as u32;
+    nodes.push(Node { lo, hi, start: offset as u32, count: n as u32, right: 0 });
+    if n > LEAF_TRIS {
+        let e = hi - lo;
+        let axis = if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        };
+        let mid = n / 2;
+        let key = |t: &[Point3; 3]| t[0][axis] + t[1][axis] + t[2][axis];
+        tris.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
+        let (l, r) = tris.split_at_mut(mid);
+        let left = build(l, offset, mid, nodes);
+        let right = build(r, offset + mid, n - mid, nodes);
+        nodes[id as usize] = Node { lo, hi, start: left, count: 0, right };
+    }
+    id
+}
+
+/// Whether the ray (origin `o`, inverse direction `inv`) meets the box at some t ≥ 0.
+impl Bvh {
+    /// The distance to the nearest triangle along the ray `o + t d`, t > 0 (`d` a unit
+    /// vector).
+    fn first_hit(&self, o: &Point3, d: &Vector3) -> Option<Real> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let mut best = Real::INFINITY;
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if !slab(o, &inv, &node.lo, &node.hi) {
+                continue;
+            }
+            if node.count > 0 {
+                let (a, b) = (node.start as usize, (node.start + node.count) as usize);
+                for t in &self.tris[a..b] {
+                    if let Some(h) = ray_triangle_t(o, d, t) {
+                        best = best.min(h);
+                    }
+                }
+            } else if top + 2 <= stack.len() {
+                stack[top] = node.start;
+                stack[top + 1] = node.right;
+                top += 2;
+            }
+        }
+        best.is_finite().then_some(best)
+    }
+}
+
+#[inline(always)]
+fn slab(o: &Point3, inv: &Vector3, lo: &Vector3, hi: &Vector3) -> bool {
+    let (mut t0, mut t1) = (0.0 as Real, Real::INFINITY);
+    for k in 0..3 {
+        let (a, b) = ((lo[k] - o[k]) * inv[k], (hi[k] - o[k]) * inv[k]);
+        let (a, b) = if a < b { (a, b) } else { (b, a) };
+        // NaN (a zero direction component on the slab's plane) leaves the bounds as they are.
+        if a > t0 {
+            t0 = a;
+        }
+        if b < t1 {
+            t1 = b;
+        }
+    }
+    t0 <= t1
+}
+
+/// Möller–Trumbore: whether the ray hits the triangle at t > 0.
+#[inline(always)]
+fn ray_triangle(o: &Point3, d: &Vector3, t: &[Point3; 3]) -> bool {
+    ray_triangle_t(o, d, t).is_some()
+}
+
+/// Möller–Trumbore: the ray parameter of the hit, when t > 0.
+#[inline(always)]
+fn ray_triangle_t(o: &Point3, d: &Vector3, t: &[Point3; 3]) -> Option<Real> {
+    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+    let p = d.cross(&e2);
+    let det = e1.dot(&p);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - t[0];
+    let u = s.dot(&p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(&e1);
+    let v = d.dot(&q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let h = e2.dot(&q) * inv;
+    (h > 0.0).then_some(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wall_thickness_of_a_plate_and_a_block() {
+        let plate = Mesh::cuboid(Vector3::new(0.05, 0.04, 0.001));
+        let s = plate.sample_surface(4000, 1).unwrap();
+        let w = wall_thickness(&plate, s.points(), s.normals()).unwrap();
+        assert!((w - 0.002).abs() < 1e-6, "{w}");
+        // A 40 x 30 x 20 mm block: most of its area lies across its two thinner sizes.
+        let block = Mesh::cuboid(Vector3::new(0.02, 0.015, 0.01));
+        let s = block.sample_surface(4000, 1).unwrap();
+        let w = wall_thickness(&block, s.points(), s.normals()).unwrap();
+        assert!((w - 0.02).abs() < 1e-6 || (w - 0.03).abs() < 1e-6, "{w}");
+    }
+
+    #[test]
+    fn nearest_direction_is_the_closest_lattice_point() {
+        let dirs = Directions::new();
+        for i in 0..500 {
+            let z = -1.0 + 2.0 * (i as Real + 0.3) / 500.0;
+            let phi = i as Real * 2.39996;
+            let r = (1.0 - z * z).sqrt();
+            let d = Vector3::new(r * phi.cos(), r * phi.sin(), z);
+            let k = dirs.nearest(&d);
+            let best = dirs.dirs.iter().map(|x| x.dot(&d)).fold(Real::NEG_INFINITY, Real::max);
+            // Within the grid's cell of the best: under 2°.
+            let (got, want) = (dirs.dirs[k].dot(&d).min(1.0).acos(), best.min(1.0).acos());
+            assert!(got - want < 2f64.to_radians(), "{i}: {:.2}° vs {:.2}°", got.to_degrees(), want.to_degrees());
+        }
+    }
+
+    #[test]
+    fn a_cube_hides_nothing_and_a_channel_hides_its_low_views() {
+        let dirs = Directions::new();
+        let cube = Mesh::cuboid(Vector3::repeat(0.01));
+        // The centre of the top face sees every direction above it.
+        let m = masks(&cube, &[Point3::new(0.0, 0.0, 0.01)], &[Vector3::z()], &dirs);
+        for (k, d) in dirs.dirs.iter().enumerate() {
+            assert_eq!(open(&m[0], k), d.z > 0.0, "{k}");
+        }
+        // A channel: a floor plate and two walls along y. From the middle of the floor, the
+        // walls hide the directions towards them below about 65° of elevation; steep ones and
+        // those along the channel stay open.
+        let at = |x: Real, z: Real| {
+            binpick_core::Pose::from_parts(
+                binpick_core::Translation3::new(x, 0.0, z),
+                binpick_core::UnitQuaternion::identity(),
+            )
+        };
+        let parts = [
+            Mesh::cuboid(Vector3::new(0.05, 0.05, 0.005)),
+            Mesh::cuboid(Vector3::new(0.005, 0.05, 0.03)).transformed(&at(0.03, 0.03)),
+            Mesh::cuboid(Vector3::new(0.005, 0.05, 0.03)).transformed(&at(-0.03, 0.03)),
+        ];
+        let (mut v, mut f) = (Vec::new(), Vec::new());
+        for m in &parts {
+            let base = v.len() as u32;
+            v.extend_from_slice(m.vertices());
+            f.extend(m.faces().iter().map(|t| t.map(|k| k + base)));
+        }
+        let channel = Mesh::new(v, f).unwrap();
+        let m = masks(&channel, &[Point3::new(0.0, 0.0, 0.005)], &[Vector3::z()], &dirs);
+        let mut checked = 0;
+        for (k, d) in dirs.dirs.iter().enumerate() {
+            let elevation = d.z.asin().to_degrees();
+            if d.x.abs() > 0.9 && elevation > 0.0 {
+                assert!(!open(&m[0], k), "{k}: towards a wall at {elevation:.0}°");
+                checked += 1;
+            }
+            if d.z > 0.95 || (d.y.abs() > 0.9 && elevation > 1.0) {
+                assert!(open(&m[0], k), "{k}: at {elevation:.0}° along {d:?}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 20, "{checked}");
+    }
+}
