@@ -66,6 +66,13 @@ impl BinModel {
         Ok(())
     }
 
+    /// The bin for locating `model`: the margin at most half the part's wall thickness, so
+    /// that a thin part lying flat (a washer, a snap ring, a sheet-metal bracket) is not
+    /// taken for the floor.
+    pub fn for_part(&self, model: &crate::Model) -> BinModel {
+        BinModel { margin: self.margin.min(model.wall() / 2.0), ..*self }
+    }
+
     /// Whether a camera-frame point belongs to the bin (floor, walls) or lies outside it.
     #[inline]
     pub fn is_background(&self, t_bin_cam: &Pose, p: &Point3) -> bool {
@@ -75,6 +82,17 @@ impl BinModel {
             || b.x.abs() > self.length / 2.0 + grow - self.margin
             || b.y.abs() > self.width / 2.0 + grow - self.margin
     }
+}
+
+/// A plane found in a scan.
+#[derive(Debug, Clone, Copy)]
+struct Plane {
+    /// Unit normal, towards the sensor.
+    normal: Vector3,
+    /// `n·p + offset = 0` on the plane.
+    offset: Real,
+    /// Its reach along its longest direction (√12 σ), metres.
+    extent: Real,
 }
 
 /// A scan prepared for matching (see the module docs).
@@ -94,8 +112,9 @@ pub struct Scan {
 }
 
 fn check_spacing(spacing: Real) -> Result<()> {
-    if !(spacing.is_finite() && (1e-4..=0.1).contains(&spacing)) {
-        return Err(LocateError::param("spacing", spacing, "must be in [0.1 mm, 10 cm]"));
+    // The sample spacings of parts from 1 mm to 3 m across (crate::model::PART_SIZE).
+    if !(spacing.is_finite() && (1e-5..=0.5).contains(&spacing)) {
+        return Err(LocateError::param("spacing", spacing, "must be in [10 µm, 50 cm]"));
     }
     Ok(())
 }
@@ -196,6 +215,39 @@ impl Scan {
     /// refit on its inliers, then every point within `tolerance` of it leaves the matching set.
     /// Returns the plane's unit normal and offset (`n·p + d = 0`) when one was removed.
     pub fn remove_dominant_plane(&mut self, tolerance: Real, min_fraction: Real, seed: u64) -> Option<(Vector3, Real)> {
+        let plane = self.dominant_plane(tolerance, min_fraction, seed)?;
+        self.remove_plane(&plane, tolerance);
+        Some((plane.normal, plane.offset))
+    }
+
+    /// Moves the scan's support surface — the floor or table the parts lie on — to the
+    /// background, when it is one: the largest plane ([`Scan::remove_dominant_plane`]'s
+    /// search, at least a tenth of the points within the tolerance) that reaches wider than
+    /// 1.5 part diameters (no face of the part is that large) and has next to nothing behind
+    /// it (at most 2 % of the points lie farther from the sensor than the plane: seen from
+    /// the sensor, a support hides what is under it, whereas the tops of a layer of parts
+    /// show the floor between them). The tolerance is a third of the sample spacing, at
+    /// least 2 mm, or three times the sensor noise measured on the plane where that is more.
+    /// Returns the plane when one was removed.
+    pub fn remove_support_plane(&mut self, diameter: Real, seed: u64) -> Option<(Vector3, Real)> {
+        let mut tol = (self.spacing / 3.0).max(0.002);
+        let mut plane = self.dominant_plane(tol, 0.1, seed)?;
+        let noise = self.noise_about(&plane, 3.0 * tol);
+        if 3.0 * noise > tol {
+            tol = 3.0 * noise;
+            plane = self.dominant_plane(tol, 0.1, seed)?;
+        }
+        let behind = self.points.iter().filter(|p| plane.normal.dot(&p.coords) + plane.offset < -tol).count();
+        if plane.extent < 1.5 * diameter || behind as Real > 0.02 * self.points.len() as Real {
+            return None;
+        }
+        self.remove_plane(&plane, tol);
+        Some((plane.normal, plane.offset))
+    }
+
+    /// The largest plane of the thinned points (see [`Scan::remove_dominant_plane`]), its
+    /// normal turned towards the sensor; `None` when it holds fewer than `min_fraction`.
+    fn dominant_plane(&self, tolerance: Real, min_fraction: Real, seed: u64) -> Option<Plane> {
         use rand::{RngExt, SeedableRng};
         let n = self.points.len();
         if n < 30 || !(tolerance > 0.0) {
@@ -228,19 +280,51 @@ impl Scan {
             let e = p.coords - c;
             cov += e * e.transpose();
         }
+        cov /= inl.len() as Real;
         let eig = cov.symmetric_eigen();
         let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
-        let nrm: Vector3 = eig.eigenvectors.column(imin).into();
-        let d = -nrm.dot(&c);
+        let mut nrm: Vector3 = eig.eigenvectors.column(imin).into();
+        // Towards the sensor at the origin.
+        if nrm.dot(&c) > 0.0 {
+            nrm = -nrm;
+        }
+        let largest = eig.eigenvalues.iter().copied().fold(0.0, Real::max);
+        Some(Plane {
+            normal: nrm,
+            offset: -nrm.dot(&c),
+            // A uniformly covered strip of length L has σ = L / √12 along it.
+            extent: (12.0 * largest).sqrt(),
+        })
+    }
+
+    /// The sensor noise seen on a plane: 1.4826 × the median distance from it of the dense
+    /// points (every 7th) within `window` (the robust σ of a Gaussian).
+    fn noise_about(&self, plane: &Plane, window: Real) -> Real {
+        let mut d: Vec<Real> = self
+            .dense
+            .iter()
+            .step_by(7)
+            .map(|p| (plane.normal.dot(&p.coords) + plane.offset).abs())
+            .filter(|&d| d <= window)
+            .collect();
+        if d.is_empty() {
+            return 0.0;
+        }
+        let mid = d.len() / 2;
+        let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+        1.4826 * *m
+    }
+
+    fn remove_plane(&mut self, plane: &Plane, tolerance: Real) {
+        let (nrm, d) = (plane.normal, plane.offset);
         let on = |p: &Point3| (nrm.dot(&p.coords) + d).abs() <= tolerance;
         let (bg, dense): (Vec<Point3>, Vec<Point3>) = self.dense.iter().partition(|p| on(p));
         self.background.extend(bg);
         self.dense = dense;
         self.edge_points.retain(|p| !on(p));
-        let keep: Vec<usize> = (0..n).filter(|&i| !on(&self.points[i])).collect();
+        let keep: Vec<usize> = (0..self.points.len()).filter(|&i| !on(&self.points[i])).collect();
         self.points = keep.iter().map(|&i| self.points[i]).collect();
         self.normals = keep.iter().map(|&i| self.normals[i]).collect();
-        Some((nrm, d))
     }
 
     /// The depth-edge points (tripole mode's data), camera frame.

@@ -11,7 +11,9 @@
 //! quality forecast: model points are visited in a fixed random order, and at 1/16, 1/8, 1/4
 //! and 1/2 of them the hypothesis is abandoned when even an optimistic extrapolation of its
 //! hits so far (binomial upper bound) cannot beat the best hypothesis found near the same
-//! place. Each place (cell of half a diameter holding the hypothesis' centre) keeps its best.
+//! place. Each place (a cell holding the hypothesis' centre, twice the place radius wide: a
+//! third of the diameter, but at most half the part's wall, so that slender parts side by
+//! side are different places) keeps its best.
 //!
 //! The places' best hypotheses are then taken best first. The candidates near one place
 //! (up to [`LocateOptions::cluster`], other orientations there: a part turned over shows much
@@ -23,9 +25,10 @@
 //! yet explained, checked for free space (too many of its visible points in front of the
 //! measured surface mean the sensor would have seen it, so it is not there) and for edges
 //! (its occluding contour must lie on depth edges: the paper's edge check, which rejects a
-//! part's face laid onto a larger surface), compared with the accepted poses (centres closer
-//! than a third of the diameter are the same part, which also folds the poses of a symmetric
-//! part into one), and accepted when it explains enough. The scan points it explains leave
+//! part's face laid onto a larger surface), compared with the accepted poses (two poses are
+//! the same part when the part's samples under one lie within a tenth of the diameter — or
+//! the wall thickness, where less — of its surface under the other, on average: ADD-S, which
+//! also folds the poses of a symmetric part into one), and accepted when it explains enough. The scan points it explains leave
 //! the matching set and the contact grid. A place that failed is not refined again unless a
 //! clearly better hypothesis turns up there; a round ends after
 //! [`LocateOptions::max_misses`] failures in a row, and the next round searches what is left,
@@ -203,6 +206,16 @@ pub struct Located {
     pub edge_support: Real,
 }
 
+impl Located {
+    /// How much evidence the pose has: its contacts, times the share of its visible surface
+    /// in contact, times the share of its outline on depth edges. The top pose is the one a
+    /// robot picks first: a pose that many points support but that explains its own surface
+    /// or outline only in part (one straddling two neighbours) ranks below a complete one.
+    pub fn confidence(&self) -> Real {
+        self.inliers as Real * self.score * self.edge_support
+    }
+}
+
 /// Why refined candidates were not accepted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Rejections {
@@ -238,7 +251,7 @@ pub struct LocateTimings {
 /// The result of [`locate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocateReport {
-    /// The parts, most inliers first.
+    /// The parts, the most certain first ([`Located::confidence`]).
     pub poses: Vec<Located>,
     /// Hypotheses generated.
     pub hypotheses: u64,
@@ -330,6 +343,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
     report.timings.setup = start.elapsed();
 
     let mut tabu: Vec<(Point3, u32)> = Vec::new();
+    let place = place_radius(model);
     for round in 0..o.rounds {
         if report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
             break;
@@ -389,22 +403,19 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             }
             let near = |c: &Point3, r: Real| report.poses.iter().any(|l| (l.pose * model.centre - c).norm() < r);
             let cluster: Vec<usize> = (c0..cands.len())
-                .filter(|&k| !consumed[k] && (centres[k] - centres[c0]).norm() < model.diameter / 3.0)
+                .filter(|&k| !consumed[k] && (centres[k] - centres[c0]).norm() < place)
                 .take(o.cluster)
                 .collect();
             for &k in &cluster {
                 consumed[k] = true;
             }
-            if near(&centres[c0], model.diameter / 3.0) {
+            if near(&centres[c0], place) {
                 continue;
             }
             // A place that was refined and rejected is not refined again unless a clearly
             // better hypothesis turns up there (the data only lose points between rounds).
             let raw = cands[c0].1.contacts;
-            if tabu
-                .iter()
-                .any(|(c, n)| (c - centres[c0]).norm() < model.diameter / 3.0 && raw as Real <= 1.1 * *n as Real)
-            {
+            if tabu.iter().any(|(c, n)| (c - centres[c0]).norm() < place && raw as Real <= 1.1 * *n as Real) {
                 continue;
             }
             let ti = Instant::now();
@@ -422,7 +433,7 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 continue;
             };
             let best = env.try_turned(best);
-            if near(&(best.pose * model.centre), model.diameter / 3.0) {
+            if report.poses.iter().any(|l| same_part(model, &l.pose, &best.pose)) {
                 report.rejected.duplicate += 1;
                 continue;
             }
@@ -477,9 +488,100 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             break;
         }
     }
-    report.poses.sort_by_key(|l| std::cmp::Reverse(l.inliers));
+    // The most certain first (stable: ties keep the order of acceptance).
+    report.poses.sort_by(|a, b| b.confidence().total_cmp(&a.confidence()));
     report.timings.total = start.elapsed();
     Ok(report)
+}
+
+/// What the verification makes of a given pose ([`check_pose`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseCheck {
+    /// The pose after refinement (ICP and the edge alignment), `T_cam_part`.
+    pub refined: Pose,
+    /// Model points in contact with the scan, before and after refinement.
+    pub contacts: (u32, u32),
+    /// Model points facing the sensor and not hidden by the part itself, after refinement.
+    pub visible: u32,
+    /// Visible points in front of the measured surface, after refinement.
+    pub violations: u32,
+    /// Share of the visible outline on depth edges, after refinement.
+    pub edge_support: Real,
+    /// Whether the refined pose passes the acceptance bounds of `o`.
+    pub accepted: bool,
+}
+
+/// Refines and verifies one pose as [`locate`] would a hypothesis at it, against the whole
+/// scan: for finding out why a part that is there was not returned (its true pose fails a
+/// bound) or why a returned pose was accepted.
+///
+/// # Errors
+/// Bad options.
+pub fn check_pose(model: &Model, scan: &Scan, pose: &Pose, o: &LocateOptions) -> Result<PoseCheck> {
+    o.validate()?;
+    let cell = (o.contact * model.spacing).max(1.5 * scan.dense_spacing);
+    let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
+    for p in &scan.dense {
+        occ.set(p);
+    }
+    let tree = tree_of(&scan.points);
+    let min_contacts = ((o.min_inliers * model.points.len() as Real).ceil() as u32).max(3);
+    let env = RefineEnv { model, scan, occ: &occ, tree: &tree, o, min_contacts };
+    let before = full_score(model, &occ, pose).0;
+    let r = env.refine_from(pose);
+    Ok(match r {
+        Some(r) => PoseCheck {
+            refined: r.pose,
+            contacts: (before, r.contacts),
+            visible: r.visible,
+            violations: r.violations,
+            edge_support: r.edge_support,
+            accepted: r.contacts >= min_contacts
+                && r.contacts as Real >= o.min_quality * r.visible as Real
+                && r.violations as Real <= o.max_violation * r.visible as Real
+                && r.edge_support >= o.min_edge_support,
+        },
+        None => PoseCheck {
+            refined: *pose,
+            contacts: (before, 0),
+            visible: 0,
+            violations: 0,
+            edge_support: 0.0,
+            accepted: false,
+        },
+    })
+}
+
+/// Candidates whose centres lie closer than this are at one place (one part, other
+/// orientations): a third of the diameter, but no more than half the part's wall (two
+/// spacings at least), so that slender or flat parts lying side by side or stacked — screws,
+/// keys, plates — are different places.
+fn place_radius(model: &Model) -> Real {
+    (model.diameter / 3.0).min((model.wall / 2.0).max(2.0 * model.spacing))
+}
+
+/// Whether two poses put the part in the same space: the mean distance from 32 of its samples
+/// under `a` to the nearest sample under `b` (ADD-S, so a symmetric part's poses that differ
+/// by a symmetry are one part) is below a tenth of the diameter, or the wall thickness where
+/// that is less (two spacings at least): two distinct parts cannot overlap by more.
+fn same_part(model: &Model, a: &Pose, b: &Pose) -> bool {
+    if ((a * model.centre) - (b * model.centre)).norm() > model.diameter {
+        return false;
+    }
+    let tol = (0.1 * model.diameter).min(model.wall).max(2.0 * model.spacing);
+    let to_b = b.inverse() * a;
+    let n = model.half_points.len().min(32);
+    if n == 0 {
+        return false;
+    }
+    let sum: Real = model.half_points[..n]
+        .iter()
+        .map(|p| {
+            let q = to_b * p;
+            model.tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance.sqrt()
+        })
+        .sum();
+    sum / (n as Real) < tol
 }
 
 /// A refined candidate.
@@ -571,7 +673,10 @@ impl RefineEnv<'_> {
                 pose = r2.pose;
                 rms = r2.rms;
                 let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, &pose);
-                edge_support = crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1;
+                // No outline in this view (a part without edges): nothing to check.
+                if !creases.is_empty() {
+                    edge_support = crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1;
+                }
             }
             violations_n = violations(model, depth, camera, &pose, 1.5 * spacing);
         }
@@ -670,7 +775,8 @@ struct Places {
 
 impl Places {
     fn new(model: &Model) -> Self {
-        Self { best: CellMap::default(), inv: 2.0 / model.diameter, hypotheses: 0, full: 0 }
+        // Cells of twice the place radius: one best hypothesis per part and orientation.
+        Self { best: CellMap::default(), inv: 0.5 / place_radius(model), hypotheses: 0, full: 0 }
     }
 
     /// Scores a hypothesis with the forecast against the best at its place, keeping it if it
@@ -790,9 +896,10 @@ fn depth_align(
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
     let mut dz: Vec<Real> = Vec::new();
-    for (p, n) in model.points.iter().zip(&model.normals) {
+    let (_, view) = model.view_of(pose);
+    for (i, (p, n)) in model.points.iter().zip(&model.normals).enumerate() {
         let q = r * p.coords + t;
-        if !faces(&(r * n), &-q) {
+        if !faces(&(r * n), &-q) || !model.unhidden(i, view) {
             continue;
         }
         let Some(px) = camera.project(&Point3::from(q)) else { continue };
@@ -835,7 +942,7 @@ fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
     // The sensor (camera origin) in the part frame.
-    let cam = -(r.transpose() * t);
+    let (cam, view) = model.view_of(pose);
     let mut hits = 0u32;
     let mut next_check = n / 16;
     for (k, &i) in ctx.order.iter().enumerate() {
@@ -849,7 +956,7 @@ fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
         }
         let i = i as usize;
         let p = model.points[i];
-        if !faces(&model.normals[i], &(cam - p.coords)) {
+        if !faces(&model.normals[i], &(cam - p.coords)) || !model.unhidden(i, view) {
             continue;
         }
         if ctx.occ.get(&Point3::from(r * p.coords + t)) {
@@ -863,10 +970,10 @@ fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
 pub(crate) fn full_score(model: &Model, occ: &Occupancy, pose: &Pose) -> (u32, u32) {
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
-    let cam = -(r.transpose() * t);
+    let (cam, view) = model.view_of(pose);
     let (mut hits, mut vis) = (0, 0);
-    for (p, n) in model.points.iter().zip(&model.normals) {
-        if !faces(n, &(cam - p.coords)) {
+    for (i, (p, n)) in model.points.iter().zip(&model.normals).enumerate() {
+        if !faces(n, &(cam - p.coords)) || !model.unhidden(i, view) {
             continue;
         }
         vis += 1;
@@ -888,9 +995,10 @@ fn violations(
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
     let mut v = 0;
-    for (p, n) in model.points.iter().zip(&model.normals) {
+    let (_, view) = model.view_of(pose);
+    for (i, (p, n)) in model.points.iter().zip(&model.normals).enumerate() {
         let q = r * p.coords + t;
-        if !faces(&(r * n), &-q) {
+        if !faces(&(r * n), &-q) || !model.unhidden(i, view) {
             continue;
         }
         let Some(px) = camera.project(&Point3::from(q)) else { continue };
