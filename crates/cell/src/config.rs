@@ -206,6 +206,10 @@ pub struct PartConfig {
     /// Bin parts: the mesh path, or `builtin:gear`.
     #[serde(default)]
     pub mesh: Option<String>,
+    /// Bin parts: metres per unit of the mesh file (0.001 for a mesh in millimetres);
+    /// 1 by default.
+    #[serde(default)]
+    pub mesh_unit: Option<f64>,
     /// Bin parts: key grasp frames (`*.grasps.toml`).
     #[serde(default)]
     pub grasps: Option<PathBuf>,

@@ -193,12 +193,10 @@ fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
     let mesh = match mesh_name.strip_prefix("builtin:") {
         Some("gear") => binpick_sim::shapes::gear(&Default::default()).map_err(|e| bad(&e))?,
         Some(other) => return Err(bad(&format!("no built-in mesh `{other}` (there is `gear`)"))),
-        None => binpick_io::mesh::read_mesh(Path::new(mesh_name)).map_err(|e| bad(&e))?,
+        None => {
+            binpick_io::mesh::read_mesh_scaled(Path::new(mesh_name), p.mesh_unit.unwrap_or(1.0)).map_err(|e| bad(&e))?
+        }
     };
-    let size = mesh.diameter();
-    if !(size > 1e-3 && size < 2.0) {
-        return Err(bad(&format!("the mesh is {size:.4} m across; binpick expects metres")));
-    }
     let model = Model::build(&mesh, &ModelOptions::default()).map_err(|e| bad(&e))?;
     let file: GraspsFile = binpick_io::config::read_toml(grasps).map_err(|e| bad(&e))?;
     let kgfs = grippers
@@ -226,9 +224,13 @@ pub fn perceive(
 ) -> Result<Perception> {
     let fail = |stage: &str, e: &dyn std::fmt::Display| CellError::Pipeline(format!("{}: {stage}: {e}", scan.name));
     let t0 = Instant::now();
-    let prepared =
-        Scan::from_depth(&scan.depth, &scan.camera, scan.bin.as_ref().map(|b| &b.model), part.model.spacing())
-            .map_err(|e| fail("scan", &e))?;
+    let prepared = Scan::from_depth(
+        &scan.depth,
+        &scan.camera,
+        scan.bin.as_ref().map(|b| b.model.for_part(&part.model)).as_ref(),
+        part.model.spacing(),
+    )
+    .map_err(|e| fail("scan", &e))?;
     let scan_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
     let found = locate(&part.model, &prepared, &LocateOptions { max_parts, seed, ..Default::default() })

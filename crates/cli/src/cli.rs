@@ -313,10 +313,14 @@ pub struct LocateArgs {
     /// The calibrated bin (bin.toml): its points leave the matching set.
     #[arg(long, value_name = "bin.toml")]
     pub bin: Option<PathBuf>,
-    /// Without a calibrated bin: move the largest plane (floor, table) out of the matching
-    /// set when it holds at least a fifth of the points.
-    #[arg(long)]
+    /// Move the largest plane out of the matching set whenever it holds at least a fifth of
+    /// the points, even where it does not look like a support (without --bin, a floor or
+    /// table the parts lie on is removed anyway).
+    #[arg(long, conflicts_with = "keep_plane")]
     pub remove_plane: bool,
+    /// Keep every plane: no floor or table is removed without --bin.
+    #[arg(long)]
+    pub keep_plane: bool,
     /// Metres per unit of the mesh file.
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,
@@ -537,9 +541,38 @@ pub struct SimBinArgs {
     /// The part is metallic: the sensor loses some returns on it.
     #[arg(long)]
     pub metallic: bool,
+    /// Drop the parts from a heap over the bin's centre, so that they lie in several
+    /// layers, tilted, touching and partly hidden (default: spread over the floor).
+    #[arg(long)]
+    pub pile: bool,
+    /// The bin's inner length, width and wall height, metres (default 0.6,0.4,0.25).
+    #[arg(long, value_name = "L,W,H", value_parser = parse_bin_size, conflicts_with = "bin")]
+    pub bin_size: Option<[f64; 3]>,
+    /// Take the bin's sizes and wall slope from a bin.toml.
+    #[arg(long, value_name = "bin.toml")]
+    pub bin: Option<PathBuf>,
+    /// Height of the depth camera above the bin floor, metres (default 1.1).
+    #[arg(long, value_name = "METRES")]
+    pub camera_height: Option<f64>,
+    /// Multiply the sensor's depth noise by this (2 for a noisier sensor).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    pub noise_scale: f64,
     /// Output folder (created if needed).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+}
+
+/// `L,W,H` in metres, each finite and > 0.
+fn parse_bin_size(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("`{t}` is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [l, w, h] if v.iter().all(|x| x.is_finite() && *x > 0.0 && *x <= 10.0) => Ok([l, w, h]),
+        [_, _, _] => Err("each size must be a number in (0, 10] metres".into()),
+        _ => Err(format!("three sizes L,W,H are needed, got {}", v.len())),
+    }
 }
 
 /// Arguments of `binpick info`.

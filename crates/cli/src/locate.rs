@@ -32,13 +32,8 @@ fn is_cache(path: &Path) -> bool {
 
 fn read_part(path: &Path, unit: f64) -> anyhow::Result<binpick_core::Mesh> {
     let mesh = binpick_io::mesh::read_mesh_scaled(path, unit).map_err(bad_input)?;
-    let size = mesh.diameter();
-    if !(size > 1e-3 && size < 2.0) {
-        return Err(bad_input(anyhow::anyhow!(
-            "{}: the part is {size:.4} m across; binpick expects metres (use --mesh-unit 0.001 for millimetres)",
-            path.display()
-        )));
-    }
+    binpick_locate::check_part_size(mesh.diameter())
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     Ok(mesh)
 }
 
@@ -56,11 +51,13 @@ pub fn run_model_build(a: &ModelBuildArgs) -> anyhow::Result<()> {
     let bytes = model.to_bytes();
     binpick_io::write::write_bytes(&out, &bytes).with_context(|| format!("writing {}", out.display()))?;
     emit(&format!(
-        "{}: {} samples {:.2} mm apart, {} dipoles; built in {:.0} ms; wrote {} ({:.1} MB)\n",
+        "{}: {} samples {:.2} mm apart, {} dipoles, {} crease samples, {} tripoles; built in {:.0} ms; wrote {} ({:.1} MB)\n",
         a.mesh.display(),
         model.points().len(),
         model.spacing() * 1e3,
         model.pair_count(),
+        model.crease_count(),
+        model.tripole_count(),
         took.as_secs_f64() * 1e3,
         out.display(),
         bytes.len() as f64 / 1e6
@@ -146,7 +143,7 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
     let model = load_model(&a.model, a.mesh_unit)?;
     let t_model = t0.elapsed();
     let bin = match &a.bin {
-        Some(p) => Some(binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?.model),
+        Some(p) => Some(binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?.model.for_part(&model)),
         None => None,
     };
     let t1 = Instant::now();
@@ -157,6 +154,10 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
         if loaded.scan.remove_dominant_plane(tol, 0.2, a.seed).is_none() {
             eprintln!("binpick: note: --remove-plane found no plane holding a fifth of the points");
         }
+    } else if bin.is_none() && !a.keep_plane {
+        // The floor or table the parts lie on: a plane wider than the part with nothing
+        // behind it. Its faces would otherwise draw the search (a part's face laid onto it).
+        loaded.scan.remove_support_plane(model.diameter(), a.seed);
     }
     let t_scan = t1.elapsed();
     let mode = match a.mode {

@@ -110,10 +110,33 @@ pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
         (mesh, PartCollider::Hull)
     };
     let size = mesh.diameter();
-    if !(size > 1e-3 && size < 1.0) {
+    binpick_locate::check_part_size(size).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", a.part)))?;
+    let mut bin = binpick_sim::shapes::BinParams::default();
+    if let Some([l, w, h]) = a.bin_size {
+        (bin.length, bin.width, bin.height) = (l, w, h);
+    }
+    if let Some(path) = &a.bin {
+        let (b, _) = binpick_io::config::read_bin(path).map_err(bad_input)?;
+        (bin.length, bin.width, bin.height, bin.wall_slope) = (b.length, b.width, b.height, b.wall_slope);
+        bin.wall_thickness = b.wall_thickness;
+    }
+    if size > bin.length.min(bin.width) {
         return Err(bad_input(anyhow::anyhow!(
-            "{}: the part is {size:.4} m across; binpick expects metres (use --mesh-unit 0.001 for millimetres)",
-            a.part
+            "{}: the part ({:.0} mm across) does not fit the bin's floor ({:.0} x {:.0} mm)",
+            a.part,
+            size * 1e3,
+            bin.length * 1e3,
+            bin.width * 1e3
+        )));
+    }
+    if !(a.noise_scale.is_finite() && (0.0..=20.0).contains(&a.noise_scale)) {
+        return Err(bad_input(anyhow::anyhow!("--noise-scale {}: must be in [0, 20]", a.noise_scale)));
+    }
+    let camera_height = a.camera_height.unwrap_or(1.1);
+    if !(camera_height.is_finite() && camera_height > bin.height && camera_height <= 10.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--camera-height {camera_height}: must be above the bin's walls ({} m) and at most 10 m",
+            bin.height
         )));
     }
     let bar = progress(a.scenes, "sim bin");
@@ -122,6 +145,10 @@ pub fn run_bin(a: &SimBinArgs) -> anyhow::Result<()> {
         let mut o = BinSceneOptions::new(mesh.clone(), a.count, a.seed.wrapping_add(i as u64));
         o.metallic = a.metallic;
         o.collider = collider;
+        o.pile = a.pile;
+        o.bin = bin;
+        o.camera_height = camera_height;
+        o.sensor.noise_sigma_1m *= a.noise_scale;
         let scene = make_bin_scene(&o).map_err(classify)?;
         let dir = scene_dir(&a.out, a.scenes, i);
         let unit = if o.sensor.depth_unit_m > 0.0 { o.sensor.depth_unit_m } else { 0.0001 };

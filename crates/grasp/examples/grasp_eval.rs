@@ -51,7 +51,8 @@ fn main() {
             margin: 0.004,
             t_cam_bin,
         };
-        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap();
+        let scan =
+            Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing()).unwrap();
         let found = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
         let parts: Vec<Pose> = found.poses.iter().map(|l| l.pose).collect();
         located += parts.len();

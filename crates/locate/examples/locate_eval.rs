@@ -1,8 +1,12 @@
-//! Localisation figures on simulated bins of gears: top-1 correctness, recall of instances at
-//! least half visible, precision, translation error, times.
+//! Localisation figures on simulated bins: top-1 correctness, recall of instances at least
+//! half visible, precision, translation error, times.
 //!
 //! `cargo run --release -p binpick-locate --example locate_eval -- SCENES COUNT [SEED]`
-//! (environment: `DIPOLES`, `PER_CELL`, `MIN_INLIERS`, `MIN_QUALITY`, `VERBOSE`).
+//! (environment: `MESH` — any STL/OBJ/PLY, binpick's gear by default — with `MESH_UNIT`
+//! (metres per file unit, 0.001 for the corpus in `samples/corpus`); `PILE` (parts dropped
+//! from a heap, in a bin sized to the part: 8 diameters long, at least 30 cm, seen from at
+//! least 0.7 m); `NOISE` (sensor noise factor); `DIPOLES`, `PER_CELL`, `MIN_INLIERS`,
+//! `MIN_QUALITY`, `VERBOSE`).
 
 use std::time::Instant;
 
@@ -22,15 +26,20 @@ fn main() {
     let count: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(13);
     let seed0: u64 = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(100);
     let verbose = std::env::var("VERBOSE").is_ok();
-    let mesh = gear(&GearParams::default()).expect("gear");
+    let mesh = match std::env::var("MESH") {
+        Ok(path) => binpick_io::mesh::read_mesh_scaled(std::path::Path::new(&path), env("MESH_UNIT").unwrap_or(1.0))
+            .expect("mesh"),
+        Err(_) => gear(&GearParams::default()).expect("gear"),
+    };
     let t = Instant::now();
     let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
     println!(
-        "model: {} samples, {} pairs, {} tripoles, spacing {:.2} mm, built in {:.0} ms",
+        "model: {} samples, {} pairs, {} tripoles, spacing {:.2} mm, wall {:.2} mm, built in {:.0} ms",
         model.points().len(),
         model.pair_count(),
         model.tripole_count(),
         model.spacing() * 1e3,
+        model.wall() * 1e3,
         t.elapsed().as_secs_f64() * 1e3
     );
     let mut o = LocateOptions::default();
@@ -59,9 +68,16 @@ fn main() {
         let seed = seed0 + s as u64;
         let mut so = BinSceneOptions::new(mesh.clone(), count, seed);
         if std::env::var("PILE").is_ok() {
-            // A bin half the size in each direction: the parts pile up.
-            so.bin.length = 0.3;
-            so.bin.width = 0.2;
+            // A heap in a bin sized to the part, the camera high enough to see all of it.
+            let d = mesh.diameter();
+            so.pile = true;
+            so.bin.length = (8.0 * d).max(0.3);
+            so.bin.width = so.bin.length * 2.0 / 3.0;
+            so.bin.height = (3.0 * d).clamp(0.1, 0.25);
+            so.camera_height = (so.bin.height + 1.1 * so.bin.length).max(0.7);
+        }
+        if let Some(k) = env::<Real>("NOISE") {
+            so.sensor.noise_sigma_1m *= k;
         }
         if let Ok(v) = std::env::var("SENSOR") {
             // Experiments: `ideal`, `nomix` (no mixed pixels), `nonoise`.
@@ -84,7 +100,8 @@ fn main() {
             t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
         };
         let t0 = Instant::now();
-        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
+        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
+            .expect("scan");
         let prep = t0.elapsed();
         o.seed = seed;
         let r = locate(&model, &scan, &o).expect("locate");
@@ -165,6 +182,17 @@ fn main() {
             for (k, inst) in scene.truth.instances.iter().enumerate() {
                 if inst.visible_fraction >= 0.5 && !m.matched.contains(&Some(k)) {
                     let c = truth[k] * model.centre();
+                    let ch = binpick_locate::check_pose(&model, &scan, &truth[k], &o).expect("check");
+                    println!(
+                        "   its true pose: contacts {} -> {} of {} visible, violations {}, edges {:.2}, accepted {}, moved {:.1} mm",
+                        ch.contacts.0,
+                        ch.contacts.1,
+                        ch.visible,
+                        ch.violations,
+                        ch.edge_support,
+                        ch.accepted,
+                        (ch.refined.translation.vector - truth[k].translation.vector).norm() * 1e3
+                    );
                     println!(
                         "   missed instance {k}: visible {:.2} ({} px) at ({:.0}, {:.0}, {:.0}) mm, axis tilt {:.0}°",
                         inst.visible_fraction,
@@ -208,7 +236,7 @@ fn main() {
     );
     let mean_t = terr.iter().sum::<Real>() / terr.len().max(1) as Real;
     println!(
-        "\n{scenes} scenes x {count} gears: top-1 {top1}/{scenes} ({:.1} %), found {found}/{eligible} of >=50 % visible ({:.1} %), wrong {wrong}/{returned} returned ({:.1} %)",
+        "\n{scenes} scenes x {count} parts: top-1 {top1}/{scenes} ({:.1} %), found {found}/{eligible} of >=50 % visible ({:.1} %), wrong {wrong}/{returned} returned ({:.1} %)",
         100.0 * top1 as Real / scenes as Real,
         100.0 * found as Real / eligible.max(1) as Real,
         100.0 * wrong as Real / returned.max(1) as Real

@@ -89,7 +89,13 @@ impl BinWorld {
         let settled = settle_in_bin(
             &options.part,
             &options.bin,
-            &DropOptions { count: options.count, seed: options.seed, collider: options.collider, ..Default::default() },
+            &DropOptions {
+                count: options.count,
+                seed: options.seed,
+                collider: options.collider,
+                heap: options.pile,
+                ..Default::default()
+            },
         )?;
         let part = &options.part;
         let tri =

@@ -35,6 +35,10 @@ pub struct DropOptions {
     pub friction: Real,
     /// The parts' collision shape.
     pub collider: PartCollider,
+    /// Drop the parts from a heap over the bin's centre (a column about twice as wide as
+    /// the part for every 8 parts), so that they lie in several layers, tilted, touching and
+    /// partly hidden; otherwise from a grid over the whole floor.
+    pub heap: bool,
 }
 
 /// The collision shape of a part.
@@ -57,7 +61,15 @@ pub enum PartCollider {
 
 impl Default for DropOptions {
     fn default() -> Self {
-        Self { count: 10, seed: 0, max_time: 10.0, dt: 1.0 / 240.0, friction: 0.5, collider: PartCollider::Hull }
+        Self {
+            count: 10,
+            seed: 0,
+            max_time: 10.0,
+            dt: 1.0 / 240.0,
+            friction: 0.5,
+            collider: PartCollider::Hull,
+            heap: false,
+        }
     }
 }
 
@@ -143,8 +155,14 @@ pub fn settle_in_bin(part: &Mesh, bin: &BinParams, options: &DropOptions) -> Res
     // Start poses: a jittered grid over the floor, layer above layer.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed);
     let cell = size * 1.05;
-    let nx = ((bin.length - size * 0.5) / cell).floor().max(1.0) as usize;
-    let ny = ((bin.width - size * 0.5) / cell).floor().max(1.0) as usize;
+    let mut nx = ((bin.length - size * 0.5) / cell).floor().max(1.0) as usize;
+    let mut ny = ((bin.width - size * 0.5) / cell).floor().max(1.0) as usize;
+    if options.heap {
+        // About eight parts a layer in a column over the centre: they tumble off each other.
+        let side = ((options.count as Real / 8.0).sqrt().ceil() as usize + 1).max(2);
+        nx = nx.min(side);
+        ny = ny.min(side);
+    }
     let mut starts = Vec::with_capacity(options.count);
     for k in 0..options.count {
         let layer = k / (nx * ny);

@@ -54,6 +54,9 @@ pub struct BinSceneOptions {
     pub sensor: DepthSensorModel,
     /// The parts' collision shape in the physics.
     pub collider: PartCollider,
+    /// Drop the parts from a heap over the bin's centre (several layers) instead of a grid
+    /// over the whole floor ([`crate::physics::DropOptions::heap`]).
+    pub pile: bool,
 }
 
 impl BinSceneOptions {
@@ -69,6 +72,7 @@ impl BinSceneOptions {
             camera_height: 1.1,
             sensor: DepthSensorModel::default(),
             collider: PartCollider::Hull,
+            pile: false,
         }
     }
 }
