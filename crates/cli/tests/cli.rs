@@ -383,25 +383,132 @@ fn locate_rejects_bad_models_scans_and_bins_with_exit_two() {
 
 #[test]
 fn locate_finds_the_sample_box_on_its_floor() {
+    // The README's command as written: the floor is found and set aside without a flag; the
+    // cloud (every 4th pixel) gives the same box.
     let s = samples();
+    for (scan, camera, tol) in [("scan/depth.png", true, 0.002), ("scan/cloud.ply", false, 0.006)] {
+        let mut cmd = binpick();
+        cmd.args(["locate", "--json", "--model"]).arg(s.join("part.stl")).arg("--scan").arg(s.join(scan));
+        if camera {
+            cmd.arg("--camera").arg(s.join("scan/camera.json"));
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let poses = v["poses"].as_array().unwrap();
+        assert_eq!(poses.len(), 1, "{scan}");
+        // truth.json: the box's centre at (20, 8.55, 926.5) mm.
+        let m = poses[0]["pose"].as_array().unwrap();
+        let t: Vec<f64> = (0..3).map(|r| m[r][3].as_f64().unwrap()).collect();
+        let e = ((t[0] - 0.02).powi(2) + (t[1] - 0.00855).powi(2) + (t[2] - 0.92651).powi(2)).sqrt();
+        assert!(e < tol, "{scan}: {t:?}: {e} m off");
+    }
+    // --keep-plane is accepted (and conflicts with --remove-plane).
     let out = binpick()
-        .args(["locate", "--json", "--remove-plane", "--model"])
+        .args(["locate", "--keep-plane", "--remove-plane", "--model"])
         .arg(s.join("part.stl"))
         .arg("--scan")
-        .arg(s.join("scan/depth.png"))
+        .arg(s.join("scan/cloud.ply"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn a_foreign_ply_with_unshared_vertices_is_piled_and_located() {
+    // A corpus nut (millimetres) written as PLY with three vertices per face, as many
+    // exporters do: modelled, piled from the command line and located.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let stl = samples().join("corpus/hex_nut_m16.stl");
+    let mesh = binpick_io::mesh::read_mesh(&stl).unwrap();
+    let vertices = (0..mesh.faces().len()).flat_map(|f| mesh.triangle(f)).collect();
+    let faces = (0..mesh.faces().len() as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    let loose = binpick_core::Mesh::new(vertices, faces).unwrap();
+    let ply = d.join("nut.ply");
+    binpick_io::ply::write_ply_mesh(&ply, &loose, binpick_io::ply::PlyEncoding::BinaryLittleEndian).unwrap();
+    let out = binpick()
+        .args(["model", "build"])
+        .arg(&ply)
+        .args(["--mesh-unit", "0.001", "-o"])
+        .arg(d.join("nut.bpm"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Without the unit, the hint.
+    let out = binpick().args(["model", "build"]).arg(&ply).arg("-o").arg(d.join("x.bpm")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--mesh-unit 0.001"));
+    assert!(!d.join("x.bpm").exists());
+    let scene = d.join("scene");
+    let out = binpick()
+        .args(["sim", "bin", "--part"])
+        .arg(&ply)
+        .args(["--mesh-unit", "0.001", "--count", "8", "--pile", "--bin-size", "0.3,0.2,0.1", "--camera-height", "0.7"])
+        .arg("--out")
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = binpick()
+        .args(["locate", "--json", "--mesh-unit", "0.001", "--model"])
+        .arg(&ply)
+        .arg("--scan")
+        .arg(scene.join("depth.png"))
         .arg("--camera")
-        .arg(s.join("scan/camera.json"))
+        .arg(scene.join("camera.json"))
+        .arg("--bin")
+        .arg(scene.join("bin.toml"))
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let poses = v["poses"].as_array().unwrap();
-    assert_eq!(poses.len(), 1);
-    // truth.json: the box's centre at (20, 8.55, 926.5) mm.
-    let m = poses[0]["pose"].as_array().unwrap();
-    let t: Vec<f64> = (0..3).map(|r| m[r][3].as_f64().unwrap()).collect();
-    let e = ((t[0] - 0.02).powi(2) + (t[1] - 0.00855).powi(2) + (t[2] - 0.92651).powi(2)).sqrt();
-    assert!(e < 0.002, "{t:?}: {e} m off");
+    assert!(!poses.is_empty());
+    // The top pose puts the nut's centre on a true nut's (to 3 mm; a nut turned over is the
+    // same nut, its frame's origin on the other face).
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(scene.join("truth.json")).unwrap()).unwrap();
+    let c = mesh.bounds().unwrap().center() * 0.001;
+    let t = |m: &serde_json::Value| -> Vec<f64> {
+        (0..3)
+            .map(|r| (0..3).map(|k| m[r][k].as_f64().unwrap() * c[k]).sum::<f64>() + m[r][3].as_f64().unwrap())
+            .collect()
+    };
+    let top = t(&poses[0]["pose"]);
+    let best = truth["instances"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            let q = t(&i["pose"]);
+            ((top[0] - q[0]).powi(2) + (top[1] - q[1]).powi(2) + (top[2] - q[2]).powi(2)).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(best < 0.003, "top pose {best} m from the nearest nut");
+    // Bad pile arguments are refused clearly.
+    for (args, needle) in [
+        (vec!["--bin-size", "0.3,0.2"], "three sizes"),
+        (vec!["--bin-size", "0.3,-1,0.1"], "(0, 10]"),
+        (vec!["--bin-size", "0.02,0.02,0.1"], "does not fit"),
+        (vec!["--camera-height", "0.05"], "above the bin"),
+    ] {
+        let out = binpick()
+            .args(["sim", "bin", "--part"])
+            .arg(&ply)
+            .args(["--mesh-unit", "0.001"])
+            .args(&args)
+            .arg("--out")
+            .arg(d.join("bad"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
 }
 
 #[test]

@@ -1,0 +1,150 @@
+//! Parts nobody on the team modelled (`samples/corpus`, see its MANIFEST.toml): every one is
+//! modelled with the defaults and located in a small simulated pile; meshes of any layout,
+//! size and unit are answered clearly.
+
+use std::path::{Path, PathBuf};
+
+use binpick_core::{pose_from_rows, Mesh, Point3, Pose, Real, Vector3};
+use binpick_locate::eval::match_poses;
+use binpick_locate::model::{MAX_SAMPLES, MIN_SAMPLES};
+use binpick_locate::{locate, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan};
+use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
+use binpick_sim::shapes::{gear, GearParams};
+
+fn corpus() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/corpus");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "stl"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A mesh with three vertices per face, as many exporters write it.
+fn unshared(m: &Mesh) -> Mesh {
+    let vertices = (0..m.faces().len()).flat_map(|f| m.triangle(f)).collect();
+    let faces = (0..m.faces().len() as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    Mesh::new(vertices, faces).unwrap()
+}
+
+fn scaled(m: &Mesh, s: Real) -> Mesh {
+    Mesh::new(m.vertices().iter().map(|p| p * s).collect(), m.faces().to_vec()).unwrap()
+}
+
+/// A small pile of `count` parts in a bin sized to the part (as `locate_eval`'s `PILE`), and
+/// what the defaults locate in it: (top pose right, found of ≥ 50 % visible, eligible, wrong).
+fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
+    let d = mesh.diameter();
+    let mut so = BinSceneOptions::new(mesh.clone(), count, seed);
+    so.pile = true;
+    so.bin.length = (8.0 * d).max(0.3);
+    so.bin.width = so.bin.length * 2.0 / 3.0;
+    so.bin.height = (3.0 * d).clamp(0.1, 0.25);
+    so.camera_height = (so.bin.height + 1.1 * so.bin.length).max(0.7);
+    let scene = make_bin_scene(&so).unwrap();
+    let b = scene.truth.bin;
+    let bin = BinModel {
+        length: b.length,
+        width: b.width,
+        height: b.height,
+        wall_slope: b.wall_slope,
+        margin: 0.004,
+        t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
+    };
+    let scan =
+        Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(model)), model.spacing()).unwrap();
+    let r = locate(model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
+    let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
+    let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
+    let m = match_poses(model, &poses, &truth, 0.1 * d);
+    let (mut found, mut eligible) = (0, 0);
+    for (k, inst) in scene.truth.instances.iter().enumerate() {
+        if inst.visible_fraction >= 0.5 {
+            eligible += 1;
+            found += m.matched.contains(&Some(k)) as usize;
+        }
+    }
+    let wrong = m.matched.iter().filter(|x| x.is_none()).count();
+    (m.matched.first().is_some_and(|x| x.is_some()), found, eligible, wrong)
+}
+
+#[test]
+fn every_corpus_part_is_located_in_a_small_pile() {
+    let parts = corpus();
+    assert!(parts.len() >= 12, "{} corpus meshes", parts.len());
+    let (mut found, mut eligible, mut wrong, mut returned_top) = (0, 0, 0, 0);
+    let mut failures = Vec::new();
+    for path in &parts {
+        let mesh = binpick_io::mesh::read_mesh_scaled(path, 0.001).unwrap();
+        let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
+        assert!((MIN_SAMPLES..=MAX_SAMPLES).contains(&model.points().len()));
+        let (top, f, e, w) = pile(&mesh, &model, 8, 7);
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        eprintln!("{name}: top {top}, found {f}/{e}, wrong {w}");
+        if !top {
+            failures.push(name);
+        }
+        returned_top += top as usize;
+        found += f;
+        eligible += e;
+        wrong += w;
+    }
+    // Every part's top pose is right (measured: all of them).
+    assert!(failures.is_empty(), "top pose wrong for {failures:?}");
+    // Measured on this machine: see the closing figures in the README's corpus table.
+    let recall = found as Real / eligible.max(1) as Real;
+    eprintln!("corpus: top {returned_top}/{}, found {found}/{eligible} ({recall:.3}), wrong {wrong}", parts.len());
+    assert!(recall > 0.75, "recall {recall}");
+    assert!(wrong <= 3, "{wrong} wrong poses");
+}
+
+#[test]
+fn meshes_with_unshared_vertices_have_the_same_creases() {
+    let g = gear(&GearParams::default()).unwrap();
+    let loose = unshared(&g);
+    assert_eq!(loose.vertices().len(), 3 * g.faces().len());
+    let a = Model::build(&g, &ModelOptions::default()).unwrap();
+    let b = Model::build(&loose, &ModelOptions::default()).unwrap();
+    assert!(a.crease_count() > 1000, "{}", a.crease_count());
+    assert_eq!(a.crease_count(), b.crease_count());
+    assert_eq!(a.tripole_count(), b.tripole_count());
+    assert_eq!(a.points(), b.points());
+}
+
+#[test]
+fn part_sizes_are_answered_clearly() {
+    let cube = |side: Real| Mesh::cuboid(Vector3::repeat(side / 2.0));
+    // 1 mm and 2 m parts are modelled; their spacing follows their size.
+    let tiny = Model::build(&cube(0.0006), &ModelOptions::default()).unwrap();
+    assert!(tiny.spacing() < 1e-4 && tiny.points().len() >= MIN_SAMPLES);
+    let huge = Model::build(&Mesh::cuboid(Vector3::new(1.0, 0.3, 0.2)), &ModelOptions::default()).unwrap();
+    assert!(huge.spacing() > 0.03);
+    // A gear in millimetres (70 "metres" across) gets the unit hint; a speck gets its size.
+    let mm = scaled(&gear(&GearParams::default()).unwrap(), 1000.0);
+    let e = Model::build(&mm, &ModelOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("millimetres") && e.contains("--mesh-unit 0.001"), "{e}");
+    let e = Model::build(&cube(0.0003), &ModelOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("under 1 mm"), "{e}");
+    // Degenerate: no area, no triangles.
+    let flat =
+        Mesh::new(vec![Point3::origin(), Point3::new(0.01, 0.0, 0.0), Point3::new(0.02, 0.0, 0.0)], vec![[0, 1, 2]])
+            .unwrap();
+    assert!(matches!(Model::build(&flat, &ModelOptions::default()), Err(LocateError::Model(_))));
+}
+
+#[test]
+fn sample_budgets_adapt_to_the_mesh() {
+    // A cube sampled at 1 % of its diameter would need some 20,000 samples: the spacing
+    // widens to the budget instead of refusing the mesh.
+    let cube = Mesh::cuboid(Vector3::repeat(0.02));
+    let m = Model::build(&cube, &ModelOptions { sampling: 0.01, ..Default::default() }).unwrap();
+    assert!(m.points().len() <= MAX_SAMPLES && m.points().len() > MAX_SAMPLES / 2, "{}", m.points().len());
+    assert!(m.spacing() > 0.015 * m.diameter(), "{}", m.spacing());
+    // A slender pin, 100 x 2 x 2 mm: the spacing narrows so that it has enough samples.
+    let pin = Mesh::cuboid(Vector3::new(0.05, 0.001, 0.001));
+    let m = Model::build(&pin, &ModelOptions::default()).unwrap();
+    assert!(m.points().len() >= MIN_SAMPLES, "{}", m.points().len());
+    assert!(m.spacing() < 0.04 * m.diameter());
+}
