@@ -15,6 +15,9 @@ use binpick_core::{CameraIntrinsics, Pose, Real, Translation3, UnitQuaternion, V
 
 use crate::model::Model;
 
+/// At most this many visible crease samples guide the grid search.
+const SEARCH_SAMPLES: usize = 1500;
+
 /// Minimises the chamfer distance of the visible crease samples to the scan's depth edges
 /// ([`crate::edges`]) over shifts across the optical axis (±`reach`) and rotations about it
 /// (±`angle`), in `levels` levels of a 5 x 5 x 5 grid, each a quarter of the last.
@@ -36,7 +39,13 @@ pub fn refine_edges(
     let mut moved = Vec::new();
     for _ in 0..levels {
         let base = best;
-        let pts = visible_creases(&model.edge_points, &model.edge_sides, &base);
+        let mut pts = visible_creases(&model.edge_points, &model.edge_sides, &base);
+        // Every k-th of a long outline is as good a guide for 125 trial poses, and they cost
+        // in proportion (a helical gear's flanks make tens of thousands).
+        if pts.len() > SEARCH_SAMPLES {
+            let k = pts.len().div_ceil(SEARCH_SAMPLES);
+            pts = pts.into_iter().step_by(k).collect();
+        }
         let c = (base * model.centre).coords;
         let axis = c.normalize();
         for k in -2i32..=2 {

@@ -659,6 +659,12 @@ impl RefineEnv<'_> {
         let r =
             icp(&model.half_points, &model.half_normals, self.tree, &scan.points, &scan.normals, h, spacing, &o.icp);
         let (mut pose, mut rms) = (r.pose, r.rms);
+        // A pose that ICP leaves far below the quality bound is not refined further: the
+        // edge alignment and the final pass move contacts by a few percent, not by half.
+        let (c1, v1) = full_score(model, self.occ, &pose);
+        if (c1 as Real) < 0.7 * self.min_contacts as Real || (c1 as Real) < 0.7 * o.min_quality * v1 as Real {
+            return None;
+        }
         let mut violations_n = 0;
         let mut edge_support = 1.0;
         if let Some((depth, camera)) = &scan.depth {
