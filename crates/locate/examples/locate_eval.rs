@@ -205,6 +205,22 @@ fn main() {
                 }
             }
             for (l, (mk, d)) in r.poses.iter().zip(m.matched.iter().zip(&m.add_s)) {
+                if mk.is_none() {
+                    // The nearest true part: how far, and turned by how much.
+                    if let Some(t) = truth.iter().min_by(|a, b| {
+                        let c = l.pose * model.centre();
+                        ((*a * model.centre()) - c).norm().total_cmp(&((*b * model.centre()) - c).norm())
+                    }) {
+                        let rel = t.inverse() * l.pose;
+                        println!(
+                            "   wrong pose: nearest true centre {:.1} mm away, turned {:.0}° about {:?} (part frame), add-s {:.1} mm",
+                            ((t * model.centre()) - (l.pose * model.centre())).norm() * 1e3,
+                            rel.rotation.angle().to_degrees(),
+                            rel.rotation.axis().map(|a| [a.x, a.y, a.z].map(|v| (v * 100.0).round() / 100.0)),
+                            binpick_locate::eval::add_s(&model, &l.pose, t) * 1e3
+                        );
+                    }
+                }
                 println!(
                     "   inliers {} vis {} score {:.2} edges {:.2} rms {:.2} mm -> {:?} add-s {:?}",
                     l.inliers,
