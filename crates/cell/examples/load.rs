@@ -29,7 +29,8 @@ async fn main() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = binpick_sim::shapes::gear(&Default::default()).unwrap();
     let world = sim_world(&mesh, 13, 1).unwrap();
-    let config = write_demo_config(dir.path(), binpick_core::pose_to_rows(&sim_t_base_cam(&world)), 13, 1).unwrap();
+    let config =
+        write_demo_config(dir.path(), binpick_core::pose_to_rows(&sim_t_base_cam(&world)), 13, 1, None).unwrap();
     let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::new(Mutex::new(world))))).unwrap());
     let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
     let addr = server.local_addr().unwrap().to_string();

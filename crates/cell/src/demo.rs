@@ -63,6 +63,20 @@ pub struct DemoOptions {
     pub pistons: usize,
     /// Of which lying on their side.
     pub facing_forward: usize,
+    /// The bin cell's part instead of binpick's gear: a mesh file, metres per file unit, and
+    /// its key grasp frames (`*.grasps.toml` for the sample gripper).
+    pub part: Option<DemoPart>,
+}
+
+/// A part of the user's for the demo's bin cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoPart {
+    /// The mesh (.stl, .obj, .ply).
+    pub mesh: PathBuf,
+    /// Metres per unit of the mesh file.
+    pub mesh_unit: Real,
+    /// Its key grasp frames for the sample gripper.
+    pub grasps: PathBuf,
 }
 
 impl Default for DemoOptions {
@@ -77,6 +91,7 @@ impl Default for DemoOptions {
             belts: 1,
             pistons: 6,
             facing_forward: 3,
+            part: None,
         }
     }
 }
@@ -271,15 +286,38 @@ pub fn median(v: &[Real]) -> Real {
 ///
 /// # Errors
 /// [`CellError::Config`] when the folder cannot be written.
-pub fn write_demo_config(dir: &Path, t_base_cam: [[Real; 4]; 4], count: usize, seed: u64) -> Result<CellConfig> {
+pub fn write_demo_config(
+    dir: &Path,
+    t_base_cam: [[Real; 4]; 4],
+    count: usize,
+    seed: u64,
+    part: Option<&DemoPart>,
+) -> Result<CellConfig> {
+    let part_toml = match part {
+        None => "[[parts]]\nname = \"gear\"\nmesh = \"builtin:gear\"\ngrasps = \"gear.grasps.toml\"\n".to_string(),
+        Some(p) => {
+            let abs = |f: &Path| {
+                std::path::absolute(f)
+                    .map_err(|e| CellError::Config(format!("{}: {e}", f.display())))
+                    .map(|a| a.to_string_lossy().into_owned())
+            };
+            let name = p.mesh.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "part".into());
+            format!(
+                "[[parts]]\nname = {:?}\nmesh = {:?}\nmesh_unit = {:?}\ngrasps = {:?}\n",
+                name,
+                abs(&p.mesh)?,
+                p.mesh_unit,
+                abs(&p.grasps)?
+            )
+        }
+    };
     write_config(
         dir,
         &[("gripper.toml", SAMPLE_GRIPPER), ("gear.grasps.toml", SAMPLE_GEAR_GRASPS)],
         "the simulated bin",
         &format!("kind = \"sim\"\ncount = {count}\nseed = {seed}"),
         &t_base_cam,
-        "[plan]\napproach = 0.1\nmax_parts = 16\n\n\
-         [[parts]]\nname = \"gear\"\nmesh = \"builtin:gear\"\ngrasps = \"gear.grasps.toml\"\n",
+        &format!("[plan]\napproach = 0.1\nmax_parts = 16\n\n{part_toml}"),
     )
 }
 
@@ -418,9 +456,19 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     let mut runs = Vec::new();
     if o.bins > 0 {
         // The bin's camera is the same for every bin: T_base_cam from the first.
-        let mesh = binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?;
+        let mesh = match &o.part {
+            None => binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?,
+            Some(p) => binpick_io::mesh::read_mesh_scaled(&p.mesh, p.mesh_unit)
+                .map_err(|e| CellError::Config(format!("the demo's part: {e}")))?,
+        };
         let first = sim_world(&mesh, o.count, o.seed)?;
-        let config = write_demo_config(&o.out.join("cell"), pose_to_rows(&sim_t_base_cam(&first)), o.count, o.seed)?;
+        let config = write_demo_config(
+            &o.out.join("cell"),
+            pose_to_rows(&sim_t_base_cam(&first)),
+            o.count,
+            o.seed,
+            o.part.as_ref(),
+        )?;
         let world = Arc::new(Mutex::new(first));
         let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
         let gripper = cell.grippers()[0].gripper.clone();

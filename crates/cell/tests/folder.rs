@@ -19,7 +19,7 @@ async fn the_robot_drops_looks_into_the_folder_and_the_cell_picks_them_up() {
     let world = Mutex::new(sim_world(&mesh, 4, 12).unwrap());
     write_sim_calibration(&scans, &world.lock().unwrap(), 1e-4).unwrap();
     let t_base_cam = binpick_core::pose_to_rows(&sim_t_base_cam(&world.lock().unwrap()));
-    let mut config = write_demo_config(dir.path(), t_base_cam, 4, 12).unwrap();
+    let mut config = write_demo_config(dir.path(), t_base_cam, 4, 12, None).unwrap();
     config.source = SourceConfig::Folder { dir: scans.clone(), camera: None, bin: Some(scans.join("bin.toml")) };
     let cell = Arc::new(Cell::new(&config, None).unwrap());
     let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();

@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 use anyhow::Context;
 use binpick_cell::client::{Client, Encoding};
 use binpick_cell::config::CellConfig;
-use binpick_cell::demo::{run_demo as demo, sample_gripper, DemoOptions};
+use binpick_cell::demo::{run_demo as demo, sample_gripper, DemoOptions, DemoPart};
 use binpick_cell::robot::{run_pick_cycles, RobotOptions};
 use binpick_cell::server::{Cell, Server};
 use binpick_cell::source::{sim_t_base_cam, sim_t_world_base, sim_world, write_sim_calibration};
@@ -54,6 +54,19 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         belts: a.belts,
         pistons: a.pistons,
         facing_forward: a.facing_forward,
+        part: match (&a.part, &a.grasps) {
+            (Some(mesh), Some(grasps)) => {
+                // Checked here, so that a bad part is a clear error before the cell starts.
+                let m = binpick_io::mesh::read_mesh_scaled(mesh, a.mesh_unit).map_err(bad_input)?;
+                binpick_locate::check_part_size(m.diameter())
+                    .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", mesh.display())))?;
+                if !grasps.is_file() {
+                    return Err(bad_input(anyhow::anyhow!("{}: no such grasps file", grasps.display())));
+                }
+                Some(DemoPart { mesh: mesh.clone(), mesh_unit: a.mesh_unit, grasps: grasps.clone() })
+            }
+            _ => None,
+        },
     };
     if o.bins > 100 || o.belts > 100 || o.bins + o.belts == 0 {
         return Err(bad_input(anyhow::anyhow!("--bins {} --belts {}: 0 to 100 each, not both 0", o.bins, o.belts)));
@@ -69,9 +82,10 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         )));
     }
     eprintln!(
-        "binpick demo: {} bin(s) of {} gears and {} belt(s) of {} pistons through the cell on loopback; report in {}",
+        "binpick demo: {} bin(s) of {} {} and {} belt(s) of {} pistons through the cell on loopback; report in {}",
         o.bins,
         o.count,
+        a.part.as_ref().map_or("gears".to_string(), |p| p.display().to_string()),
         o.belts,
         o.pistons,
         o.out.display()

@@ -80,6 +80,15 @@ pub struct DemoArgs {
     /// Of which lying on their side.
     #[arg(long, default_value_t = 3)]
     pub facing_forward: usize,
+    /// The bin cell's part instead of binpick's gear: a mesh (.stl, .obj, .ply).
+    #[arg(long, value_name = "FILE", requires = "grasps")]
+    pub part: Option<PathBuf>,
+    /// The part's key grasp frames for the sample gripper (`*.grasps.toml`).
+    #[arg(long, value_name = "FILE", requires = "part")]
+    pub grasps: Option<PathBuf>,
+    /// Metres per unit of the part's mesh file (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0, value_name = "METRES")]
+    pub mesh_unit: f64,
 }
 
 /// Arguments of `binpick serve`.

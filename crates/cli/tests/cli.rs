@@ -762,6 +762,59 @@ fn sim_piston_cycle_picks_the_pistons_and_reports() {
 }
 
 #[test]
+fn demo_picks_a_part_given_as_files() {
+    // The gear as a mesh file in millimetres with its key grasp frames: the same demo.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let gear = binpick_sim::shapes::gear(&Default::default()).unwrap();
+    let mm =
+        binpick_core::Mesh::new(gear.vertices().iter().map(|p| p * 1000.0).collect(), gear.faces().to_vec()).unwrap();
+    binpick_io::stl::write_stl(&d.join("gear_mm.stl"), &mm, binpick_io::stl::StlEncoding::Binary).unwrap();
+    let grasps = samples().join("gear.grasps.toml");
+    let out = binpick()
+        .args([
+            "demo",
+            "--belts",
+            "0",
+            "--count",
+            "3",
+            "--seed",
+            "2",
+            "--overlays",
+            "0",
+            "--mesh-unit",
+            "0.001",
+            "--part",
+        ])
+        .arg(d.join("gear_mm.stl"))
+        .arg("--grasps")
+        .arg(&grasps)
+        .arg("--out")
+        .arg(d.join("report"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("report/report.json")).unwrap()).unwrap();
+    let picked = report["runs"][0]["attempts"].as_array().unwrap().iter().filter(|a| a["success"] == true).count();
+    assert!(picked >= 2, "{report}");
+    let cell = std::fs::read_to_string(d.join("report/cell/cell.toml")).unwrap();
+    assert!(cell.contains("gear_mm.stl") && cell.contains("mesh_unit = 0.001"), "{cell}");
+    // Without its unit the part is refused before the cell starts; --part needs --grasps.
+    for extra in [vec!["--grasps", grasps.to_str().unwrap()], vec![]] {
+        let out = binpick()
+            .args(["demo", "--belts", "0", "--part"])
+            .arg(d.join("gear_mm.stl"))
+            .args(&extra)
+            .arg("--out")
+            .arg(d.join("bad"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+    }
+}
+
+#[test]
 fn demo_picks_a_small_bin_through_the_cell_and_writes_its_report() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("report");

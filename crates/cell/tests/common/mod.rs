@@ -33,7 +33,7 @@ impl Running {
 
 /// The demo's configuration for a bin of `count` gears, in `dir`.
 pub fn config(dir: &Path, world: &BinWorld, count: usize, seed: u64) -> CellConfig {
-    write_demo_config(dir, pose_to_rows(&sim_t_base_cam(world)), count, seed).unwrap()
+    write_demo_config(dir, pose_to_rows(&sim_t_base_cam(world)), count, seed, None).unwrap()
 }
 
 /// A bin of `count` gears and a cell serving it; `tweak` changes the configuration first.
