@@ -160,10 +160,22 @@ impl Bvh {
 
     /// Whether the ray `o + t d`, t > 0, hits a triangle.
     fn hits(&self, o: &Point3, d: &Vector3) -> bool {
+        self.cast(o, d, true).is_some()
+    }
+
+    /// The distance to the nearest triangle along the ray `o + t d`, t > 0 (`d` a unit
+    /// vector).
+    fn first_hit(&self, o: &Point3, d: &Vector3) -> Option<Real> {
+        self.cast(o, d, false)
+    }
+
+    /// The ray's nearest hit, or with `any` the first one found.
+    fn cast(&self, o: &Point3, d: &Vector3, any: bool) -> Option<Real> {
         if self.nodes.is_empty() {
-            return false;
+            return None;
         }
         let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let mut best = Real::INFINITY;
         let mut stack = [0u32; 64];
         let mut top = 1;
         while top > 0 {
@@ -174,8 +186,13 @@ impl Bvh {
             }
             if node.count > 0 {
                 let (a, b) = (node.start as usize, (node.start + node.count) as usize);
-                if self.tris[a..b].iter().any(|t| ray_triangle(o, d, t)) {
-                    return true;
+                for t in &self.tris[a..b] {
+                    if let Some(h) = ray_triangle_t(o, d, t) {
+                        if any {
+                            return Some(h);
+                        }
+                        best = best.min(h);
+                    }
                 }
             } else if top + 2 <= stack.len() {
                 stack[top] = node.start;
@@ -183,7 +200,7 @@ impl Bvh {
                 top += 2;
             }
         }
-        false
+        best.is_finite().then_some(best)
     }
 }
 
@@ -218,40 +235,6 @@ fn build(tris: &mut [[Point3; 3]], offset: usize, n: usize, nodes: &mut Vec<Node
 }
 
 /// Whether the ray (origin `o`, inverse direction `inv`) meets the box at some t ≥ 0.
-impl Bvh {
-    /// The distance to the nearest triangle along the ray `o + t d`, t > 0 (`d` a unit
-    /// vector).
-    fn first_hit(&self, o: &Point3, d: &Vector3) -> Option<Real> {
-        if self.nodes.is_empty() {
-            return None;
-        }
-        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let mut best = Real::INFINITY;
-        let mut stack = [0u32; 64];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            if !slab(o, &inv, &node.lo, &node.hi) {
-                continue;
-            }
-            if node.count > 0 {
-                let (a, b) = (node.start as usize, (node.start + node.count) as usize);
-                for t in &self.tris[a..b] {
-                    if let Some(h) = ray_triangle_t(o, d, t) {
-                        best = best.min(h);
-                    }
-                }
-            } else if top + 2 <= stack.len() {
-                stack[top] = node.start;
-                stack[top + 1] = node.right;
-                top += 2;
-            }
-        }
-        best.is_finite().then_some(best)
-    }
-}
-
 #[inline(always)]
 fn slab(o: &Point3, inv: &Vector3, lo: &Vector3, hi: &Vector3) -> bool {
     let (mut t0, mut t1) = (0.0 as Real, Real::INFINITY);
@@ -267,12 +250,6 @@ fn slab(o: &Point3, inv: &Vector3, lo: &Vector3, hi: &Vector3) -> bool {
         }
     }
     t0 <= t1
-}
-
-/// Möller–Trumbore: whether the ray hits the triangle at t > 0.
-#[inline(always)]
-fn ray_triangle(o: &Point3, d: &Vector3, t: &[Point3; 3]) -> bool {
-    ray_triangle_t(o, d, t).is_some()
 }
 
 /// Möller–Trumbore: the ray parameter of the hit, when t > 0.
