@@ -93,10 +93,11 @@ fn every_corpus_part_is_located_in_a_small_pile() {
     }
     // Every part's top pose is right (measured: all of them).
     assert!(failures.is_empty(), "top pose wrong for {failures:?}");
-    // Measured on this machine: see the closing figures in the README's corpus table.
+    // Measured: found 103 of 113 (0.91), 1 wrong pose (the riser plate). The README's corpus
+    // table has the heaps of 30.
     let recall = found as Real / eligible.max(1) as Real;
     eprintln!("corpus: top {returned_top}/{}, found {found}/{eligible} ({recall:.3}), wrong {wrong}", parts.len());
-    assert!(recall > 0.75, "recall {recall}");
+    assert!(recall > 0.85, "recall {recall}");
     assert!(wrong <= 3, "{wrong} wrong poses");
 }
 
