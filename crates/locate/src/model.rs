@@ -132,7 +132,7 @@ pub struct Model {
     /// shows much the same faces, so the search tries those turns.
     pub(crate) centroid: Point3,
     pub(crate) turn_axes: Vec<Vector3>,
-    /// The part's wall thickness ([`crate::visibility::wall_thickness`]), metres.
+    /// The part's wall thickness ([`crate::visibility::Bvh::wall_thickness`]), metres.
     pub(crate) wall: Real,
     /// Crease-edge samples and the normals of their two faces ([`crate::edges`]).
     pub(crate) edge_points: Vec<Point3>,
@@ -287,12 +287,13 @@ impl Model {
             crate::edges::CREASE_BUDGET,
             crate::edges::CONTOUR_COS,
         );
-        let masks = crate::visibility::masks(mesh, &points, &normals, crate::visibility::directions());
+        let bvh = crate::visibility::Bvh::new(mesh, diameter);
+        let masks = bvh.masks(&points, &normals, crate::visibility::directions());
         // On an even sample of the surface (the thinned samples under-represent a thin
         // part's faces: both fall into one voxel). An open surface (no other side): the
         // spacing.
         let even = mesh.sample_surface(2000, options.seed ^ 0x3a11)?;
-        let wall = crate::visibility::wall_thickness(mesh, even.points(), even.normals()).unwrap_or(spacing);
+        let wall = bvh.wall_thickness(even.points(), even.normals()).unwrap_or(spacing);
         Ok(Model::assemble(
             *options,
             mesh_fingerprint(mesh),

@@ -306,18 +306,12 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         timings: Default::default(),
     };
     let n_model = model.points.len();
-    let min_contacts = ((o.min_inliers * n_model as Real).ceil() as u32).max(3);
+    let min_contacts = min_contacts(model, o);
     if scan.points.len() < 3 || scan.dense.is_empty() {
         report.timings.total = start.elapsed();
         return Ok(report);
     }
-    let spacing = model.spacing;
-    // Cells no finer than the scan's own point spacing, or a sparse scan would leave holes.
-    let cell = (o.contact * spacing).max(1.5 * scan.dense_spacing);
-    let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
-    for p in &scan.dense {
-        occ.set(p);
-    }
+    let mut occ = contact_grid(model, scan, o);
     // The visiting order of the forecast.
     let order = {
         let mut rng = ChaCha8Rng::seed_from_u64(o.seed ^ 0x0bde_5eed);
@@ -437,18 +431,12 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
                 report.rejected.duplicate += 1;
                 continue;
             }
-            if best.contacts < min_contacts || (best.contacts as Real) < o.min_quality * best.visible as Real {
-                report.rejected.score += 1;
-                tabu.push((centres[c0], raw));
-                continue;
-            }
-            if best.violations as Real > o.max_violation * best.visible as Real {
-                report.rejected.free_space += 1;
-                tabu.push((centres[c0], raw));
-                continue;
-            }
-            if best.edge_support < o.min_edge_support {
-                report.rejected.edges += 1;
+            if let Some(bound) = best.failed_bound(o, min_contacts) {
+                *match bound {
+                    Bound::Score => &mut report.rejected.score,
+                    Bound::FreeSpace => &mut report.rejected.free_space,
+                    Bound::Edges => &mut report.rejected.edges,
+                } += 1;
                 tabu.push((centres[c0], raw));
                 continue;
             }
@@ -519,13 +507,9 @@ pub struct PoseCheck {
 /// Bad options.
 pub fn check_pose(model: &Model, scan: &Scan, pose: &Pose, o: &LocateOptions) -> Result<PoseCheck> {
     o.validate()?;
-    let cell = (o.contact * model.spacing).max(1.5 * scan.dense_spacing);
-    let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
-    for p in &scan.dense {
-        occ.set(p);
-    }
+    let occ = contact_grid(model, scan, o);
     let tree = tree_of(&scan.points);
-    let min_contacts = ((o.min_inliers * model.points.len() as Real).ceil() as u32).max(3);
+    let min_contacts = min_contacts(model, o);
     let env = RefineEnv { model, scan, occ: &occ, tree: &tree, o, min_contacts };
     let before = full_score(model, &occ, pose).0;
     let r = env.refine_from(pose);
@@ -536,10 +520,7 @@ pub fn check_pose(model: &Model, scan: &Scan, pose: &Pose, o: &LocateOptions) ->
             visible: r.visible,
             violations: r.violations,
             edge_support: r.edge_support,
-            accepted: r.contacts >= min_contacts
-                && r.contacts as Real >= o.min_quality * r.visible as Real
-                && r.violations as Real <= o.max_violation * r.visible as Real
-                && r.edge_support >= o.min_edge_support,
+            accepted: r.failed_bound(o, min_contacts).is_none(),
         },
         None => PoseCheck {
             refined: *pose,
@@ -582,6 +563,48 @@ fn same_part(model: &Model, a: &Pose, b: &Pose) -> bool {
         })
         .sum();
     sum / (n as Real) < tol
+}
+
+/// The least number of model points in contact for a pose ([`LocateOptions::min_inliers`]).
+fn min_contacts(model: &Model, o: &LocateOptions) -> u32 {
+    ((o.min_inliers * model.points.len() as Real).ceil() as u32).max(3)
+}
+
+/// The contact grid of the scan's dense points: cells of `contact` spacings, no finer than
+/// the scan's own point spacing, or a sparse scan would leave holes.
+fn contact_grid(model: &Model, scan: &Scan, o: &LocateOptions) -> Occupancy {
+    let cell = (o.contact * model.spacing).max(1.5 * scan.dense_spacing);
+    let mut occ = Occupancy::new(&scan.dense, cell, model.diameter);
+    for p in &scan.dense {
+        occ.set(p);
+    }
+    occ
+}
+
+/// The acceptance bound a refined pose fails.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Bound {
+    /// Too few contacts, or too small a share of the visible model in contact.
+    Score,
+    /// Too much of the part in front of the measured surface.
+    FreeSpace,
+    /// Too few of its visible edges on depth edges.
+    Edges,
+}
+
+impl Refined {
+    /// The first acceptance bound of `o` the pose fails; `None` when it passes them all.
+    fn failed_bound(&self, o: &LocateOptions, min_contacts: u32) -> Option<Bound> {
+        if self.contacts < min_contacts || (self.contacts as Real) < o.min_quality * self.visible as Real {
+            Some(Bound::Score)
+        } else if self.violations as Real > o.max_violation * self.visible as Real {
+            Some(Bound::FreeSpace)
+        } else if self.edge_support < o.min_edge_support {
+            Some(Bound::Edges)
+        } else {
+            None
+        }
+    }
 }
 
 /// A refined candidate.

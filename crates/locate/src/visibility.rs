@@ -81,55 +81,68 @@ pub(crate) fn open(mask: &[u64; WORDS], k: usize) -> bool {
     mask[k >> 6] >> (k & 63) & 1 == 1
 }
 
-/// The masks of `points` (outward `normals`) on `mesh`: bit `k` set when the ray towards
-/// direction `k` leaves the part. Directions behind the sample's face are left clear (the
-/// face test already hides them).
-pub(crate) fn masks(mesh: &Mesh, points: &[Point3], normals: &[Vector3], dirs: &Directions) -> Vec<[u64; WORDS]> {
-    let bvh = Bvh::new(mesh);
-    let scale = mesh.diameter().max(Real::MIN_POSITIVE);
-    // Off the sample's own face, so that it is not its own occluder.
-    let lift = 1e-5 * scale;
-    points
-        .par_iter()
-        .zip(normals)
-        .map(|(p, n)| {
-            let mut m = [0u64; WORDS];
-            let o = p + n * lift;
-            for (k, d) in dirs.dirs.iter().enumerate() {
-                if d.dot(n) > 0.0 && !bvh.hits(&o, d) {
-                    m[k >> 6] |= 1 << (k & 63);
-                }
-            }
-            m
-        })
-        .collect()
-}
-
-/// The part's wall thickness: the median, over the samples (spread evenly over the
-/// surface), of the distance from a sample through the part along its inward normal to the
-/// surface on the other side — a plate's or a sheet-metal part's thickness, a tube's wall, a
-/// solid part's thickness across its largest faces. `None` when no ray finds the other side
-/// (an open surface).
-pub(crate) fn wall_thickness(mesh: &Mesh, points: &[Point3], normals: &[Vector3]) -> Option<Real> {
-    let bvh = Bvh::new(mesh);
-    let lift = 1e-5 * mesh.diameter().max(Real::MIN_POSITIVE);
-    let mut d: Vec<Real> = points
-        .par_iter()
-        .zip(normals)
-        .filter_map(|(p, n)| bvh.first_hit(&(p - n * lift), &-n).map(|t| t + lift))
-        .collect();
-    if d.is_empty() {
-        return None;
-    }
-    let mid = d.len() / 2;
-    let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
-    Some(*m)
-}
-
-/// A bounding volume hierarchy over a mesh's triangles, for ray queries.
-struct Bvh {
+/// A bounding volume hierarchy over a mesh's triangles, for ray queries: built once per
+/// model for both the occlusion masks and the wall thickness.
+pub(crate) struct Bvh {
     nodes: Vec<Node>,
     tris: Vec<[Point3; 3]>,
+    /// How far a ray starts off its sample's face, so that the face is not its own
+    /// occluder: 1e-5 of the part's diameter.
+    lift: Real,
+}
+
+impl Bvh {
+    /// The hierarchy of `mesh`, whose diameter is `diameter`.
+    pub(crate) fn new(mesh: &Mesh, diameter: Real) -> Bvh {
+        let mut tris: Vec<[Point3; 3]> =
+            (0..mesh.faces().len()).filter(|&f| mesh.face_area(f) > 0.0).map(|f| mesh.triangle(f)).collect();
+        let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_TRIS + 1);
+        if !tris.is_empty() {
+            let n = tris.len();
+            build(&mut tris, 0, n, &mut nodes);
+        }
+        Bvh { nodes, tris, lift: 1e-5 * diameter.max(Real::MIN_POSITIVE) }
+    }
+
+    /// The masks of `points` (outward `normals`): bit `k` set when the ray towards direction
+    /// `k` leaves the part. Directions behind the sample's face are left clear (the face
+    /// test already hides them).
+    pub(crate) fn masks(&self, points: &[Point3], normals: &[Vector3], dirs: &Directions) -> Vec<[u64; WORDS]> {
+        points
+            .par_iter()
+            .zip(normals)
+            .map(|(p, n)| {
+                let mut m = [0u64; WORDS];
+                let o = p + n * self.lift;
+                for (k, d) in dirs.dirs.iter().enumerate() {
+                    if d.dot(n) > 0.0 && !self.hits(&o, d) {
+                        m[k >> 6] |= 1 << (k & 63);
+                    }
+                }
+                m
+            })
+            .collect()
+    }
+
+    /// The part's wall thickness: the median, over `points` (spread evenly over the surface),
+    /// of the distance from a point through the part along its inward normal to the surface
+    /// on the other side — a plate's or a sheet-metal part's thickness, a tube's wall, a solid
+    /// part's thickness across its largest faces. `None` when no ray finds the other side (an
+    /// open surface).
+    pub(crate) fn wall_thickness(&self, points: &[Point3], normals: &[Vector3]) -> Option<Real> {
+        let lift = self.lift;
+        let mut d: Vec<Real> = points
+            .par_iter()
+            .zip(normals)
+            .filter_map(|(p, n)| self.first_hit(&(p - n * lift), &-n).map(|t| t + lift))
+            .collect();
+        if d.is_empty() {
+            return None;
+        }
+        let mid = d.len() / 2;
+        let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+        Some(*m)
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -147,17 +160,6 @@ struct Node {
 const LEAF_TRIS: usize = 4;
 
 impl Bvh {
-    fn new(mesh: &Mesh) -> Bvh {
-        let mut tris: Vec<[Point3; 3]> =
-            (0..mesh.faces().len()).filter(|&f| mesh.face_area(f) > 0.0).map(|f| mesh.triangle(f)).collect();
-        let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_TRIS + 1);
-        if !tris.is_empty() {
-            let n = tris.len();
-            build(&mut tris, 0, n, &mut nodes);
-        }
-        Bvh { nodes, tris }
-    }
-
     /// Whether the ray `o + t d`, t > 0, hits a triangle.
     fn hits(&self, o: &Point3, d: &Vector3) -> bool {
         self.cast(o, d, true).is_some()
@@ -284,12 +286,12 @@ mod tests {
     fn wall_thickness_of_a_plate_and_a_block() {
         let plate = Mesh::cuboid(Vector3::new(0.05, 0.04, 0.001));
         let s = plate.sample_surface(4000, 1).unwrap();
-        let w = wall_thickness(&plate, s.points(), s.normals()).unwrap();
+        let w = Bvh::new(&plate, plate.diameter()).wall_thickness(s.points(), s.normals()).unwrap();
         assert!((w - 0.002).abs() < 1e-6, "{w}");
         // A 40 x 30 x 20 mm block: most of its area lies across its two thinner sizes.
         let block = Mesh::cuboid(Vector3::new(0.02, 0.015, 0.01));
         let s = block.sample_surface(4000, 1).unwrap();
-        let w = wall_thickness(&block, s.points(), s.normals()).unwrap();
+        let w = Bvh::new(&block, block.diameter()).wall_thickness(s.points(), s.normals()).unwrap();
         assert!((w - 0.02).abs() < 1e-6 || (w - 0.03).abs() < 1e-6, "{w}");
     }
 
@@ -314,7 +316,7 @@ mod tests {
         let dirs = Directions::new();
         let cube = Mesh::cuboid(Vector3::repeat(0.01));
         // The centre of the top face sees every direction above it.
-        let m = masks(&cube, &[Point3::new(0.0, 0.0, 0.01)], &[Vector3::z()], &dirs);
+        let m = Bvh::new(&cube, cube.diameter()).masks(&[Point3::new(0.0, 0.0, 0.01)], &[Vector3::z()], &dirs);
         for (k, d) in dirs.dirs.iter().enumerate() {
             assert_eq!(open(&m[0], k), d.z > 0.0, "{k}");
         }
@@ -339,7 +341,7 @@ mod tests {
             f.extend(m.faces().iter().map(|t| t.map(|k| k + base)));
         }
         let channel = Mesh::new(v, f).unwrap();
-        let m = masks(&channel, &[Point3::new(0.0, 0.0, 0.005)], &[Vector3::z()], &dirs);
+        let m = Bvh::new(&channel, channel.diameter()).masks(&[Point3::new(0.0, 0.0, 0.005)], &[Vector3::z()], &dirs);
         let mut checked = 0;
         for (k, d) in dirs.dirs.iter().enumerate() {
             let elevation = d.z.asin().to_degrees();
