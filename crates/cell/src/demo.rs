@@ -448,6 +448,19 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
             o.pistons, o.facing_forward
         )));
     }
+    // The bins' part, read and checked before anything is written.
+    let mesh = match &o.part {
+        None => binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?,
+        Some(p) => {
+            let bad = |e: &dyn std::fmt::Display| CellError::Config(format!("the demo's part: {e}"));
+            let mesh = binpick_io::mesh::read_mesh_scaled(&p.mesh, p.mesh_unit).map_err(|e| bad(&e))?;
+            binpick_locate::check_part_size(mesh.diameter()).map_err(|e| bad(&format!("{}: {e}", p.mesh.display())))?;
+            if !p.grasps.is_file() {
+                return Err(bad(&format!("{}: no such grasps file", p.grasps.display())));
+            }
+            mesh
+        }
+    };
     let overlay_dir = o.out.join("overlays");
     if o.overlays > 0 {
         binpick_io::write::create_dir_all(&overlay_dir).map_err(|e| CellError::Config(e.to_string()))?;
@@ -456,11 +469,6 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     let mut runs = Vec::new();
     if o.bins > 0 {
         // The bin's camera is the same for every bin: T_base_cam from the first.
-        let mesh = match &o.part {
-            None => binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::Config(e.to_string()))?,
-            Some(p) => binpick_io::mesh::read_mesh_scaled(&p.mesh, p.mesh_unit)
-                .map_err(|e| CellError::Config(format!("the demo's part: {e}")))?,
-        };
         let first = sim_world(&mesh, o.count, o.seed)?;
         let config = write_demo_config(
             &o.out.join("cell"),

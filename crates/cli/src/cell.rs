@@ -56,13 +56,6 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         facing_forward: a.facing_forward,
         part: match (&a.part, &a.grasps) {
             (Some(mesh), Some(grasps)) => {
-                // Checked here, so that a bad part is a clear error before the cell starts.
-                let m = binpick_io::mesh::read_mesh_scaled(mesh, a.mesh_unit).map_err(bad_input)?;
-                binpick_locate::check_part_size(m.diameter())
-                    .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", mesh.display())))?;
-                if !grasps.is_file() {
-                    return Err(bad_input(anyhow::anyhow!("{}: no such grasps file", grasps.display())));
-                }
                 Some(DemoPart { mesh: mesh.clone(), mesh_unit: a.mesh_unit, grasps: grasps.clone() })
             }
             _ => None,

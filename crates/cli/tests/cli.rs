@@ -811,6 +811,7 @@ fn demo_picks_a_part_given_as_files() {
             .output()
             .unwrap();
         assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        assert!(!d.join("bad").exists(), "{extra:?}: nothing is written for a refused part");
     }
 }
 
