@@ -250,6 +250,8 @@ pub fn perceive(
     if let Some(bin) = &scan.bin {
         gs.fill_with_boxes(&bin.slabs);
     }
+    // The located parts' own models: space they fill is known, not unseen.
+    gs.add_known(&part.mesh, &poses).map_err(|e| fail("grasp", &e))?;
     let kgfs = &part.kgfs[gripper_index];
     let grasps = plan_grasps(&gs, gripper, &poses, kgfs, &PlanOptions::default()).map_err(|e| fail("grasp", &e))?;
     let plan_ms = t2.elapsed().as_secs_f64() * 1e3;

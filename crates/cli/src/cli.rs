@@ -258,6 +258,13 @@ pub struct GraspArgs {
     /// The calibrated bin (bin.toml): its walls fill the depth the sensor lost on them.
     #[arg(long, value_name = "bin.toml")]
     pub bin: Option<std::path::PathBuf>,
+    /// The part's mesh (.stl, .obj, .ply): space the located parts fill is then known, not
+    /// unseen (steep and shiny faces the sensor lost no longer count as threat).
+    #[arg(long, value_name = "MESH")]
+    pub part: Option<std::path::PathBuf>,
+    /// Metres per unit of the part's mesh file (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0, value_name = "METRES", requires = "part")]
+    pub mesh_unit: f64,
     /// Pixel size of the through-the-gripper images, metres.
     #[arg(long, default_value_t = 0.002, value_name = "METRES")]
     pub pixel: f64,

@@ -67,6 +67,10 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
         scene.fill_with_boxes(&bin.slabs);
     }
     let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
+    if let Some(path) = &a.part {
+        let mesh = crate::locate::read_part(path, a.mesh_unit)?;
+        scene.add_known(&mesh, &parts).map_err(|e| user_error(path, e))?;
+    }
     let o = PlanOptions { pixel: a.pixel };
     let grasps = plan_grasps(&scene, &gripper, &parts, &kgfs, &o).map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
     let t_plan = t1.elapsed();

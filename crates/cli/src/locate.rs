@@ -30,7 +30,7 @@ fn is_cache(path: &Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("bpm"))
 }
 
-fn read_part(path: &Path, unit: f64) -> anyhow::Result<binpick_core::Mesh> {
+pub(crate) fn read_part(path: &Path, unit: f64) -> anyhow::Result<binpick_core::Mesh> {
     let mesh = binpick_io::mesh::read_mesh_scaled(path, unit).map_err(bad_input)?;
     binpick_locate::check_part_size(mesh.diameter())
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;

@@ -535,9 +535,13 @@ fn grasp_plans_collision_free_grasps_for_located_gears() {
         .unwrap();
     assert!(located.status.success(), "{}", String::from_utf8_lossy(&located.stderr));
     std::fs::write(dir.path().join("poses.json"), &located.stdout).unwrap();
-    let grasp = |gripper: &Path, grasps: &Path| {
-        binpick()
-            .args(["grasp", "--json", "--scan"])
+    let grasp_with = |gripper: &Path, grasps: &Path, part: Option<&Path>| {
+        let mut cmd = binpick();
+        cmd.args(["grasp", "--json"]);
+        if let Some(p) = part {
+            cmd.arg("--part").arg(p);
+        }
+        cmd.arg("--scan")
             .arg(scene.join("depth.png"))
             .arg("--camera")
             .arg(scene.join("camera.json"))
@@ -554,6 +558,7 @@ fn grasp_plans_collision_free_grasps_for_located_gears() {
             .output()
             .unwrap()
     };
+    let grasp = |gripper: &Path, grasps: &Path| grasp_with(gripper, grasps, None);
     let out = grasp(&s.join("gripper.toml"), &s.join("gear.grasps.toml"));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -563,10 +568,22 @@ fn grasp_plans_collision_free_grasps_for_located_gears() {
     // Every part gets every KGF evaluated; the best come first and are feasible.
     assert_eq!(grasps.len(), parts * 3);
     assert_eq!(grasps[0]["feasible"], true);
-    assert!(grasps[0]["penalty"].as_f64().unwrap() <= 1e-8);
+    assert!(grasps[0]["penalty"].as_f64().unwrap() <= 1e-9);
     let feasible_parts: std::collections::BTreeSet<u64> =
         grasps.iter().filter(|g| g["feasible"] == true).map(|g| g["part"].as_u64().unwrap()).collect();
     assert!(feasible_parts.len() * 10 >= parts * 6, "{} of {parts} parts graspable", feasible_parts.len());
+    // With the part's mesh, space the located gears fill is known: as many parts or more.
+    let out = grasp_with(&s.join("gripper.toml"), &s.join("gear.grasps.toml"), Some(&scene.join("part.stl")));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let known: std::collections::BTreeSet<u64> = v["grasps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["feasible"] == true)
+        .map(|g| g["part"].as_u64().unwrap())
+        .collect();
+    assert!(known.len() >= feasible_parts.len(), "{} vs {}", known.len(), feasible_parts.len());
     assert!(image::open(dir.path().join("grasps.png")).is_ok());
     // Bad gripper and grasp files: exit 2, naming the entry.
     std::fs::write(dir.path().join("bad_gripper.toml"), "opening = [0.0, 0.08]\n[[parts]]\nshape = \"sphere\"\n")

@@ -16,6 +16,7 @@
 //!   which cannot exist without one normal per point.
 #![deny(missing_docs)]
 
+pub mod bvh;
 pub mod camera;
 pub mod cloud;
 pub mod depth;
@@ -26,6 +27,7 @@ pub mod math;
 pub mod mesh;
 pub mod rigid;
 
+pub use bvh::MeshBvh;
 pub use camera::{BrownConrady, CameraIntrinsics};
 pub use cloud::{Aabb, OrientedCloud, PointCloud};
 pub use depth::{DepthImage, GridNormalOptions, RayTable};

@@ -1,14 +1,22 @@
-//! Grasps on simulated bins of gears, checked by exact collision.
+//! Grasps on simulated bins, checked by exact collision and clearance.
 //!
 //! `cargo run --release -p binpick-grasp --example grasp_eval -- SCENES COUNT [SEED]`
 //!
-//! Each scene: `binpick-locate` finds the gears in the depth image; binpick plans the
-//! sample gripper's (`samples/gripper.toml`) key grasp frames (`samples/gear.grasps.toml`)
-//! for every located part; the best feasible grasp of each part is checked with parry
-//! (rapier's geometry) for intersection of each convex gripper part — at the planned pose,
-//! fingers open — with every gear at its true pose (a triangle mesh) and the bin's slabs.
+//! Each scene: `binpick-locate` finds the parts in the depth image; binpick plans the
+//! gripper's key grasp frames for every located part; the best feasible grasp of each part is
+//! checked with parry (rapier's geometry) against every part at its true pose (a triangle
+//! mesh) and the bin's slabs: intersection of each convex gripper part as planned (fingers
+//! open, not grown by the margin), and its clearance (the least distance).
+//!
+//! Environment: `MESH` (any STL/OBJ/PLY; binpick's gear by default) with `MESH_UNIT`
+//! (metres per file unit), `GRASPS` (its KGFs; `samples/gear.grasps.toml` by default),
+//! `GRIPPER` (`samples/gripper.toml`), `PILE` (a heap in a bin sized to the part),
+//! `METALLIC` (shiny parts: the sensor loses some of their returns), `INCIDENCE` (the steepest
+//! face that returns, degrees from the ray; 75 by default), `TRUTH` (plan for the parts at least half visible at their true poses instead of the
+//! located ones), `KNOWN=0` (leave out the located parts' own models: space they fill counts
+//! as unseen), `VERBOSE`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use binpick_core::{pose_from_rows, Pose, RayTable, Real};
 use binpick_grasp::{plan_grasps, GraspScene, GraspsFile, GripperFile, PlanOptions, Shape};
@@ -17,98 +25,114 @@ use binpick_sim::physics::to_rapier;
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 use rapier3d_f64::glamx::DVec3;
-use rapier3d_f64::parry::query::intersection_test;
+use rapier3d_f64::parry::query::{distance, intersection_test};
 use rapier3d_f64::parry::shape::{Cuboid, Cylinder, SharedShape, TriMesh};
+
+fn env<T: std::str::FromStr>(name: &str) -> Option<T> {
+    std::env::var(name).ok().and_then(|v| v.parse().ok())
+}
+
+fn percentile(v: &mut [Real], q: Real) -> Real {
+    if v.is_empty() {
+        return Real::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as Real * q).round() as usize]
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let scenes: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(10);
     let count: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(13);
     let seed0: u64 = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(100);
+    let verbose = std::env::var("VERBOSE").is_ok();
+    let use_truth = std::env::var("TRUTH").is_ok();
+    let use_known = std::env::var("KNOWN").map_or(true, |v| v != "0");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples");
-    let gripper =
-        binpick_io::config::read_toml::<GripperFile>(&root.join("gripper.toml")).unwrap().into_gripper().unwrap();
-    let kgfs = binpick_io::config::read_toml::<GraspsFile>(&root.join("gear.grasps.toml"))
-        .unwrap()
+    let path = |var: &str, default: &str| std::env::var(var).map_or_else(|_| root.join(default), PathBuf::from);
+    let gripper = binpick_io::config::read_toml::<GripperFile>(&path("GRIPPER", "gripper.toml"))
+        .expect("gripper")
+        .into_gripper()
+        .expect("gripper");
+    let kgfs = binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml"))
+        .expect("grasps")
         .into_kgfs(&gripper)
-        .unwrap();
-    let mesh = gear(&GearParams::default()).unwrap();
-    let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
+        .expect("grasps");
+    let mesh = match std::env::var("MESH") {
+        Ok(p) => binpick_io::mesh::read_mesh_scaled(Path::new(&p), env("MESH_UNIT").unwrap_or(1.0)).expect("mesh"),
+        Err(_) => gear(&GearParams::default()).expect("gear"),
+    };
+    let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
     let tri = TriMesh::new(mesh.vertices().iter().map(|p| DVec3::new(p.x, p.y, p.z)).collect(), mesh.faces().to_vec())
-        .unwrap();
-    let (mut located, mut with_grasp, mut checked, mut collisions) = (0, 0, 0, 0);
-    let mut per_kgf_ms = Vec::new();
+        .expect("trimesh");
+    let (mut planned, mut with_grasp, mut collisions) = (0, 0, 0);
+    let mut clearances = Vec::new();
+    let (mut per_kgf_ms, mut known_ms) = (Vec::new(), Vec::new());
     for s in 0..scenes {
         let seed = seed0 + s as u64;
-        let scene = make_bin_scene(&BinSceneOptions::new(mesh.clone(), count, seed)).unwrap();
-        let bp = scene.truth.bin;
-        let t_cam_bin = pose_from_rows(&scene.truth.t_cam_bin).unwrap();
-        let bin = BinModel {
-            length: bp.length,
-            width: bp.width,
-            height: bp.height,
-            wall_slope: bp.wall_slope,
-            margin: 0.004,
-            t_cam_bin,
+        let mut so = if std::env::var("PILE").is_ok() {
+            BinSceneOptions::pile_for(mesh.clone(), count, seed)
+        } else {
+            BinSceneOptions::new(mesh.clone(), count, seed)
         };
-        let scan =
-            Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing()).unwrap();
-        let found = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
-        let parts: Vec<Pose> = found.poses.iter().map(|l| l.pose).collect();
-        located += parts.len();
-        let cloud = scene.frame.depth.to_cloud(&RayTable::new(&scene.camera)).unwrap();
+        so.metallic = std::env::var("METALLIC").is_ok();
+        if let Some(deg) = env::<Real>("INCIDENCE") {
+            so.sensor.max_incidence = deg.to_radians();
+        }
+        let scene = make_bin_scene(&so).expect("scene");
+        let bp = scene.truth.bin;
+        let t_cam_bin = pose_from_rows(&scene.truth.t_cam_bin).expect("pose");
+        let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).expect("pose")).collect();
+        let parts: Vec<Pose> = if use_truth {
+            scene
+                .truth
+                .instances
+                .iter()
+                .zip(&truth)
+                .filter(|(i, _)| i.visible_fraction >= 0.5)
+                .map(|(_, p)| *p)
+                .collect()
+        } else {
+            let bin = BinModel {
+                length: bp.length,
+                width: bp.width,
+                height: bp.height,
+                wall_slope: bp.wall_slope,
+                margin: 0.004,
+                t_cam_bin,
+            };
+            let scan =
+                Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
+                    .expect("scan");
+            let found = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).expect("locate");
+            found.poses.iter().map(|l| l.pose).collect()
+        };
+        planned += parts.len();
+        let cloud = scene.frame.depth.to_cloud(&RayTable::new(&scene.camera)).expect("cloud");
         let mut gs = GraspScene::new(cloud.points().to_vec(), Some((scene.frame.depth.clone(), scene.camera)));
         // The calibrated bin fills the depth the sensor lost on its steep inner walls.
         let slabs: Vec<(binpick_core::Vector3, Pose)> =
             bp.slabs().into_iter().map(|(h, p)| (h, t_cam_bin * p)).collect();
         gs.fill_with_boxes(&slabs);
         let t = std::time::Instant::now();
-        let grasps = plan_grasps(&gs, &gripper, &parts, &kgfs, &PlanOptions::default()).unwrap();
+        if use_known {
+            gs.add_known(&mesh, &parts).expect("known parts");
+        }
+        known_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = std::time::Instant::now();
+        let grasps = plan_grasps(&gs, &gripper, &parts, &kgfs, &PlanOptions::default()).expect("plan");
         per_kgf_ms.push(t.elapsed().as_secs_f64() * 1e3 / (parts.len() * kgfs.len()).max(1) as Real);
-        // Obstacles in the camera frame: every true gear, the bin's slabs.
-        let mut obstacles: Vec<(Pose, SharedShape)> = scene
-            .truth
-            .instances
-            .iter()
-            .map(|i| (pose_from_rows(&i.pose).unwrap(), SharedShape::new(tri.clone())))
-            .collect();
-        for (he, pose) in bp.slabs() {
-            obstacles.push((t_cam_bin * pose, SharedShape::new(Cuboid::new(DVec3::new(he.x, he.y, he.z)))));
-        }
-        if std::env::var("VERBOSE").is_ok() {
-            for g in grasps.iter().filter(|g| g.part < 3) {
-                println!(
-                    "   part {} kgf {} feasible {} penalty {:.3} cm³ (collision {:.3}, threat {:.3}) dof {:.2}",
-                    g.part,
-                    g.kgf,
-                    g.feasible,
-                    g.penalty * 1e6,
-                    g.volumes.collision * 1e6,
-                    g.volumes.threat * 1e6,
-                    g.dof_values[0]
-                );
-            }
-        }
-        if std::env::var("VERBOSE").is_ok() {
-            if let Some(g) = grasps.first() {
-                let grown = gripper.grown();
-                for part in &grown.parts {
-                    let single = binpick_grasp::Gripper { parts: vec![part.clone()], ..grown.clone() };
-                    let v = binpick_grasp::plan::volumes_camera(
-                        &single,
-                        g.opening,
-                        &g.pose,
-                        &scene.frame.depth,
-                        &scene.camera,
-                    );
-                    println!("   {}: collision {:.3} threat {:.3} cm³", part.name, v.collision * 1e6, v.threat * 1e6);
-                }
-            }
+        // Obstacles in the camera frame: every part at its true pose, the bin's slabs.
+        let mut obstacles: Vec<(Pose, SharedShape)> =
+            truth.iter().map(|p| (*p, SharedShape::new(tri.clone()))).collect();
+        for (he, pose) in &slabs {
+            obstacles.push((*pose, SharedShape::new(Cuboid::new(DVec3::new(he.x, he.y, he.z)))));
         }
         let mut scene_hits = 0;
+        let mut scene_grasped = 0;
         for (p, part_pose) in parts.iter().enumerate() {
             let Some(g) = grasps.iter().find(|g| g.part == p && g.feasible) else {
-                if let (true, Some(b)) = (std::env::var("VERBOSE").is_ok(), grasps.iter().find(|g| g.part == p)) {
+                if let (true, Some(b)) = (verbose, grasps.iter().find(|g| g.part == p)) {
                     let c = part_pose.translation.vector;
                     println!(
                         "   part {p} at ({:.0}, {:.0}, {:.0}) mm, axis z {:.2}: no feasible grasp; best {} penalty {:.3} cm³ (collision {:.3}, threat {:.3})",
@@ -121,65 +145,93 @@ fn main() {
                         b.volumes.collision * 1e6,
                         b.volumes.threat * 1e6
                     );
+                    let grown = gripper.grown();
+                    for part in &grown.parts {
+                        let single = binpick_grasp::Gripper { parts: vec![part.clone()], ..grown.clone() };
+                        let v = binpick_grasp::plan::volumes_camera(
+                            &single,
+                            b.opening,
+                            &b.pose,
+                            &scene.frame.depth,
+                            &scene.camera,
+                            gs.known(),
+                        );
+                        println!(
+                            "     {}: collision {:.3} threat {:.3} cm³",
+                            part.name,
+                            v.collision * 1e6,
+                            v.threat * 1e6
+                        );
+                    }
                 }
                 continue;
             };
-            with_grasp += 1;
-            checked += 1;
-            let hit = gripper.parts.iter().any(|gp| {
+            scene_grasped += 1;
+            let mut least = Real::INFINITY;
+            let mut hit = false;
+            for gp in &gripper.parts {
                 let pose = g.pose * gp.pose_at(g.opening);
-                let shape: SharedShape = match gp.shape {
-                    Shape::Cuboid { half } => SharedShape::new(Cuboid::new(DVec3::new(half.x, half.y, half.z))),
+                let (shape, pose): (SharedShape, Pose) = match gp.shape {
+                    Shape::Cuboid { half } => (SharedShape::new(Cuboid::new(DVec3::new(half.x, half.y, half.z))), pose),
                     // parry's cylinders lie along y, binpick's along z.
-                    Shape::Cylinder { radius, half_height } => SharedShape::new(Cylinder::new(half_height, radius)),
-                };
-                let pose = match gp.shape {
-                    Shape::Cylinder { .. } => {
+                    Shape::Cylinder { radius, half_height } => (
+                        SharedShape::new(Cylinder::new(half_height, radius)),
                         pose * Pose::from_parts(
                             binpick_core::Translation3::identity(),
                             binpick_core::UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
-                        )
-                    }
-                    _ => pose,
+                        ),
+                    ),
                 };
-                obstacles.iter().enumerate().any(|(k, (op, os))| {
-                    let hit = intersection_test(&to_rapier(&pose), shape.as_ref(), &to_rapier(op), os.as_ref())
-                        .map(|r| r.intersecting)
-                        .unwrap_or(false);
-                    if hit && std::env::var("VERBOSE").is_ok() {
-                        let depth = rapier3d_f64::parry::query::contact(&to_rapier(&pose), shape.as_ref(), &to_rapier(op), os.as_ref(), 0.0)
-                            .ok()
-                            .flatten()
-                            .map_or(Real::NAN, |c| -c.dist);
+                for (k, (op, os)) in obstacles.iter().enumerate() {
+                    let (a, b) = (to_rapier(&pose), to_rapier(op));
+                    let touching = intersection_test(&a, shape.as_ref(), &b, os.as_ref()).is_ok_and(|r| r.intersecting);
+                    let d = if touching {
+                        0.0
+                    } else {
+                        distance(&a, shape.as_ref(), &b, os.as_ref()).map_or(0.0, |r| r.distance)
+                    };
+                    if touching && verbose {
                         println!(
-                            "   part {p}: {} hits obstacle {k} ({}) by {:.2} mm; planned penalty {:.3} cm³ (collision {:.3}, threat {:.3})",
+                            "   part {p}: {} hits obstacle {k} ({}); planned penalty {:.3} cm³ (collision {:.3}, threat {:.3})",
                             gp.name,
-                            if k < scene.truth.instances.len() { "a gear" } else { "the bin" },
-                            depth * 1e3,
+                            if k < truth.len() { "a part" } else { "the bin" },
                             g.penalty * 1e6,
                             g.volumes.collision * 1e6,
                             g.volumes.threat * 1e6
                         );
                     }
-                    hit
-                })
-            });
+                    hit |= touching;
+                    least = least.min(d);
+                }
+            }
+            clearances.push(least);
             if hit {
                 scene_hits += 1;
             }
         }
+        with_grasp += scene_grasped;
         collisions += scene_hits;
         println!(
-            "seed {seed}: {} located, {} with a feasible grasp, {} collide (exact check)",
+            "seed {seed}: {} {}, {scene_grasped} with a feasible grasp, {scene_hits} collide (exact check)",
             parts.len(),
-            grasps.iter().filter(|g| g.feasible).map(|g| g.part).collect::<std::collections::BTreeSet<_>>().len(),
-            scene_hits
+            if use_truth { "at their true poses" } else { "located" },
         );
     }
-    per_kgf_ms.sort_by(|a, b| a.total_cmp(b));
+    let half_margin = 0.5 * gripper.margin;
+    let under = clearances.iter().filter(|&&c| c < half_margin).count();
+    let checked = clearances.len();
+    let (c05, c50) = (percentile(&mut clearances, 0.05), percentile(&mut clearances, 0.5));
+    let least = clearances.first().copied().unwrap_or(Real::NAN);
     println!(
-        "\n{scenes} scenes x {count} gears: {located} located, {with_grasp} with a feasible grasp ({:.1} %), {checked} grasps checked, {collisions} collide; median {:.2} ms per KGF (2 threads)",
-        100.0 * with_grasp as Real / located.max(1) as Real,
-        per_kgf_ms.get(per_kgf_ms.len() / 2).copied().unwrap_or(Real::NAN)
+        "\n{scenes} scenes x {count} parts{}: {planned} planned, {with_grasp} with a feasible grasp ({:.1} %), {collisions} collide; clearance to true parts and bin: least {:.2} mm, 5th percentile {:.2} mm, median {:.2} mm, {under} of {checked} under half the margin ({:.2} mm); median {:.2} ms per KGF (2 threads), known parts {} ({:.1} ms per scene)",
+        if use_truth { " (true poses)" } else { "" },
+        100.0 * with_grasp as Real / planned.max(1) as Real,
+        least * 1e3,
+        c05 * 1e3,
+        c50 * 1e3,
+        half_margin * 1e3,
+        percentile(&mut per_kgf_ms, 0.5),
+        if use_known { "on" } else { "off" },
+        percentile(&mut known_ms, 0.5)
     );
 }

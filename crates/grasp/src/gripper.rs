@@ -331,8 +331,10 @@ pub struct GripperFile {
 }
 
 fn default_tolerance() -> Real {
-    // 0.01 cm³ of the grown gripper: noise, not contact.
-    1e-8
+    // 1 mm³ of the grown gripper: noise, not contact. (10 mm³ let a finger's corner sink the
+    // whole margin into a part: measured with `grasp_eval`, grasps then passed 0–0.6 mm from
+    // true parts despite a 1.5 mm margin.)
+    1e-9
 }
 
 fn default_threat_weight() -> Real {

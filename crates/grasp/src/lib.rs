@@ -14,4 +14,4 @@ pub mod plan;
 pub use error::{GraspError, Result};
 pub use gripper::{Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Shape};
 pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
-pub use plan::{plan_grasps, plan_kgf, Grasp, GraspScene, OrthoImage, PlanOptions, Volumes};
+pub use plan::{plan_grasps, plan_kgf, Grasp, GraspScene, Known, OrthoImage, PlanOptions, Volumes, KNOWN_TOLERANCE};

@@ -31,7 +31,7 @@
 //! pixels, so a 64-step DOF costs about a millisecond without the paper's integral images and
 //! polar transform, and the direct form handles any DOF axis and any convex part alike).
 
-use binpick_core::{CameraIntrinsics, DepthImage, Point3, Pose, Real, Vector3};
+use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{GraspError, Result};
@@ -58,7 +58,35 @@ pub struct GraspScene {
     cell: Real,
     buckets: std::collections::HashMap<(i32, i32, i32), Vec<u32>>,
     depth: Option<(DepthImage, CameraIntrinsics)>,
+    known: Option<Known>,
 }
+
+/// Space the scene knows along each camera ray besides what the sensor returned: where the
+/// ray enters and last leaves the nearest located part, as depths (`INFINITY` where no part
+/// lies on the ray).
+#[derive(Debug, Clone)]
+pub struct Known {
+    width: u32,
+    spans: Vec<(f32, f32)>,
+}
+
+impl Known {
+    /// The span of the pixel's ray inside the nearest known part, depths in metres.
+    #[inline]
+    pub fn at(&self, u: u32, v: u32) -> Option<(Real, Real)> {
+        let (a, b) = *self.spans.get((v * self.width + u) as usize)?;
+        a.is_finite().then_some((a as Real, b as Real))
+    }
+}
+
+/// How far in front of a known part's surface a return still counts as that surface (pose
+/// and sensor error), metres.
+pub const KNOWN_TOLERANCE: Real = 0.002;
+
+/// Surface samples of a known part per pixel area of the default through-the-gripper image
+/// (a random sampling at this density leaves about one pixel in twenty without a sample,
+/// where the scan's own depth stays).
+const KNOWN_DENSITY: Real = 3.0;
 
 impl GraspScene {
     /// The scene of a point set (camera frame) and, when the scan is organised, its depth
@@ -71,7 +99,58 @@ impl GraspScene {
                 buckets.entry(key(p, cell)).or_default().push(i as u32);
             }
         }
-        Self { points, cell, buckets, depth }
+        Self { points, cell, buckets, depth, known: None }
+    }
+
+    /// Adds the parts the scene knows — `mesh` (a closed surface, part frame) at each of
+    /// `poses` (camera frame), the located parts — so that space a part's own model fills is
+    /// not taken for unseen space. Their surfaces join the scan's points (the
+    /// through-the-gripper images see the steep faces that the sensor lost), and along the
+    /// camera's rays ([`volumes_camera`]) the span inside a part is known to be occupied, and
+    /// space in front of it known to be free where the sensor returned nothing or returned the
+    /// part's surface. Space behind a part stays unseen. Returns the surface samples added.
+    ///
+    /// # Errors
+    /// A mesh without area.
+    pub fn add_known(&mut self, mesh: &Mesh, poses: &[Pose]) -> Result<usize> {
+        let px = PlanOptions::default().pixel;
+        let n = ((mesh.area() / (px * px) * KNOWN_DENSITY).ceil() as usize).clamp(500, 200_000);
+        let samples = mesh.sample_surface(n, 7).map_err(|e| GraspError::invalid("known part's mesh", e.to_string()))?;
+        let mut added = 0;
+        for pose in poses {
+            for q in samples.points() {
+                let p = pose * q;
+                if p.coords.iter().all(|v| v.is_finite()) {
+                    let i = self.points.len() as u32;
+                    self.buckets.entry(key(&p, self.cell)).or_default().push(i);
+                    self.points.push(p);
+                    added += 1;
+                }
+            }
+        }
+        if let Some((depth, camera)) = &self.depth {
+            let (w, h) = (depth.width(), depth.height());
+            let known = self.known.get_or_insert_with(|| Known {
+                width: w,
+                spans: vec![(f32::INFINITY, f32::INFINITY); (w * h) as usize],
+            });
+            let rendered: Vec<Vec<(u32, f32, f32)>> =
+                poses.par_iter().map(|pose| render_span(mesh, pose, camera, w, h)).collect();
+            for list in rendered {
+                for (k, a, b) in list {
+                    let s = &mut known.spans[k as usize];
+                    if a < s.0 {
+                        *s = (a, b);
+                    }
+                }
+            }
+        }
+        Ok(added)
+    }
+
+    /// The known-space image, after [`GraspScene::add_known`] on an organised scan.
+    pub fn known(&self) -> Option<&Known> {
+        self.known.as_ref()
     }
 
     /// Fills the depth image's pixels without a return where a camera ray meets one of the
@@ -127,6 +206,66 @@ impl GraspScene {
             }
         }
     }
+}
+
+/// The pixels (index, entry depth, exit depth) whose rays meet the mesh at `pose`: its
+/// triangles rasterised at the pixel centres (where the camera's rays pass), the depth
+/// interpolated perspective-correctly, the nearest and the farthest kept per pixel.
+fn render_span(mesh: &Mesh, pose: &Pose, camera: &CameraIntrinsics, w: u32, h: u32) -> Vec<(u32, f32, f32)> {
+    let verts: Vec<Point3> = mesh.vertices().iter().map(|p| pose * p).collect();
+    if verts.iter().any(|c| c.z <= 1e-3) {
+        return Vec::new();
+    }
+    let screen: Vec<(Real, Real, Real)> = verts
+        .iter()
+        .map(|c| (camera.fx * c.x / c.z + camera.cx, camera.fy * c.y / c.z + camera.cy, 1.0 / c.z))
+        .collect();
+    let (mut u0, mut v0, mut u1, mut v1) = (Real::INFINITY, Real::INFINITY, Real::NEG_INFINITY, Real::NEG_INFINITY);
+    for &(u, v, _) in &screen {
+        (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+    }
+    let bu0 = u0.ceil().max(0.0) as i64;
+    let bv0 = v0.ceil().max(0.0) as i64;
+    let bu1 = (u1.floor() as i64).min(w as i64 - 1);
+    let bv1 = (v1.floor() as i64).min(h as i64 - 1);
+    if bu1 < bu0 || bv1 < bv0 {
+        return Vec::new();
+    }
+    let bw = (bu1 - bu0 + 1) as usize;
+    let mut span = vec![(f32::INFINITY, f32::NEG_INFINITY); bw * (bv1 - bv0 + 1) as usize];
+    for f in mesh.faces() {
+        let [a, b, c] = f.map(|k| screen[k as usize]);
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let tu0 = a.0.min(b.0).min(c.0).ceil().max(bu0 as Real) as i64;
+        let tv0 = a.1.min(b.1).min(c.1).ceil().max(bv0 as Real) as i64;
+        let tu1 = (a.0.max(b.0).max(c.0).floor() as i64).min(bu1);
+        let tv1 = (a.1.max(b.1).max(c.1).floor() as i64).min(bv1);
+        for v in tv0..=tv1 {
+            for u in tu0..=tu1 {
+                let (x, y) = (u as Real, v as Real);
+                let wa = ((b.0 - x) * (c.1 - y) - (b.1 - y) * (c.0 - x)) / area;
+                let wb = ((c.0 - x) * (a.1 - y) - (c.1 - y) * (a.0 - x)) / area;
+                let wc = 1.0 - wa - wb;
+                if wa < 0.0 || wb < 0.0 || wc < 0.0 {
+                    continue;
+                }
+                let z = (1.0 / (wa * a.2 + wb * b.2 + wc * c.2)) as f32;
+                let s = &mut span[(v - bv0) as usize * bw + (u - bu0) as usize];
+                *s = (s.0.min(z), s.1.max(z));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (k, &(a, b)) in span.iter().enumerate() {
+        if a.is_finite() {
+            let (u, v) = (bu0 as u32 + (k % bw) as u32, bv0 as u32 + (k / bw) as u32);
+            out.push((v * w + u, a, b));
+        }
+    }
+    out
 }
 
 fn key(p: &Point3, cell: Real) -> (i32, i32, i32) {
@@ -283,13 +422,17 @@ pub fn volumes_ortho(gripper: &Gripper, opening: Real, t_k_tcp: &Pose, img: &Ort
 /// The volumes of the gripper at `t_cam_tcp` against the depth image, along the camera's
 /// rays (pinhole; each pixel's footprint at the depth of the gripper). A pixel without a
 /// return takes the nearest depth within two pixels, or counts as threat when there is none:
-/// a surface too steep or too shiny for the sensor may be there.
+/// a surface too steep or too shiny for the sensor may be there. Where `known` puts a located
+/// part on the ray and the sensor returned its surface, something behind it, or nothing, the
+/// part's span is occupied (collision), space before it free and space behind it unseen
+/// (threat); see [`pixel_volumes`].
 pub fn volumes_camera(
     gripper: &Gripper,
     opening: Real,
     t_cam_tcp: &Pose,
     depth: &DepthImage,
     camera: &CameraIntrinsics,
+    known: Option<&Known>,
 ) -> Volumes {
     let mut v = Volumes::default();
     for part in &gripper.parts {
@@ -316,22 +459,60 @@ pub fn volumes_camera(
                 let Some((z0, z1)) = part.ray_interval(&inv, &Point3::origin(), &d) else { continue };
                 let zmid = 0.5 * (z0 + z1);
                 let area = (zmid / camera.fx) * (zmid / camera.fy);
+                let span = known.and_then(|k| k.at(pu, pv));
                 // No return: a surface too steep or too shiny for the sensor may be there. An
                 // isolated hole takes the nearest depth around it (a sensor's edge artefact,
-                // judged conservatively); a wide one counts as unseen space.
-                let Some(zm) = depth.get(pu, pv).or_else(|| nearest_around(depth, pu, pv, 2)) else {
-                    v.threat += (z1 - z0) * area;
-                    continue;
-                };
-                if zm <= z0 {
-                    v.threat += (z1 - z0) * area;
-                } else if zm < z1 {
-                    v.collision += (z1 - zm) * area;
-                }
+                // judged conservatively) unless a known part explains it.
+                let zm =
+                    depth.get(pu, pv).or_else(|| if span.is_some() { None } else { nearest_around(depth, pu, pv, 2) });
+                let (c, t) = pixel_volumes(z0, z1, zm, span);
+                v.collision += c * area;
+                v.threat += t * area;
             }
         }
     }
     v
+}
+
+/// The collision and threat lengths of a gripper's span `[z0, z1]` (depths along a camera
+/// ray) given the sensor's return `zm` (`None`: nothing) and the span `known` of a located
+/// part on the ray.
+///
+/// Without a known part, or with a return more than [`KNOWN_TOLERANCE`] in front of it
+/// (something else lies before the part): space before the return is free, the gripper's
+/// span behind it is collision when the gripper's front is before it (it would push through
+/// the surface) and threat when wholly behind it; no return at all is threat. When the known
+/// part is the first thing on the ray: its span is collision, space before it free, and space
+/// behind it threat — up to a return seen behind the part (the sensor saw past it: the pose
+/// is a little off), where the rule without a part takes over.
+pub fn pixel_volumes(z0: Real, z1: Real, zm: Option<Real>, known: Option<(Real, Real)>) -> (Real, Real) {
+    let behind_surface = |z0: Real, z1: Real, s: Real| {
+        if s <= z0 {
+            (0.0, z1 - z0)
+        } else if s < z1 {
+            (z1 - s, 0.0)
+        } else {
+            (0.0, 0.0)
+        }
+    };
+    match (zm, known) {
+        (zm, Some((k0, k1))) if zm.is_none_or(|s| s >= k0 - KNOWN_TOLERANCE) => {
+            let overlap = (z1.min(k1) - z0.max(k0)).max(0.0);
+            // Behind the part: [max(z0, k1), z1].
+            let (b0, b1) = (z0.max(k1), z1);
+            let (c, t) = if b1 <= b0 {
+                (0.0, 0.0)
+            } else {
+                match zm {
+                    Some(s) if s > k1 + KNOWN_TOLERANCE => behind_surface(b0, b1, s),
+                    _ => (0.0, b1 - b0),
+                }
+            };
+            (overlap + c, t)
+        }
+        (Some(s), _) => behind_surface(z0, z1, s),
+        (None, _) => (0.0, z1 - z0),
+    }
 }
 
 /// The nearest (smallest) valid depth within `r` pixels of a pixel.
@@ -468,7 +649,7 @@ pub fn plan_kgf(
     // different regions of the DOF space rather than one region that the image got wrong (next
     // to a bin wall, whose steep faces the sensor loses, the image sees nothing in the way).
     let check = |i: usize| match &scene.depth {
-        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2), d, cam),
+        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2), d, cam, scene.known.as_ref()),
         None => volumes_ortho(gripper, kgf.opening, &grid[i].2, &img),
     };
     let tries = if scene.depth.is_some() { RECHECKS } else { 1 };
@@ -547,4 +728,52 @@ pub fn plan_grasps(
             .then(a.kgf.cmp(&b.kgf))
     });
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_parts_turn_unseen_space_into_free_or_occupied() {
+        // No part: behind the return is threat, through it collision, no return threat.
+        let (c, t) = pixel_volumes(0.5, 0.6, Some(0.4), None);
+        assert!(c == 0.0 && (t - 0.1).abs() < 1e-12);
+        let (c, t) = pixel_volumes(0.5, 0.6, Some(0.55), None);
+        assert!((c - 0.05).abs() < 1e-12 && t == 0.0);
+        assert_eq!(pixel_volumes(0.5, 0.6, None, None), (0.0, 0.6 - 0.5));
+        // A part spans [0.45, 0.52]; the sensor lost its steep face (no return): a finger
+        // wholly before it is free, one reaching into it collides by the overlap, and the rest
+        // behind the part is threat.
+        assert_eq!(pixel_volumes(0.40, 0.44, None, Some((0.45, 0.52))), (0.0, 0.0));
+        let (c, t) = pixel_volumes(0.40, 0.50, None, Some((0.45, 0.52)));
+        assert!((c - 0.05).abs() < 1e-12 && t == 0.0, "{c} {t}");
+        let (c, t) = pixel_volumes(0.50, 0.60, None, Some((0.45, 0.52)));
+        assert!((c - 0.02).abs() < 1e-12 && (t - 0.08).abs() < 1e-12, "{c} {t}");
+        // The sensor returned the part's surface (within the tolerance): the same.
+        assert_eq!(pixel_volumes(0.40, 0.44, Some(0.4495), Some((0.45, 0.52))), (0.0, 0.0));
+        // Something seen well before the part: the rule without it.
+        assert_eq!(pixel_volumes(0.40, 0.44, Some(0.30), Some((0.45, 0.52))), (0.0, 0.44 - 0.40));
+        // The sensor saw past the part (at 0.58): free up to there, collision beyond.
+        let (c, t) = pixel_volumes(0.53, 0.60, Some(0.58), Some((0.45, 0.52)));
+        assert!((c - 0.02).abs() < 1e-12 && t == 0.0, "{c} {t}");
+    }
+
+    #[test]
+    fn a_known_box_is_rendered_along_the_camera_rays() {
+        let camera = CameraIntrinsics::new(500.0, 500.0, 32.0, 24.0, 64, 48).unwrap();
+        let depth = DepthImage::new(64, 48, vec![0.0; 64 * 48]).unwrap();
+        let mut scene = GraspScene::new(Vec::new(), Some((depth, camera)));
+        let cube = Mesh::cuboid(Vector3::repeat(0.01));
+        let at =
+            Pose::from_parts(binpick_core::Translation3::new(0.0, 0.0, 0.5), binpick_core::UnitQuaternion::identity());
+        let added = scene.add_known(&cube, &[at]).unwrap();
+        assert!(added >= 500);
+        let known = scene.known().unwrap();
+        let (a, b) = known.at(32, 24).unwrap();
+        assert!((a - 0.49).abs() < 1e-6 && (b - 0.51).abs() < 1e-6, "{a} {b}");
+        // 10 mm at 0.49 m is about 10 px from the centre: the corners of the image see nothing.
+        assert!(known.at(0, 0).is_none() && known.at(32 + 12, 24).is_none());
+        assert!(known.at(32 + 9, 24).is_some());
+    }
 }

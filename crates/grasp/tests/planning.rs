@@ -125,3 +125,46 @@ fn a_translation_slides_the_fingers_clear_of_an_obstacle() {
     // The palm's half width (15 mm) plus the post's (12 mm): clear beyond 27 mm.
     assert!(g[0].dof_values[0].abs() > 0.027, "{}", g[0].dof_values[0]);
 }
+
+#[test]
+fn a_shiny_part_whose_top_the_sensor_lost_is_known_space_once_its_model_is_given() {
+    use binpick_core::{CameraIntrinsics, DepthImage, Mesh};
+    // A camera 1 m above a floor (2 mm pixels there); a 30 x 30 x 20 mm block on the floor
+    // under it returned nothing (a shiny top): 16 x 16 pixels without depth.
+    let camera = CameraIntrinsics::new(500.0, 500.0, 100.0, 100.0, 200, 200).unwrap();
+    let mut data = vec![1.0f32; 200 * 200];
+    for v in 0..200 {
+        for u in 0..200 {
+            let (x, y) = ((u as Real - 100.0) / 500.0 * 0.98, (v as Real - 100.0) / 500.0 * 0.98);
+            if x.abs() <= 0.016 && y.abs() <= 0.016 {
+                data[v * 200 + u] = 0.0;
+            }
+        }
+    }
+    let depth = DepthImage::new(200, 200, data).unwrap();
+    let points = depth.to_cloud(&binpick_core::RayTable::new(&camera)).unwrap().points().to_vec();
+    let block = Mesh::cuboid(Vector3::new(0.015, 0.015, 0.01));
+    let at = Pose::translation(0.0, 0.0, 0.99);
+    // Fingers either side of the block at mid-height, the palm above it.
+    let kgf = |opening| Kgf { name: "down".into(), base: Pose::identity(), dofs: vec![], opening, priority: 0 };
+    let plan = |known: bool, opening: Real| {
+        let mut scene = GraspScene::new(points.clone(), Some((depth.clone(), camera)));
+        if known {
+            scene.add_known(&block, &[at]).unwrap();
+        }
+        plan_grasps(&scene, &gripper(), &[at], &[kgf(opening)], &PlanOptions::default()).unwrap()[0]
+    };
+    // Without the model, the palm over the block is in unseen space: refused for threat.
+    let blind = plan(false, 0.05);
+    assert!(!blind.feasible && blind.volumes.threat > 1e-6, "{:?}", blind.volumes);
+    // With it, space in front of the block is free and the grasp is taken.
+    let seen = plan(true, 0.05);
+    assert!(seen.feasible, "{:?}", seen.volumes);
+    // Fingers closed too far (20 mm apart) would sink into the block: collision, known.
+    let into = plan(true, 0.02);
+    assert!(
+        !into.feasible && into.volumes.collision > 1e-6 && into.volumes.threat < into.volumes.collision,
+        "{:?}",
+        into.volumes
+    );
+}

@@ -66,16 +66,11 @@ fn main() {
     let (mut firsts, mut totals, mut preps) = (Vec::new(), Vec::new(), Vec::new());
     for s in 0..scenes {
         let seed = seed0 + s as u64;
-        let mut so = BinSceneOptions::new(mesh.clone(), count, seed);
-        if std::env::var("PILE").is_ok() {
-            // A heap in a bin sized to the part, the camera high enough to see all of it.
-            let d = mesh.diameter();
-            so.pile = true;
-            so.bin.length = (8.0 * d).max(0.3);
-            so.bin.width = so.bin.length * 2.0 / 3.0;
-            so.bin.height = (3.0 * d).clamp(0.1, 0.25);
-            so.camera_height = (so.bin.height + 1.1 * so.bin.length).max(0.7);
-        }
+        let mut so = if std::env::var("PILE").is_ok() {
+            BinSceneOptions::pile_for(mesh.clone(), count, seed)
+        } else {
+            BinSceneOptions::new(mesh.clone(), count, seed)
+        };
         if let Some(k) = env::<Real>("NOISE") {
             so.sensor.noise_sigma_1m *= k;
         }

@@ -12,7 +12,7 @@
 //! centre to the sensor: a part seen from 20 diameters away spans under 3° — in a grid of
 //! nearest directions, and tests a bit per sample.
 
-use binpick_core::{Mesh, Point3, Real, Vector3};
+use binpick_core::{Mesh, MeshBvh, Point3, Real, Vector3};
 use rayon::prelude::*;
 
 /// View directions of the table.
@@ -81,11 +81,10 @@ pub(crate) fn open(mask: &[u64; WORDS], k: usize) -> bool {
     mask[k >> 6] >> (k & 63) & 1 == 1
 }
 
-/// A bounding volume hierarchy over a mesh's triangles, for ray queries: built once per
-/// model for both the occlusion masks and the wall thickness.
+/// The model's ray queries: the mesh's bounding volume hierarchy, built once per model for
+/// both the occlusion masks and the wall thickness, with rays lifted off their sample's face.
 pub(crate) struct Bvh {
-    nodes: Vec<Node>,
-    tris: Vec<[Point3; 3]>,
+    bvh: MeshBvh,
     /// How far a ray starts off its sample's face, so that the face is not its own
     /// occluder: 1e-5 of the part's diameter.
     lift: Real,
@@ -94,14 +93,7 @@ pub(crate) struct Bvh {
 impl Bvh {
     /// The hierarchy of `mesh`, whose diameter is `diameter`.
     pub(crate) fn new(mesh: &Mesh, diameter: Real) -> Bvh {
-        let mut tris: Vec<[Point3; 3]> =
-            (0..mesh.faces().len()).filter(|&f| mesh.face_area(f) > 0.0).map(|f| mesh.triangle(f)).collect();
-        let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_TRIS + 1);
-        if !tris.is_empty() {
-            let n = tris.len();
-            build(&mut tris, 0, n, &mut nodes);
-        }
-        Bvh { nodes, tris, lift: 1e-5 * diameter.max(Real::MIN_POSITIVE) }
+        Bvh { bvh: MeshBvh::new(mesh), lift: 1e-5 * diameter.max(Real::MIN_POSITIVE) }
     }
 
     /// The masks of `points` (outward `normals`): bit `k` set when the ray towards direction
@@ -115,7 +107,7 @@ impl Bvh {
                 let mut m = [0u64; WORDS];
                 let o = p + n * self.lift;
                 for (k, d) in dirs.dirs.iter().enumerate() {
-                    if d.dot(n) > 0.0 && !self.hits(&o, d) {
+                    if d.dot(n) > 0.0 && !self.bvh.any_hit(&o, d) {
                         m[k >> 6] |= 1 << (k & 63);
                     }
                 }
@@ -134,7 +126,7 @@ impl Bvh {
         let mut d: Vec<Real> = points
             .par_iter()
             .zip(normals)
-            .filter_map(|(p, n)| self.first_hit(&(p - n * lift), &-n).map(|t| t + lift))
+            .filter_map(|(p, n)| self.bvh.first_hit(&(p - n * lift), &-n).map(|t| t + lift))
             .collect();
         if d.is_empty() {
             return None;
@@ -143,139 +135,6 @@ impl Bvh {
         let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
         Some(*m)
     }
-}
-
-#[derive(Clone, Copy)]
-struct Node {
-    lo: Vector3,
-    hi: Vector3,
-    /// A leaf's first triangle, or an inner node's left child.
-    start: u32,
-    /// A leaf's triangles; 0 for an inner node.
-    count: u32,
-    /// An inner node's right child.
-    right: u32,
-}
-
-const LEAF_TRIS: usize = 4;
-
-impl Bvh {
-    /// Whether the ray `o + t d`, t > 0, hits a triangle.
-    fn hits(&self, o: &Point3, d: &Vector3) -> bool {
-        self.cast(o, d, true).is_some()
-    }
-
-    /// The distance to the nearest triangle along the ray `o + t d`, t > 0 (`d` a unit
-    /// vector).
-    fn first_hit(&self, o: &Point3, d: &Vector3) -> Option<Real> {
-        self.cast(o, d, false)
-    }
-
-    /// The ray's nearest hit, or with `any` the first one found.
-    fn cast(&self, o: &Point3, d: &Vector3, any: bool) -> Option<Real> {
-        if self.nodes.is_empty() {
-            return None;
-        }
-        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let mut best = Real::INFINITY;
-        let mut stack = [0u32; 64];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            if !slab(o, &inv, &node.lo, &node.hi) {
-                continue;
-            }
-            if node.count > 0 {
-                let (a, b) = (node.start as usize, (node.start + node.count) as usize);
-                for t in &self.tris[a..b] {
-                    if let Some(h) = ray_triangle_t(o, d, t) {
-                        if any {
-                            return Some(h);
-                        }
-                        best = best.min(h);
-                    }
-                }
-            } else if top + 2 <= stack.len() {
-                stack[top] = node.start;
-                stack[top + 1] = node.right;
-                top += 2;
-            }
-        }
-        best.is_finite().then_some(best)
-    }
-}
-
-fn build(tris: &mut [[Point3; 3]], offset: usize, n: usize, nodes: &mut Vec<Node>) -> u32 {
-    let (mut lo, mut hi) = (Vector3::repeat(Real::INFINITY), Vector3::repeat(Real::NEG_INFINITY));
-    for t in tris.iter() {
-        for p in t {
-            lo = lo.inf(&p.coords);
-            hi = hi.sup(&p.coords);
-        }
-    }
-    let id = nodes.len() as u32;
-    nodes.push(Node { lo, hi, start: offset as u32, count: n as u32, right: 0 });
-    if n > LEAF_TRIS {
-        let e = hi - lo;
-        let axis = if e.x >= e.y && e.x >= e.z {
-            0
-        } else if e.y >= e.z {
-            1
-        } else {
-            2
-        };
-        let mid = n / 2;
-        let key = |t: &[Point3; 3]| t[0][axis] + t[1][axis] + t[2][axis];
-        tris.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
-        let (l, r) = tris.split_at_mut(mid);
-        let left = build(l, offset, mid, nodes);
-        let right = build(r, offset + mid, n - mid, nodes);
-        nodes[id as usize] = Node { lo, hi, start: left, count: 0, right };
-    }
-    id
-}
-
-/// Whether the ray (origin `o`, inverse direction `inv`) meets the box at some t ≥ 0.
-#[inline(always)]
-fn slab(o: &Point3, inv: &Vector3, lo: &Vector3, hi: &Vector3) -> bool {
-    let (mut t0, mut t1) = (0.0 as Real, Real::INFINITY);
-    for k in 0..3 {
-        let (a, b) = ((lo[k] - o[k]) * inv[k], (hi[k] - o[k]) * inv[k]);
-        let (a, b) = if a < b { (a, b) } else { (b, a) };
-        // NaN (a zero direction component on the slab's plane) leaves the bounds as they are.
-        if a > t0 {
-            t0 = a;
-        }
-        if b < t1 {
-            t1 = b;
-        }
-    }
-    t0 <= t1
-}
-
-/// Möller–Trumbore: the ray parameter of the hit, when t > 0.
-#[inline(always)]
-fn ray_triangle_t(o: &Point3, d: &Vector3, t: &[Point3; 3]) -> Option<Real> {
-    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
-    let p = d.cross(&e2);
-    let det = e1.dot(&p);
-    if det.abs() < 1e-300 {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let s = o - t[0];
-    let u = s.dot(&p) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let q = s.cross(&e1);
-    let v = d.dot(&q) * inv;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    let h = e2.dot(&q) * inv;
-    (h > 0.0).then_some(h)
 }
 
 #[cfg(test)]

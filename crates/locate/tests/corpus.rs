@@ -36,14 +36,7 @@ fn scaled(m: &Mesh, s: Real) -> Mesh {
 /// A small pile of `count` parts in a bin sized to the part (as `locate_eval`'s `PILE`), and
 /// what the defaults locate in it: (top pose right, found of ≥ 50 % visible, eligible, wrong).
 fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
-    let d = mesh.diameter();
-    let mut so = BinSceneOptions::new(mesh.clone(), count, seed);
-    so.pile = true;
-    so.bin.length = (8.0 * d).max(0.3);
-    so.bin.width = so.bin.length * 2.0 / 3.0;
-    so.bin.height = (3.0 * d).clamp(0.1, 0.25);
-    so.camera_height = (so.bin.height + 1.1 * so.bin.length).max(0.7);
-    let scene = make_bin_scene(&so).unwrap();
+    let scene = make_bin_scene(&BinSceneOptions::pile_for(mesh.clone(), count, seed)).unwrap();
     let b = scene.truth.bin;
     let bin = BinModel {
         length: b.length,
@@ -58,7 +51,7 @@ fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, us
     let r = locate(model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
     let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
     let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
-    let m = match_poses(model, &poses, &truth, 0.1 * d);
+    let m = match_poses(model, &poses, &truth, 0.1 * mesh.diameter());
     let (mut found, mut eligible) = (0, 0);
     for (k, inst) in scene.truth.instances.iter().enumerate() {
         if inst.visible_fraction >= 0.5 {

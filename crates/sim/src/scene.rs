@@ -75,6 +75,20 @@ impl BinSceneOptions {
             pile: false,
         }
     }
+
+    /// `count` parts dropped from a heap into a bin sized to the part — 8 diameters long
+    /// (at least 30 cm), two thirds as wide, 3 diameters deep (10 to 25 cm) — seen from high
+    /// enough to take in all of it (at least 0.7 m): the piles of binpick's corpus figures.
+    pub fn pile_for(part: Mesh, count: usize, seed: u64) -> Self {
+        let d = part.diameter();
+        let mut o = Self::new(part, count, seed);
+        o.pile = true;
+        o.bin.length = (8.0 * d).max(0.3);
+        o.bin.width = o.bin.length * 2.0 / 3.0;
+        o.bin.height = (3.0 * d).clamp(0.1, 0.25);
+        o.camera_height = (o.bin.height + 1.1 * o.bin.length).max(0.7);
+        o
+    }
 }
 
 /// The depth camera of bin scenes: 1032x772 pixels, 55° horizontal field of view.
