@@ -6,7 +6,8 @@
 //! (metres per file unit, 0.001 for the corpus in `samples/corpus`); `PILE` (parts dropped
 //! from a heap, in a bin sized to the part: 8 diameters long, at least 30 cm, seen from at
 //! least 0.7 m); `NOISE` (sensor noise factor); `DIPOLES`, `PER_CELL`, `MIN_INLIERS`,
-//! `MIN_QUALITY`, `VERBOSE`).
+//! `MIN_QUALITY`, `VERBOSE`; `SEEDS=k` locates each scan again with k − 1 other seeds and
+//! reports how often the top pose and the found instances stay the same).
 
 use std::time::Instant;
 
@@ -63,6 +64,7 @@ fn main() {
     let mut terr = Vec::new();
     let (mut err_plane, mut err_axis) = (Vec::new(), Vec::new());
     let mut flipped = 0;
+    let (mut stable_top, mut found_common, mut found_any) = (0, 0, 0);
     let (mut firsts, mut totals, mut preps) = (Vec::new(), Vec::new(), Vec::new());
     for s in 0..scenes {
         let seed = seed0 + s as u64;
@@ -102,6 +104,37 @@ fn main() {
         let r = locate(&model, &scan, &o).expect("locate");
         let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
         let m = match_poses(&model, &poses, &truth, threshold);
+        // Seed stability: the same scan located again with other seeds. The top pose is
+        // stable when every seed's top pose matches the same true instance (or, for a wrong
+        // pose, lies within the threshold of the first seed's).
+        if let Some(k) = env::<u64>("SEEDS") {
+            let top = |poses: &[Pose]| -> Option<(Option<usize>, Pose)> {
+                let p = *poses.first()?;
+                Some((match_poses(&model, &[p], &truth, threshold).matched[0], p))
+            };
+            let first = top(&poses);
+            let mut same = true;
+            let mut found_sets = vec![m.matched.iter().flatten().copied().collect::<std::collections::BTreeSet<_>>()];
+            for j in 1..k {
+                let oj = LocateOptions { seed: seed.wrapping_mul(1_000_003).wrapping_add(j), ..o.clone() };
+                let rj = locate(&model, &scan, &oj).expect("locate");
+                let pj: Vec<Pose> = rj.poses.iter().map(|l| l.pose).collect();
+                let tj = top(&pj);
+                same &= match (&first, &tj) {
+                    (Some((Some(a), _)), Some((Some(b), _))) => a == b,
+                    (Some((None, a)), Some((None, b))) => binpick_locate::eval::add_s(&model, a, b) < threshold,
+                    (None, None) => true,
+                    _ => false,
+                };
+                found_sets
+                    .push(match_poses(&model, &pj, &truth, threshold).matched.iter().flatten().copied().collect());
+            }
+            let common =
+                found_sets.iter().skip(1).fold(found_sets[0].clone(), |a, b| a.intersection(b).copied().collect());
+            let any = found_sets.iter().fold(std::collections::BTreeSet::new(), |a, b| a.union(b).copied().collect());
+            stable_top += usize::from(same);
+            (found_common, found_any) = (found_common + common.len(), found_any + any.len());
+        }
         if m.matched.first().is_some_and(|x| x.is_some()) {
             top1 += 1;
         }
@@ -260,4 +293,9 @@ fn main() {
         med(&mut firsts),
         med(&mut totals)
     );
+    if let Some(k) = env::<u64>("SEEDS") {
+        println!(
+            "seed stability over {k} seeds: top pose the same in {stable_top}/{scenes} scenes; instances found by every seed {found_common}, by any {found_any}"
+        );
+    }
 }

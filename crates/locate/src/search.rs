@@ -476,10 +476,32 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             break;
         }
     }
-    // The most certain first (stable: ties keep the order of acceptance).
-    report.poses.sort_by(|a, b| b.confidence().total_cmp(&a.confidence()));
+    rank(&mut report.poses, &model.centre);
     report.timings.total = start.elapsed();
     Ok(report)
+}
+
+/// Confidences within this share of the best left are a tie.
+const RANK_TIE: Real = 0.1;
+
+/// Orders the poses for picking: repeatedly, of the poses left whose confidence is within
+/// [`RANK_TIE`] of the best left, the one nearest the camera (the top of a heap) first.
+///
+/// Parts that are equally complete (a spread bin of whole parts) have confidences a few per
+/// cent apart that move with the search's seed; ranking by confidence alone made the top pose
+/// a different part for each seed. Nearest-first among near-ties is what a picker wants and
+/// depends on the scene only.
+fn rank(poses: &mut Vec<Located>, centre: &Point3) {
+    let mut rest = std::mem::take(poses);
+    while !rest.is_empty() {
+        let best = rest.iter().map(Located::confidence).fold(Real::NEG_INFINITY, Real::max);
+        let depth = |l: &Located| (l.pose * centre).z;
+        let pick = (0..rest.len())
+            .filter(|&i| rest[i].confidence() >= (1.0 - RANK_TIE) * best)
+            .min_by(|&a, &b| depth(&rest[a]).total_cmp(&depth(&rest[b])))
+            .unwrap_or(0);
+        poses.push(rest.remove(pick));
+    }
 }
 
 /// What the verification makes of a given pose ([`check_pose`]).
