@@ -32,6 +32,8 @@ pub enum Command {
     Locate(LocateArgs),
     /// Choose collision-free grasps for located parts (key grasp frames, depth-image volumes).
     Grasp(GraspArgs),
+    /// Propose key grasp frames for a part from its geometry (a start to check and edit).
+    GraspFrames(GraspFramesArgs),
     /// Robot kinematics: forward and inverse.
     #[command(subcommand)]
     Robot(RobotCommand),
@@ -277,6 +279,26 @@ pub struct GraspArgs {
     /// Print the time taken to stderr.
     #[arg(long)]
     pub timings: bool,
+}
+
+/// Arguments of `binpick grasp-frames`.
+#[derive(Debug, clap::Args)]
+pub struct GraspFramesArgs {
+    /// The part's mesh (.stl, .obj, .ply).
+    #[arg(long, value_name = "MESH")]
+    pub part: std::path::PathBuf,
+    /// Metres per unit of the part's mesh file (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0, value_name = "METRES")]
+    pub mesh_unit: f64,
+    /// The gripper (gripper.toml; a parallel-jaw one that closes on the part).
+    #[arg(long, value_name = "gripper.toml")]
+    pub gripper: std::path::PathBuf,
+    /// Room between each jaw and the part as the gripper approaches, metres.
+    #[arg(long, default_value_t = 0.005, value_name = "METRES")]
+    pub clearance: f64,
+    /// Write the frames here (part.grasps.toml) instead of printing them.
+    #[arg(long, short = 'o', value_name = "FILE")]
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// The `binpick model` subcommands.

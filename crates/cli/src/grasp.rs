@@ -10,7 +10,7 @@ use binpick_grasp::{plan_grasps, GraspError, GraspScene, GraspsFile, GripperFile
 use image::Rgb;
 use serde::Serialize;
 
-use crate::cli::GraspArgs;
+use crate::cli::{GraspArgs, GraspFramesArgs};
 use crate::{bad_input, emit};
 
 fn user_error(path: &Path, e: GraspError) -> anyhow::Error {
@@ -159,4 +159,26 @@ fn write_overlay(
         }
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
+}
+
+/// `binpick grasp-frames`.
+pub fn run_grasp_frames(a: &GraspFramesArgs) -> anyhow::Result<()> {
+    if !(a.clearance.is_finite() && (0.0..=0.05).contains(&a.clearance)) {
+        return Err(bad_input(anyhow::anyhow!("--clearance {}: must be in [0, 0.05] m", a.clearance)));
+    }
+    let gripper_file: GripperFile = binpick_io::config::read_toml(&a.gripper).map_err(bad_input)?;
+    let gripper = gripper_file.into_gripper().map_err(|e| user_error(&a.gripper, e))?;
+    let mesh = crate::locate::read_part(&a.part, a.mesh_unit)?;
+    let o = binpick_grasp::ProposeOptions { clearance: a.clearance, ..Default::default() };
+    let frames = binpick_grasp::propose_kgfs(&mesh, &gripper, &o).map_err(|e| user_error(&a.part, e))?;
+    // What is written must read back against the same gripper.
+    frames.clone().into_kgfs(&gripper).map_err(|e| user_error(&a.part, e))?;
+    match &a.out {
+        Some(path) => {
+            binpick_io::config::write_toml(path, &frames)?;
+            eprintln!("{}: {} key grasp frames", path.display(), frames.grasps.len());
+        }
+        None => print!("{}", binpick_io::config::to_toml(Path::new("grasp frames"), &frames)?),
+    }
+    Ok(())
 }

@@ -57,6 +57,7 @@ fn run(args: cli::Args) -> anyhow::Result<()> {
         cli::Command::Model(cli::ModelCommand::Build(a)) => locate::run_model_build(&a),
         cli::Command::Locate(a) => locate::run_locate(&a),
         cli::Command::Grasp(a) => grasp::run_grasp(&a),
+        cli::Command::GraspFrames(a) => grasp::run_grasp_frames(&a),
         cli::Command::Robot(cli::RobotCommand::Fk(a)) => robot::run_fk(&a),
         cli::Command::Robot(cli::RobotCommand::Ik(a)) => robot::run_ik(&a),
         cli::Command::Match(cli::MatchCommand::Pieces(a)) => pieces::run(&a),

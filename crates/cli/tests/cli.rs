@@ -894,3 +894,42 @@ fn cell_commands_refuse_bad_input_with_exit_two() {
     let out = binpick().args(["serve", "--config"]).arg(&wrong).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("request_timeout_s"));
 }
+
+#[test]
+fn grasp_frames_are_proposed_for_a_part_and_read_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = samples();
+    let out_file = dir.path().join("nut.grasps.toml");
+    let out = binpick()
+        .args(["grasp-frames", "--part"])
+        .arg(s.join("corpus/hex_nut_m16.stl"))
+        .args(["--mesh-unit", "0.001", "--gripper"])
+        .arg(s.join("gripper.toml"))
+        .arg("-o")
+        .arg(&out_file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&out_file).unwrap();
+    let v: toml::Value = toml::from_str(&text).unwrap();
+    let grasps = v["grasps"].as_array().unwrap();
+    // A nut (24 mm across the flats, 13 mm thick) is turn-symmetric about its axis: its first
+    // frames approach along the axis, turning about it, the jaws opening 5 mm wider than it.
+    assert!(grasps.len() >= 2, "{}", grasps.len());
+    let first = &grasps[0];
+    assert_eq!(first["dofs"][0]["kind"].as_str(), Some("rotation"));
+    let opening = first["opening"].as_float().unwrap();
+    assert!(opening > 0.030 && opening < 0.040, "{opening}");
+    // A millimetre mesh without its unit, and a missing file: exit 2 naming the problem.
+    for (part, needle) in [("corpus/hex_nut_m16.stl", "--mesh-unit"), ("no-such.stl", "no-such.stl")] {
+        let out = binpick()
+            .args(["grasp-frames", "--part"])
+            .arg(s.join(part))
+            .arg("--gripper")
+            .arg(s.join("gripper.toml"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{part}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(needle), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+}

@@ -9,7 +9,8 @@
 //! open, not grown by the margin), and its clearance (the least distance).
 //!
 //! Environment: `MESH` (any STL/OBJ/PLY; binpick's gear by default) with `MESH_UNIT`
-//! (metres per file unit), `GRASPS` (its KGFs; `samples/gear.grasps.toml` by default),
+//! (metres per file unit), `GRASPS` (its KGFs; `samples/gear.grasps.toml` by default, `auto`
+//! for the frames `propose_kgfs` derives from the mesh),
 //! `GRIPPER` (`samples/gripper.toml`), `PILE` (a heap in a bin sized to the part),
 //! `METALLIC` (shiny parts: the sensor loses some of their returns), `INCIDENCE` (the steepest
 //! face that returns, degrees from the ray; 75 by default), `TRUTH` (plan for the parts at least half visible at their true poses instead of the
@@ -54,14 +55,16 @@ fn main() {
         .expect("gripper")
         .into_gripper()
         .expect("gripper");
-    let kgfs = binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml"))
-        .expect("grasps")
-        .into_kgfs(&gripper)
-        .expect("grasps");
     let mesh = match std::env::var("MESH") {
         Ok(p) => binpick_io::mesh::read_mesh_scaled(Path::new(&p), env("MESH_UNIT").unwrap_or(1.0)).expect("mesh"),
         Err(_) => gear(&GearParams::default()).expect("gear"),
     };
+    let grasps_file = if std::env::var("GRASPS").is_ok_and(|v| v == "auto") {
+        binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()).expect("proposal")
+    } else {
+        binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml")).expect("grasps")
+    };
+    let kgfs = grasps_file.into_kgfs(&gripper).expect("grasps");
     let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
     let tri = TriMesh::new(mesh.vertices().iter().map(|p| DVec3::new(p.x, p.y, p.z)).collect(), mesh.faces().to_vec())
         .expect("trimesh");
@@ -223,7 +226,8 @@ fn main() {
     let (c05, c50) = (percentile(&mut clearances, 0.05), percentile(&mut clearances, 0.5));
     let least = clearances.first().copied().unwrap_or(Real::NAN);
     println!(
-        "\n{scenes} scenes x {count} parts{}: {planned} planned, {with_grasp} with a feasible grasp ({:.1} %), {collisions} collide; clearance to true parts and bin: least {:.2} mm, 5th percentile {:.2} mm, median {:.2} mm, {under} of {checked} under half the margin ({:.2} mm); median {:.2} ms per KGF (2 threads), known parts {} ({:.1} ms per scene)",
+        "\n{} KGFs; {scenes} scenes x {count} parts{}: {planned} planned, {with_grasp} with a feasible grasp ({:.1} %), {collisions} collide; clearance to true parts and bin: least {:.2} mm, 5th percentile {:.2} mm, median {:.2} mm, {under} of {checked} under half the margin ({:.2} mm); median {:.2} ms per KGF (2 threads), known parts {} ({:.1} ms per scene)",
+        kgfs.len(),
         if use_truth { " (true poses)" } else { "" },
         100.0 * with_grasp as Real / planned.max(1) as Real,
         least * 1e3,

@@ -8,7 +8,7 @@
 //! `position` + `rpy` (roll, pitch, yaw about fixed x, y, z: R = Rz·Ry·Rx).
 
 use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{GraspError, Result};
 
@@ -243,7 +243,7 @@ pub struct Dof {
 }
 
 /// Translation or rotation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DofKind {
     /// Along the axis, metres.
@@ -453,7 +453,7 @@ impl GripperFile {
 }
 
 /// `part.grasps.toml` as written.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspsFile {
     /// The key grasp frames.
@@ -461,7 +461,7 @@ pub struct GraspsFile {
 }
 
 /// One `[[grasps]]` entry.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct KgfFile {
     /// Name (default `grasps[i]`).
@@ -483,7 +483,7 @@ pub struct KgfFile {
 }
 
 /// One `[[grasps.dofs]]` entry.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DofFile {
     /// `translation` or `rotation`.

@@ -10,8 +10,10 @@ pub mod error;
 pub mod gripper;
 pub mod piston;
 pub mod plan;
+pub mod propose;
 
 pub use error::{GraspError, Result};
 pub use gripper::{Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Shape};
 pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
 pub use plan::{plan_grasps, plan_kgf, Grasp, GraspScene, Known, OrthoImage, PlanOptions, Volumes, KNOWN_TOLERANCE};
+pub use propose::{propose_kgfs, ProposeOptions};

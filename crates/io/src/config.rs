@@ -27,12 +27,20 @@ pub fn read_toml<T: DeserializeOwned>(path: &Path) -> Result<T> {
     })
 }
 
+/// `value` as TOML text (what [`write_toml`] writes).
+///
+/// # Errors
+/// [`IoError::Format`] when the value has no TOML form (`path` names it in the message).
+pub fn to_toml<T: Serialize>(path: &Path, value: &T) -> Result<String> {
+    toml::to_string_pretty(value).map_err(|e| IoError::format(path, e.to_string()))
+}
+
 /// Writes `value` as TOML, atomically.
 ///
 /// # Errors
 /// [`IoError::Format`] when the value has no TOML form, [`IoError::Io`].
 pub fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let text = toml::to_string_pretty(value).map_err(|e| IoError::format(path, e.to_string()))?;
+    let text = to_toml(path, value)?;
     atomic_write(path, |w| std::io::Write::write_all(w, text.as_bytes()).map_err(|e| IoError::io(path, e)))
 }
 

@@ -116,7 +116,7 @@ fn main() {
             let mut same = true;
             let mut found_sets = vec![m.matched.iter().flatten().copied().collect::<std::collections::BTreeSet<_>>()];
             for j in 1..k {
-                let oj = LocateOptions { seed: seed.wrapping_mul(1_000_003).wrapping_add(j), ..o.clone() };
+                let oj = LocateOptions { seed: seed.wrapping_mul(1_000_003).wrapping_add(j), ..o };
                 let rj = locate(&model, &scan, &oj).expect("locate");
                 let pj: Vec<Pose> = rj.poses.iter().map(|l| l.pose).collect();
                 let tj = top(&pj);
