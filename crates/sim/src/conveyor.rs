@@ -66,6 +66,10 @@ pub struct ConveyorOptions {
     /// Flat bars (a guide rail, a gripper finger, a cable) laid across pistons above the belt,
     /// hiding parts of their rims (default 0).
     pub occluders: usize,
+    /// Where the bars' centre lines cross, in piston radii from the piston's centre (drawn
+    /// uniformly from this range, either side; default 0.5–1.3: a bar hides a cap of the rim
+    /// and leaves most of it whole; 0–0.3 cuts rims into two halves).
+    pub occluder_offset: [Real; 2],
 }
 
 impl ConveyorOptions {
@@ -90,6 +94,7 @@ impl ConveyorOptions {
             blur_sigma: 1.0,
             jpeg_quality: None,
             occluders: 0,
+            occluder_offset: [0.5, 1.3],
         }
     }
 }
@@ -205,12 +210,17 @@ fn place(o: &ConveyorOptions, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<(
 }
 
 /// Bars across random pistons, above the tallest of them (world frame): each 20 cm long,
-/// 1–2.5 cm wide and 6 mm thick, its centre line 0.5–1.3 piston radii from the piston's centre.
+/// 1–2.5 cm wide and 6 mm thick, its centre line [`ConveyorOptions::occluder_offset`] piston
+/// radii from the piston's centre.
 /// They come from their own random stream, so that adding bars leaves the pistons, lighting and
 /// noise of a seed as they were.
 fn occluder_bars(o: &ConveyorOptions, placed: &[(Pose, bool)]) -> Result<Vec<(binpick_core::Mesh, Pose)>> {
     if o.occluders > 64 {
         return Err(SimError::param("occluders", o.occluders as Real, "must be at most 64"));
+    }
+    let [lo, hi] = o.occluder_offset;
+    if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 3.0) {
+        return Err(SimError::param("occluder_offset", hi, "must be a range within [0, 3] radii"));
     }
     let p = &o.piston;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed ^ 0x6f63_636c_7564_6572);
@@ -220,7 +230,9 @@ fn occluder_bars(o: &ConveyorOptions, placed: &[(Pose, bool)]) -> Result<Vec<(bi
         let (pose, forward) = &placed[rng.random_range(0..placed.len())];
         let centre = if *forward { pose * Point3::new(0.0, 0.0, p.height / 2.0) } else { pose * Point3::origin() };
         let dir: Real = rng.random_range(0.0..std::f64::consts::PI);
-        let offset = rng.random_range(0.5..1.3) * p.radius * if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let [lo, hi] = o.occluder_offset;
+        let offset = if lo < hi { rng.random_range(lo..hi) } else { lo };
+        let offset = offset * p.radius * if rng.random::<bool>() { 1.0 } else { -1.0 };
         let width = rng.random_range(0.01..0.025);
         let along = Vector3::new(dir.cos(), dir.sin(), 0.0);
         let across = Vector3::new(-dir.sin(), dir.cos(), 0.0);

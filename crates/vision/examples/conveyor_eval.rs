@@ -7,8 +7,11 @@
 //!
 //! Options can be overridden for experiments through the environment: `MAX_RESIDUAL`,
 //! `CURVE_RESIDUAL`, `MIN_SUPPORT`, `MIN_AXIS`, `MIN_ASPECT`, `MIN_POLARITY`, `BETA`,
-//! `HIGH_SIGMAS`, `LOW_SIGMAS`; `BASE_SEED` (default 1000) picks the scenes, `VERBOSE` lists
-//! misses and false detections, `POLARITY` prints each detection's polarity.
+//! `HIGH_SIGMAS`, `LOW_SIGMAS`; `NO_GROUPING` makes every candidate a single curve;
+//! `OCCLUDER_OFFSET=lo,hi` places the bars' centre lines lo–hi piston radii from the pistons'
+//! centres (0.5,1.3 by default; 0,0.3 cuts rims into halves); `BASE_SEED` (default 1000) picks
+//! the scenes, `VERBOSE` lists misses and false detections, `POLARITY` prints each
+//! detection's polarity.
 
 use binpick_core::{Ellipse, Real};
 use binpick_sim::conveyor::{make_conveyor_scene, ConveyorOptions};
@@ -59,6 +62,11 @@ fn main() {
     if let Some(v) = env("BETA") {
         options.beta = v;
     }
+    options.grouping = std::env::var("NO_GROUPING").is_err();
+    let offset: Option<[Real; 2]> = std::env::var("OCCLUDER_OFFSET").ok().and_then(|v| {
+        let r: Vec<Real> = v.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+        (r.len() == 2).then(|| [r[0], r[1]])
+    });
     let mut total = MatchCounts::default();
     let mut times = Vec::new();
     let mut per_kind: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
@@ -67,6 +75,9 @@ fn main() {
         let seed = base + seed;
         let mut o = ConveyorOptions::new(8, 4, seed);
         o.occluders = occluders;
+        if let Some(r) = offset {
+            o.occluder_offset = r;
+        }
         o.jpeg_quality = jpeg;
         let scene = make_conveyor_scene(&o).expect("scene");
         let found = detect_ellipses(&scene.image, &options).expect("detect");

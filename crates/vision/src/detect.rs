@@ -110,6 +110,10 @@ pub struct DetectOptions {
     pub min_polarity: Real,
     /// Largest image, pixels (default 100 Mpx: the detector needs about 12 bytes a pixel).
     pub max_pixels: u64,
+    /// Group complementary curves into candidates (stage 5; default on). Off, every candidate
+    /// is a single curve: for measuring what grouping buys (rims broken into arcs by
+    /// occluders, glare or clutter).
+    pub grouping: bool,
 }
 
 impl Default for DetectOptions {
@@ -134,6 +138,7 @@ impl Default for DetectOptions {
             min_alignment: 0.85,
             min_polarity: 0.0,
             max_pixels: 100_000_000,
+            grouping: true,
         }
     }
 }
@@ -516,6 +521,9 @@ fn group_candidates(
         let mut extents = bounding_half_extents(&ellipse);
         let m = o.closeness + 2.0;
         for j in 0..curves.len() {
+            if !o.grouping {
+                break;
+            }
             if j == seed || used[j] {
                 continue;
             }

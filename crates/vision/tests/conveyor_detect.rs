@@ -182,3 +182,42 @@ fn pistons_are_told_apart_and_lying_axes_found() {
         );
     }
 }
+
+#[test]
+fn rims_cut_in_two_by_bars_are_whole_again_through_grouping() {
+    // Ten bars through the pistons' centres (0–0.3 radii off): a rim crossed by one is left as
+    // two arcs of under half its perimeter each, which no single curve passes as an ellipse
+    // (eq. 5 asks for more than four of eight directions). Grouping joins them.
+    let (mut grouped, mut single) = (MatchCounts::default(), MatchCounts::default());
+    for seed in 0..8 {
+        let mut o = ConveyorOptions::new(8, 4, 1000 + seed);
+        o.occluders = 10;
+        o.occluder_offset = [0.0, 0.3];
+        let s = make_conveyor_scene(&o).unwrap();
+        let truth: Vec<(Ellipse, bool)> = s
+            .truth
+            .pistons
+            .iter()
+            .flat_map(|p| p.ellipses.iter())
+            .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap(), counts(e)))
+            .collect();
+        for (grouping, total) in [(true, &mut grouped), (false, &mut single)] {
+            let found = detect_ellipses(&s.image, &DetectOptions { grouping, ..DetectOptions::default() }).unwrap();
+            let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+            *total += match_ellipses(&truth, &detected, 0.8);
+        }
+    }
+    eprintln!(
+        "grouped F {:.3} R {:.3}; single curves F {:.3} R {:.3}",
+        grouped.f_score(),
+        grouped.recall(),
+        single.f_score(),
+        single.recall()
+    );
+    // Release figures on these 8 scenes (examples/conveyor_eval.rs, BASE_SEED=1000
+    // OCCLUDER_OFFSET=0,0.3, with and without NO_GROUPING): F 0.928 (R 0.892) grouped, F 0.814
+    // (R 0.708) single curves.
+    assert!(grouped.true_positives + grouped.false_negatives >= 50);
+    assert!(grouped.f_score() >= 0.88, "F {:.3}", grouped.f_score());
+    assert!(grouped.f_score() >= single.f_score() + 0.06, "{:.3} vs {:.3}", grouped.f_score(), single.f_score());
+}
