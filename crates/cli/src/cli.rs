@@ -422,6 +422,10 @@ pub struct DetectEllipsesArgs {
     /// (0.9-0.95 for parts on a plain background; default 0, off).
     #[arg(long, value_name = "FRACTION")]
     pub min_polarity: Option<f64>,
+    /// Smallest semi-minor axis of an ellipse, pixels (default 6; down to 3 for small dots and
+    /// holes, which must then pass stricter tests: support 0.9, one contrast all round).
+    #[arg(long, value_name = "PX")]
+    pub min_axis: Option<f64>,
 }
 
 /// Arguments of `binpick detect pistons`.

@@ -16,8 +16,17 @@ use serde::Serialize;
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
 use crate::{bad_input, emit};
 
-fn options(min_support: Option<f64>, max_residual: Option<f64>, min_polarity: Option<f64>) -> DetectOptions {
+fn options(
+    min_support: Option<f64>,
+    max_residual: Option<f64>,
+    min_polarity: Option<f64>,
+    min_axis: Option<f64>,
+) -> DetectOptions {
     let mut o = DetectOptions::default();
+    if let Some(v) = min_axis {
+        o.min_axis = v;
+    }
+
     if let Some(v) = min_polarity {
         o.min_polarity = v;
     }
@@ -71,7 +80,7 @@ fn print_timings(d: &Detections, image: &GrayImage) {
 /// `binpick detect ellipses`.
 pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let found = detect(&image, &options(a.min_support, a.max_residual, a.min_polarity), a.repeat)?;
+    let found = detect(&image, &options(a.min_support, a.max_residual, a.min_polarity, a.min_axis), a.repeat)?;
     if a.timings {
         if a.repeat > 1 {
             eprintln!("median of {} runs with the detector's buffers kept:", a.repeat);
@@ -163,7 +172,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let found = detect(&image, &options(a.min_support, None, None), 1)?;
+    let found = detect(&image, &options(a.min_support, None, None, None), 1)?;
     let pistons = classify_pistons(&image, &found.ellipses, &PistonOptions { model, ..Default::default() });
     if let Some(out) = &a.overlay {
         let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();

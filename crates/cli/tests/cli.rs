@@ -232,6 +232,7 @@ fn detect_handles_odd_images_and_bad_arguments() {
         vec!["detect", "ellipses", "/no/such/image.png"],
         vec!["detect", "ellipses", garbage.to_str().unwrap()],
         vec!["detect", "ellipses", "--min-support", "2", tiny.to_str().unwrap()],
+        vec!["detect", "ellipses", "--min-axis", "0", tiny.to_str().unwrap()],
         vec!["detect", "pistons", "--piston", "p.toml", tiny.to_str().unwrap()],
     ] {
         let out = binpick().args(&args).output().unwrap();

@@ -65,12 +65,23 @@ pub struct DetectOptions {
     pub curves: CurveOptions,
     /// Smallest semi-minor axis of an ellipse, pixels (default 6: below that, chance
     /// alignments of texture edges — the relief of a coin, a scratch — fit ellipses as well as
-    /// real rims do).
+    /// real rims do). Lower it (to 3) for small dots and holes: ellipses under
+    /// [`DetectOptions::small_axis`] then pass the stricter small tests.
     pub min_axis: Real,
     /// Largest semi-major axis, as a fraction of the image diagonal (default 0.5).
     pub max_axis_fraction: Real,
     /// Smallest ratio of semi-minor to semi-major axis (default 0.15).
     pub min_aspect: Real,
+    /// Below this semi-minor axis, pixels, an ellipse is small and must pass the stricter
+    /// tests below (default 6): a few pixels of texture edge fit a small ellipse by chance.
+    pub small_axis: Real,
+    /// Least support of a small ellipse (default 0.9).
+    pub small_support: Real,
+    /// Least polarity of a small ellipse (default 0.95: a dot or a hole keeps one contrast all
+    /// round; chance ellipses in texture mix both).
+    pub small_polarity: Real,
+    /// Largest RMS Sampson distance of a small ellipse's pixels, pixels (default 1.0).
+    pub small_residual: Real,
     /// Largest RMS Sampson distance of a curve's or a target's pixels to its ellipse, pixels
     /// (default 1.5: Canny's pixel-grid edges of a blurred, noisy rim scatter by about 0.5).
     pub max_residual: Real,
@@ -122,6 +133,10 @@ impl Default for DetectOptions {
             edges: EdgeOptions::default(),
             curves: CurveOptions::default(),
             min_axis: 6.0,
+            small_axis: 6.0,
+            small_support: 0.9,
+            small_polarity: 0.95,
+            small_residual: 1.0,
             max_axis_fraction: 0.5,
             min_aspect: 0.15,
             max_residual: 1.5,
@@ -161,6 +176,8 @@ impl DetectOptions {
             ("duplicate_iou", self.duplicate_iou),
             ("min_alignment", self.min_alignment),
             ("min_polarity", self.min_polarity),
+            ("small_support", self.small_support),
+            ("small_polarity", self.small_polarity),
         ];
         for (name, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -169,6 +186,8 @@ impl DetectOptions {
         }
         for (name, v) in [
             ("min_axis", self.min_axis),
+            ("small_axis", self.small_axis),
+            ("small_residual", self.small_residual),
             ("max_residual", self.max_residual),
             ("curve_residual", self.curve_residual),
             ("closeness", self.closeness),
@@ -648,6 +667,12 @@ fn refine_target(
     let pixels = pixels_near(&ellipse, &conic, edges, 1.5);
     let residual = rms_residual(&conic, &pixels);
     if support < o.min_support || !(residual <= o.max_residual) || polarity < o.min_polarity {
+        return None;
+    }
+    // Small, or grown from a small candidate by the refit.
+    if ellipse.b.min(candidate.b) < o.small_axis
+        && (support < o.small_support || polarity < o.small_polarity || !(residual <= o.small_residual))
+    {
         return None;
     }
     Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves })

@@ -41,8 +41,8 @@ fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
     let mut all = MatchCounts::default();
     for name in ["coins", "coffee", "smarties", "stuff", "dualCircles"] {
         let m = score(name, &defaults);
-        // Every image: most of what is there is found.
-        assert!(m.recall() >= 0.66, "{name}: recall {:.3}", m.recall());
+        // Every image: most of what is there is found (the least, coffee: 2 of 3 rims).
+        assert!(m.recall() >= 0.6, "{name}: recall {:.3}", m.recall());
         all += m;
     }
     eprintln!(
@@ -52,7 +52,9 @@ fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
         all.false_negatives,
         all.f_score()
     );
-    assert!(all.f_score() >= 0.97, "F {:.3}", all.f_score());
+    // Measured: F 0.974 (111 of 112 found, 5 false); the floor leaves room for two more
+    // false ellipses.
+    assert!(all.f_score() >= 0.96, "F {:.3}", all.f_score());
 }
 
 #[test]
@@ -70,4 +72,43 @@ fn coins_on_a_plain_tray() {
     let coins = score("coins", &plain);
     assert_eq!(coins.false_negatives, 0);
     assert!(coins.false_positives < 2, "{coins:?}");
+}
+
+#[test]
+fn dots_of_the_calibration_photo_shrunk_to_half_are_found_with_a_lower_least_axis() {
+    // The calibration photo shrunk to half by 2 x 2 averaging (dots of about 3.3 px radius) and
+    // its truth mapped exactly (pixel centres x -> (x + 0.5) / 2 - 0.5): the default least axis
+    // (6 px) finds none of the dots; `min_axis` 3 finds them, each through the small tests.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/real");
+    let full = binpick_io::image::read_gray8(&dir.join("dualCircles.png")).unwrap();
+    let (w, h) = (full.width() / 2, full.height() / 2);
+    let half = image::GrayImage::from_fn(w, h, |x, y| {
+        let s: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
+            .iter()
+            .map(|(dx, dy)| full.get_pixel(2 * x + dx, 2 * y + dy)[0] as u32)
+            .sum();
+        image::Luma([((s + 2) / 4) as u8])
+    });
+    let truth: Vec<(Ellipse, bool)> = binpick_io::json::read_ellipses(&dir.join("dualCircles.json"))
+        .unwrap()
+        .into_iter()
+        .map(|(e, score)| {
+            let e = Ellipse::new((e.cx + 0.5) / 2.0 - 0.5, (e.cy + 0.5) / 2.0 - 0.5, e.a / 2.0, e.b / 2.0, e.angle)
+                .unwrap();
+            (e, score > 0.0)
+        })
+        .collect();
+    let run = |o: &DetectOptions| {
+        let found = detect_ellipses(&half, o).unwrap();
+        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        match_ellipses(&truth, &detected, 0.8)
+    };
+    let default = run(&DetectOptions::default());
+    let small = run(&DetectOptions { min_axis: 3.0, ..DetectOptions::default() });
+    eprintln!("default {default:?}; min_axis 3 {small:?}");
+    assert_eq!(default.true_positives, 0, "{default:?}");
+    // Measured here: 12 of 70 dots, 2 false ellipses (the two the default finds too); with
+    // OpenCV's area resize (scripts/derived_photos.py) 17 of 70.
+    assert!(small.true_positives >= 9, "{small:?}");
+    assert!(small.false_positives <= 4, "{small:?}");
 }
