@@ -96,14 +96,7 @@ fn main() {
                 .map(|(_, p)| *p)
                 .collect()
         } else {
-            let bin = BinModel {
-                length: bp.length,
-                width: bp.width,
-                height: bp.height,
-                wall_slope: bp.wall_slope,
-                margin: 0.004,
-                t_cam_bin,
-            };
+            let bin = BinModel::new([bp.length, bp.width, bp.height], bp.wall_slope, t_cam_bin);
             let scan =
                 Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
                     .expect("scan");

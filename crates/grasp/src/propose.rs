@@ -104,6 +104,11 @@ fn snapped_axes(axes: [Vector3; 3], moments: &[Real], symmetry: Real) -> Vec<Vec
     out
 }
 
+/// A DOF about or along `axis` through the TCP.
+fn dof(kind: DofKind, axis: [Real; 3], min: Real, max: Real, step: Real) -> DofFile {
+    DofFile { kind, axis, origin: [0.0; 3], min, max, step }
+}
+
 /// Rounds to a micrometre (or microradian): what a person reads back.
 fn round6(v: Real) -> Real {
     (v * 1e6).round() / 1e6 + 0.0
@@ -176,47 +181,25 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
                 let mut dofs = Vec::new();
                 if symmetric {
                     let step = std::f64::consts::PI / TURN_STEPS as Real;
-                    dofs.push(DofFile {
-                        kind: DofKind::Rotation,
-                        axis: [0.0, 0.0, 1.0],
-                        origin: [0.0; 3],
-                        min: 0.0,
-                        max: step * (TURN_STEPS - 1) as Real,
-                        step,
-                    });
+                    dofs.push(dof(DofKind::Rotation, [0.0, 0.0, 1.0], 0.0, step * (TURN_STEPS - 1) as Real, step));
                     let slide = (0.1 * (xhi - xlo)).min(0.004);
                     if slide >= 0.002 {
-                        dofs.push(DofFile {
-                            kind: DofKind::Translation,
-                            axis: [0.0, 1.0, 0.0],
-                            origin: [0.0; 3],
-                            min: -slide,
-                            max: slide,
-                            step: slide / 2.0,
-                        });
+                        dofs.push(dof(DofKind::Translation, [0.0, 1.0, 0.0], -slide, slide, slide / 2.0));
                     }
                 } else {
                     let slide = 0.5 * (yhi - ylo) - finger_half_y - gripper.margin;
                     if slide >= 0.002 {
                         let steps = ((2.0 * slide / 0.002).floor() as usize).clamp(1, 8);
-                        dofs.push(DofFile {
-                            kind: DofKind::Translation,
-                            axis: [0.0, 1.0, 0.0],
-                            origin: [0.0; 3],
-                            min: -slide,
-                            max: slide,
-                            step: 2.0 * slide / steps as Real,
-                        });
+                        dofs.push(dof(
+                            DofKind::Translation,
+                            [0.0, 1.0, 0.0],
+                            -slide,
+                            slide,
+                            2.0 * slide / steps as Real,
+                        ));
                     }
                     let tilt = 10f64.to_radians();
-                    dofs.push(DofFile {
-                        kind: DofKind::Rotation,
-                        axis: [0.0, 0.0, 1.0],
-                        origin: [0.0; 3],
-                        min: -tilt,
-                        max: tilt,
-                        step: tilt / 2.0,
-                    });
+                    dofs.push(dof(DofKind::Rotation, [0.0, 0.0, 1.0], -tilt, tilt, tilt / 2.0));
                 }
                 grasps.push(KgfFile {
                     name: Some(format!(

@@ -25,14 +25,8 @@ fn benches(c: &mut Criterion) {
     let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
     let scene = make_bin_scene(&BinSceneOptions::new(mesh.clone(), 13, 100)).unwrap();
     let bp = scene.truth.bin;
-    let bin = BinModel {
-        length: bp.length,
-        width: bp.width,
-        height: bp.height,
-        wall_slope: bp.wall_slope,
-        margin: 0.004,
-        t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
-    };
+    let bin =
+        BinModel::new([bp.length, bp.width, bp.height], bp.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap());
     let mut g = c.benchmark_group("locate 13 gears");
     g.sample_size(10);
     g.bench_function("scan from depth", |b| {

@@ -88,14 +88,11 @@ fn main() {
         let scene = make_bin_scene(&so).expect("scene");
         let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
         let bp = scene.truth.bin;
-        let bin = BinModel {
-            length: bp.length,
-            width: bp.width,
-            height: bp.height,
-            wall_slope: bp.wall_slope,
-            margin: 0.004,
-            t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
-        };
+        let bin = BinModel::new(
+            [bp.length, bp.width, bp.height],
+            bp.wall_slope,
+            pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
+        );
         let t0 = Instant::now();
         let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
             .expect("scan");

@@ -43,7 +43,16 @@ pub struct BinModel {
     pub t_cam_bin: Pose,
 }
 
+/// How close to the floor or a wall a point counts as bin by default, metres.
+pub const BIN_MARGIN: Real = 0.004;
+
 impl BinModel {
+    /// A bin of inner `[length, width, wall height]` (metres) with walls sloping outwards by
+    /// `wall_slope` (radians) at `t_cam_bin`, with the default margin ([`BIN_MARGIN`]).
+    pub fn new(size: [Real; 3], wall_slope: Real, t_cam_bin: Pose) -> BinModel {
+        BinModel { length: size[0], width: size[1], height: size[2], wall_slope, margin: BIN_MARGIN, t_cam_bin }
+    }
+
     /// Checks the sizes.
     ///
     /// # Errors

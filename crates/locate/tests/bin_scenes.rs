@@ -17,14 +17,7 @@ fn model() -> Model {
 
 fn bin_of(scene: &BinScene) -> BinModel {
     let b = scene.truth.bin;
-    BinModel {
-        length: b.length,
-        width: b.width,
-        height: b.height,
-        wall_slope: b.wall_slope,
-        margin: 0.004,
-        t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
-    }
+    BinModel::new([b.length, b.width, b.height], b.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap())
 }
 
 fn truth(scene: &BinScene) -> Vec<Pose> {

@@ -38,14 +38,8 @@ fn scaled(m: &Mesh, s: Real) -> Mesh {
 fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
     let scene = make_bin_scene(&BinSceneOptions::pile_for(mesh.clone(), count, seed)).unwrap();
     let b = scene.truth.bin;
-    let bin = BinModel {
-        length: b.length,
-        width: b.width,
-        height: b.height,
-        wall_slope: b.wall_slope,
-        margin: 0.004,
-        t_cam_bin: pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
-    };
+    let bin =
+        BinModel::new([b.length, b.width, b.height], b.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap());
     let scan =
         Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(model)), model.spacing()).unwrap();
     let r = locate(model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();

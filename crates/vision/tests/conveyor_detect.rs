@@ -16,6 +16,16 @@ fn counts(e: &EllipseTruth) -> bool {
     e.occluded_fraction <= 0.3 && e.faint_fraction <= 0.3 && e.kind != "shoulder" && e.b >= 10.0
 }
 
+/// The scene's ellipses and whether each counts.
+fn truth_of(s: &binpick_sim::conveyor::ConveyorScene) -> Vec<(Ellipse, bool)> {
+    s.truth
+        .pistons
+        .iter()
+        .flat_map(|p| p.ellipses.iter())
+        .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap(), counts(e)))
+        .collect()
+}
+
 fn scene(seed: u64) -> binpick_sim::conveyor::ConveyorScene {
     let mut o = ConveyorOptions::new(8, 4, seed);
     o.occluders = 3;
@@ -30,13 +40,7 @@ fn ellipses_are_found_with_high_f_score() {
         let s = scene(500 + seed);
         let found = detect_ellipses(&s.image, &DetectOptions::default()).unwrap();
         let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
-        let truth: Vec<(Ellipse, bool)> = s
-            .truth
-            .pistons
-            .iter()
-            .flat_map(|p| p.ellipses.iter())
-            .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap(), counts(e)))
-            .collect();
+        let truth = truth_of(&s);
         total += match_ellipses(&truth, &detected, 0.8);
         // The edges the piston stage needs: rims of standing pistons and pin holes.
         for p in &s.truth.pistons {
@@ -194,13 +198,7 @@ fn rims_cut_in_two_by_bars_are_whole_again_through_grouping() {
         o.occluders = 10;
         o.occluder_offset = [0.0, 0.3];
         let s = make_conveyor_scene(&o).unwrap();
-        let truth: Vec<(Ellipse, bool)> = s
-            .truth
-            .pistons
-            .iter()
-            .flat_map(|p| p.ellipses.iter())
-            .map(|e| (Ellipse::new(e.cx, e.cy, e.a, e.b, e.angle).unwrap(), counts(e)))
-            .collect();
+        let truth = truth_of(&s);
         for (grouping, total) in [(true, &mut grouped), (false, &mut single)] {
             let found = detect_ellipses(&s.image, &DetectOptions { grouping, ..DetectOptions::default() }).unwrap();
             let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
