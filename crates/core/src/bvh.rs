@@ -1,8 +1,7 @@
 //! Ray queries against a triangle mesh: a bounding volume hierarchy (median splits along the
 //! widest axis, four triangles a leaf) with Möller–Trumbore triangle tests.
 //!
-//! Used for a model's self-occlusion masks and wall thickness (`binpick-locate`) and for the
-//! space a located part fills along a camera ray (`binpick-grasp`).
+//! Used for a model's self-occlusion masks and wall thickness (`binpick-locate`).
 
 use crate::{Mesh, Point3, Real, Vector3};
 
@@ -47,11 +46,6 @@ impl MeshBvh {
         MeshBvh { nodes, tris }
     }
 
-    /// The mesh's bounding box (`None` for a mesh without area).
-    pub fn bounds(&self) -> Option<(Point3, Point3)> {
-        self.nodes.first().map(|n| (Point3::from(n.lo), Point3::from(n.hi)))
-    }
-
     /// Whether the ray `o + t d`, t > 0, hits a triangle.
     pub fn any_hit(&self, o: &Point3, d: &Vector3) -> bool {
         self.cast(o, d, Want::Any).is_some()
@@ -61,41 +55,6 @@ impl MeshBvh {
     /// unit vector).
     pub fn first_hit(&self, o: &Point3, d: &Vector3) -> Option<Real> {
         self.cast(o, d, Want::Nearest)
-    }
-
-    /// The ray parameters of the nearest and the farthest hits along `o + t d`, t > 0: where
-    /// the ray enters a closed mesh and where it last leaves it.
-    pub fn span(&self, o: &Point3, d: &Vector3) -> Option<(Real, Real)> {
-        if self.nodes.is_empty() {
-            return None;
-        }
-        // One traversal for both ends: a box is skipped when it can improve neither.
-        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let (mut near, mut far) = (Real::INFINITY, Real::NEG_INFINITY);
-        let mut stack = [0u32; 64];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            let Some((t0, t1)) = slab(o, &inv, &node.lo, &node.hi) else { continue };
-            if t0 > near && t1 < far {
-                continue;
-            }
-            if node.count > 0 {
-                let (a, b) = (node.start as usize, (node.start + node.count) as usize);
-                for t in &self.tris[a..b] {
-                    if let Some(h) = ray_triangle_t(o, d, t) {
-                        near = near.min(h);
-                        far = far.max(h);
-                    }
-                }
-            } else if top + 2 <= stack.len() {
-                stack[top] = node.start;
-                stack[top + 1] = node.right;
-                top += 2;
-            }
-        }
-        near.is_finite().then_some((near, far))
     }
 
     fn cast(&self, o: &Point3, d: &Vector3, want: Want) -> Option<Real> {
@@ -211,19 +170,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_ray_through_a_box_enters_and_leaves_at_its_faces() {
+    fn a_ray_through_a_box_enters_at_its_face() {
         let cube = Mesh::cuboid(Vector3::new(0.01, 0.02, 0.03));
         let bvh = MeshBvh::new(&cube);
         let o = Point3::new(0.001, -0.002, -1.0);
-        let (t0, t1) = bvh.span(&o, &Vector3::z()).unwrap();
-        assert!((t0 - 0.97).abs() < 1e-12 && (t1 - 1.03).abs() < 1e-12, "{t0} {t1}");
-        assert_eq!(bvh.first_hit(&o, &Vector3::z()), Some(t0));
+        let t0 = bvh.first_hit(&o, &Vector3::z()).unwrap();
+        assert!((t0 - 0.97).abs() < 1e-12, "{t0}");
         assert!(bvh.any_hit(&o, &Vector3::z()));
         // Past the box, and from inside it (only the far face lies ahead).
         assert!(!bvh.any_hit(&Point3::new(0.02, 0.0, -1.0), &Vector3::z()));
-        let (a, b) = bvh.span(&Point3::origin(), &Vector3::x()).unwrap();
-        assert!((a - 0.01).abs() < 1e-12 && (b - 0.01).abs() < 1e-12);
-        let (lo, hi) = bvh.bounds().unwrap();
-        assert!((hi - lo - Vector3::new(0.02, 0.04, 0.06)).norm() < 1e-12);
+        let a = bvh.first_hit(&Point3::origin(), &Vector3::x()).unwrap();
+        assert!((a - 0.01).abs() < 1e-12);
     }
 }
