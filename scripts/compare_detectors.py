@@ -88,8 +88,9 @@ def match(truth, found):
     return tp, fp, fn
 
 
-def binpick(path):
-    out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", "--repeat", str(REPEAT), path],
+def binpick(path, extra=()):
+    """binpick's ellipses on an image (`extra`: more `detect ellipses` arguments) and its time."""
+    out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", "--repeat", str(REPEAT), *extra, path],
                          capture_output=True, text=True, check=True)
     total = float(re.search(r"total\s+([0-9.]+) ms", out.stderr).group(1))
     return [(e["cx"], e["cy"], e["a"], e["b"], e["angle"]) for e in json.loads(out.stdout)], total

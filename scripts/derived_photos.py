@@ -34,13 +34,6 @@ import compare_detectors as cd  # noqa: E402
 cd.REPEAT = 1
 # Extra arguments for `binpick detect ellipses` (experiments): BINPICK_ARGS="--min-axis 3".
 EXTRA = os.environ.get("BINPICK_ARGS", "").split()
-
-
-def binpick(path):
-    import subprocess
-    out = subprocess.run([cd.BINPICK, "detect", "ellipses", "--json", *EXTRA, path],
-                         capture_output=True, text=True, check=True)
-    return [(e["cx"], e["cy"], e["a"], e["b"], e["angle"]) for e in json.loads(out.stdout)]
 B_BANDS = [(0, 3), (3, 5), (5, 8), (8, 1e9)]
 Q_BANDS = [(0, 0.3), (0.3, 0.5), (0.5, 0.7), (0.7, 1.01)]
 
@@ -106,7 +99,7 @@ def main():
             truth = [(transform(e, A, t), c) for e, c in truth0]
             with open(path[:-4] + ".json", "w") as f:
                 json.dump([dict(zip(("cx", "cy", "a", "b", "angle"), e), score=float(c)) for e, c in truth], f)
-            found = {"binpick": binpick(path), "EdgeDrawing": cd.edge_drawing(img)[0]}
+            found = {"binpick": cd.binpick(path, EXTRA)[0], "EdgeDrawing": cd.edge_drawing(img)[0]}
             for d, ells in found.items():
                 tp, fp, fn = cd.match(truth, ells)
                 s = stats[d]
