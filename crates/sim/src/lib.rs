@@ -10,6 +10,7 @@
 #![deny(missing_docs)]
 
 pub mod bin_world;
+pub mod calibration;
 pub mod conveyor;
 pub mod error;
 pub mod physics;
