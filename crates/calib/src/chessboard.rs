@@ -46,31 +46,41 @@ pub fn detect_chessboard(image: &GrayImage, board: &Board) -> Result<Vec<Point2>
     if raw.w.max(raw.h) > 1200 {
         scales.push(5.0);
     }
+    // Candidates with their response and ring contrast (the quality of an X-junction).
     let mut candidates: Vec<(Point2, f32)> = Vec::new();
     for &sigma in &scales {
         let s = raw.gaussian(sigma);
         let ring = (2.5 * sigma).max(4.0);
         for (p, r) in saddles(&s, sigma, ring) {
-            if x_junction(&light, &p, ring, range) {
-                candidates.push((p, r));
+            if let Some(contrast) = x_junction(&light, &p, ring, range) {
+                candidates.push((p, r.sqrt() * contrast));
             }
         }
     }
     // One candidate per corner: the strongest within 3 px.
     candidates.sort_by(|a, b| b.1.total_cmp(&a.1));
     let mut points: Vec<Point2> = Vec::new();
-    for (p, _) in candidates {
-        if points.iter().all(|q| (q - p).norm() > 3.0) {
+    let mut quality: Vec<f32> = Vec::new();
+    for (p, q) in candidates {
+        if points.iter().all(|o| (o - p).norm() > 3.0) {
             points.push(p);
+            quality.push(q);
         }
         if points.len() >= 4000 {
             break;
         }
     }
+    if std::env::var("BP_DEBUG_CORNERS").is_ok() {
+        for p in &points {
+            eprintln!("CAND {} {}", p.x, p.y);
+        }
+    }
     if points.len() < board.len() {
         return Err(not_found(format!("{} corner-like points, {} needed", points.len(), board.len())));
     }
-    let (orders, largest) = grid::find_board(board, &points, 12);
+    // Seeds strongest first: the board's corners are the image's strongest X-junctions.
+    let order: Vec<usize> = (0..points.len()).collect();
+    let (orders, largest) = grid::find_board(board, &points, &quality, &order, 40);
     if orders.is_empty() {
         return Err(not_found(format!(
             "{} corner-like points; the largest grid among them has {} of the {} corners",
@@ -150,8 +160,9 @@ fn peak(a: f32, b: f32, c: f32) -> f64 {
     }
 }
 
-/// The X-junction test on a ring of `radius` about `p` (see the module docs).
-fn x_junction(img: &Raster, p: &Point2, radius: f64, range: f32) -> bool {
+/// The X-junction test on a ring of `radius` about `p` (see the module docs): the ring's
+/// contrast when it passes.
+fn x_junction(img: &Raster, p: &Point2, radius: f64, range: f32) -> Option<f32> {
     const N: usize = 32;
     let v: Vec<f32> = (0..N)
         .map(|k| {
@@ -162,13 +173,13 @@ fn x_junction(img: &Raster, p: &Point2, radius: f64, range: f32) -> bool {
     let (lo, hi) = v.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
     let contrast = hi - lo;
     if contrast < (0.15 * range).max(10.0) {
-        return false;
+        return None;
     }
     let mean = v.iter().sum::<f32>() / N as f32;
     // Point symmetry.
     let asym = (0..N / 2).map(|k| (v[k] - v[k + N / 2]).abs()).sum::<f32>() / (N / 2) as f32;
     if asym > 0.25 * contrast {
-        return false;
+        return None;
     }
     // Four sign changes, with hysteresis of 10 % of the contrast.
     let band = 0.1 * contrast;
@@ -186,11 +197,11 @@ fn x_junction(img: &Raster, p: &Point2, radius: f64, range: f32) -> bool {
         .filter(|&s| s != 0)
         .collect();
     if signs.len() < N / 2 {
-        return false;
+        return None;
     }
     let changes = (0..signs.len()).filter(|&k| signs[k] != signs[(k + 1) % signs.len()]).count();
     if changes != 4 {
-        return false;
+        return None;
     }
     // Each arc wider than 25° (more than two samples of 11.25°).
     let full: Vec<i8> = v.iter().map(|&x| if x > mean { 1 } else { -1 }).collect();
@@ -206,7 +217,20 @@ fn x_junction(img: &Raster, p: &Point2, radius: f64, range: f32) -> bool {
         run += 1;
     }
     runs.push(run);
-    runs.len() == 4 && runs.iter().all(|&r| r > 2)
+    if !(runs.len() == 4 && runs.iter().all(|&r| r > 2)) {
+        return None;
+    }
+    // Opposite arcs alike: the two dark squares, and the two light ones, within a quarter of
+    // the contrast (a board's edge against a darker background is a saddle too, but its
+    // "dark" arcs are ink and background).
+    let mut means = Vec::with_capacity(4);
+    let mut k = start;
+    for &r in &runs {
+        let m = (0..r).map(|t| v[(k + t) % N]).sum::<f32>() / r as f32;
+        means.push(m);
+        k = (k + r) % N;
+    }
+    ((means[0] - means[2]).abs() < 0.25 * contrast && (means[1] - means[3]).abs() < 0.25 * contrast).then_some(contrast)
 }
 
 /// The ordering whose first corner has a black outer square (nearest the top-left on ties).

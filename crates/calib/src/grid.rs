@@ -103,42 +103,46 @@ fn maps(pattern: Pattern) -> Vec<[[i64; 2]; 2]> {
 
 /// Every right-handed assignment of the lattice to the board: candidate index per board point,
 /// in board order.
-pub(crate) fn assignments(board: &Board, lattice: &Lattice, points: &[Point2]) -> Vec<Vec<usize>> {
-    if lattice.len() != board.len() {
+///
+/// A lattice larger than the board (a chessboard's edge against a darker background can add a
+/// row of saddles) is matched by each window of the board's size that it fills; the windows
+/// with the highest total `quality` of their points are kept.
+pub(crate) fn assignments(board: &Board, lattice: &Lattice, points: &[Point2], quality: &[f32]) -> Vec<Vec<usize>> {
+    if lattice.len() < board.len() {
         return Vec::new();
     }
-    let mut index_of: HashMap<(i64, i64), usize> = HashMap::new();
-    for k in 0..board.len() {
-        let (u, v) = board.lattice(k);
-        index_of.insert((u as i64, v as i64), k);
-    }
-    let mut out = Vec::new();
+    let mut out: Vec<(f32, Vec<usize>)> = Vec::new();
     for m in maps(board.pattern) {
-        let mapped: Vec<((i64, i64), usize)> = lattice
+        let mapped: HashMap<(i64, i64), usize> = lattice
             .iter()
             .map(|(&(i, j), &c)| {
                 ((m[0][0] * i as i64 + m[0][1] * j as i64, m[1][0] * i as i64 + m[1][1] * j as i64), c)
             })
             .collect();
-        let (umin, vmin) = mapped.iter().fold((i64::MAX, i64::MAX), |(a, b), ((u, v), _)| (a.min(*u), b.min(*v)));
-        for shift in 0..2 {
-            let mut order = vec![usize::MAX; board.len()];
-            let mut ok = true;
-            for ((u, v), c) in &mapped {
-                match index_of.get(&(u - umin + shift, v - vmin)) {
-                    Some(&k) if order[k] == usize::MAX => order[k] = *c,
-                    _ => {
-                        ok = false;
-                        break;
+        let (umin, vmin, umax, vmax) =
+            mapped.keys().fold((i64::MAX, i64::MAX, i64::MIN, i64::MIN), |(a, b, c, d), (u, v)| {
+                (a.min(*u), b.min(*v), c.max(*u), d.max(*v))
+            });
+        // Offsets placing the board's origin at lattice position (u0, v0).
+        for v0 in vmin..=vmax {
+            for u0 in umin..=umax {
+                let mut order = Vec::with_capacity(board.len());
+                for k in 0..board.len() {
+                    let (u, v) = board.lattice(k);
+                    match mapped.get(&(u as i64 + u0, v as i64 + v0)) {
+                        Some(&c) => order.push(c),
+                        None => break,
                     }
                 }
-            }
-            if ok && order.iter().all(|&c| c != usize::MAX) && right_handed(board, &order, points) {
-                out.push(order);
+                if order.len() == board.len() && right_handed(board, &order, points) {
+                    let q = order.iter().map(|&c| quality.get(c).copied().unwrap_or(1.0)).sum();
+                    out.push((q, order));
+                }
             }
         }
     }
-    out
+    let best = out.iter().map(|(q, _)| *q).fold(f32::MIN, f32::max);
+    out.into_iter().filter(|(q, _)| *q >= best - 1e-3 * best.abs()).map(|(_, o)| o).collect()
 }
 
 /// Whether board +x then +y turn clockwise in the image (y down): the printed side faces the
@@ -166,15 +170,37 @@ pub(crate) fn seeds(points: &[Point2], n: usize) -> Vec<usize> {
     idx
 }
 
-/// Finds the board among candidates: every right-handed assignment of the first lattice that
-/// fits, and the size of the largest lattice grown (for the error message).
-pub(crate) fn find_board(board: &Board, points: &[Point2], tries: usize) -> (Vec<Vec<usize>>, usize) {
+/// Finds the board among candidates, growing lattices from the seeds in the order given
+/// (skipping candidates already in a grown lattice): every right-handed assignment of the
+/// first lattice that holds the board, and the size of the largest lattice grown (for the
+/// error message).
+pub(crate) fn find_board(
+    board: &Board,
+    points: &[Point2],
+    quality: &[f32],
+    seed_order: &[usize],
+    tries: usize,
+) -> (Vec<Vec<usize>>, usize) {
     let mut largest = 0;
-    for seed in seeds(points, tries) {
+    let mut used = vec![false; points.len()];
+    let mut tried = 0;
+    for &seed in seed_order {
+        if used[seed] {
+            continue;
+        }
+        tried += 1;
+        if tried > tries {
+            break;
+        }
         let Some((e1, e2)) = seed_steps(points, seed) else { continue };
         let lattice = grow(points, seed, e1, e2);
         largest = largest.max(lattice.len());
-        let found = assignments(board, &lattice, points);
+        if lattice.len() >= 4 {
+            for &c in lattice.values() {
+                used[c] = true;
+            }
+        }
+        let found = assignments(board, &lattice, points, quality);
         if !found.is_empty() {
             return (found, lattice.len());
         }
@@ -209,7 +235,7 @@ mod tests {
             // Clutter away from the grid.
             pts.extend([Point2::new(5.0, 5.0), Point2::new(600.0, 20.0), Point2::new(20.0, 500.0)]);
             pts.reverse();
-            let (found, _) = find_board(&board, &pts, 10);
+            let (found, _) = find_board(&board, &pts, &[], &seeds(&pts, 10), 10);
             assert!(!found.is_empty(), "{pattern:?}");
             // The identity ordering is among them.
             assert!(
@@ -224,10 +250,10 @@ mod tests {
         let board = Board::new(Pattern::Circles, 6, 5, 1.0, None).unwrap();
         let mut pts = projected(&board, &tilt());
         pts.remove(7);
-        assert!(find_board(&board, &pts, 10).0.is_empty());
+        assert!(find_board(&board, &pts, &[], &seeds(&pts, 10), 10).0.is_empty());
         // Seen from behind: x mirrored.
         let mirror = projected(&board, &tilt()).iter().map(|p| Point2::new(-p.x, p.y)).collect::<Vec<_>>();
-        let (found, _) = find_board(&board, &mirror, 10);
+        let (found, _) = find_board(&board, &mirror, &[], &seeds(&mirror, 10), 10);
         assert!(found.iter().all(|o| right_handed(&board, o, &mirror)));
     }
 }

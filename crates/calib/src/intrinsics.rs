@@ -179,7 +179,6 @@ pub fn calibrate_camera(
     if width == 0 || height == 0 {
         return Err(CalibError::InvalidParameter { name: "image size", value: 0.0, reason: "must be > 0" });
     }
-    let object = board.object_points();
     let plane = board.plane_points();
     let homographies = views
         .iter()
@@ -202,6 +201,58 @@ pub fn calibrate_camera(
     if options.fix_k3 {
         fixed[8] = true;
     }
+    refine_rounds(board, views, width, height, params, &fixed, options)
+}
+
+/// The board's pose in each view for a camera already calibrated (its intrinsics held): a
+/// homography of the undistorted points, then the reprojection error minimised, with circle
+/// centres corrected as in [`calibrate_camera`].
+///
+/// # Errors
+/// As [`calibrate_camera`], for one view or more.
+pub fn board_poses(
+    board: &Board,
+    views: &[View],
+    camera: &CameraIntrinsics,
+    options: &IntrinsicsOptions,
+) -> Result<CameraCalibration> {
+    if views.is_empty() {
+        return Err(CalibError::TooFew { what: "board poses: views", needed: 1, got: 0 });
+    }
+    camera.validate().map_err(CalibError::from)?;
+    let plane = board.plane_points();
+    let d = camera.distortion.unwrap_or_default();
+    let mut params = vec![camera.fx, camera.fy, camera.cx, camera.cy, d.k1, d.k2, d.p1, d.p2, d.k3];
+    for v in views {
+        if v.points.len() != board.len() {
+            return Err(CalibError::LengthMismatch {
+                what: "view points against the board's",
+                a: v.points.len(),
+                b: board.len(),
+            });
+        }
+        let ideal: Vec<Point2> = v.points.iter().map(|p| camera.undistort_pixel(p).unwrap_or(*p)).collect();
+        let h = Homography::from_correspondences(&plane, &ideal)
+            .map_err(|e| CalibError::Degenerate { what: "board homography", why: e.to_string() })?;
+        params.extend(params_of(&pose_from_homography(&camera.k_matrix(), &h.matrix)));
+    }
+    let mut fixed = vec![false; params.len()];
+    fixed[..N_CAM].iter_mut().for_each(|f| *f = true);
+    refine_rounds(board, views, camera.width, camera.height, params, &fixed, options)
+}
+
+/// The refinement rounds: Levenberg–Marquardt, then (circle boards) the centres' bias
+/// removed and the refinement repeated.
+fn refine_rounds(
+    board: &Board,
+    views: &[View],
+    width: u32,
+    height: u32,
+    mut params: Vec<f64>,
+    fixed: &[bool],
+    options: &IntrinsicsOptions,
+) -> Result<CameraCalibration> {
+    let object = board.object_points();
     let mut points: Vec<Vec<Point2>> = views.iter().map(|v| v.points.clone()).collect();
     let circles = board.pattern.is_circles()
         && options.correct_circle_bias
@@ -227,7 +278,7 @@ pub fn calibrate_camera(
             }
         }
         let problem = Reprojection { object: &object, points: &points, width, height };
-        let s = lm::minimize(&problem, &params, &fixed, options.max_iterations);
+        let s = lm::minimize(&problem, &params, fixed, options.max_iterations);
         params.clone_from(&s.params);
         sol = Some(s);
     }
@@ -266,6 +317,11 @@ pub fn calibrate_camera(
 }
 
 /// The offset of a dot's image-ellipse centre from the image of its centre (pixels).
+///
+/// Through a distorting lens a circle's image is not an ellipse; what a detector measures is
+/// the centre of the ellipse fitted to its outline. So the ideal image ellipse's outline is
+/// sampled, each point distorted, and an ellipse fitted to them (distorting the ideal centre
+/// alone leaves an error of about 0.05 px for 20 px dots near the corners of an ordinary lens).
 pub fn centre_bias(
     camera: &CameraIntrinsics,
     t_cam_board: &Pose,
@@ -275,9 +331,15 @@ pub fn centre_bias(
     let c = t_cam_board * centre;
     let n = t_cam_board.rotation * Vector3::z();
     let e = circle_image(&camera.pinhole(), &c, &n, radius).ok()?;
-    let ideal_centre = camera.distort_pixel(&e.center());
     let image_of_centre = camera.project(&c)?;
-    Some(ideal_centre - image_of_centre)
+    let measured_centre = if camera.distortion.is_some() {
+        let outline: Vec<Point2> =
+            (0..32).map(|k| camera.distort_pixel(&e.point_at(k as Real * std::f64::consts::TAU / 32.0))).collect();
+        binpick_vision::fit::fit_ellipse_direct(&outline).ok()?.center()
+    } else {
+        e.center()
+    };
+    Some(measured_centre - image_of_centre)
 }
 
 /// The dots' radius that makes the predicted ellipses as large as the measured ones (median

@@ -47,6 +47,19 @@ fn check_intrinsics(board: Board, seed: u64) {
     );
     assert!(ferr < 0.002 && cerr < 0.002, "focal {ferr} principal point {cerr}");
     assert!((c.rms - trms).abs() < 0.1, "rms {} truth {}", c.rms, trms);
+    if board.pattern.is_circles() {
+        // The dots' centres as detected (ellipse centres) lie 0.1–0.2 px from the images of
+        // the circles' centres; corrected, 0.012 px (rendered edges' own error).
+        let raw = truth_rms(t, &board, &views, &truth);
+        eprintln!("  circle centres against the truth: detected {raw:.3} px, corrected {trms:.3} px");
+        assert!(trms < 0.3 * raw, "corrected {trms} raw {raw}");
+        let off = IntrinsicsOptions { correct_circle_bias: false, ..Default::default() };
+        let u = calibrate_camera(&board, &views, t.width, t.height, &off).unwrap();
+        eprintln!(
+            "  without the correction: focal err {:.4} %",
+            rel(u.camera.fx, t.fx).max(rel(u.camera.fy, t.fy)) * 100.0
+        );
+    }
 }
 
 #[test]

@@ -410,8 +410,118 @@ pub struct LocateArgs {
 /// The `binpick calibrate` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum CalibrateCommand {
+    /// The camera's intrinsics and lens distortion (camera.json) from photographs of a board.
+    Camera(CalibrateCameraArgs),
+    /// The camera's pose on the flange (eye-in-hand) or in the robot's base (eye-to-hand) from
+    /// photographs of a board at robot stations.
+    HandEye(CalibrateHandEyeArgs),
     /// The bin's pose and size (bin.toml) from a depth scan of it empty: floor and wall planes.
     Bin(CalibrateBinArgs),
+}
+
+/// The calibration board.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BoardArgs {
+    /// The board's pattern: chessboard, circles or asymmetric-circles (OpenCV's grids).
+    #[arg(long, value_parser = binpick_calib::Pattern::parse)]
+    pub pattern: binpick_calib::Pattern,
+    /// The grid, COLSxROWS: a chessboard's inner corners, or dots per row x rows.
+    #[arg(long, value_name = "CxR", value_parser = binpick_calib::board::parse_grid)]
+    pub grid: (usize, usize),
+    /// The grid's period, metres: a chessboard's square, the dots' spacing (OpenCV's square
+    /// size for asymmetric grids).
+    #[arg(long, value_name = "M")]
+    pub spacing: f64,
+    /// The dots' radius, metres (circle grids); measured from the images when not given.
+    #[arg(long, value_name = "M")]
+    pub radius: Option<f64>,
+}
+
+/// Arguments of `binpick calibrate camera`.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateCameraArgs {
+    /// Photographs of the board from varied angles (PNG, JPEG, PNM, TIFF; 3 or more, 10–20
+    /// recommended).
+    #[arg(required = true, value_name = "IMAGE")]
+    pub images: Vec<PathBuf>,
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Where to write camera.json (default: print it).
+    #[arg(long, short, value_name = "camera.json")]
+    pub out: Option<PathBuf>,
+    /// Print a JSON report (camera, uncertainties, per-image errors and detections).
+    #[arg(long)]
+    pub json: bool,
+    /// Write each image with its detected (green) and reprojected (red) points into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub overlay: Option<PathBuf>,
+    /// Keep k3 at 0 (for lenses with little distortion or few views).
+    #[arg(long)]
+    pub fix_k3: bool,
+    /// Keep the tangential coefficients p1, p2 at 0.
+    #[arg(long)]
+    pub no_tangential: bool,
+}
+
+/// Where the camera is, for hand-eye calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MountArg {
+    /// On the flange, looking at a fixed board: finds T_flange_cam.
+    EyeInHand,
+    /// Fixed, looking at a board on the flange: finds T_base_cam (cell.toml's t_base_cam).
+    EyeToHand,
+}
+
+/// Arguments of `binpick calibrate hand-eye`.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateHandEyeArgs {
+    /// The board's photographs, one per robot station (3 or more, rotating the flange about
+    /// different axes; 10–20 recommended).
+    #[arg(required = true, value_name = "IMAGE")]
+    pub images: Vec<PathBuf>,
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Where the camera is.
+    #[arg(long, value_enum)]
+    pub mode: MountArg,
+    /// The flange poses: {"stations": [{"image": "view_00.png", "t_base_flange": 4x4}]},
+    /// matched to the images by file name when named, else in order.
+    #[arg(long, value_name = "stations.json")]
+    pub robot_poses: PathBuf,
+    /// The camera's calibration; default: calibrated from the same images.
+    #[arg(long, value_name = "camera.json")]
+    pub camera: Option<PathBuf>,
+    /// The robot's pose noise, millimetres and degrees (σ per axis), weighing its poses
+    /// against the images in the refinement.
+    #[arg(long, value_name = "MM,DEG", default_value = "0.1,0.01", value_parser = parse_noise)]
+    pub robot_noise: (f64, f64),
+    /// Where to write the result (JSON; default: print it).
+    #[arg(long, short, value_name = "hand_eye.json")]
+    pub out: Option<PathBuf>,
+    /// Print the JSON result instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_sim_noise(s: &str) -> Result<(f64, f64), String> {
+    match s.split(',').map(|t| t.trim().parse::<f64>()).collect::<Result<Vec<_>, _>>() {
+        Ok(v) if v.len() == 2 && v.iter().all(|x| *x == 0.0) => Ok((0.0, 0.0)),
+        _ => parse_noise(s),
+    }
+}
+
+fn parse_noise(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("`{t}` is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [mm, deg] if mm.is_finite() && deg.is_finite() && mm > 0.0 && deg > 0.0 => Ok((mm, deg)),
+        [_, _] => Err("both noises must be finite and > 0".into()),
+        _ => Err(format!("two values MM,DEG are needed, got {}", v.len())),
+    }
 }
 
 /// Arguments of `binpick calibrate bin`.
@@ -556,6 +666,36 @@ pub enum SimCommand {
     Servo(SimServoArgs),
     /// Piston pick cycles on a simulated belt: image, detection, plans, pushes in physics, picks.
     PistonCycle(SimPistonCycleArgs),
+    /// Calibration boards seen by a camera with known intrinsics, distortion and poses, from a
+    /// robot's flange or a fixed mount: ground truth for `calibrate camera` and `hand-eye`.
+    Calibration(SimCalibrationArgs),
+}
+
+/// Arguments of `binpick sim calibration`.
+#[derive(Debug, clap::Args)]
+pub struct SimCalibrationArgs {
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Number of robot stations (views).
+    #[arg(long, default_value_t = 15)]
+    pub views: usize,
+    /// Where the camera is.
+    #[arg(long, value_enum, default_value = "eye-in-hand")]
+    pub mount: MountArg,
+    /// Image noise, grey levels (σ).
+    #[arg(long, default_value_t = 2.0)]
+    pub noise: f64,
+    /// The reported robot poses' noise, millimetres and degrees (σ per axis; 0 for none).
+    #[arg(long, value_name = "MM,DEG", default_value = "0.1,0.01", value_parser = parse_sim_noise)]
+    pub robot_noise: (f64, f64),
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created if needed): view_NN.png, camera_truth.json, stations.json,
+    /// truth.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `binpick sim piston-cycle`.

@@ -30,11 +30,18 @@ fn classify(e: SimError) -> anyhow::Error {
 }
 
 pub(crate) fn progress(len: usize, prefix: &'static str) -> ProgressBar {
+    progress_of(len, prefix, "scenes")
+}
+
+/// A progress bar counting `unit`s.
+pub(crate) fn progress_of(len: usize, prefix: &'static str, unit: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, {eta} left")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(&format!(
+            "{{prefix}} [{{bar:30}}] {{pos}}/{{len}} {unit}, {{elapsed}} elapsed, {{eta}} left"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     bar.set_prefix(prefix);
     bar

@@ -1066,3 +1066,94 @@ fn calibrate_bin_finds_the_simulated_bin() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// Reads a 4x4 row-major pose from JSON.
+fn json_pose(v: &serde_json::Value) -> binpick_core::Pose {
+    let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
+    binpick_core::pose_from_rows(&rows).unwrap()
+}
+
+#[test]
+fn calibrate_camera_and_hand_eye_on_simulated_boards() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let board = ["--pattern", "chessboard", "--grid", "9x6", "--spacing", "0.025"];
+    let o = binpick()
+        .args(["sim", "calibration", "--views", "10", "--seed", "3"])
+        .args(board)
+        .arg("--out")
+        .arg(d)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let images: Vec<std::path::PathBuf> = (0..10).map(|k| d.join(format!("view_{k:02}.png"))).collect();
+    let o = binpick()
+        .args(["calibrate", "camera"])
+        .args(&images)
+        .args(board)
+        .arg("-o")
+        .arg(d.join("camera.json"))
+        .arg("--overlay")
+        .arg(d.join("overlays"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let found = binpick_io::json::read_camera(&d.join("camera.json")).unwrap().intrinsics;
+    let truth = binpick_io::json::read_camera(&d.join("camera_truth.json")).unwrap().intrinsics;
+    assert!((found.fx / truth.fx - 1.0).abs() < 0.002 && (found.cx / truth.cx - 1.0).abs() < 0.002, "{found:?}");
+    assert!(d.join("overlays/view_00_overlay.png").exists());
+    // Hand-eye with the calibrated camera.
+    let o = binpick()
+        .args(["calibrate", "hand-eye", "--mode", "eye-in-hand", "--robot-poses"])
+        .arg(d.join("stations.json"))
+        .arg("--camera")
+        .arg(d.join("camera.json"))
+        .args(&images)
+        .args(board)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).unwrap()).unwrap();
+    let err = json_pose(&truth["t_flange_cam"]).inverse() * json_pose(&report["t_flange_cam"]);
+    assert!(err.translation.vector.norm() < 0.5e-3 && err.rotation.angle().to_degrees() < 0.05, "{err:?}");
+    assert_eq!(report["stations"].as_array().unwrap().len(), 10);
+    // Bad input: too few images with the board, stations that do not match, a bad grid.
+    let o = binpick().args(["calibrate", "camera"]).args(&images[..2]).args(board).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("at least 3"), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(
+        d.join("few.json"),
+        r#"{"stations": [{"t_base_flange": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}"#,
+    )
+    .unwrap();
+    let o = binpick()
+        .args(["calibrate", "hand-eye", "--mode", "eye-in-hand", "--robot-poses"])
+        .arg(d.join("few.json"))
+        .args(&images)
+        .args(board)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("1 stations for 10 images"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = binpick()
+        .args(["calibrate", "camera"])
+        .args(&images)
+        .args(["--pattern", "chessboard", "--grid", "9by6", "--spacing", "0.025"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = binpick()
+        .args(["calibrate", "camera"])
+        .args(&images)
+        .args(["--pattern", "chessboard", "--grid", "9x6", "--spacing", "-1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}

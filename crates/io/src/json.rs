@@ -282,3 +282,65 @@ pub fn write_ellipses(path: &Path, ellipses: &[(Ellipse, f64)]) -> Result<()> {
     let list: Vec<EllipseJson> = ellipses.iter().map(|(e, s)| EllipseJson::new(e, *s)).collect();
     write_json(path, &list)
 }
+
+/// One robot station for hand-eye calibration: the flange's pose and the image taken there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotStation {
+    /// The image's file name, when the file names it (stations are then matched by name).
+    pub image: Option<String>,
+    /// `T_base_flange`, metres.
+    pub t_base_flange: Pose,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StationJson {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    image: Option<String>,
+    t_base_flange: [[f64; 4]; 4],
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StationsJson {
+    stations: Vec<StationJson>,
+}
+
+/// Reads `{"stations": [{"image": "view_00.png", "t_base_flange": [[...4], ...]}, ...]}`
+/// (4x4 row-major, metres; `image` optional).
+///
+/// # Errors
+/// [`IoError::Parse`] for malformed JSON or a wrong shape, [`IoError::Field`] naming the
+/// station whose matrix is not a rigid transform.
+pub fn read_robot_stations(path: &Path) -> Result<Vec<RobotStation>> {
+    let j: StationsJson = read_json(path)?;
+    j.stations
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let t_base_flange = pose_from_rows(&s.t_base_flange).map_err(|e| {
+                IoError::field(
+                    path,
+                    format!("stations[{i}].t_base_flange"),
+                    format!("{:?}", s.t_base_flange),
+                    e.to_string(),
+                )
+            })?;
+            Ok(RobotStation { image: s.image.clone(), t_base_flange })
+        })
+        .collect()
+}
+
+/// Writes the stations as [`read_robot_stations`] reads them.
+///
+/// # Errors
+/// As [`write_json`].
+pub fn write_robot_stations(path: &Path, stations: &[RobotStation]) -> Result<()> {
+    let j = StationsJson {
+        stations: stations
+            .iter()
+            .map(|s| StationJson { image: s.image.clone(), t_base_flange: pose_to_rows(&s.t_base_flange) })
+            .collect(),
+    };
+    write_json(path, &j)
+}

@@ -2,8 +2,9 @@
 //! flange or a fixed mount, with known poses: ground truth for camera and hand-eye
 //! calibration.
 //!
-//! Rendering: every pixel averages 4x4 rays through the lens (the undistortion is solved once
-//! per camera at pixel corners and interpolated), each ray meets the board's plane and takes
+//! Rendering: every pixel that an edge crosses averages 4x4 rays through the lens (the
+//! undistortion is solved once per camera at pixel corners and interpolated; a pixel whose
+//! corners see one colour is that colour), each ray meets the board's plane and takes
 //! the printed reflectance there; then optics blur (Gaussian), a brightness ramp across the
 //! image (uneven lighting), and Gaussian sensor noise, quantised to 8 bits.
 //!
@@ -88,34 +89,57 @@ pub fn render_board(board: &Board, rays: &RayMap, t_cam_board: &Pose, look: &Boa
     let normal = rot * Vector3::z();
     let inv = t_cam_board.inverse();
     const SS: usize = 4;
+    let shade = |px: Real, py: Real| -> Real {
+        let value = rays.at(px, py).and_then(|n| {
+            let ray = Vector3::new(n.x, n.y, 1.0);
+            let den = normal.dot(&ray);
+            if den.abs() < 1e-12 {
+                return None;
+            }
+            let lambda = normal.dot(&origin) / den;
+            if !(lambda > 0.0) {
+                return None;
+            }
+            let b = inv * binpick_core::Point3::from(ray * lambda);
+            board.reflectance(b.x, b.y)
+        });
+        match value {
+            Some(r) => look.black + (look.white - look.black) * r,
+            None => look.background,
+        }
+    };
+    // The value at every pixel corner; a pixel whose four corners agree is uniform (the
+    // board's features are many pixels wide), the others average 4x4 rays.
+    let mut corners = vec![0.0; (w + 1) * (h + 1)];
+    for y in 0..=h {
+        for x in 0..=w {
+            corners[y * (w + 1) + x] = shade(x as Real - 0.5, y as Real - 0.5);
+        }
+    }
     let mut img: ImageBuffer<Luma<f32>, Vec<f32>> = ImageBuffer::new(w as u32, h as u32);
     for y in 0..h {
         for x in 0..w {
-            let mut acc = 0.0;
-            for sy in 0..SS {
-                for sx in 0..SS {
-                    let px = x as Real + (sx as Real + 0.5) / SS as Real - 0.5;
-                    let py = y as Real + (sy as Real + 0.5) / SS as Real - 0.5;
-                    let value = rays.at(px, py).and_then(|n| {
-                        let ray = Vector3::new(n.x, n.y, 1.0);
-                        let den = normal.dot(&ray);
-                        if den.abs() < 1e-12 {
-                            return None;
-                        }
-                        let lambda = normal.dot(&origin) / den;
-                        if !(lambda > 0.0) {
-                            return None;
-                        }
-                        let b = inv * binpick_core::Point3::from(ray * lambda);
-                        board.reflectance(b.x, b.y)
-                    });
-                    acc += match value {
-                        Some(r) => look.black + (look.white - look.black) * r,
-                        None => look.background,
-                    };
+            let c = [
+                corners[y * (w + 1) + x],
+                corners[y * (w + 1) + x + 1],
+                corners[(y + 1) * (w + 1) + x],
+                corners[(y + 1) * (w + 1) + x + 1],
+            ];
+            let v = if c.iter().all(|&v| v == c[0]) {
+                c[0]
+            } else {
+                let mut acc = 0.0;
+                for sy in 0..SS {
+                    for sx in 0..SS {
+                        acc += shade(
+                            x as Real + (sx as Real + 0.5) / SS as Real - 0.5,
+                            y as Real + (sy as Real + 0.5) / SS as Real - 0.5,
+                        );
+                    }
                 }
-            }
-            img.put_pixel(x as u32, y as u32, Luma([(acc / (SS * SS) as Real) as f32]));
+                acc / (SS * SS) as Real
+            };
+            img.put_pixel(x as u32, y as u32, Luma([v as f32]));
         }
     }
     if look.blur_sigma > 0.0 {
