@@ -251,13 +251,43 @@ fn overlay(
     img
 }
 
-/// The station of each found view: by file name when the stations name images, else in order.
-fn match_stations(
+/// The flange poses of the stations, through the robot's kinematics where they give joints.
+fn flange_poses(
     stations: &[binpick_io::json::RobotStation],
-    images: &[PathBuf],
-    path: &Path,
-) -> anyhow::Result<Vec<Pose>> {
-    if stations.iter().all(|s| s.image.is_some()) {
+    a: &CalibrateHandEyeArgs,
+) -> anyhow::Result<Vec<(Option<String>, Pose)>> {
+    use binpick_io::json::StationPose;
+    let mut chain = None;
+    stations
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let pose = match &s.pose {
+                StationPose::Flange(p) => *p,
+                StationPose::Joints(q) => {
+                    let Some(robot) = &a.robot else {
+                        return Err(bad_input(anyhow::anyhow!(
+                            "{}: station {i} gives joints: name the robot with --robot (puma560 or a URDF)",
+                            a.robot_poses.display()
+                        )));
+                    };
+                    if chain.is_none() {
+                        chain = Some(crate::robot::load_chain(robot, a.tip.as_deref())?);
+                    }
+                    let c = chain.as_ref().ok_or_else(|| anyhow::anyhow!("no chain"))?;
+                    let scale = if a.degrees { std::f64::consts::PI / 180.0 } else { 1.0 };
+                    let q: Vec<f64> = q.iter().map(|v| v * scale).collect();
+                    c.fk(&q).map_err(|e| bad_input(anyhow::anyhow!("{}: station {i}: {e}", a.robot_poses.display())))?
+                }
+            };
+            Ok((s.image.clone(), pose))
+        })
+        .collect()
+}
+
+/// The station of each found view: by file name when the stations name images, else in order.
+fn match_stations(stations: &[(Option<String>, Pose)], images: &[PathBuf], path: &Path) -> anyhow::Result<Vec<Pose>> {
+    if stations.iter().all(|s| s.0.is_some()) {
         images
             .iter()
             .map(|img| {
@@ -265,16 +295,15 @@ fn match_stations(
                 stations
                     .iter()
                     .find(|s| {
-                        s.image
-                            .as_deref()
+                        s.0.as_deref()
                             .is_some_and(|i| Path::new(i).file_name().is_some_and(|f| f.to_string_lossy() == name))
                     })
-                    .map(|s| s.t_base_flange)
+                    .map(|s| s.1)
                     .ok_or_else(|| bad_input(anyhow::anyhow!("{}: no station names image {name}", path.display())))
             })
             .collect()
     } else if stations.len() == images.len() {
-        Ok(stations.iter().map(|s| s.t_base_flange).collect())
+        Ok(stations.iter().map(|s| s.1).collect())
     } else {
         Err(bad_input(anyhow::anyhow!(
             "{}: {} stations for {} images (name each station's image, or give one station per image in order)",
@@ -290,7 +319,7 @@ pub fn run_hand_eye(a: &CalibrateHandEyeArgs) -> anyhow::Result<()> {
     let board = board_of(&a.board)?;
     let mount = mount_of(a.mode);
     let stations = binpick_io::json::read_robot_stations(&a.robot_poses).map_err(bad_input)?;
-    let flange_all = match_stations(&stations, &a.images, &a.robot_poses)?;
+    let flange_all = match_stations(&flange_poses(&stations, a)?, &a.images, &a.robot_poses)?;
     let d = detect_all(&a.images, &board)?;
     let c = match &a.camera {
         Some(path) => {
@@ -427,7 +456,7 @@ pub fn run_sim(a: &SimCalibrationArgs) -> anyhow::Result<()> {
         binpick_io::image::write_gray8(&a.out.join(&name), &v.image).map_err(anyhow::Error::new)?;
         stations.push(binpick_io::json::RobotStation {
             image: Some(name.clone()),
-            t_base_flange: v.t_base_flange_reported,
+            pose: binpick_io::json::StationPose::Flange(v.t_base_flange_reported),
         });
         truth_views.push(json!({
             "image": name, "t_cam_board": pose_to_rows(&v.t_cam_board), "t_base_flange": pose_to_rows(&v.t_base_flange),
@@ -454,4 +483,47 @@ pub fn run_sim(a: &SimCalibrationArgs) -> anyhow::Result<()> {
         board.rows,
         a.out.display()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Args, CalibrateCommand, Command};
+    use binpick_io::json::{RobotStation, StationPose};
+    use clap::Parser;
+
+    fn args(extra: &[&str]) -> CalibrateHandEyeArgs {
+        let mut argv = vec!["binpick", "calibrate", "hand-eye", "a.png", "--mode", "eye-in-hand"];
+        argv.extend_from_slice(&["--robot-poses", "s.json", "--pattern", "chessboard", "--grid", "9x6"]);
+        argv.extend_from_slice(&["--spacing", "0.02"]);
+        argv.extend_from_slice(extra);
+        match Args::try_parse_from(argv).unwrap().command {
+            Command::Calibrate(CalibrateCommand::HandEye(a)) => a,
+            _ => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn joint_stations_go_through_the_robots_kinematics() {
+        let q = [0.3, -0.6, 0.9, 0.2, -0.4, 1.0];
+        let deg: Vec<f64> = q.iter().map(|v: &f64| v.to_degrees()).collect();
+        let flange = binpick_control::Chain::puma560().fk(&q).unwrap();
+        let stations = [
+            RobotStation { image: None, pose: StationPose::Joints(q.to_vec()) },
+            RobotStation { image: Some("b.png".into()), pose: StationPose::Flange(flange) },
+        ];
+        let poses = flange_poses(&stations, &args(&["--robot", "puma560"])).unwrap();
+        for (_, p) in &poses {
+            assert!((p.to_homogeneous() - flange.to_homogeneous()).abs().max() < 1e-12);
+        }
+        let deg_stations = [RobotStation { image: None, pose: StationPose::Joints(deg) }];
+        let p = flange_poses(&deg_stations, &args(&["--robot", "puma560", "--degrees"])).unwrap();
+        assert!((p[0].1.to_homogeneous() - flange.to_homogeneous()).abs().max() < 1e-9);
+        // Joints without a robot, or the wrong number of joints, are named errors.
+        let err = flange_poses(&stations, &args(&[])).unwrap_err().to_string();
+        assert!(err.contains("--robot"), "{err}");
+        let short = [RobotStation { image: None, pose: StationPose::Joints(vec![0.1, 0.2]) }];
+        let err = flange_poses(&short, &args(&["--robot", "puma560"])).unwrap_err().to_string();
+        assert!(err.contains("station 0"), "{err}");
+    }
 }

@@ -486,10 +486,20 @@ pub struct CalibrateHandEyeArgs {
     /// Where the camera is.
     #[arg(long, value_enum)]
     pub mode: MountArg,
-    /// The flange poses: {"stations": [{"image": "view_00.png", "t_base_flange": 4x4}]},
-    /// matched to the images by file name when named, else in order.
+    /// The stations: {"stations": [{"image": "view_00.png", "t_base_flange": 4x4}]} or with
+    /// "joints": [q1, ...] (then --robot), matched to the images by file name when named, else
+    /// in order.
     #[arg(long, value_name = "stations.json")]
     pub robot_poses: PathBuf,
+    /// The robot, for stations that give joints: `puma560` or a URDF file.
+    #[arg(long, value_name = "puma560|robot.urdf")]
+    pub robot: Option<String>,
+    /// The URDF link whose pose is the flange (default: the end of the longest chain).
+    #[arg(long, value_name = "LINK", requires = "robot")]
+    pub tip: Option<String>,
+    /// The stations' joints are in degrees instead of radians (every joint value is scaled).
+    #[arg(long, requires = "robot")]
+    pub degrees: bool,
     /// The camera's calibration; default: calibrated from the same images.
     #[arg(long, value_name = "camera.json")]
     pub camera: Option<PathBuf>,

@@ -10,13 +10,18 @@ use crate::cli::{RobotArg, RobotFkArgs, RobotIkArgs};
 use crate::{bad_input, emit};
 
 fn chain(r: &RobotArg) -> anyhow::Result<Chain> {
-    if r.robot.eq_ignore_ascii_case("puma560") {
+    load_chain(&r.robot, r.tip.as_deref())
+}
+
+/// The robot `puma560` or the chain of a URDF file (to `tip`, or its default tip).
+pub(crate) fn load_chain(robot: &str, tip: Option<&str>) -> anyhow::Result<Chain> {
+    if robot.eq_ignore_ascii_case("puma560") {
         return Ok(Chain::puma560());
     }
-    let path = Path::new(&r.robot);
+    let path = Path::new(robot);
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e} (give `puma560` or a URDF file)", path.display())))?;
-    chain_from_urdf(&text, r.tip.as_deref()).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
+    chain_from_urdf(&text, tip).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
 }
 
 fn joint_values(text: &str, degrees: bool, what: &str) -> anyhow::Result<Vec<Real>> {

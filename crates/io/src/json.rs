@@ -283,13 +283,23 @@ pub fn write_ellipses(path: &Path, ellipses: &[(Ellipse, f64)]) -> Result<()> {
     write_json(path, &list)
 }
 
-/// One robot station for hand-eye calibration: the flange's pose and the image taken there.
+/// Where the robot was at a hand-eye station.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StationPose {
+    /// `T_base_flange` as the controller reports it, metres.
+    Flange(Pose),
+    /// The joint values (radians, metres for prismatic joints, or degrees where the caller
+    /// says so), for the caller's kinematic model to turn into the flange's pose.
+    Joints(Vec<f64>),
+}
+
+/// One robot station for hand-eye calibration: where the robot was and the image taken there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotStation {
     /// The image's file name, when the file names it (stations are then matched by name).
     pub image: Option<String>,
-    /// `T_base_flange`, metres.
-    pub t_base_flange: Pose,
+    /// The flange's pose or the joints.
+    pub pose: StationPose,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -297,7 +307,10 @@ pub struct RobotStation {
 struct StationJson {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     image: Option<String>,
-    t_base_flange: [[f64; 4]; 4],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    t_base_flange: Option<[[f64; 4]; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    joints: Option<Vec<f64>>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -307,26 +320,42 @@ struct StationsJson {
 }
 
 /// Reads `{"stations": [{"image": "view_00.png", "t_base_flange": [[...4], ...]}, ...]}`
-/// (4x4 row-major, metres; `image` optional).
+/// (4x4 row-major, metres) or with `"joints": [q1, ...]` instead of `t_base_flange`;
+/// `image` is optional.
 ///
 /// # Errors
 /// [`IoError::Parse`] for malformed JSON or a wrong shape, [`IoError::Field`] naming the
-/// station whose matrix is not a rigid transform.
+/// station whose matrix is not a rigid transform, whose joints are not finite, or that gives
+/// both or neither of the pose and the joints.
 pub fn read_robot_stations(path: &Path) -> Result<Vec<RobotStation>> {
     let j: StationsJson = read_json(path)?;
     j.stations
         .iter()
         .enumerate()
         .map(|(i, s)| {
-            let t_base_flange = pose_from_rows(&s.t_base_flange).map_err(|e| {
-                IoError::field(
-                    path,
-                    format!("stations[{i}].t_base_flange"),
-                    format!("{:?}", s.t_base_flange),
-                    e.to_string(),
-                )
-            })?;
-            Ok(RobotStation { image: s.image.clone(), t_base_flange })
+            let pose = match (&s.t_base_flange, &s.joints) {
+                (Some(rows), None) => StationPose::Flange(pose_from_rows(rows).map_err(|e| {
+                    IoError::field(path, format!("stations[{i}].t_base_flange"), format!("{rows:?}"), e.to_string())
+                })?),
+                (None, Some(q)) if !q.is_empty() && q.iter().all(|v| v.is_finite()) => StationPose::Joints(q.clone()),
+                (None, Some(q)) => {
+                    return Err(IoError::field(
+                        path,
+                        format!("stations[{i}].joints"),
+                        format!("{q:?}"),
+                        "must be finite numbers",
+                    ))
+                }
+                _ => {
+                    return Err(IoError::field(
+                        path,
+                        format!("stations[{i}]"),
+                        "",
+                        "give either t_base_flange (4x4) or joints, not both or neither",
+                    ))
+                }
+            };
+            Ok(RobotStation { image: s.image.clone(), pose })
         })
         .collect()
 }
@@ -339,7 +368,13 @@ pub fn write_robot_stations(path: &Path, stations: &[RobotStation]) -> Result<()
     let j = StationsJson {
         stations: stations
             .iter()
-            .map(|s| StationJson { image: s.image.clone(), t_base_flange: pose_to_rows(&s.t_base_flange) })
+            .map(|s| {
+                let (t, q) = match &s.pose {
+                    StationPose::Flange(p) => (Some(pose_to_rows(p)), None),
+                    StationPose::Joints(q) => (None, Some(q.clone())),
+                };
+                StationJson { image: s.image.clone(), t_base_flange: t, joints: q }
+            })
             .collect(),
     };
     write_json(path, &j)

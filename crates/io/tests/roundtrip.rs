@@ -271,3 +271,40 @@ fn toml_config_with_defaults_and_errors() {
     let err = binpick_io::config::read_toml::<Opts>(&p).unwrap_err();
     assert!(matches!(err, binpick_io::IoError::Parse { line: 3, .. }), "{err}");
 }
+
+#[test]
+fn robot_stations_with_poses_or_joints() {
+    use json::{RobotStation, StationPose};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("stations.json");
+    let pose = Pose::from_parts(
+        nalgebra::Translation3::new(0.4, -0.1, 0.6),
+        nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+    );
+    let stations = vec![
+        RobotStation { image: Some("view_00.png".into()), pose: StationPose::Flange(pose) },
+        RobotStation { image: None, pose: StationPose::Joints(vec![0.1, -0.5, 0.7, 0.0, 0.3, -1.2]) },
+    ];
+    json::write_robot_stations(&p, &stations).unwrap();
+    let back = json::read_robot_stations(&p).unwrap();
+    assert_eq!(back.len(), 2);
+    assert_eq!(back[0].image.as_deref(), Some("view_00.png"));
+    let StationPose::Flange(q) = &back[0].pose else { panic!("{:?}", back[0].pose) };
+    assert!((q.to_homogeneous() - pose.to_homogeneous()).abs().max() < 1e-12);
+    assert_eq!(back[1], stations[1]);
+    // Both, neither, non-finite joints and a non-rigid matrix are named errors.
+    let eye = "[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]";
+    for (text, field) in [
+        (format!(r#"{{"stations":[{{"t_base_flange":{eye},"joints":[0.1]}}]}}"#), "stations[0]"),
+        (r#"{"stations":[{"image":"a.png"}]}"#.to_string(), "stations[0]"),
+        (r#"{"stations":[{"joints":[]}]}"#.to_string(), "stations[0].joints"),
+        (
+            r#"{"stations":[{"t_base_flange":[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}"#.to_string(),
+            "stations[0].t_base_flange",
+        ),
+    ] {
+        std::fs::write(&p, &text).unwrap();
+        let err = json::read_robot_stations(&p).unwrap_err().to_string();
+        assert!(err.contains(field), "{text}: {err}");
+    }
+}
