@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""binpick locate beside Open3D's FPFH + RANSAC + ICP on the same simulated bins.
+"""binpick locate beside Open3D's FPFH + RANSAC + ICP and OpenCV's PPF surface matching on the
+same simulated bins.
 
 Dev-only (Open3D is never a runtime dependency). For each scene folder written by
 `binpick sim bin --part gear --count N --scenes M --out DIR`, both find the top pose of the part
@@ -7,13 +8,22 @@ in `cloud.ply` with the bin removed (`bin.toml`), and the script scores it again
 `truth.json` by ADD-S < 0.1 x diameter (BOP's criterion for symmetric parts):
 
     python3 scripts/compare_locate_open3d.py DIR [--binpick target/release/binpick]
+    python3 scripts/compare_locate_open3d.py DIR --make samples/corpus/duck.stl --mesh-unit 0.001 --heaps 5
+
+`--make` first writes `--heaps` piles of `--count` parts (`sim bin --pile`, seeds 100...) in the
+bin and camera height that `locate_eval`'s `PILE=1` gives the part (8 diameters long and at
+least 30 cm, walls 3 diameters within 10-25 cm, the camera at least 0.7 m above the floor).
 
 Open3D's pipeline is its documented global registration: voxel down-sampling to binpick's
 sample spacing, normals, FPFH features (radius 5 voxels), RANSAC on feature matches (3-point,
 edge-length and distance checkers, 100k iterations, confidence 0.999) and point-to-plane ICP.
 binpick runs `locate --max 1` on the depth image (the organised scan it is meant for) and, as a
-second row, on the same cloud.ply Open3D gets. Times are wall-clock for the pose search only
-(the model is built once, outside the timing, for both).
+second row, on the same cloud.ply Open3D gets. OpenCV's surface matching
+(`cv2.ppf_match_3d`, Drost et al.'s point pair features: the model trained once with sampling
+step 0.04 of its diameter, the bin-free scan with normals matched with every 5th point as a
+reference and the best pose refined by its ICP) runs on the same bin-free points (`--no-ppf`
+to skip it). Times for the peers are the pose search only (models trained outside the timing);
+binpick's is the whole process (`locate` reading the cached `.bpm`).
 """
 import argparse
 import json
@@ -70,6 +80,41 @@ def open3d_pose(model_pcd, model_fpfh, scan_pcd, voxel):
     return icp.transformation, time.perf_counter() - t0
 
 
+def ppf_train(mesh, diameter):
+    """OpenCV's PPF detector trained on the mesh (points with normals, float32 Nx6)."""
+    import cv2
+    pcd = mesh.sample_points_poisson_disk(4000)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.08 * diameter, max_nn=30))
+    mesh.compute_triangle_normals()
+    # Orient the sampled normals outwards: along the nearest vertex normal of the mesh.
+    mesh.compute_vertex_normals()
+    mtree = o3d.geometry.KDTreeFlann(mesh)
+    vn = np.asarray(mesh.vertex_normals)
+    pts = np.asarray(pcd.points)
+    nrm = np.asarray(pcd.normals)
+    for i, p in enumerate(pts):
+        j = mtree.search_knn_vector_3d(p, 1)[1][0]
+        if np.dot(nrm[i], vn[j]) < 0:
+            nrm[i] = -nrm[i]
+    model = np.hstack([pts, nrm]).astype(np.float32)
+    det = cv2.ppf_match_3d_PPF3DDetector(0.04, 0.05)
+    det.trainModel(model)
+    return det, model
+
+
+def ppf_pose(det, model, scan_pcd):
+    import cv2
+    t0 = time.perf_counter()
+    scene = np.hstack([np.asarray(scan_pcd.points), np.asarray(scan_pcd.normals)]).astype(np.float32)
+    results = det.match(scene, 1.0 / 5.0, 0.05)
+    if not results:
+        return None, time.perf_counter() - t0
+    icp = cv2.ppf_match_3d_ICP(100, 0.005, 2.5, 8)
+    _, results = icp.registerModelToScene(model, scene, results[:5])
+    best = max(results, key=lambda r: r.numVotes)
+    return np.array(best.pose, dtype=float), time.perf_counter() - t0
+
+
 def binpick_pose(exe, scene, model, scan_args):
     t0 = time.perf_counter()
     out = subprocess.run([exe, "locate", "--json", "--max", "1", "--model", str(model), *scan_args,
@@ -83,7 +128,23 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dir", type=pathlib.Path)
     ap.add_argument("--binpick", default="target/release/binpick")
+    ap.add_argument("--no-ppf", action="store_true", help="skip OpenCV's PPF surface matching")
+    ap.add_argument("--make", type=pathlib.Path, help="write piles of this mesh into DIR first")
+    ap.add_argument("--mesh-unit", type=float, default=1.0)
+    ap.add_argument("--heaps", type=int, default=5)
+    ap.add_argument("--count", type=int, default=30)
     a = ap.parse_args()
+    if a.make:
+        m = o3d.io.read_triangle_mesh(str(a.make))
+        v = np.asarray(m.vertices) * a.mesh_unit
+        d = float(max(np.linalg.norm(v - p, axis=1).max() for p in v[:: max(1, len(v) // 400)]))
+        length = max(8 * d, 0.3)
+        height = min(max(3 * d, 0.1), 0.25)
+        subprocess.run([a.binpick, "sim", "bin", "--part", str(a.make), "--mesh-unit", str(a.mesh_unit),
+                        "--count", str(a.count), "--pile", "--scenes", str(a.heaps), "--seed", "100",
+                        "--bin-size", f"{length},{length * 2 / 3},{height}",
+                        "--camera-height", str(max(height + 1.1 * length, 0.7)), "--out", str(a.dir)],
+                       check=True, capture_output=True)
     scenes = sorted(p for p in a.dir.iterdir() if (p / "truth.json").is_file()) or [a.dir]
     mesh = o3d.io.read_triangle_mesh(str(scenes[0] / "part.stl"))
     verts = np.asarray(mesh.vertices)
@@ -99,6 +160,9 @@ def main():
     subprocess.run([a.binpick, "model", "build", str(scenes[0] / "part.stl"), "-o", str(bpm)], check=True,
                    capture_output=True)
     rows = {"binpick (depth.png)": [], "binpick (cloud.ply)": [], "Open3D FPFH+RANSAC+ICP (cloud.ply)": []}
+    if not a.no_ppf:
+        ppf_det, ppf_model = ppf_train(mesh, diameter)
+        rows["OpenCV PPF+ICP (cloud.ply)"] = []
     for scene in scenes:
         truths, t_cam_bin, b = load_truth(scene)
         est, t = binpick_pose(a.binpick, scene, bpm, ["--scan", str(scene / "depth.png"), "--camera",
@@ -114,6 +178,9 @@ def main():
         scan.orient_normals_towards_camera_location(np.zeros(3))
         est, t = open3d_pose(model_pcd, model_fpfh, scan, voxel)
         rows["Open3D FPFH+RANSAC+ICP (cloud.ply)"].append((correct(model_pts, tree, diameter, np.asarray(est), truths), t))
+        if not a.no_ppf:
+            est, t = ppf_pose(ppf_det, ppf_model, scan)
+            rows["OpenCV PPF+ICP (cloud.ply)"].append((est is not None and correct(model_pts, tree, diameter, est, truths), t))
         print(f"{scene.name}: " + ", ".join(f"{k.split()[0]} {'ok' if v[-1][0] else 'WRONG'} {v[-1][1]*1e3:.0f} ms"
                                           for k, v in rows.items()), file=sys.stderr)
     print(f"{len(scenes)} scenes, top-1 pose correct (ADD-S < 0.1 d) and median time per scene (process wall clock):")

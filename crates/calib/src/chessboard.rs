@@ -8,7 +8,7 @@
 //!    light, dark, light (four crossings of the ring's mean, each arc wider than 25°), and be
 //!    point-symmetric (opposite samples alike): T- and L-junctions, blobs and noise fail it.
 //! 3. **Grid**: the candidates are grown into a lattice and matched to the board (see
-//!    [`crate::grid`]); the origin is the corner whose outer square is black, as in the board
+//!    the `grid` module); the origin is the corner whose outer square is black, as in the board
 //!    frame (a board with `cols + rows` even is symmetric under a half turn: its origin is
 //!    then the one nearer the image's top-left).
 //! 4. **Sub-pixel**: each corner moves to where the image gradients in a window about it are

@@ -11,7 +11,7 @@
 //!    (`binpick_vision::fit`) runs on those points; the dot's centre is the ellipse's centre (the calibration removes its
 //!    perspective bias, see [`crate::intrinsics`]).
 //! 3. **Size**: dots far from the median size (under 0.4x, over 2.5x) are dropped.
-//! 4. **Grid**: as for chessboards ([`crate::grid`]); for a symmetric grid, whose half turn is a
+//! 4. **Grid**: as for chessboards (the `grid` module); for a symmetric grid, whose half turn is a
 //!    symmetry, the origin nearer the image's top-left is taken.
 
 use binpick_core::{Ellipse, Point2};
