@@ -21,7 +21,7 @@ binpick runs `locate --max 1` on the depth image (the organised scan it is meant
 second row, on the same cloud.ply Open3D gets. OpenCV's surface matching
 (`cv2.ppf_match_3d`, Drost et al.'s point pair features: the model trained once with sampling
 step 0.04 of its diameter, the bin-free scan with normals matched with every 5th point as a
-reference and the best pose refined by its ICP) runs on the same bin-free points (`--no-ppf`
+reference, the best-voted pose refined by the same point-to-plane ICP) runs on the same bin-free points (`--no-ppf`
 to skip it). Times for the peers are the pose search only (models trained outside the timing);
 binpick's is the whole process (`locate` reading the cached `.bpm`).
 """
@@ -80,18 +80,18 @@ def open3d_pose(model_pcd, model_fpfh, scan_pcd, voxel):
     return icp.transformation, time.perf_counter() - t0
 
 
-def ppf_train(mesh, diameter):
-    """OpenCV's PPF detector trained on the mesh (points with normals, float32 Nx6)."""
+def ppf_train(mesh, model_pcd):
+    """OpenCV's PPF detector trained on the model points (float32 Nx6, normals outwards).
+
+    The points are Open3D's voxel-thinned model (0.04 of the diameter): OpenCV's training
+    grows faster than quadratically with its input (1,000 points 7 s, 2,000 points 62 s here).
+    """
     import cv2
-    pcd = mesh.sample_points_poisson_disk(4000)
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.08 * diameter, max_nn=30))
-    mesh.compute_triangle_normals()
-    # Orient the sampled normals outwards: along the nearest vertex normal of the mesh.
     mesh.compute_vertex_normals()
     mtree = o3d.geometry.KDTreeFlann(mesh)
     vn = np.asarray(mesh.vertex_normals)
-    pts = np.asarray(pcd.points)
-    nrm = np.asarray(pcd.normals)
+    pts = np.asarray(model_pcd.points)
+    nrm = np.array(model_pcd.normals)
     for i, p in enumerate(pts):
         j = mtree.search_knn_vector_3d(p, 1)[1][0]
         if np.dot(nrm[i], vn[j]) < 0:
@@ -102,17 +102,21 @@ def ppf_train(mesh, diameter):
     return det, model
 
 
-def ppf_pose(det, model, scan_pcd):
-    import cv2
+def ppf_pose(det, model_pcd, scan_pcd, voxel):
+    """The best-voted PPF pose, refined by the same point-to-plane ICP as Open3D's pipeline.
+
+    OpenCV's own ppf_match_3d ICP was tried first: it turned most correct top votes into
+    failures (residual 1e13) or wrong poses on these piles, so it is not used.
+    """
     t0 = time.perf_counter()
     scene = np.hstack([np.asarray(scan_pcd.points), np.asarray(scan_pcd.normals)]).astype(np.float32)
     results = det.match(scene, 1.0 / 5.0, 0.05)
     if not results:
         return None, time.perf_counter() - t0
-    icp = cv2.ppf_match_3d_ICP(100, 0.005, 2.5, 8)
-    _, results = icp.registerModelToScene(model, scene, results[:5])
-    best = max(results, key=lambda r: r.numVotes)
-    return np.array(best.pose, dtype=float), time.perf_counter() - t0
+    icp = o3d.pipelines.registration.registration_icp(
+        model_pcd, scan_pcd, voxel, np.array(results[0].pose, dtype=float),
+        o3d.pipelines.registration.TransformationEstimationPointToPlane())
+    return icp.transformation, time.perf_counter() - t0
 
 
 def binpick_pose(exe, scene, model, scan_args):
@@ -161,7 +165,7 @@ def main():
                    capture_output=True)
     rows = {"binpick (depth.png)": [], "binpick (cloud.ply)": [], "Open3D FPFH+RANSAC+ICP (cloud.ply)": []}
     if not a.no_ppf:
-        ppf_det, ppf_model = ppf_train(mesh, diameter)
+        ppf_det, ppf_model = ppf_train(mesh, model_pcd)
         rows["OpenCV PPF+ICP (cloud.ply)"] = []
     for scene in scenes:
         truths, t_cam_bin, b = load_truth(scene)
@@ -179,7 +183,7 @@ def main():
         est, t = open3d_pose(model_pcd, model_fpfh, scan, voxel)
         rows["Open3D FPFH+RANSAC+ICP (cloud.ply)"].append((correct(model_pts, tree, diameter, np.asarray(est), truths), t))
         if not a.no_ppf:
-            est, t = ppf_pose(ppf_det, ppf_model, scan)
+            est, t = ppf_pose(ppf_det, model_pcd, scan, voxel)
             rows["OpenCV PPF+ICP (cloud.ply)"].append((est is not None and correct(model_pts, tree, diameter, est, truths), t))
         print(f"{scene.name}: " + ", ".join(f"{k.split()[0]} {'ok' if v[-1][0] else 'WRONG'} {v[-1][1]*1e3:.0f} ms"
                                           for k, v in rows.items()), file=sys.stderr)

@@ -6,7 +6,7 @@
 //! (metres per file unit, 0.001 for the corpus in `samples/corpus`); `PILE` (parts dropped
 //! from a heap, in a bin sized to the part: 8 diameters long, at least 30 cm, seen from at
 //! least 0.7 m); `NOISE` (sensor noise factor); `DIPOLES`, `PER_CELL`, `MIN_INLIERS`,
-//! `MIN_QUALITY`, `VERBOSE`; `SEEDS=k` locates each scan again with k − 1 other seeds and
+//! `MIN_QUALITY`, `RANK_TIE`, `RANK_LEVEL`, `VERBOSE`; `SEEDS=k` locates each scan again with k − 1 other seeds and
 //! reports how often the top pose and the found instances stay the same).
 
 use std::time::Instant;
@@ -58,6 +58,12 @@ fn main() {
     }
     if let Some(v) = env("MIN_QUALITY") {
         o.min_quality = v;
+    }
+    if let Some(v) = env("RANK_TIE") {
+        o.rank_tie = v;
+    }
+    if let Some(v) = env("RANK_LEVEL") {
+        o.rank_level = v;
     }
     let threshold = 0.1 * model.diameter();
     let (mut top1, mut found, mut eligible, mut returned, mut wrong) = (0, 0, 0, 0, 0);

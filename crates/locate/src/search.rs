@@ -105,6 +105,14 @@ pub struct LocateOptions {
     /// Least fraction of the visible crease samples within 1.5 px of a depth edge (organised
     /// scans; the paper's edge check).
     pub min_edge_support: Real,
+    /// Poses whose confidence is within this share of the best left tie, and the one nearest
+    /// the camera of them comes first (the picking order; 0 ranks by confidence alone).
+    /// Default [`RANK_TIE`].
+    pub rank_tie: Real,
+    /// Of the tied poses, those whose centres lie within this fraction of the part's diameter
+    /// of the nearest one's depth are level, and the one nearest the optical axis of them
+    /// comes first. Default [`RANK_LEVEL`].
+    pub rank_level: Real,
     /// Seed.
     pub seed: u64,
     /// Stop starting new rounds after this long (breaks determinism; `None` by default).
@@ -129,6 +137,8 @@ impl Default for LocateOptions {
             edge_reach: 3.0,
             edge_angle: 0.25,
             min_edge_support: 0.3,
+            rank_tie: RANK_TIE,
+            rank_level: RANK_LEVEL,
             seed: 0,
             time_budget: None,
         }
@@ -180,6 +190,11 @@ impl LocateOptions {
         }
         if !(self.min_edge_support.is_finite() && (0.0..=1.0).contains(&self.min_edge_support)) {
             return Err(p("min_edge_support", self.min_edge_support, "must be in [0, 1]"));
+        }
+        for (name, v) in [("rank_tie", self.rank_tie), ("rank_level", self.rank_level)] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(p(name, v, "must be in [0, 1]"));
+            }
         }
         if !(1..=1000).contains(&self.icp.iterations) {
             return Err(p("icp.iterations", self.icp.iterations as f64, "must be in 1..=1000"));
@@ -476,29 +491,45 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             break;
         }
     }
-    rank(&mut report.poses, &model.centre);
+    rank(&mut report.poses, &model.centre, model.diameter(), o.rank_tie, o.rank_level);
     report.timings.total = start.elapsed();
     Ok(report)
 }
 
-/// Confidences within this share of the best left are a tie.
-const RANK_TIE: Real = 0.1;
+/// Confidences within this share of the best left are a tie (the default of
+/// [`LocateOptions::rank_tie`]).
+pub const RANK_TIE: Real = 0.5;
+
+/// Tied poses whose depths differ by less than this fraction of the part's diameter are level
+/// (the default of [`LocateOptions::rank_level`]).
+pub const RANK_LEVEL: Real = 0.1;
 
 /// Orders the poses for picking: repeatedly, of the poses left whose confidence is within
-/// [`RANK_TIE`] of the best left, the one nearest the camera (the top of a heap) first.
+/// `tie` of the best left, those within `level` diameters of the nearest one's depth (the top
+/// of a heap), and of these the one nearest the optical axis, first.
 ///
 /// Parts that are equally complete (a spread bin of whole parts) have confidences a few per
-/// cent apart that move with the search's seed; ranking by confidence alone made the top pose
-/// a different part for each seed. Nearest-first among near-ties is what a picker wants and
-/// depends on the scene only.
-fn rank(poses: &mut Vec<Located>, centre: &Point3) {
+/// cent apart that move with the search's seed, and parts side by side on a floor have depths
+/// a fraction of a millimetre apart that move with the noise: ranking by either alone made the
+/// top pose a different part for each seed. Of the parts at the top of the heap, the one
+/// nearest the middle of the view (away from the walls) is what a picker wants, and its
+/// lateral place differs from its neighbours' by centimetres, not by noise.
+fn rank(poses: &mut Vec<Located>, centre: &Point3, diameter: Real, tie: Real, level: Real) {
     let mut rest = std::mem::take(poses);
+    let at = |l: &Located| l.pose * centre;
     while !rest.is_empty() {
         let best = rest.iter().map(Located::confidence).fold(Real::NEG_INFINITY, Real::max);
-        let depth = |l: &Located| (l.pose * centre).z;
-        let pick = (0..rest.len())
-            .filter(|&i| rest[i].confidence() >= (1.0 - RANK_TIE) * best)
-            .min_by(|&a, &b| depth(&rest[a]).total_cmp(&depth(&rest[b])))
+        let tied: Vec<usize> = (0..rest.len()).filter(|&i| rest[i].confidence() >= (1.0 - tie) * best).collect();
+        let top = tied.iter().map(|&i| at(&rest[i]).z).fold(Real::INFINITY, Real::min);
+        let lateral = |i: usize| {
+            let c = at(&rest[i]);
+            c.x.hypot(c.y)
+        };
+        let pick = tied
+            .iter()
+            .copied()
+            .filter(|&i| at(&rest[i]).z <= top + level * diameter)
+            .min_by(|&a, &b| lateral(a).total_cmp(&lateral(b)))
             .unwrap_or(0);
         poses.push(rest.remove(pick));
     }

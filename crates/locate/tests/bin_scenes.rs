@@ -221,3 +221,28 @@ fn tripoles_on_depth_edges_find_the_parts_too() {
     assert!(found as Real >= 0.8 * eligible as Real, "found {found} of {eligible}");
     assert_eq!(found, poses.len(), "wrong poses");
 }
+
+/// Spread gears are equally complete and lie at one depth: their confidences and depths move
+/// with the seed and the noise, so the picking order breaks those ties by the place in the view
+/// (measured with `locate_eval SEEDS=4` on 5 scenes of 30: the top pose the same part for every
+/// seed in 5/5, 1/5 when ranked by confidence and then depth alone).
+#[test]
+fn the_top_pose_is_the_same_part_for_every_seed() {
+    let model = model();
+    let mut stable = 0;
+    for scene_seed in [100, 101, 102] {
+        let scene = make_bin_scene(&BinSceneOptions::new(gear_mesh(), 30, scene_seed)).unwrap();
+        let scan = depth_scan(&model, &scene);
+        let t = truth(&scene);
+        let tops: Vec<Option<usize>> = (0..3)
+            .map(|seed| {
+                let r = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
+                let top = r.poses.first().map(|l| l.pose);
+                top.and_then(|p| match_poses(&model, &[p], &t, 0.1 * model.diameter()).matched[0])
+            })
+            .collect();
+        assert!(tops.iter().all(|t| t.is_some()), "scene {scene_seed}: a top pose is wrong: {tops:?}");
+        stable += tops.iter().all(|t| *t == tops[0]) as usize;
+    }
+    assert_eq!(stable, 3, "the top pose changed with the seed in {} of 3 scenes", 3 - stable);
+}
