@@ -144,6 +144,26 @@ impl Problem for Reprojection<'_> {
     }
 }
 
+/// Every view has one finite point per board point.
+fn check_views(board: &Board, views: &[View]) -> Result<()> {
+    for v in views {
+        if v.points.len() != board.len() {
+            return Err(CalibError::LengthMismatch {
+                what: "view points against the board's",
+                a: v.points.len(),
+                b: board.len(),
+            });
+        }
+        if v.points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            return Err(CalibError::Degenerate {
+                what: "camera calibration",
+                why: "a detected point is not finite".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Calibrates a camera from views of a board.
 ///
 /// # Errors
@@ -161,21 +181,7 @@ pub fn calibrate_camera(
     if views.len() < 2 {
         return Err(CalibError::TooFew { what: "camera calibration: views of the board", needed: 2, got: views.len() });
     }
-    for v in views {
-        if v.points.len() != board.len() {
-            return Err(CalibError::LengthMismatch {
-                what: "view points against the board's",
-                a: v.points.len(),
-                b: board.len(),
-            });
-        }
-        if v.points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
-            return Err(CalibError::Degenerate {
-                what: "camera calibration",
-                why: "a detected point is not finite".into(),
-            });
-        }
-    }
+    check_views(board, views)?;
     if width == 0 || height == 0 {
         return Err(CalibError::InvalidParameter { name: "image size", value: 0.0, reason: "must be > 0" });
     }
@@ -223,14 +229,8 @@ pub fn board_poses(
     let plane = board.plane_points();
     let d = camera.distortion.unwrap_or_default();
     let mut params = vec![camera.fx, camera.fy, camera.cx, camera.cy, d.k1, d.k2, d.p1, d.p2, d.k3];
+    check_views(board, views)?;
     for v in views {
-        if v.points.len() != board.len() {
-            return Err(CalibError::LengthMismatch {
-                what: "view points against the board's",
-                a: v.points.len(),
-                b: board.len(),
-            });
-        }
         let ideal: Vec<Point2> = v.points.iter().map(|p| camera.undistort_pixel(p).unwrap_or(*p)).collect();
         let h = Homography::from_correspondences(&plane, &ideal)
             .map_err(|e| CalibError::Degenerate { what: "board homography", why: e.to_string() })?;
@@ -569,6 +569,12 @@ mod tests {
             calibrate_camera(&board, &v, 640, 480, &IntrinsicsOptions::default()),
             Err(CalibError::LengthMismatch { .. })
         ));
+        // A point that is not finite is refused by the calibration and by the board poses.
+        let mut v = views(&board, &truth(), &poses()[..3]);
+        v[2].points[5].x = f64::NAN;
+        let o = IntrinsicsOptions::default();
+        assert!(matches!(calibrate_camera(&board, &v, 640, 480, &o), Err(CalibError::Degenerate { .. })));
+        assert!(matches!(board_poses(&board, &v, &truth(), &o), Err(CalibError::Degenerate { .. })));
     }
 
     #[test]
