@@ -81,7 +81,7 @@ def open3d_pose(model_pcd, model_fpfh, scan_pcd, voxel):
 
 
 def ppf_train(mesh, model_pcd):
-    """OpenCV's PPF detector trained on the model points (float32 Nx6, normals outwards).
+    """OpenCV's PPF detector trained on the model points (normals turned outwards).
 
     The points are Open3D's voxel-thinned model (0.04 of the diameter): OpenCV's training
     grows faster than quadratically with its input (1,000 points 7 s, 2,000 points 62 s here).
@@ -96,10 +96,9 @@ def ppf_train(mesh, model_pcd):
         j = mtree.search_knn_vector_3d(p, 1)[1][0]
         if np.dot(nrm[i], vn[j]) < 0:
             nrm[i] = -nrm[i]
-    model = np.hstack([pts, nrm]).astype(np.float32)
     det = cv2.ppf_match_3d_PPF3DDetector(0.04, 0.05)
-    det.trainModel(model)
-    return det, model
+    det.trainModel(np.hstack([pts, nrm]).astype(np.float32))
+    return det
 
 
 def ppf_pose(det, model_pcd, scan_pcd, voxel):
@@ -165,7 +164,7 @@ def main():
                    capture_output=True)
     rows = {"binpick (depth.png)": [], "binpick (cloud.ply)": [], "Open3D FPFH+RANSAC+ICP (cloud.ply)": []}
     if not a.no_ppf:
-        ppf_det, ppf_model = ppf_train(mesh, model_pcd)
+        ppf_det = ppf_train(mesh, model_pcd)
         rows["OpenCV PPF+ICP (cloud.ply)"] = []
     for scene in scenes:
         truths, t_cam_bin, b = load_truth(scene)

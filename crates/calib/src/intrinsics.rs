@@ -225,11 +225,11 @@ pub fn board_poses(
     if views.is_empty() {
         return Err(CalibError::TooFew { what: "board poses: views", needed: 1, got: 0 });
     }
+    check_views(board, views)?;
     camera.validate().map_err(CalibError::from)?;
     let plane = board.plane_points();
     let d = camera.distortion.unwrap_or_default();
     let mut params = vec![camera.fx, camera.fy, camera.cx, camera.cy, d.k1, d.k2, d.p1, d.p2, d.k3];
-    check_views(board, views)?;
     for v in views {
         let ideal: Vec<Point2> = v.points.iter().map(|p| camera.undistort_pixel(p).unwrap_or(*p)).collect();
         let h = Homography::from_correspondences(&plane, &ideal)

@@ -257,27 +257,26 @@ fn flange_poses(
     a: &CalibrateHandEyeArgs,
 ) -> anyhow::Result<Vec<(Option<String>, Pose)>> {
     use binpick_io::json::StationPose;
-    let mut chain = None;
+    let chain = match &a.robot {
+        Some(robot) if stations.iter().any(|s| matches!(s.pose, StationPose::Joints(_))) => {
+            Some(crate::robot::load_chain(robot, a.tip.as_deref())?)
+        }
+        _ => None,
+    };
     stations
         .iter()
         .enumerate()
         .map(|(i, s)| {
-            let pose = match &s.pose {
-                StationPose::Flange(p) => *p,
-                StationPose::Joints(q) => {
-                    let Some(robot) = &a.robot else {
-                        return Err(bad_input(anyhow::anyhow!(
-                            "{}: station {i} gives joints: name the robot with --robot (puma560 or a URDF)",
-                            a.robot_poses.display()
-                        )));
-                    };
-                    if chain.is_none() {
-                        chain = Some(crate::robot::load_chain(robot, a.tip.as_deref())?);
-                    }
-                    let c = chain.as_ref().ok_or_else(|| anyhow::anyhow!("no chain"))?;
-                    let scale = if a.degrees { std::f64::consts::PI / 180.0 } else { 1.0 };
-                    let q: Vec<f64> = q.iter().map(|v| v * scale).collect();
-                    c.fk(&q).map_err(|e| bad_input(anyhow::anyhow!("{}: station {i}: {e}", a.robot_poses.display())))?
+            let pose = match (&s.pose, &chain) {
+                (StationPose::Flange(p), _) => *p,
+                (StationPose::Joints(q), Some(c)) => c
+                    .fk(&crate::robot::in_radians(q, a.degrees))
+                    .map_err(|e| bad_input(anyhow::anyhow!("{}: station {i}: {e}", a.robot_poses.display())))?,
+                (StationPose::Joints(_), None) => {
+                    return Err(bad_input(anyhow::anyhow!(
+                        "{}: station {i} gives joints: name the robot with --robot (puma560 or a URDF)",
+                        a.robot_poses.display()
+                    )))
                 }
             };
             Ok((s.image.clone(), pose))

@@ -24,18 +24,25 @@ pub(crate) fn load_chain(robot: &str, tip: Option<&str>) -> anyhow::Result<Chain
     chain_from_urdf(&text, tip).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
 }
 
-fn joint_values(text: &str, degrees: bool, what: &str) -> anyhow::Result<Vec<Real>> {
+/// Joint values as the kinematics takes them: radians, or every value scaled from degrees
+/// (`--degrees`).
+pub(crate) fn in_radians(q: &[Real], degrees: bool) -> Vec<Real> {
     let scale = if degrees { std::f64::consts::PI / 180.0 } else { 1.0 };
-    text.split(',')
+    q.iter().map(|v| v * scale).collect()
+}
+
+fn joint_values(text: &str, degrees: bool, what: &str) -> anyhow::Result<Vec<Real>> {
+    let q = text
+        .split(',')
         .map(|t| {
             t.trim()
                 .parse::<Real>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .map(|v| v * scale)
                 .ok_or_else(|| bad_input(anyhow::anyhow!("{what}: `{}` is not a finite number", t.trim())))
         })
-        .collect()
+        .collect::<anyhow::Result<Vec<Real>>>()?;
+    Ok(in_radians(&q, degrees))
 }
 
 fn user(e: ControlError) -> anyhow::Error {

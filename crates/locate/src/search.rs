@@ -105,9 +105,9 @@ pub struct LocateOptions {
     /// Least fraction of the visible crease samples within 1.5 px of a depth edge (organised
     /// scans; the paper's edge check).
     pub min_edge_support: Real,
-    /// Poses whose confidence is within this share of the best left tie, and the one nearest
-    /// the camera of them comes first (the picking order; 0 ranks by confidence alone).
-    /// Default [`RANK_TIE`].
+    /// Poses whose confidence is within this share of the best left tie, and are ordered by
+    /// place ([`LocateOptions::rank_level`]) rather than by confidence (the picking order; 0
+    /// ranks by confidence alone). Default [`RANK_TIE`].
     pub rank_tie: Real,
     /// Of the tied poses, those whose centres lie within this fraction of the part's diameter
     /// of the nearest one's depth are level, and the one nearest the optical axis of them
