@@ -53,8 +53,10 @@ fn main() {
     if let Some(v) = env("MIN_INLIERS") {
         o.min_inliers = v;
     }
-    if std::env::var("MODE").is_ok_and(|m| m == "tripole") {
-        o.mode = binpick_locate::SearchMode::Tripole;
+    match std::env::var("MODE").as_deref() {
+        Ok("tripole") => o.mode = binpick_locate::SearchMode::Tripole,
+        Ok("dipole") => o.mode = binpick_locate::SearchMode::Dipole,
+        _ => {}
     }
     if let Some(v) = env("MIN_QUALITY") {
         o.min_quality = v;

@@ -11,6 +11,13 @@ use binpick_locate::{locate, BinModel, LocateError, LocateOptions, Model, ModelO
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 
+/// The bent sheet-metal parts (the paper's Fig. 3 case), held to their own floors: edge-on
+/// views and planar ambiguity leave them well below the other parts (README).
+/// Measured: 14 of 22 found (0.64), 1 wrong pose.
+const SHEET_FLOOR: Real = 0.5;
+const SHEET_WRONG: usize = 3;
+const SHEET_METAL: [&str; 3] = ["bracket_fr12_h101", "bracket_fr13_s102", "u_channel_4in"];
+
 fn corpus() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/corpus");
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -62,6 +69,7 @@ fn every_corpus_part_is_located_in_a_small_pile() {
     let parts = corpus();
     assert!(parts.len() >= 12, "{} corpus meshes", parts.len());
     let (mut found, mut eligible, mut wrong, mut returned_top) = (0, 0, 0, 0);
+    let (mut sheet_found, mut sheet_eligible, mut sheet_wrong) = (0, 0, 0);
     let mut failures = Vec::new();
     for path in &parts {
         let mesh = binpick_io::mesh::read_mesh_scaled(path, 0.001).unwrap();
@@ -71,21 +79,33 @@ fn every_corpus_part_is_located_in_a_small_pile() {
         let name = path.file_stem().unwrap().to_string_lossy().to_string();
         eprintln!("{name}: top {top}, found {f}/{e}, wrong {w}");
         if !top {
-            failures.push(name);
+            failures.push(name.clone());
         }
         returned_top += top as usize;
+        if SHEET_METAL.contains(&name.as_str()) {
+            sheet_found += f;
+            sheet_eligible += e;
+            sheet_wrong += w;
+            continue;
+        }
         found += f;
         eligible += e;
         wrong += w;
     }
     // Every part's top pose is right (measured: all of them).
     assert!(failures.is_empty(), "top pose wrong for {failures:?}");
-    // Measured: found 103 of 113 (0.91), 1 wrong pose (the riser plate). The README's corpus
+    // Measured (the other 17): found 103 of 113 (0.91), 1 wrong pose (the riser plate). The README's corpus
     // table has the heaps of 30.
     let recall = found as Real / eligible.max(1) as Real;
     eprintln!("corpus: top {returned_top}/{}, found {found}/{eligible} ({recall:.3}), wrong {wrong}", parts.len());
     assert!(recall > 0.85, "recall {recall}");
     assert!(wrong <= 3, "{wrong} wrong poses");
+    eprintln!("sheet metal: found {sheet_found}/{sheet_eligible}, wrong {sheet_wrong}");
+    assert!(
+        sheet_found as Real >= SHEET_FLOOR * sheet_eligible as Real,
+        "sheet metal found {sheet_found}/{sheet_eligible}"
+    );
+    assert!(sheet_wrong <= SHEET_WRONG, "sheet metal: {sheet_wrong} wrong poses");
 }
 
 #[test]
