@@ -247,6 +247,9 @@ pub struct CellConfig {
     pub parts: Vec<PartConfig>,
     /// `[[grippers]]`.
     pub grippers: Vec<GripperConfig>,
+    /// `[web]`: the operator's view ([`crate::web`]); none when absent.
+    #[serde(default)]
+    pub web: Option<crate::web::WebConfig>,
 }
 
 impl CellConfig {
@@ -376,6 +379,9 @@ impl CellConfig {
         }
         if self.grippers.is_empty() {
             return Err("no [[grippers]]: the cell needs at least one gripper".into());
+        }
+        if let Some(w) = &self.web {
+            w.check()?;
         }
         Ok(())
     }

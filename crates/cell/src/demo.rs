@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use binpick_core::{pose_to_rows, Real};
-use image::Rgb;
 use serde::Serialize;
 
 use crate::client::{Client, Encoding};
@@ -22,7 +21,7 @@ use crate::error::{CellError, Result};
 use crate::pipeline::StageTimes;
 use crate::piston::BeltWorld;
 use crate::robot::{run_pick_cycles, run_piston_cycles, PistonRobotReport, RobotOptions, RobotReport};
-use crate::server::{CaptureRecord, CaptureView, Cell, Server};
+use crate::server::{CaptureRecord, Cell, Server};
 use crate::source::{sim_t_base_cam, sim_t_world_base, sim_world, Source};
 
 /// binpick's sample parallel-jaw gripper.
@@ -66,6 +65,10 @@ pub struct DemoOptions {
     /// The bin cell's part instead of binpick's gear: a mesh file, metres per file unit, and
     /// its key grasp frames (`*.grasps.toml` for the sample gripper).
     pub part: Option<DemoPart>,
+    /// The operator's web view of the cells while they run (`None`: none).
+    pub web: Option<crate::web::WebConfig>,
+    /// Seconds the web view stays up after the last pick (for a look at the final state).
+    pub web_linger_s: Real,
 }
 
 /// A part of the user's for the demo's bin cell.
@@ -92,6 +95,8 @@ impl Default for DemoOptions {
             pistons: 6,
             facing_forward: 3,
             part: None,
+            web: None,
+            web_linger_s: 0.0,
         }
     }
 }
@@ -465,6 +470,21 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     if o.overlays > 0 {
         binpick_io::write::create_dir_all(&overlay_dir).map_err(|e| CellError::output("the overlays' folder", e))?;
     }
+    // One web view for the whole demo: the bin cell, then the piston cell, are attached to it.
+    let web = match &o.web {
+        Some(config) => {
+            let hub = Arc::new(crate::web::WebHub::new());
+            let server = crate::web::WebServer::bind(Arc::clone(&hub), config).await?;
+            progress(&format!("web view: http://{}/", server.local_addr()?));
+            let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+            let serving = tokio::spawn(server.run(async {
+                let _ = stop_rx.await;
+            }));
+            Some((hub, stop_tx, serving))
+        }
+        None => None,
+    };
+    let hub = web.as_ref().map(|(h, _, _)| Arc::clone(h));
     let mut captures = Vec::new();
     let mut runs = Vec::new();
     if o.bins > 0 {
@@ -479,6 +499,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         )?;
         let world = Arc::new(Mutex::new(first));
         let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
+        cell.attach_hub(hub.clone());
         let gripper = cell.grippers()[0].gripper.clone();
         let (addr, stop, serving) = start_server(&cell).await?;
         let mut client = Client::connect(&addr, o.encoding).await?;
@@ -521,6 +542,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         )?;
         let world = Arc::new(Mutex::new(first));
         let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
+        cell.attach_hub(hub.clone());
         let (addr, stop, serving) = start_server(&cell).await?;
         let mut client = Client::connect(&addr, o.encoding).await?;
         let mut overlays = 0;
@@ -552,6 +574,13 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         let _ = stop.send(());
         let _ = serving.await;
     }
+    if let Some((_, stop, serving)) = web {
+        if o.web_linger_s > 0.0 {
+            tokio::time::sleep(std::time::Duration::from_secs_f64(o.web_linger_s.min(3600.0))).await;
+        }
+        let _ = stop.send(());
+        let _ = serving.await;
+    }
     let report = DemoReport {
         bins: o.bins,
         count: o.count,
@@ -572,47 +601,8 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     Ok(report)
 }
 
-/// A bin capture: the depth image in grey, each located part's visible model points in a colour
-/// (the first, the one handed out next, in green) with its rank, and the gripper of the first
-/// grasp. A belt capture: the image with each piston's ellipse and plan.
+/// Writes a capture's overlay ([`crate::overlay::capture_overlay`]).
 fn write_overlay(path: &Path, c: &CaptureRecord, cell: &Cell) -> Result<()> {
-    let img = match &c.view {
-        CaptureView::Belt { look, perception } => {
-            crate::piston::draw_plans(&look.image, perception, &look.camera, &look.t_belt_cam)
-        }
-        CaptureView::Bin { scan, perception } => {
-            let cam = &scan.camera;
-            let mut img = binpick_io::draw::depth_picture(&scan.depth);
-            let Some(part) = cell.parts()[c.selected.0].bin() else { return Ok(()) };
-            let gripper = &cell.grippers()[c.selected.1].gripper;
-            let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
-            for (k, o) in perception.objects.iter().enumerate() {
-                let colour = match (k, o.grasp.is_some()) {
-                    (0, true) => Rgb([40, 230, 40]),
-                    (_, true) => Rgb([60, 140, 255]),
-                    _ => Rgb([240, 60, 40]),
-                };
-                for (p, n) in part.model.points().iter().zip(part.model.normals()) {
-                    let q = o.t_cam_part * p;
-                    if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
-                        if let Some((u, v)) = project(&q) {
-                            binpick_io::draw::put(&mut img, u, v, colour);
-                        }
-                    }
-                }
-                if let Some((u, v)) = project(&(o.t_cam_part * part.model.centre())) {
-                    binpick_io::draw::draw_number(&mut img, u + 4.0, v + 4.0, k, Rgb([255, 255, 255]));
-                }
-            }
-            if let Some(g) = perception.objects.first().and_then(|o| o.grasp) {
-                for (a, b) in gripper.outline(&g.pose, g.opening) {
-                    if let (Some(p), Some(q)) = (project(&a), project(&b)) {
-                        binpick_io::draw::line(&mut img, p, q, Rgb([255, 220, 0]));
-                    }
-                }
-            }
-            img
-        }
-    };
+    let Some(img) = crate::overlay::capture_overlay(c, cell) else { return Ok(()) };
     binpick_io::image::write_rgb8(path, &img).map_err(|e| CellError::output("an overlay", e))
 }

@@ -3,7 +3,7 @@
 //! ([`server`]), its configuration ([`config`]), scan sources ([`source`]: a watched folder or
 //! the simulator), perception and planning per capture ([`pipeline`]), the state that
 //! survives restarts ([`state`]), a client ([`client`]) and the simulated robot that runs
-//! pick cycles through it ([`robot`]), and the demo that shows it all ([`demo`]). The message table is docs/protocol.md.
+//! pick cycles through it ([`robot`]), the demo that shows it all ([`demo`]), and the operator's web view ([`web`]) with the overlays it shares with the demo ([`overlay`]). The message table is docs/protocol.md.
 
 #![deny(missing_docs)]
 
@@ -11,6 +11,7 @@ pub mod client;
 pub mod config;
 pub mod demo;
 pub mod error;
+pub mod overlay;
 pub mod pipeline;
 pub mod piston;
 pub mod protocol;
@@ -18,6 +19,7 @@ pub mod robot;
 pub mod server;
 pub mod source;
 pub mod state;
+pub mod web;
 
 pub use error::{CellError, Result};
 pub use protocol::{Frame, FrameError, FrameReader, JsonRequest, JsonResponse, MessageType, Reply, Request, Status};

@@ -121,8 +121,10 @@ pub struct Cell {
     state: Mutex<CellState>,
     capture_lock: tokio::sync::Mutex<()>,
     looks: AtomicU64,
-    last: Mutex<Option<CaptureRecord>>,
+    last: Mutex<Option<Arc<CaptureRecord>>>,
     observer: Mutex<Observer>,
+    /// The web view's hub, when one watches.
+    hub: Mutex<Option<Arc<crate::web::WebHub>>>,
     /// The piston cell's ellipse detector, kept between captures with its buffers.
     detector: Mutex<EllipseDetector>,
     request_timeout: Duration,
@@ -168,6 +170,7 @@ impl Cell {
             looks: AtomicU64::new(0),
             last: Mutex::new(None),
             observer: Mutex::new(Observer(None)),
+            hub: Mutex::new(None),
             detector: Mutex::new(
                 EllipseDetector::new(DetectOptions::default())
                     .map_err(|e| CellError::config(format!("the ellipse detector: {e}")))?,
@@ -195,7 +198,7 @@ impl Cell {
 
     /// The last capture.
     pub fn last_capture(&self) -> Option<CaptureRecord> {
-        self.last.lock().ok().and_then(|l| l.clone())
+        self.last.lock().ok().and_then(|l| l.as_deref().cloned())
     }
 
     /// Sets (or clears) the function that hears about every capture (after it is committed,
@@ -204,6 +207,18 @@ impl Cell {
         if let Ok(mut o) = self.observer.lock() {
             o.0 = observer;
         }
+    }
+
+    /// Lets a web view's hub hear about every capture and answer from now on (`None`: no
+    /// more). Without one the cell does no work for a web view.
+    pub fn attach_hub(&self, hub: Option<Arc<crate::web::WebHub>>) {
+        if let Ok(mut h) = self.hub.lock() {
+            *h = hub;
+        }
+    }
+
+    fn hub(&self) -> Option<Arc<crate::web::WebHub>> {
+        self.hub.lock().ok().and_then(|h| h.clone())
     }
 
     fn state(&self) -> std::result::Result<std::sync::MutexGuard<'_, CellState>, Refusal> {
@@ -215,6 +230,14 @@ impl Cell {
     /// # Errors
     /// The status to answer with and why.
     pub async fn handle(self: &Arc<Self>, request: Request) -> std::result::Result<Reply, Refusal> {
+        let reply = self.answer_request(request).await;
+        if let (Some(hub), Ok(reply)) = (self.hub(), &reply) {
+            hub.request_done(&request, reply);
+        }
+        reply
+    }
+
+    async fn answer_request(self: &Arc<Self>, request: Request) -> std::result::Result<Reply, Refusal> {
         match request {
             Request::Ping { token } => Ok(Reply::Pong { token }),
             Request::Status => Ok(self.state()?.status()),
@@ -280,8 +303,13 @@ impl Cell {
         });
         let view = match work.await {
             Ok(Ok(r)) => r,
-            Ok(Err(e @ CellError::Source { .. })) => return Err((Status::NoObject, e.message())),
-            Ok(Err(e)) => return Err((Status::Internal, e.message())),
+            Ok(Err(e)) => {
+                let status = if matches!(e, CellError::Source { .. }) { Status::NoObject } else { Status::Internal };
+                if let Some(hub) = self.hub() {
+                    hub.capture_failed(&e.message());
+                }
+                return Err((status, e.message()));
+            }
             Err(e) => return Err((Status::Internal, format!("the capture task failed: {e}"))),
         };
         let records: Vec<ObjectRecord> = match &view {
@@ -331,6 +359,10 @@ impl Cell {
             if let Some(f) = &o.0 {
                 f(&record);
             }
+        }
+        let record = Arc::new(record);
+        if let Some(hub) = self.hub() {
+            hub.capture_done(Arc::clone(self), Arc::clone(&record));
         }
         if let Ok(mut last) = self.last.lock() {
             *last = Some(record);

@@ -9,6 +9,7 @@ use binpick_cell::demo::{run_demo as demo, sample_gripper, DemoOptions, DemoPart
 use binpick_cell::robot::{run_pick_cycles, RobotOptions};
 use binpick_cell::server::{Cell, Server};
 use binpick_cell::source::{sim_t_base_cam, sim_t_world_base, sim_world, write_sim_calibration};
+use binpick_cell::web::{WebConfig, WebHub, WebServer};
 use binpick_cell::CellError;
 use binpick_grasp::GripperFile;
 
@@ -60,7 +61,15 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
             }
             _ => None,
         },
+        web: (!a.no_web).then(|| binpick_cell::web::WebConfig::on(&a.web)),
+        web_linger_s: a.web_linger,
     };
+    if let Some(w) = &o.web {
+        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {e}")))?;
+    }
+    if !(a.web_linger >= 0.0 && a.web_linger <= 3600.0) {
+        return Err(bad_input(anyhow::anyhow!("--web-linger {}: must be 0 to 3600 s", a.web_linger)));
+    }
     if o.bins > 100 || o.belts > 100 || o.bins + o.belts == 0 {
         return Err(bad_input(anyhow::anyhow!("--bins {} --belts {}: 0 to 100 each, not both 0", o.bins, o.belts)));
     }
@@ -94,16 +103,42 @@ pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
     let config = CellConfig::read(&a.config).map_err(cell_error)?;
     let listen = a.listen.clone().unwrap_or_else(|| config.server.listen.clone());
     let rt = runtime()?;
+    let web = match (&a.web, &config.web) {
+        (Some(addr), c) => Some(WebConfig { listen: addr.clone(), ..c.clone().unwrap_or_else(|| WebConfig::on(addr)) }),
+        (None, c) => c.clone(),
+    };
+    if let Some(w) = &web {
+        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {e}")))?;
+    }
     rt.block_on(async {
         let cell = Arc::new(Cell::new(&config, None).map_err(cell_error)?);
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let web_task = match &web {
+            Some(w) => {
+                let hub = Arc::new(WebHub::new());
+                cell.attach_hub(Some(Arc::clone(&hub)));
+                let server = WebServer::bind(hub, w).await.map_err(cell_error)?;
+                eprintln!("binpick serve: web view on http://{}/", server.local_addr().map_err(cell_error)?);
+                let mut stop = stop_rx.clone();
+                Some(tokio::spawn(server.run(async move {
+                    let _ = stop.changed().await;
+                })))
+            }
+            None => None,
+        };
         let server = Server::bind(cell, &listen).await.map_err(cell_error)?;
         eprintln!("binpick serve: listening on {} (Ctrl-C stops)", server.local_addr().map_err(cell_error)?);
-        server
+        let served = server
             .run(async {
                 let _ = tokio::signal::ctrl_c().await;
             })
             .await
-            .map_err(cell_error)
+            .map_err(cell_error);
+        let _ = stop_tx.send(true);
+        if let Some(t) = web_task {
+            let _ = t.await;
+        }
+        served
     })
 }
 

@@ -97,6 +97,16 @@ pub struct DemoArgs {
     /// Metres per unit of the part's mesh file (0.001 for millimetres).
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,
+    /// Serve the operator's web view here while the demo runs (its address is printed; port 0
+    /// picks a free one).
+    #[arg(long, default_value = "127.0.0.1:0", value_name = "ADDR:PORT")]
+    pub web: String,
+    /// No web view.
+    #[arg(long)]
+    pub no_web: bool,
+    /// Keep the web view up this many seconds after the last pick.
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    pub web_linger: f64,
 }
 
 /// Arguments of `binpick serve`.
@@ -108,6 +118,9 @@ pub struct ServeArgs {
     /// Listen here instead of the configuration's `server.listen`.
     #[arg(long, value_name = "ADDR:PORT")]
     pub listen: Option<String>,
+    /// Serve the operator's web view here (instead of the configuration's `web.listen`).
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub web: Option<String>,
 }
 
 /// Arguments of `binpick robot-sim`.

@@ -1,0 +1,131 @@
+//! What the operator's web view costs the robot, and how soon the page hears of a capture.
+//!
+//! `cargo run --release -p binpick-cell --example web_view_bench -- [CAPTURES] [WATCHERS]`
+//! (defaults 20 and 20): a cell on a simulated bin of 13 gears (the demo's) answers CAPTURES
+//! captures without a web view, then as many again with the view attached and WATCHERS
+//! browsers on its event stream, each reading every event. Prints the capture's round trip
+//! (median, max) both ways, and the time from the robot's answer until the last watcher has
+//! the capture's event and until `/capture.png` is the new one.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use binpick_cell::client::{Client, Encoding};
+use binpick_cell::demo::write_demo_config;
+use binpick_cell::server::{Cell, Server};
+use binpick_cell::source::{sim_t_base_cam, sim_world, Source};
+use binpick_cell::web::{WebConfig, WebHub, WebServer};
+use binpick_cell::{Reply, Request};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+/// One capture: its id and round trip, ms.
+async fn round_trip(robot: &mut Client) -> (i32, f64) {
+    let t = Instant::now();
+    let Ok(Reply::Captured { capture, .. }) = robot.call(Request::Capture).await else { panic!("capture") };
+    (capture, t.elapsed().as_secs_f64() * 1e3)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Reads the event stream until a `capture` event for `capture` has arrived.
+async fn wait_capture(s: &mut TcpStream, pending: &mut String, capture: i32) {
+    let needle = format!("event: capture\ndata: {{\"capture\":{capture},");
+    let mut buf = vec![0u8; 1 << 16];
+    while !pending.contains(&needle) {
+        let n = s.read(&mut buf).await.expect("event stream");
+        assert!(n > 0, "the event stream ended");
+        pending.push_str(&String::from_utf8_lossy(&buf[..n]));
+    }
+    pending.clear();
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let captures: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(20);
+    let watchers: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(20);
+    let dir = tempfile_dir();
+    let mesh = binpick_sim::shapes::gear(&Default::default()).expect("gear");
+    let world = sim_world(&mesh, 13, 1).expect("bin");
+    let config =
+        write_demo_config(&dir, binpick_core::pose_to_rows(&sim_t_base_cam(&world)), 13, 1, None).expect("config");
+    let world = Arc::new(Mutex::new(world));
+    let cell = Arc::new(Cell::new(&config, Some(Source::Sim(world))).expect("cell"));
+    let server = Server::bind(Arc::clone(&cell), "127.0.0.1:0").await.expect("bind");
+    let addr = server.local_addr().expect("addr").to_string();
+    tokio::spawn(server.run(std::future::pending()));
+    let mut robot = Client::connect(&addr, Encoding::Frames).await.expect("connect");
+
+    // Warm up, then without a web view.
+    round_trip(&mut robot).await;
+    let mut without: Vec<f64> = Vec::new();
+    for _ in 0..captures {
+        without.push(round_trip(&mut robot).await.1);
+    }
+
+    let hub = Arc::new(WebHub::new());
+    cell.attach_hub(Some(Arc::clone(&hub)));
+    let web = WebServer::bind(Arc::clone(&hub), &WebConfig::on("127.0.0.1:0")).await.expect("web");
+    let web_addr = web.local_addr().expect("addr").to_string();
+    tokio::spawn(web.run(std::future::pending()));
+    let mut streams = Vec::new();
+    for _ in 0..watchers {
+        let mut s = TcpStream::connect(&web_addr).await.expect("watcher");
+        s.write_all(b"GET /events HTTP/1.1\r\n\r\n").await.expect("watcher");
+        streams.push((s, String::new()));
+    }
+    while hub.watchers() < watchers {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let (mut with, mut seen, mut png) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..captures {
+        let (capture, ms) = round_trip(&mut robot).await;
+        let answered = Instant::now();
+        with.push(ms);
+        for (s, pending) in &mut streams {
+            wait_capture(s, pending, capture).await;
+        }
+        seen.push(answered.elapsed().as_secs_f64() * 1e3);
+        while hub.overlay().map(|(c, _)| c) != Some(capture) {
+            tokio::time::sleep(Duration::from_micros(200)).await;
+        }
+        png.push(answered.elapsed().as_secs_f64() * 1e3);
+    }
+    // The web view's own work in a capture's path: handing the record to the hub.
+    let record = Arc::new(cell.last_capture().expect("a capture"));
+    let mut handoff = Vec::new();
+    for _ in 0..200 {
+        let t = Instant::now();
+        hub.capture_done(Arc::clone(&cell), Arc::clone(&record));
+        handoff.push(t.elapsed().as_secs_f64() * 1e6);
+        for (s, pending) in &mut streams {
+            wait_capture(s, pending, record.capture).await;
+        }
+    }
+    println!("the hand-off to the web view in a capture's path: median {:.1} µs", median(&mut handoff));
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    println!(
+        "capture round trip, {captures} captures of 13 gears: without a web view median {:.1} ms (max {:.1}); with it and {watchers} watchers median {:.1} ms (max {:.1})",
+        median(&mut without.clone()),
+        max(&without),
+        median(&mut with.clone()),
+        max(&with)
+    );
+    println!(
+        "from the robot's answer until every watcher had the capture: median {:.1} ms, max {:.1} ms; the overlay, stored before the event goes out, was ready by then (median {:.1} ms)",
+        median(&mut seen.clone()),
+        max(&seen),
+        median(&mut png.clone())
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn tempfile_dir() -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("binpick-web-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}

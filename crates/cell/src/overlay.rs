@@ -1,0 +1,50 @@
+//! A capture drawn for people: the overlays of the demo's report and of the web view.
+
+use image::{Rgb, RgbImage};
+
+use crate::server::{CaptureRecord, CaptureView, Cell};
+
+/// A bin capture: the depth image in grey, each located part's visible model points in a colour
+/// (the first, the one handed out next, in green; others with a grasp in blue, without one in
+/// red) with its rank, and the gripper of the first grasp in yellow. A belt capture: the image
+/// with each piston's ellipse and plan. `None` when the capture's part is not the cell's.
+pub fn capture_overlay(c: &CaptureRecord, cell: &Cell) -> Option<RgbImage> {
+    Some(match &c.view {
+        CaptureView::Belt { look, perception } => {
+            crate::piston::draw_plans(&look.image, perception, &look.camera, &look.t_belt_cam)
+        }
+        CaptureView::Bin { scan, perception } => {
+            let cam = &scan.camera;
+            let mut img = binpick_io::draw::depth_picture(&scan.depth);
+            let part = cell.parts().get(c.selected.0)?.bin()?;
+            let gripper = &cell.grippers().get(c.selected.1)?.gripper;
+            let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
+            for (k, o) in perception.objects.iter().enumerate() {
+                let colour = match (k, o.grasp.is_some()) {
+                    (0, true) => Rgb([40, 230, 40]),
+                    (_, true) => Rgb([60, 140, 255]),
+                    _ => Rgb([240, 60, 40]),
+                };
+                for (p, n) in part.model.points().iter().zip(part.model.normals()) {
+                    let q = o.t_cam_part * p;
+                    if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
+                        if let Some((u, v)) = project(&q) {
+                            binpick_io::draw::put(&mut img, u, v, colour);
+                        }
+                    }
+                }
+                if let Some((u, v)) = project(&(o.t_cam_part * part.model.centre())) {
+                    binpick_io::draw::draw_number(&mut img, u + 4.0, v + 4.0, k, Rgb([255, 255, 255]));
+                }
+            }
+            if let Some(g) = perception.objects.first().and_then(|o| o.grasp) {
+                for (a, b) in gripper.outline(&g.pose, g.opening) {
+                    if let (Some(p), Some(q)) = (project(&a), project(&b)) {
+                        binpick_io::draw::line(&mut img, p, q, Rgb([255, 220, 0]));
+                    }
+                }
+            }
+            img
+        }
+    })
+}
