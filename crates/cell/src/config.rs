@@ -381,7 +381,7 @@ impl CellConfig {
             return Err("no [[grippers]]: the cell needs at least one gripper".into());
         }
         if let Some(w) = &self.web {
-            w.check()?;
+            w.check().map_err(|e| e.message())?;
         }
         Ok(())
     }

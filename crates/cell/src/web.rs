@@ -87,20 +87,19 @@ impl WebConfig {
     /// Checks the values.
     ///
     /// # Errors
-    /// A message naming the field.
-    pub fn check(&self) -> std::result::Result<(), String> {
-        let addr: SocketAddr = self
-            .listen
-            .parse()
-            .map_err(|_| format!("web.listen = {:?}: not an address and port (e.g. 127.0.0.1:8080)", self.listen))?;
+    /// [`CellError::Config`] naming the field.
+    pub fn check(&self) -> Result<()> {
+        let addr: SocketAddr = self.listen.parse().map_err(|_| {
+            CellError::config(format!("web.listen = {:?}: not an address and port (e.g. 127.0.0.1:8080)", self.listen))
+        })?;
         if !addr.ip().is_loopback() && !self.public {
-            return Err(format!(
+            return Err(CellError::config(format!(
                 "web.listen = {}: not a loopback address; the page has no login, so set web.public = true to serve it beyond this machine",
                 self.listen
-            ));
+            )));
         }
         if !(1..=1000).contains(&self.max_clients) {
-            return Err(format!("web.max_clients = {}: must be 1 to 1000", self.max_clients));
+            return Err(CellError::config(format!("web.max_clients = {}: must be 1 to 1000", self.max_clients)));
         }
         Ok(())
     }
@@ -524,7 +523,7 @@ impl WebServer {
     /// # Errors
     /// [`CellError::Config`] for a bad `[web]` or an address that cannot be bound.
     pub async fn bind(hub: Arc<WebHub>, config: &WebConfig) -> Result<WebServer> {
-        config.check().map_err(CellError::config)?;
+        config.check()?;
         let listener = TcpListener::bind(&config.listen)
             .await
             .map_err(|e| CellError::config(format!("web view: cannot listen on {}: {e}", config.listen)))?;
@@ -749,10 +748,10 @@ mod tests {
     fn the_view_is_loopback_unless_made_public() {
         assert!(WebConfig::on("127.0.0.1:8080").check().is_ok());
         assert!(WebConfig::on("[::1]:0").check().is_ok());
-        let e = WebConfig::on("0.0.0.0:8080").check().unwrap_err();
+        let e = WebConfig::on("0.0.0.0:8080").check().unwrap_err().message();
         assert!(e.contains("web.public"), "{e}");
         assert!(WebConfig { public: true, ..WebConfig::on("0.0.0.0:8080") }.check().is_ok());
-        assert!(WebConfig::on("localhost").check().unwrap_err().contains("web.listen"));
+        assert!(WebConfig::on("localhost").check().unwrap_err().message().contains("web.listen"));
         assert!(WebConfig { max_clients: 0, ..WebConfig::on("127.0.0.1:1") }.check().is_err());
     }
 

@@ -65,7 +65,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         web_linger_s: a.web_linger,
     };
     if let Some(w) = &o.web {
-        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {e}")))?;
+        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {}", e.message())))?;
     }
     if !(a.web_linger >= 0.0 && a.web_linger <= 3600.0) {
         return Err(bad_input(anyhow::anyhow!("--web-linger {}: must be 0 to 3600 s", a.web_linger)));
@@ -108,7 +108,7 @@ pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
         (None, c) => c.clone(),
     };
     if let Some(w) = &web {
-        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {e}")))?;
+        w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {}", e.message())))?;
     }
     rt.block_on(async {
         let cell = Arc::new(Cell::new(&config, None).map_err(cell_error)?);
