@@ -22,7 +22,7 @@ use crate::pipeline::StageTimes;
 use crate::piston::BeltWorld;
 use crate::robot::{run_pick_cycles, run_piston_cycles, PistonRobotReport, RobotOptions, RobotReport};
 use crate::server::{CaptureRecord, Cell, Server};
-use crate::source::{sim_t_base_cam, sim_t_world_base, sim_world, Source};
+use crate::source::{sim_bin, sim_t_base_cam, sim_t_world_base, Source};
 
 /// binpick's sample parallel-jaw gripper.
 pub const SAMPLE_GRIPPER: &str = include_str!("../../../samples/gripper.toml");
@@ -65,6 +65,9 @@ pub struct DemoOptions {
     /// The bin cell's part instead of binpick's gear: a mesh file, metres per file unit, and
     /// its key grasp frames (`*.grasps.toml` for the sample gripper).
     pub part: Option<DemoPart>,
+    /// Drop the bins' parts from a heap (several layers, tilted, touching) instead of spreading
+    /// them over the floor.
+    pub pile: bool,
     /// The operator's web view of the cells while they run (`None`: none).
     pub web: Option<crate::web::WebConfig>,
     /// Seconds the web view stays up after the last pick (for a look at the final state).
@@ -95,6 +98,7 @@ impl Default for DemoOptions {
             pistons: 6,
             facing_forward: 3,
             part: None,
+            pile: false,
             web: None,
             web_linger_s: 0.0,
         }
@@ -168,6 +172,31 @@ impl DemoReport {
                 "picks: {picked} of {attempts} attempts succeeded ({:.1} %); {} of {parts} parts out of the bins, {left} left",
                 100.0 * picked as Real / attempts.max(1) as Real,
                 parts - left
+            );
+        }
+        let errors: Vec<(Real, Real)> =
+            self.runs.iter().flat_map(|r| r.attempts.iter().filter_map(|a| a.grasp_error)).collect();
+        if !errors.is_empty() {
+            let mm: Vec<Real> = errors.iter().map(|e| e.0).collect();
+            let slip: Vec<Real> =
+                self.runs.iter().flat_map(|r| r.attempts.iter().filter(|a| a.success).map(|a| a.slip_mm)).collect();
+            let _ = writeln!(
+                s,
+                "grasp accuracy (the part in the hand against the plan, {} picks): median {:.2} mm, p95 {:.2} mm; slip while held: median {:.3} mm, max {:.3} mm",
+                mm.len(),
+                median(&mm),
+                quantile(&mm, 0.95),
+                median(&slip),
+                slip.iter().copied().fold(0.0, Real::max)
+            );
+        }
+        let walls: Vec<Real> = self.runs.iter().flat_map(|r| r.attempts.iter().map(|a| a.pick_wall_s * 1e3)).collect();
+        if !walls.is_empty() {
+            let _ = writeln!(
+                s,
+                "simulated pick (rapier: closing, lift 10 cm, hold 1 s; the bin settling again): median {:.0} ms, max {:.0} ms wall",
+                median(&walls),
+                walls.iter().copied().fold(0.0, Real::max)
             );
         }
         for (k, r) in self.runs.iter().enumerate() {
@@ -271,9 +300,21 @@ fn failure_text(f: &binpick_sim::bin_world::PickFailure) -> String {
     use binpick_sim::bin_world::PickFailure;
     match f {
         PickFailure::Collision { gripper_part, obstacle } => format!("{gripper_part} hit {obstacle}"),
-        PickFailure::Empty => "closed on nothing".into(),
-        PickFailure::Several { parts } => format!("{parts} parts between the jaws"),
+        PickFailure::Empty => "closing: nothing between the fingers".into(),
+        PickFailure::Several { parts } => format!("lift: {parts} parts came up"),
+        PickFailure::Slipped => "lift: the part slipped out".into(),
+        PickFailure::Dropped => "hold: the part fell out".into(),
     }
+}
+
+/// The `q` quantile (nearest rank; NaN for none).
+pub fn quantile(v: &[Real], q: Real) -> Real {
+    if v.is_empty() {
+        return Real::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(Real::total_cmp);
+    s[((s.len() - 1) as Real * q.clamp(0.0, 1.0)).round() as usize]
 }
 
 /// The median (NaN for none).
@@ -489,7 +530,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     let mut runs = Vec::new();
     if o.bins > 0 {
         // The bin's camera is the same for every bin: T_base_cam from the first.
-        let first = sim_world(&mesh, o.count, o.seed)?;
+        let first = sim_bin(&mesh, o.count, o.seed, o.pile)?;
         let config = write_demo_config(
             &o.out.join("cell"),
             pose_to_rows(&sim_t_base_cam(&first)),
@@ -506,7 +547,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         let mut overlays = 0;
         for bin in 0..o.bins {
             if bin > 0 {
-                let w = sim_world(&mesh, o.count, o.seed + bin as u64)?;
+                let w = sim_bin(&mesh, o.count, o.seed + bin as u64, o.pile)?;
                 *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
             }
             let observed = observe(&cell);

@@ -79,10 +79,20 @@ pub struct Attempt {
     pub success: bool,
     /// The simulator's instance id of the part that came out.
     pub picked_instance: Option<u32>,
-    /// Why not.
+    /// Why not (its stage: [`PickFailure::stage`]).
     pub failure: Option<PickFailure>,
+    /// Where the part sat in the hand against where the plan put it: centre distance, mm,
+    /// and orientation, degrees (a picked part only).
+    pub grasp_error: Option<(Real, Real)>,
+    /// How far the part slid in the hand while held, mm.
+    pub slip_mm: Real,
+    /// Wall time of the simulated pick (approach check, closing, lift, hold in rapier, the
+    /// rest of the bin settling again), seconds.
+    pub pick_wall_s: Real,
     /// Parts left in the bin after it.
     pub remaining: usize,
+    /// `T_base_part` as the cell located it, 4x4 row-major.
+    pub located: [[Real; 4]; 4],
     /// Round trips.
     pub round_trips: RoundTrips,
     /// Simulated settling time of the bin after the pick, seconds.
@@ -195,7 +205,7 @@ pub async fn run_pick_cycles(
                 let reply = client.call(Request::NextObject).await;
                 rt.next_object_ms = ms(t);
                 match reply {
-                    Ok(Reply::Object { object, score, .. }) => {
+                    Ok(Reply::Object { object, score, pose, .. }) => {
                         signals.insert("objects".into(), 1.0);
                         current = Some(Attempt {
                             capture: captured.0,
@@ -207,6 +217,10 @@ pub async fn run_pick_cycles(
                             success: false,
                             picked_instance: None,
                             failure: None,
+                            grasp_error: None,
+                            slip_mm: 0.0,
+                            pick_wall_s: 0.0,
+                            located: pose,
                             remaining: 0,
                             round_trips: rt,
                             settle_time_s: 0.0,
@@ -236,13 +250,18 @@ pub async fn run_pick_cycles(
                 let (t_base_tcp, opening) =
                     grasp.take().ok_or_else(|| CellError::Pipeline("execute without a grasp".into()))?;
                 let opening = opening.clamp(gripper.opening[0], gripper.opening[1]);
+                let planned = pose_from_rows(&a.located).ok().map(|p| t_world_base * p);
                 let mut w = lock()?;
+                let t = Instant::now();
                 let outcome = w
-                    .execute_pick(gripper, &(t_world_base * t_base_tcp), opening)
+                    .execute_pick_planned(gripper, &(t_world_base * t_base_tcp), opening, planned.as_ref())
                     .map_err(|e| CellError::Sim { context: "the simulated pick".into(), source: e })?;
                 a.success = outcome.picked.is_some();
                 a.picked_instance = outcome.picked;
                 a.failure = outcome.failure;
+                a.grasp_error = outcome.grasp_error.map(|(d, r)| (d * 1e3, r.to_degrees()));
+                a.slip_mm = outcome.slip * 1e3;
+                a.pick_wall_s = t.elapsed().as_secs_f64();
                 a.settle_time_s = outcome.settle_time_s;
                 a.remaining = w.remaining();
             }

@@ -89,7 +89,16 @@ pub const BIN_MARGIN: Real = 0.004;
 /// # Errors
 /// [`CellError::Source`] when the simulator refuses the part or the count.
 pub fn sim_world(part: &Mesh, count: usize, seed: u64) -> Result<BinWorld> {
-    BinWorld::new(&BinSceneOptions::new(part.clone(), count, seed))
+    sim_bin(part, count, seed, false)
+}
+
+/// [`sim_world`], the parts dropped from a heap (`pile`: several layers, tilted, touching)
+/// or spread over the floor.
+///
+/// # Errors
+/// As [`sim_world`].
+pub fn sim_bin(part: &Mesh, count: usize, seed: u64, pile: bool) -> Result<BinWorld> {
+    BinWorld::new(&BinSceneOptions { pile, ..BinSceneOptions::new(part.clone(), count, seed) })
         .map_err(|e| CellError::source_msg(format!("the simulated bin: {e}")))
 }
 

@@ -61,6 +61,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
             }
             _ => None,
         },
+        pile: a.pile,
         web: (!a.no_web).then(|| binpick_cell::web::WebConfig::on(&a.web)),
         web_linger_s: a.web_linger,
     };

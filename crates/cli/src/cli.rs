@@ -97,6 +97,9 @@ pub struct DemoArgs {
     /// Metres per unit of the part's mesh file (0.001 for millimetres).
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,
+    /// Drop the bins' parts from a heap (layers, tilted, touching) instead of spreading them.
+    #[arg(long)]
+    pub pile: bool,
     /// Serve the operator's web view here while the demo runs (its address is printed; port 0
     /// picks a free one).
     #[arg(long, default_value = "127.0.0.1:0", value_name = "ADDR:PORT")]

@@ -83,6 +83,8 @@ pub struct Gripper {
     /// localisation's error), so that a pose within the tolerance keeps clear of the real
     /// surfaces.
     pub margin: Real,
+    /// The fingers' closing force, newtons (the simulator's physical picks squeeze with it).
+    pub force: Real,
 }
 
 impl Gripper {
@@ -326,6 +328,9 @@ pub struct GripperFile {
     /// Safety margin, metres.
     #[serde(default = "default_margin")]
     pub margin: Real,
+    /// Closing force, newtons (default 40).
+    #[serde(default = "default_force")]
+    pub force: Real,
     /// The parts.
     pub parts: Vec<PartFile>,
 }
@@ -335,6 +340,11 @@ fn default_tolerance() -> Real {
     // whole margin into a part: measured with `grasp_eval`, grasps then passed 0–0.6 mm from
     // true parts despite a 1.5 mm margin.)
     1e-9
+}
+
+fn default_force() -> Real {
+    // A small electric parallel gripper's (20–140 N is the range of the common ones).
+    40.0
 }
 
 fn default_threat_weight() -> Real {
@@ -397,6 +407,9 @@ impl GripperFile {
         if !(self.margin.is_finite() && (0.0..0.05).contains(&self.margin)) {
             return Err(GraspError::invalid("margin", format!("{}: must be in [0, 0.05) m", self.margin)));
         }
+        if !(self.force.is_finite() && self.force > 0.0 && self.force <= 10_000.0) {
+            return Err(GraspError::invalid("force", format!("{}: must be in (0, 10000] N", self.force)));
+        }
         if !(self.threat_weight.is_finite() && self.threat_weight >= 0.0) {
             return Err(GraspError::invalid("threat_weight", format!("{}: must be >= 0", self.threat_weight)));
         }
@@ -448,6 +461,7 @@ impl GripperFile {
             tolerance: self.tolerance,
             threat_weight: self.threat_weight,
             margin: self.margin,
+            force: self.force,
         })
     }
 }

@@ -245,6 +245,7 @@ mod tests {
             tolerance: 1e-9,
             threat_weight: 0.5,
             margin: 0.0015,
+            force: 40.0,
         }
     }
 

@@ -25,6 +25,7 @@ fn gripper() -> Gripper {
         tolerance: 1e-8,
         threat_weight: 0.5,
         margin: 0.002,
+        force: 40.0,
     }
 }
 

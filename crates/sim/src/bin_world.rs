@@ -2,22 +2,23 @@
 //!
 //! [`BinWorld`] holds the parts where physics left them (`T_world_part`, world = bin frame as in
 //! [`crate::scene`]). [`BinWorld::capture`] is one look of the depth camera (fresh sensor noise
-//! every time); [`BinWorld::execute_pick`] plays a parallel-jaw pick: the gripper comes down to
-//! the tool pose with its fingers open and closes.
+//! every time); [`BinWorld::execute_pick`] plays a parallel-jaw pick:
 //!
-//! A pick succeeds when
-//! 1. the open gripper at the tool pose touches nothing — no part, no bin wall (exact test with
-//!    parry: every convex gripper part against every part's triangle mesh and the bin's slabs;
-//!    a real arm stopped by its collision detection here), and
-//! 2. exactly one part reaches into the jaw space: the box between the two fingers' inner faces
-//!    over the length of the pads. None: the gripper closes on air. Two: it would pull out a
-//!    tangle, which counts as failed.
+//! 1. **approach** — the open gripper at the tool pose must touch nothing: no part, no bin
+//!    wall (exact test with parry: every convex gripper part against every part's triangle
+//!    mesh and the bin's slabs; a real arm stopped by its collision detection here);
+//! 2. **closing, lift, hold** in rapier ([`crate::pick`]): the fingers close with the gripper's
+//!    force, the hand rises 10 cm and holds 1 s; the pick succeeds when exactly one part is
+//!    still between the fingers, risen with the hand.
 //!
-//! The part it holds leaves the bin, and the rest settle again under gravity
-//! ([`resettle_in_bin`]): a part leaning on the one taken slides down.
+//! The part held leaves the bin; the rest — where the fingers and the lift left them — settle
+//! again under gravity ([`resettle_in_bin`]): a part leaning on the one taken slides down, a
+//! part that slipped out falls back. Given the pose the cell planned for the part
+//! ([`BinWorld::execute_pick_planned`]), the outcome has the grasp's accuracy: how far the part
+//! sits in the hand from where the plan put it.
 
-use binpick_core::{Pose, Real, Translation3, UnitQuaternion, Vector3};
-use binpick_grasp::{Finger, Gripper, Shape};
+use binpick_core::{Pose, Real, Translation3, UnitQuaternion};
+use binpick_grasp::{Gripper, Shape};
 use rapier3d_f64::glamx::DVec3;
 use rapier3d_f64::parry::query::intersection_test;
 use rapier3d_f64::parry::shape::{Cuboid, Cylinder, SharedShape, TriMesh};
@@ -25,26 +26,43 @@ use serde::Serialize;
 
 use crate::error::{Result, SimError};
 use crate::physics::{resettle_in_bin, settle_in_bin, to_rapier, DropOptions};
+use crate::pick::{grasp_error, play_pick, PickPhysics, PickStage};
 use crate::scene::{observe_bin, BinScene, BinSceneOptions};
 
 /// Why a pick failed.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "failure")]
 pub enum PickFailure {
-    /// The open gripper hit something on the way in.
+    /// The open gripper hit something on the way in (approach).
     Collision {
         /// The gripper part that hit.
         gripper_part: String,
         /// What it hit: `"part 7"` or `"the bin"`.
         obstacle: String,
     },
-    /// Nothing between the jaws.
+    /// Nothing between the fingers when they closed (closing).
     Empty,
-    /// More than one part between the jaws.
+    /// More than one part came up in the hand (lift).
     Several {
         /// How many.
         parts: usize,
     },
+    /// The fingers closed on a part but it did not rise with the hand (lift).
+    Slipped,
+    /// The part rose with the hand and fell out while it held still (hold).
+    Dropped,
+}
+
+impl PickFailure {
+    /// The stage it happened in.
+    pub fn stage(&self) -> PickStage {
+        match self {
+            PickFailure::Collision { .. } => PickStage::Approach,
+            PickFailure::Empty => PickStage::Closing,
+            PickFailure::Several { .. } | PickFailure::Slipped => PickStage::Lift,
+            PickFailure::Dropped => PickStage::Hold,
+        }
+    }
 }
 
 /// What a pick did.
@@ -54,9 +72,19 @@ pub struct PickOutcome {
     pub picked: Option<u32>,
     /// Why not, when not.
     pub failure: Option<PickFailure>,
-    /// Simulated settling time of the rest of the bin after a pick, seconds (0 when nothing
-    /// was picked).
+    /// Simulated settling time of the rest of the bin after a pick, seconds.
     pub settle_time_s: Real,
+    /// The fingers' opening when they stopped closing, metres (0 when they never closed).
+    pub closed_at: Real,
+    /// How far the held part slid in the hand while it was held, metres.
+    pub slip: Real,
+    /// The grasp's accuracy, when the planned part pose was given and a part was held: the
+    /// distance between the part's centre in the hand and where the plan put it, metres, and
+    /// the angle between the two orientations, radians (for a symmetric part, including turns
+    /// about its axis that change nothing).
+    pub grasp_error: Option<(Real, Real)>,
+    /// Simulated time of the closing, lift and hold, seconds.
+    pub pick_time_s: Real,
 }
 
 /// A simulated bin that a robot picks from.
@@ -153,15 +181,40 @@ impl BinWorld {
     ///
     /// # Errors
     /// [`SimError::InvalidParameter`] for a non-finite pose or an opening outside the
-    /// gripper's range; the physics' errors while re-settling.
+    /// gripper's range; the physics' errors.
     pub fn execute_pick(&mut self, gripper: &Gripper, t_world_tcp: &Pose, opening: Real) -> Result<PickOutcome> {
+        self.execute_pick_planned(gripper, t_world_tcp, opening, None)
+    }
+
+    /// [`BinWorld::execute_pick`], with the part's pose as the cell located it
+    /// (`T_world_part`) for the grasp's accuracy.
+    ///
+    /// # Errors
+    /// As [`BinWorld::execute_pick`].
+    pub fn execute_pick_planned(
+        &mut self,
+        gripper: &Gripper,
+        t_world_tcp: &Pose,
+        opening: Real,
+        planned: Option<&Pose>,
+    ) -> Result<PickOutcome> {
         if !t_world_tcp.translation.vector.iter().chain(t_world_tcp.rotation.coords.iter()).all(|v| v.is_finite()) {
             return Err(SimError::param("tool pose", Real::NAN, "must be finite"));
         }
         if !(opening >= gripper.opening[0] - 1e-9 && opening <= gripper.opening[1] + 1e-9) {
             return Err(SimError::param("opening", opening, "must be within the gripper's range"));
         }
-        let none = |failure| Ok(PickOutcome { picked: None, failure: Some(failure), settle_time_s: 0.0 });
+        let none = |failure| {
+            Ok(PickOutcome {
+                picked: None,
+                failure: Some(failure),
+                settle_time_s: 0.0,
+                closed_at: 0.0,
+                slip: 0.0,
+                grasp_error: None,
+                pick_time_s: 0.0,
+            })
+        };
         let slabs: Vec<(Pose, SharedShape)> = self
             .options
             .bin
@@ -183,62 +236,53 @@ impl BinWorld {
                 return none(PickFailure::Collision { gripper_part: gp.name.clone(), obstacle: "the bin".into() });
             }
         }
-        let Some((jaw_pose, jaw)) = jaw_space(gripper, opening) else {
-            return Err(SimError::param("gripper", 0.0, "needs a left and a right cuboid finger for a pick"));
+        let played = play_pick(
+            &self.options.part,
+            &self.options.collider,
+            &self.options.bin,
+            &self.poses,
+            gripper,
+            t_world_tcp,
+            opening,
+            &PickPhysics::default(),
+        )?;
+        let failure = match (played.held, played.failed_at) {
+            (Some(_), _) => None,
+            (None, Some(PickStage::Closing)) => Some(PickFailure::Empty),
+            (None, Some(PickStage::Hold)) => Some(PickFailure::Dropped),
+            (None, _) if played.in_hand > 1 => Some(PickFailure::Several { parts: played.in_hand }),
+            (None, _) => Some(PickFailure::Slipped),
         };
-        let jaw_world = t_world_tcp * jaw_pose;
-        let jaw_shape = SharedShape::new(Cuboid::new(DVec3::new(jaw.x, jaw.y, jaw.z)));
-        let inside: Vec<usize> = (0..self.poses.len())
-            .filter(|&k| touches(&jaw_world, &jaw_shape, &self.poses[k], &self.part_shape))
-            .collect();
-        match inside.len() {
-            0 => none(PickFailure::Empty),
-            1 => {
-                let k = inside[0];
-                let id = self.ids.remove(k);
-                self.poses.remove(k);
-                let settled = resettle_in_bin(
-                    &self.options.part,
-                    &self.options.bin,
-                    &self.poses,
-                    &DropOptions { collider: self.options.collider, ..Default::default() },
-                )?;
-                self.poses = settled.poses;
-                self.settle_time_s = settled.time;
-                self.at_rest = settled.at_rest;
-                Ok(PickOutcome { picked: Some(id), failure: None, settle_time_s: settled.time })
-            }
-            n => none(PickFailure::Several { parts: n }),
-        }
+        let mut poses = played.poses;
+        let picked = played.held.map(|k| {
+            poses.remove(k);
+            self.ids.remove(k)
+        });
+        let centre = self.options.part.bounds().map(|b| b.center()).unwrap_or_else(binpick_core::Point3::origin);
+        let grasp_error = match (played.t_tcp_part, planned) {
+            (Some(actual), Some(planned)) => Some(grasp_error(&actual, &(t_world_tcp.inverse() * planned), &centre)),
+            _ => None,
+        };
+        // The rest where the pick left them, settled again (a part that slipped falls back).
+        let settled = resettle_in_bin(
+            &self.options.part,
+            &self.options.bin,
+            &poses,
+            &DropOptions { collider: self.options.collider, ..Default::default() },
+        )?;
+        self.poses = settled.poses;
+        self.settle_time_s = settled.time;
+        self.at_rest = settled.at_rest;
+        Ok(PickOutcome {
+            picked,
+            failure,
+            settle_time_s: settled.time,
+            closed_at: played.closed_at,
+            slip: played.slip,
+            grasp_error,
+            pick_time_s: played.time,
+        })
     }
-}
-
-/// The space between the fingers' inner faces over the length of their pads at an opening:
-/// its centre pose in the tool frame and its half extents; `None` without a left and a right
-/// cuboid finger.
-pub fn jaw_space(gripper: &Gripper, opening: Real) -> Option<(Pose, Vector3)> {
-    let corners = |finger: Finger| -> Vec<binpick_core::Point3> {
-        gripper
-            .parts
-            .iter()
-            .filter(|p| p.finger == finger && matches!(p.shape, Shape::Cuboid { .. }))
-            .flat_map(|p| p.hull_corners(&p.pose_at(opening)))
-            .collect()
-    };
-    let (left, right) = (corners(Finger::Left), corners(Finger::Right));
-    if left.is_empty() || right.is_empty() {
-        return None;
-    }
-    let max = |c: &[binpick_core::Point3], k: usize| c.iter().map(|p| p[k]).fold(Real::NEG_INFINITY, Real::max);
-    let min = |c: &[binpick_core::Point3], k: usize| c.iter().map(|p| p[k]).fold(Real::INFINITY, Real::min);
-    let (x0, x1) = (max(&left, 0), min(&right, 0));
-    let (y0, y1) = (min(&left, 1).max(min(&right, 1)), max(&left, 1).min(max(&right, 1)));
-    let (z0, z1) = (min(&left, 2).max(min(&right, 2)), max(&left, 2).min(max(&right, 2)));
-    if !(x1 > x0 && y1 > y0 && z1 > z0) {
-        return None;
-    }
-    let centre = Translation3::new((x0 + x1) / 2.0, (y0 + y1) / 2.0, (z0 + z1) / 2.0);
-    Some((Pose::from_parts(centre, UnitQuaternion::identity()), Vector3::new(x1 - x0, y1 - y0, z1 - z0) / 2.0))
 }
 
 /// A gripper solid at a pose as a parry shape (parry's cylinders lie along y, binpick's along z).

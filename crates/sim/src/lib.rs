@@ -14,6 +14,7 @@ pub mod calibration;
 pub mod conveyor;
 pub mod error;
 pub mod physics;
+pub mod pick;
 pub mod push;
 pub mod puzzle;
 pub mod render;

@@ -113,6 +113,9 @@ pub fn random_rotation(rng: &mut impl rand::Rng) -> UnitQuaternion {
     ))
 }
 
+/// The parts' density, kg/m³ (aluminium).
+pub const PART_DENSITY: Real = 2700.0;
+
 /// Steps of the gravity-free relaxation after settling.
 const RELAX_STEPS: usize = 120;
 
@@ -192,21 +195,10 @@ pub fn resettle_in_bin(part: &Mesh, bin: &BinParams, poses: &[Pose], options: &D
     simulate(part, bin, poses, options)
 }
 
-/// The bin's world with one part at each start pose, stepped until at rest, then relaxed.
-fn simulate(part: &Mesh, bin: &BinParams, starts: &[Pose], options: &DropOptions) -> Result<Settled> {
-    bin.validate()?;
-    if !(options.dt > 0.0 && options.dt <= 0.05) {
-        return Err(SimError::param("dt", options.dt, "must be in (0, 0.05] s"));
-    }
-    if !(options.max_time > 0.0 && options.max_time.is_finite()) {
-        return Err(SimError::param("max_time", options.max_time, "must be finite and > 0"));
-    }
-    let extent = part.bounds().map(|b| b.extent()).unwrap_or_default();
-    if extent.min() <= 1e-6 * extent.max() {
-        return Err(SimError::Mesh("the part is flat (no volume for a rigid body)".into()));
-    }
+/// The collider of a part ([`PartCollider`]), centred as the mesh is.
+pub(crate) fn part_collider(part: &Mesh, collider: &PartCollider) -> Result<ColliderBuilder> {
     let pts: Vec<RVector> = support_points(part, HULL_DIRECTIONS).iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
-    let hull = match options.collider {
+    let hull = match *collider {
         PartCollider::Cylinder { radius, half_height, center_z } => {
             if !(radius > 0.0 && half_height > 0.0) {
                 return Err(SimError::param("cylinder collider", radius.min(half_height), "sizes must be > 0"));
@@ -220,11 +212,14 @@ fn simulate(part: &Mesh, bin: &BinParams, starts: &[Pose], options: &DropOptions
         }
         PartCollider::Hull => ColliderBuilder::convex_hull(&pts),
     };
-    let hull = hull.ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))?;
-    let size = part.diameter();
+    hull.ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))
+}
+
+/// An empty world for parts `size` across (gravity along −z, the solver settings piles need).
+pub(crate) fn bin_physics(size: Real, dt: Real) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
     world.gravity = RVector::new(0.0, 0.0, -9.81);
-    world.integration_parameters.dt = options.dt;
+    world.integration_parameters.dt = dt;
     // Tolerances scale with the length unit: parts are centimetres, not metres.
     world.integration_parameters.length_unit = (size / 2.0).clamp(0.005, 1.0);
     // Piles need a converged solver: with rapier's default 4 iterations, stacked parts rest
@@ -235,32 +230,59 @@ fn simulate(part: &Mesh, bin: &BinParams, starts: &[Pose], options: &DropOptions
     // One Coulomb friction constraint per contact: rapier's default grouped approximation lets
     // parts on top of a pile creep downhill for seconds.
     world.integration_parameters.friction_model = FrictionModel::Coulomb;
+    world
+}
+
+/// The bin's slabs as one fixed body.
+pub(crate) fn insert_bin(world: &mut PhysicsWorld, bin: &BinParams, size: Real, friction: Real) -> RigidBodyHandle {
     let ground = world.insert_body(RigidBodyBuilder::fixed());
     // Colliders at least a part thick, grown outwards: a part falling 4 mm per step cannot
     // tunnel through a 1 cm wall between two steps.
     for (he, pose) in bin.slabs_of_thickness(bin.wall_thickness.max(size)) {
         world.insert_collider(
-            ColliderBuilder::cuboid(he.x, he.y, he.z).position(to_rapier(&pose)).friction(options.friction),
+            ColliderBuilder::cuboid(he.x, he.y, he.z).position(to_rapier(&pose)).friction(friction),
             Some(ground),
         );
     }
+    ground
+}
+
+/// The dynamic body of a part at `pose`, damped as in the settling (module docs).
+pub(crate) fn part_body(pose: &Pose) -> RigidBodyBuilder {
+    RigidBodyBuilder::dynamic()
+        .pose(to_rapier(pose))
+        .can_sleep(true)
+        // Rapier has no rolling resistance: without damping a piston on its side rolls
+        // to and fro between the walls long after the pile has settled, and parts on
+        // top of a pile creep. The damping slows settling, not the final poses, which
+        // rest on contacts alone.
+        .angular_damping(5.0)
+        .linear_damping(2.0)
+}
+
+/// The bin's world with one part at each start pose, stepped until at rest, then relaxed.
+fn simulate(part: &Mesh, bin: &BinParams, starts: &[Pose], options: &DropOptions) -> Result<Settled> {
+    bin.validate()?;
+    if !(options.dt > 0.0 && options.dt <= 0.05) {
+        return Err(SimError::param("dt", options.dt, "must be in (0, 0.05] s"));
+    }
+    if !(options.max_time > 0.0 && options.max_time.is_finite()) {
+        return Err(SimError::param("max_time", options.max_time, "must be finite and > 0"));
+    }
+    let extent = part.bounds().map(|b| b.extent()).unwrap_or_default();
+    if extent.min() <= 1e-6 * extent.max() {
+        return Err(SimError::Mesh("the part is flat (no volume for a rigid body)".into()));
+    }
+    let hull = part_collider(part, &options.collider)?;
+    let size = part.diameter();
+    let mut world = bin_physics(size, options.dt);
+    insert_bin(&mut world, bin, size, options.friction);
     let mut handles: Vec<RigidBodyHandle> = Vec::with_capacity(starts.len());
     for pose in starts {
         if !pose.translation.vector.iter().all(|v| v.is_finite()) {
             return Err(SimError::param("part pose", Real::NAN, "must be finite"));
         }
-        let (h, _) = world.insert(
-            RigidBodyBuilder::dynamic()
-                .pose(to_rapier(pose))
-                .can_sleep(true)
-                // Rapier has no rolling resistance: without damping a piston on its side rolls
-                // to and fro between the walls long after the pile has settled, and parts on
-                // top of a pile creep. The damping slows settling, not the final poses, which
-                // rest on contacts alone.
-                .angular_damping(5.0)
-                .linear_damping(2.0),
-            hull.clone().friction(options.friction).density(2700.0),
-        );
+        let (h, _) = world.insert(part_body(pose), hull.clone().friction(options.friction).density(PART_DENSITY));
         handles.push(h);
     }
     let steps = (options.max_time / options.dt).ceil() as usize;

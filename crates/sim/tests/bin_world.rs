@@ -96,3 +96,41 @@ fn after_a_pick_the_rest_settle_inside_the_bin_and_the_camera_sees_them() {
     );
     assert_ne!(again.frame.depth.data(), scene.frame.depth.data());
 }
+
+#[test]
+fn the_gear_sits_in_the_hand_where_the_plan_put_it_and_a_weak_grip_lets_it_go() {
+    let g = gripper();
+    let mesh = gear(&GearParams::default()).unwrap();
+    let world = BinWorld::new(&BinSceneOptions::new(mesh, 1, 3)).unwrap();
+    let part = world.poses()[0];
+    let tool = from_above(&part, Vector3::zeros(), 0.0);
+    // Planned at its true pose: the fingers centre it where they close, it stays there.
+    let mut w = world.clone();
+    let out = w.execute_pick_planned(&g, &tool, 0.08, Some(&part)).unwrap();
+    assert_eq!(out.picked, Some(0), "{out:?}");
+    let (d, a) = out.grasp_error.unwrap();
+    assert!(d < 0.001, "{:.2} mm from the plan", d * 1e3);
+    assert!(out.slip < 0.0005, "slid {:.2} mm", out.slip * 1e3);
+    // The gear's 70 mm across its tips between the fingers.
+    assert!((out.closed_at - 0.07).abs() < 0.004, "closed at {:.1} mm", out.closed_at * 1e3);
+    // Planned 3 mm off along the fingers' closing direction: the fingers push it to the
+    // middle, so the part sits 3 mm from where that plan expected it.
+    let mut w = world.clone();
+    let off = Pose::from_parts(Translation3::new(0.0, 0.003, 0.0), UnitQuaternion::identity()) * part;
+    let out = w.execute_pick_planned(&g, &tool, 0.08, Some(&off)).unwrap();
+    let (d_off, _) = out.grasp_error.unwrap();
+    assert!((d_off - 0.003).abs() < 0.001, "{:.2} mm from the plan 3 mm off", d_off * 1e3);
+    let _ = a;
+    // A grip of 0.3 N (friction 0.5 on two pads: 0.3 N up) cannot carry the 80 g gear: the
+    // fingers close on it but it stays in the bin.
+    let weak = Gripper { force: 0.3, ..g.clone() };
+    let mut w = world.clone();
+    let out = w.execute_pick(&weak, &tool, 0.08).unwrap();
+    assert!(matches!(out.failure, Some(PickFailure::Slipped | PickFailure::Dropped)), "{out:?}");
+    assert!(matches!(
+        out.failure.as_ref().map(PickFailure::stage),
+        Some(binpick_sim::pick::PickStage::Lift | binpick_sim::pick::PickStage::Hold)
+    ));
+    assert_eq!(w.remaining(), 1);
+    assert!(w.poses()[0].translation.z < part.translation.z + 0.005, "the gear fell back: {:?}", w.poses()[0]);
+}

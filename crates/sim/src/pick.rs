@@ -1,0 +1,483 @@
+//! A parallel-jaw pick played in rapier: the fingers close with the gripper's force, the part
+//! is lifted and held, and it stays in the hand or it does not.
+//!
+//! The world is the bin's (its slabs, every part as the rigid body the settling made of it, at
+//! its pose). The gripper's palm and other parts are one kinematic body at the tool pose; each
+//! finger is a dynamic body on a prismatic joint along the tool's x axis whose motor closes it
+//! at [`PickPhysics::close_speed`] with at most the gripper's force. Stages:
+//!
+//! 1. **closing** — until both fingers have stopped (on a part, or closed), at most
+//!    [`PickPhysics::close_time`];
+//! 2. **lift** — the palm rises [`PickPhysics::lift`] along the world's +z in
+//!    [`PickPhysics::lift_time`], the motors squeezing on;
+//! 3. **hold** — the palm stays [`PickPhysics::hold_time`].
+//!
+//! A part is held when at the end it has risen with the palm (by at least 80 % of the lift)
+//! and touches both fingers. The pick fails at closing when no part is between the fingers
+//! when they stop, at the lift when no part rose with the palm (it slipped out, or it rose
+//! wedged against another and not between the fingers), at the hold when the part that rose
+//! fell out during it; several parts in the hand are a failure too (a tangle). The held part's
+//! pose in the hand gives the grasp's accuracy against the plan; its movement in the hand
+//! during the hold is the slip. Neighbours that the fingers pushed stay where they went.
+
+use binpick_core::{Mesh, Pose, Real, Translation3, UnitQuaternion};
+use binpick_grasp::{Finger, Gripper, Shape};
+use rapier3d_f64::prelude::{
+    ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis,
+    MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
+};
+use serde::Serialize;
+
+use crate::error::{Result, SimError};
+use crate::physics::{
+    bin_physics, from_rapier, insert_bin, part_body, part_collider, to_rapier, PartCollider, PART_DENSITY,
+};
+use crate::shapes::BinParams;
+
+/// The fingers' density, kg/m³: a finger carries its share of the drive behind it (the sample
+/// gripper's 6 x 12 x 40 mm fingers weigh 0.14 kg each); a few grams pushed by tens of newtons
+/// would sink into the part between two solver steps.
+const FINGER_DENSITY: Real = 50_000.0;
+
+/// Natural frequency of the contacts in a pick, Hz (see [`play_pick`]).
+const CONTACT_HZ: Real = 300.0;
+
+/// How a physical pick is played.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PickPhysics {
+    /// Finger closing speed, m/s (each finger).
+    pub close_speed: Real,
+    /// Longest closing, seconds.
+    pub close_time: Real,
+    /// Lift height, metres.
+    pub lift: Real,
+    /// Lift duration, seconds.
+    pub lift_time: Real,
+    /// Hold after the lift, seconds.
+    pub hold_time: Real,
+    /// Time step, seconds.
+    pub dt: Real,
+    /// Friction between the parts, the bin and the fingers' pads.
+    pub friction: Real,
+}
+
+impl Default for PickPhysics {
+    fn default() -> Self {
+        Self {
+            close_speed: 0.05,
+            close_time: 1.0,
+            lift: 0.10,
+            lift_time: 0.5,
+            hold_time: 1.0,
+            dt: 1.0 / 480.0,
+            friction: 0.5,
+        }
+    }
+}
+
+/// Where a pick failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PickStage {
+    /// On the way in (the open gripper hit something).
+    Approach,
+    /// Closing the fingers.
+    Closing,
+    /// Lifting.
+    Lift,
+    /// Holding.
+    Hold,
+}
+
+/// What a physical pick did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicalPick {
+    /// The index (into the poses given) of the part held at the end.
+    pub held: Option<usize>,
+    /// Where it failed, when no part (or several) was held.
+    pub failed_at: Option<PickStage>,
+    /// Parts in the hand at the end (more than one: a tangle).
+    pub in_hand: usize,
+    /// The fingers' opening when they stopped, metres.
+    pub closed_at: Real,
+    /// `T_tcp_part` of the held part at the end.
+    pub t_tcp_part: Option<Pose>,
+    /// How far the held part moved in the hand during the hold, metres.
+    pub slip: Real,
+    /// Every part's `T_world_part` at the end (the held one in the hand).
+    pub poses: Vec<Pose>,
+    /// Simulated time, seconds.
+    pub time: Real,
+}
+
+/// The gripper's bodies.
+struct Hand {
+    palm: RigidBodyHandle,
+    fingers: Vec<(RigidBodyHandle, Vec<ColliderHandle>)>,
+    joints: Vec<ImpulseJointHandle>,
+}
+
+/// Gain of the fingers' coupling, 1/s: a parallel gripper's fingers move together (rack and
+/// pinion), so each closes slower or faster by this times their asymmetry.
+const COUPLING: Real = 40.0;
+
+impl Hand {
+    /// Each finger's offset along x from its closed place.
+    fn offsets(&self, w: &PhysicsWorld) -> Vec<Real> {
+        let palm = from_rapier(w.bodies[self.palm].position());
+        self.fingers
+            .iter()
+            .map(|(b, _)| (palm.inverse() * from_rapier(w.bodies[*b].position())).translation.x)
+            .collect()
+    }
+
+    /// Sets the motors for this step: closing at `speed`, coupled (module docs).
+    fn drive(&self, w: &mut PhysicsWorld, speed: Real) {
+        let x = self.offsets(w);
+        // Left at -a, right at +b: symmetric when a = b, i.e. x[0] + x[1] = 0.
+        let asym = x[0] + x[1];
+        let targets = [speed - COUPLING * asym, -speed - COUPLING * asym];
+        for (j, v) in self.joints.iter().zip(targets) {
+            if let Some(joint) = w.impulse_joints.get_mut(*j, true) {
+                joint.data.set_motor_velocity(JointAxis::LinX, v, MOTOR_GAIN);
+            }
+        }
+    }
+}
+
+/// The motors' gain, N per m/s of speed error (force-based): the full force at 2 cm/s short.
+const MOTOR_GAIN: Real = 2.0e3;
+
+/// The gripper's parts collide with the parts and the bin, not with each other.
+fn gripper_groups() -> InteractionGroups {
+    InteractionGroups::new(Group::GROUP_2, !Group::GROUP_2, InteractionTestMode::And)
+}
+
+/// A gripper part's collider at `pose` in its body's frame.
+fn collider_at(shape: &Shape, pose: &Pose) -> ColliderBuilder {
+    match *shape {
+        Shape::Cuboid { half } => ColliderBuilder::cuboid(half.x, half.y, half.z).position(to_rapier(pose)),
+        // Rapier's cylinders run along y, binpick's along z.
+        Shape::Cylinder { radius, half_height } => {
+            let turn = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+            ColliderBuilder::cylinder(half_height, radius)
+                .position(to_rapier(&(pose * Pose::from_parts(Translation3::identity(), turn))))
+        }
+    }
+}
+
+fn insert_hand(
+    world: &mut PhysicsWorld,
+    gripper: &Gripper,
+    t_world_tcp: &Pose,
+    opening: Real,
+    o: &PickPhysics,
+) -> Hand {
+    let palm = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(t_world_tcp)));
+    let mut fingers = Vec::new();
+    let mut joints = Vec::new();
+    for side in [Finger::Left, Finger::Right] {
+        let parts: Vec<_> = gripper.parts.iter().filter(|p| p.finger == side).collect();
+        if parts.is_empty() {
+            continue;
+        }
+        // One body per finger, in the tool's orientation, at its place at `opening`.
+        let dx = if side == Finger::Left { -opening / 2.0 } else { opening / 2.0 };
+        let body_pose = t_world_tcp * Pose::translation(dx, 0.0, 0.0);
+        let body = world
+            .insert_body(RigidBodyBuilder::dynamic().pose(to_rapier(&body_pose)).can_sleep(false).linear_damping(1.0));
+        let colliders = parts
+            .iter()
+            .map(|p| {
+                world.insert_collider(
+                    collider_at(&p.shape, &p.pose)
+                        .friction(o.friction)
+                        .density(FINGER_DENSITY)
+                        .collision_groups(gripper_groups()),
+                    Some(body),
+                )
+            })
+            .collect();
+        // Joint coordinate: the finger's offset along x from its closed place.
+        let (limits, speed) = if side == Finger::Left {
+            ([-gripper.opening[1] / 2.0 - 1e-4, 0.0], o.close_speed)
+        } else {
+            ([0.0, gripper.opening[1] / 2.0 + 1e-4], -o.close_speed)
+        };
+        let joint = PrismaticJointBuilder::new(RVector::X)
+            .local_anchor1(RVector::ZERO)
+            .local_anchor2(RVector::ZERO)
+            .limits(limits)
+            // Force-based: the motor's gain is a force per unit of speed error, not an
+            // acceleration (which would scale the squeeze by the finger's few grams).
+            .motor_model(MotorModel::ForceBased)
+            .motor_velocity(speed, MOTOR_GAIN)
+            .motor_max_force(gripper.force);
+        joints.push(world.insert_impulse_joint(palm, body, joint));
+        fingers.push((body, colliders));
+    }
+    for p in gripper.parts.iter().filter(|p| p.finger == Finger::None) {
+        world.insert_collider(
+            collider_at(&p.shape, &p.pose).friction(o.friction).collision_groups(gripper_groups()),
+            Some(palm),
+        );
+    }
+    Hand { palm, fingers, joints }
+}
+
+/// Plays a pick of the parts at `poses` (`T_world_part`, the bin's frame: z up) with `gripper`
+/// at `t_world_tcp`, fingers `opening` apart (module docs). The caller checks the approach
+/// (the open gripper touching nothing) first.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] for bad options, a gripper without a left and a right
+/// finger, or a non-finite pose; [`SimError::Mesh`] for a part without a collision hull.
+#[allow(clippy::too_many_arguments)]
+pub fn play_pick(
+    part: &Mesh,
+    collider: &PartCollider,
+    bin: &BinParams,
+    poses: &[Pose],
+    gripper: &Gripper,
+    t_world_tcp: &Pose,
+    opening: Real,
+    o: &PickPhysics,
+) -> Result<PhysicalPick> {
+    let positive = |name: &'static str, v: Real| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(SimError::param(name, v, "must be finite and > 0"))
+        }
+    };
+    positive("close_speed", o.close_speed)?;
+    positive("close_time", o.close_time)?;
+    positive("lift", o.lift)?;
+    positive("lift_time", o.lift_time)?;
+    positive("dt", o.dt)?;
+    if !(o.hold_time.is_finite() && o.hold_time >= 0.0) {
+        return Err(SimError::param("hold_time", o.hold_time, "must be finite and >= 0"));
+    }
+    let sides = |f: Finger| gripper.parts.iter().any(|p| p.finger == f);
+    if !(sides(Finger::Left) && sides(Finger::Right)) {
+        return Err(SimError::param("gripper", 0.0, "needs a left and a right finger for a pick"));
+    }
+    let size = part.diameter();
+    let mut world = bin_physics(size, o.dt);
+    // Stiff contacts: rapier's are springs whose stiffness scales with the bodies' masses (30
+    // Hz by default), so a 60 g part squeezed with 40 N would let the fingers sink 15 mm into
+    // it; at CONTACT_HZ the squeeze costs a fraction of a millimetre.
+    world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
+    // More inner iterations: with the default one, a squeezed part creeps down the pads by
+    // a millimetre a second (static friction not reached); with four, 0.05 mm.
+    world.integration_parameters.num_internal_pgs_iterations = 4;
+    insert_bin(&mut world, bin, size, o.friction);
+    let hull = part_collider(part, collider)?;
+    let mut bodies = Vec::with_capacity(poses.len());
+    let mut part_colliders = Vec::with_capacity(poses.len());
+    for pose in poses {
+        if !pose.translation.vector.iter().all(|v| v.is_finite()) {
+            return Err(SimError::param("part pose", Real::NAN, "must be finite"));
+        }
+        // Awake throughout: a sleeping part that a finger starts to squeeze must move.
+        let (b, c) =
+            world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction).density(PART_DENSITY));
+        bodies.push(b);
+        part_colliders.push(c);
+    }
+    let hand = insert_hand(&mut world, gripper, t_world_tcp, opening, o);
+    let start: Vec<Pose> = poses.to_vec();
+    let mut time = 0.0;
+
+    // 1. Closing: until the fingers have not moved 0.05 mm in 20 ms.
+    let window = (0.02 / o.dt).ceil() as usize;
+    let mut last = hand.offsets(&world);
+    let steps = (o.close_time / o.dt).ceil() as usize;
+    for step in 1..=steps {
+        hand.drive(&mut world, o.close_speed);
+        world.step();
+        time += o.dt;
+        if step % window == 0 {
+            let now = hand.offsets(&world);
+            let moved = now.iter().zip(&last).any(|(a, b)| (a - b).abs() > 5e-5);
+            last = now;
+            if !moved {
+                break;
+            }
+        }
+    }
+    let offsets = hand.offsets(&world);
+    let closed_at = (offsets[1] - offsets[0]).max(0.0);
+    let between = |w: &PhysicsWorld| -> Vec<usize> {
+        (0..bodies.len())
+            .filter(|&k| {
+                hand.fingers.iter().all(|(_, cs)| {
+                    cs.iter().any(|c| w.contact_pair(*c, part_colliders[k]).is_some_and(|p| p.has_any_active_contact()))
+                })
+            })
+            .collect()
+    };
+    let outcome = |world: &PhysicsWorld, held, failed_at, in_hand, t_tcp_part, slip, time| PhysicalPick {
+        held,
+        failed_at,
+        in_hand,
+        closed_at,
+        t_tcp_part,
+        slip,
+        poses: bodies.iter().map(|b| from_rapier(world.bodies[*b].position())).collect(),
+        time,
+    };
+    if between(&world).is_empty() {
+        return Ok(outcome(&world, None, Some(PickStage::Closing), 0, None, 0.0, time));
+    }
+
+    // 2. Lift, 3. hold.
+    let lift_steps = (o.lift_time / o.dt).ceil() as usize;
+    for step in 1..=lift_steps {
+        // A robot's smooth start and stop (smoothstep), not a jump to full speed.
+        let f = step as Real / lift_steps as Real;
+        let up = o.lift * f * f * (3.0 - 2.0 * f);
+        let target = Pose::translation(0.0, 0.0, up) * t_world_tcp;
+        world.bodies[hand.palm].set_next_kinematic_position(to_rapier(&target));
+        hand.drive(&mut world, o.close_speed);
+        world.step();
+        time += o.dt;
+    }
+    let risen = |w: &PhysicsWorld| -> Vec<usize> {
+        (0..bodies.len())
+            .filter(|&k| {
+                from_rapier(w.bodies[bodies[k]].position()).translation.z - start[k].translation.z > 0.8 * o.lift
+            })
+            .collect()
+    };
+    let palm_pose = |w: &PhysicsWorld| from_rapier(w.bodies[hand.palm].position());
+    let lifted = risen(&world);
+    let in_hand_after_lift: Vec<Pose> =
+        lifted.iter().map(|&k| palm_pose(&world).inverse() * from_rapier(world.bodies[bodies[k]].position())).collect();
+    if lifted.is_empty() {
+        return Ok(outcome(&world, None, Some(PickStage::Lift), 0, None, 0.0, time));
+    }
+    let hold_steps = (o.hold_time / o.dt).ceil() as usize;
+    for _ in 0..hold_steps {
+        hand.drive(&mut world, o.close_speed);
+        world.step();
+        time += o.dt;
+    }
+    let held: Vec<usize> = risen(&world).into_iter().filter(|k| between(&world).contains(k)).collect();
+    match held.as_slice() {
+        [] => Ok(outcome(&world, None, Some(PickStage::Hold), 0, None, 0.0, time)),
+        [k] => {
+            let t_tcp_part = palm_pose(&world).inverse() * from_rapier(world.bodies[bodies[*k]].position());
+            let before = lifted.iter().position(|j| j == k).map(|i| in_hand_after_lift[i]);
+            let slip = before.map_or(0.0, |b| (b.translation.vector - t_tcp_part.translation.vector).norm());
+            Ok(outcome(&world, Some(*k), None, 1, Some(t_tcp_part), slip, time))
+        }
+        several => Ok(outcome(&world, None, Some(PickStage::Lift), several.len(), None, 0.0, time)),
+    }
+}
+
+/// The centre-of-geometry distance, metres, and the rotation angle, radians, between where a
+/// part sits in the hand and where the plan put it (`T_tcp_part` both), about the part's
+/// centre `centre` (its frame).
+pub fn grasp_error(actual: &Pose, planned: &Pose, centre: &binpick_core::Point3) -> (Real, Real) {
+    let d = (actual * centre - planned * centre).norm();
+    let a = (actual.rotation.inverse() * planned.rotation).angle();
+    (d, a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes::BinParams;
+
+    fn box_mesh(hx: Real, hy: Real, hz: Real) -> Mesh {
+        let v: Vec<binpick_core::Point3> = (0..8)
+            .map(|i| {
+                binpick_core::Point3::new(
+                    if i & 1 == 0 { -hx } else { hx },
+                    if i & 2 == 0 { -hy } else { hy },
+                    if i & 4 == 0 { -hz } else { hz },
+                )
+            })
+            .collect();
+        let f = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh::new(v, f).unwrap()
+    }
+
+    /// binpick's sample gripper (samples/gripper.toml) with another force.
+    fn sample_gripper(force: Real) -> Gripper {
+        use binpick_grasp::{GraspKind, GripperPart};
+        let cuboid = |half: [Real; 3], at: [Real; 3], finger| GripperPart {
+            name: String::new(),
+            shape: Shape::Cuboid { half: binpick_core::Vector3::from(half) },
+            pose: Pose::translation(at[0], at[1], at[2]),
+            finger,
+        };
+        Gripper {
+            parts: vec![
+                cuboid([0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
+                cuboid([0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
+                cuboid([0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
+            ],
+            opening: [0.0, 0.09],
+            kind: GraspKind::External,
+            tolerance: 1e-9,
+            threat_weight: 0.5,
+            margin: 0.0015,
+            force,
+        }
+    }
+
+    /// A 40 x 30 x 20 mm block lying on the floor, the gripper straight above it closing
+    /// across its 40 mm.
+    fn block_pick(force: Real, friction: Real, across: Real) -> PhysicalPick {
+        let part = box_mesh(0.02, 0.015, 0.01);
+        let bin = BinParams::default();
+        let pose = Pose::translation(0.0, 0.0, 0.01 + 1e-4);
+        // Tool z down (into the part), x across the block; fingertips 5 mm above the floor.
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let tcp = Pose::from_parts(Translation3::new(across, 0.0, 0.005), down);
+        let o = PickPhysics { friction, ..Default::default() };
+        play_pick(&part, &PartCollider::Hull, &bin, &[pose], &sample_gripper(force), &tcp, 0.06, &o).unwrap()
+    }
+
+    #[test]
+    fn a_block_between_the_fingers_is_held_where_it_was_planned() {
+        let r = block_pick(40.0, 0.5, 0.0);
+        assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
+        // The fingers stopped on the block's 40 mm.
+        assert!((r.closed_at - 0.04).abs() < 0.002, "closed at {}", r.closed_at);
+        let t = r.t_tcp_part.unwrap();
+        // Centred between the fingers as planned: the block's centre 5 mm behind the
+        // fingertips (tool z points down), on the tool's axis.
+        assert!(t.translation.vector.xy().norm() < 0.002, "{t:?}");
+        assert!((t.translation.z + 0.005).abs() < 0.003, "{t:?}");
+        assert!(r.slip < 0.001, "slip {}", r.slip);
+        assert!(r.poses[0].translation.z > 0.09);
+    }
+
+    #[test]
+    fn a_weak_slippery_grip_drops_the_part_and_a_miss_closes_on_air() {
+        // 0.05 N with friction 0.1 cannot carry 65 g (0.64 N).
+        let r = block_pick(0.05, 0.1, 0.0);
+        assert_eq!(r.held, None);
+        assert!(matches!(r.failed_at, Some(PickStage::Lift | PickStage::Hold)), "{r:?}");
+        // 60 mm beside the block: nothing between the fingers.
+        let r = block_pick(40.0, 0.5, 0.06);
+        assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
+        assert!(r.closed_at < 0.002);
+    }
+}
