@@ -402,44 +402,70 @@ impl Server {
     /// # Errors
     /// None in practice: failed accepts are logged and serving goes on.
     pub async fn run(self, shutdown: impl std::future::Future<Output = ()>) -> Result<()> {
-        let (stop_tx, stop_rx) = watch::channel(false);
-        let slots = Arc::new(Semaphore::new(self.cell.max_clients));
-        let mut tasks = JoinSet::new();
-        tokio::pin!(shutdown);
         info!(addr = %self.local_addr()?, "serving");
-        loop {
-            tokio::select! {
-                () = &mut shutdown => break,
-                accepted = self.listener.accept() => match accepted {
-                    Ok((stream, peer)) => {
-                        let Ok(permit) = Arc::clone(&slots).try_acquire_owned() else {
-                            warn!(%peer, max = self.cell.max_clients, "too many clients: connection closed");
-                            drop(stream);
-                            continue;
-                        };
-                        let cell = Arc::clone(&self.cell);
-                        let stop = stop_rx.clone();
-                        tasks.spawn(async move {
-                            let _permit = permit;
-                            let _ = stream.set_nodelay(true);
-                            info!(%peer, "client connected");
-                            match serve_connection(cell, stream, stop).await {
-                                Ok(why) => info!(%peer, why, "client disconnected"),
-                                Err(e) => info!(%peer, error = %e, "client dropped"),
-                            }
-                        });
-                    }
-                    Err(e) => warn!(error = %e, "accept failed"),
-                },
-                Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
+        let cell = Arc::clone(&self.cell);
+        let left = accept_loop(&self.listener, self.cell.max_clients, shutdown, "robot", move |stream, peer, stop| {
+            let cell = Arc::clone(&cell);
+            async move {
+                let _ = stream.set_nodelay(true);
+                info!(%peer, "client connected");
+                match serve_connection(cell, stream, stop).await {
+                    Ok(why) => info!(%peer, why, "client disconnected"),
+                    Err(e) => info!(%peer, error = %e, "client dropped"),
+                }
             }
-        }
-        info!(connections = tasks.len(), "shutting down");
-        let _ = stop_tx.send(true);
-        while tasks.join_next().await.is_some() {}
-        info!("stopped");
+        })
+        .await;
+        info!(connections = left, "stopped");
         Ok(())
     }
+}
+
+/// Accepts connections on `listener` until `shutdown` completes, each served by `serve` on its
+/// own task with a receiver that turns true when the server stops; at most `max_clients` at
+/// once (one more is closed at once and logged as `what`'s). Returns how many were still open
+/// at shutdown, after waiting for them to finish.
+pub(crate) async fn accept_loop<F, Fut>(
+    listener: &TcpListener,
+    max_clients: usize,
+    shutdown: impl std::future::Future<Output = ()>,
+    what: &'static str,
+    serve: F,
+) -> usize
+where
+    F: Fn(TcpStream, SocketAddr, watch::Receiver<bool>) -> Fut,
+    Fut: std::future::Future<Output = ()> + Send + 'static,
+{
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let slots = Arc::new(Semaphore::new(max_clients));
+    let mut tasks = JoinSet::new();
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            accepted = listener.accept() => match accepted {
+                Ok((stream, peer)) => {
+                    let Ok(permit) = Arc::clone(&slots).try_acquire_owned() else {
+                        warn!(%peer, max = max_clients, what, "too many clients: connection closed");
+                        drop(stream);
+                        continue;
+                    };
+                    let work = serve(stream, peer, stop_rx.clone());
+                    tasks.spawn(async move {
+                        let _permit = permit;
+                        work.await;
+                    });
+                }
+                Err(e) => warn!(error = %e, what, "accept failed"),
+            },
+            Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
+        }
+    }
+    let open = tasks.len();
+    info!(connections = open, what, "shutting down");
+    let _ = stop_tx.send(true);
+    while tasks.join_next().await.is_some() {}
+    open
 }
 
 /// Serves one connection until it closes, idles out or the server stops; returns why.

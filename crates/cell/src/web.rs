@@ -35,9 +35,8 @@ use binpick_core::Real;
 use serde::{Deserialize, Serialize};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{broadcast, watch, Semaphore};
-use tokio::task::JoinSet;
-use tracing::{debug, info, warn};
+use tokio::sync::{broadcast, watch};
+use tracing::{debug, info};
 
 use crate::error::{CellError, Result};
 use crate::pipeline::StageTimes;
@@ -543,36 +542,23 @@ impl WebServer {
     /// # Errors
     /// None in practice: failed accepts are logged and serving goes on.
     pub async fn run(self, shutdown: impl std::future::Future<Output = ()>) -> Result<()> {
-        let (stop_tx, stop_rx) = watch::channel(false);
-        let slots = Arc::new(Semaphore::new(self.max_clients));
-        let mut tasks = JoinSet::new();
-        tokio::pin!(shutdown);
         info!(addr = %self.local_addr()?, "web view");
-        loop {
-            tokio::select! {
-                () = &mut shutdown => break,
-                accepted = self.listener.accept() => match accepted {
-                    Ok((stream, peer)) => {
-                        let Ok(permit) = Arc::clone(&slots).try_acquire_owned() else {
-                            debug!(%peer, "web view: too many browsers, connection closed");
-                            continue;
-                        };
-                        let hub = Arc::clone(&self.hub);
-                        let stop = stop_rx.clone();
-                        tasks.spawn(async move {
-                            let _permit = permit;
-                            if let Err(e) = serve_browser(hub, stream, stop).await {
-                                debug!(%peer, error = %e, "web view: connection ended");
-                            }
-                        });
+        let hub = Arc::clone(&self.hub);
+        crate::server::accept_loop(
+            &self.listener,
+            self.max_clients,
+            shutdown,
+            "web view",
+            move |stream, peer, stop| {
+                let hub = Arc::clone(&hub);
+                async move {
+                    if let Err(e) = serve_browser(hub, stream, stop).await {
+                        debug!(%peer, error = %e, "web view: connection ended");
                     }
-                    Err(e) => warn!(error = %e, "web view: accept failed"),
-                },
-                Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
-            }
-        }
-        let _ = stop_tx.send(true);
-        while tasks.join_next().await.is_some() {}
+                }
+            },
+        )
+        .await;
         Ok(())
     }
 }

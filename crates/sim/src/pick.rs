@@ -390,61 +390,17 @@ mod tests {
     use super::*;
     use crate::shapes::BinParams;
 
-    fn box_mesh(hx: Real, hy: Real, hz: Real) -> Mesh {
-        let v: Vec<binpick_core::Point3> = (0..8)
-            .map(|i| {
-                binpick_core::Point3::new(
-                    if i & 1 == 0 { -hx } else { hx },
-                    if i & 2 == 0 { -hy } else { hy },
-                    if i & 4 == 0 { -hz } else { hz },
-                )
-            })
-            .collect();
-        let f = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        Mesh::new(v, f).unwrap()
-    }
-
     /// binpick's sample gripper (samples/gripper.toml) with another force.
     fn sample_gripper(force: Real) -> Gripper {
-        use binpick_grasp::{GraspKind, GripperPart};
-        let cuboid = |half: [Real; 3], at: [Real; 3], finger| GripperPart {
-            name: String::new(),
-            shape: Shape::Cuboid { half: binpick_core::Vector3::from(half) },
-            pose: Pose::translation(at[0], at[1], at[2]),
-            finger,
-        };
-        Gripper {
-            parts: vec![
-                cuboid([0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
-                cuboid([0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
-                cuboid([0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
-            ],
-            opening: [0.0, 0.09],
-            kind: GraspKind::External,
-            tolerance: 1e-9,
-            threat_weight: 0.5,
-            margin: 0.0015,
-            force,
-        }
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/gripper.toml");
+        let file: binpick_grasp::GripperFile = binpick_io::config::read_toml(&path).unwrap();
+        Gripper { force, ..file.into_gripper().unwrap() }
     }
 
     /// A 40 x 30 x 20 mm block lying on the floor, the gripper straight above it closing
     /// across its 40 mm.
     fn block_pick(force: Real, friction: Real, across: Real) -> PhysicalPick {
-        let part = box_mesh(0.02, 0.015, 0.01);
+        let part = Mesh::cuboid(binpick_core::Vector3::new(0.02, 0.015, 0.01));
         let bin = BinParams::default();
         let pose = Pose::translation(0.0, 0.0, 0.01 + 1e-4);
         // Tool z down (into the part), x across the block; fingertips 5 mm above the floor.
