@@ -368,7 +368,7 @@ pub async fn run_piston_cycles(
     let start = Instant::now();
     let lock = || world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()));
     let pistons_at_start = lock()?.remaining();
-    let mut automaton = Automaton::new(&piston_cycle_task())
+    let mut automaton = Automaton::with_laws(&piston_cycle_task(), &binpick_control::automaton::PISTON_CYCLE_LAWS)
         .map_err(|e| CellError::Control { context: "the piston cycle".into(), source: e })?;
     let mut attempts: Vec<PistonAttempt> = Vec::new();
     let mut capture_ms = Vec::new();

@@ -196,7 +196,8 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         let mut image = scene.image.clone();
         let mut first_overlay = None;
         // The cycle runs on the hybrid automaton (binpick_control::automaton::piston_cycle_task).
-        let mut cycle = Automaton::new(&piston_cycle_task()).map_err(anyhow::Error::new)?;
+        let mut cycle = Automaton::with_laws(&piston_cycle_task(), &binpick_control::automaton::PISTON_CYCLE_LAWS)
+            .map_err(anyhow::Error::new)?;
         let clock = Instant::now();
         let mut perceived: Option<PistonPerception> = None;
         // What the cell believes is on the belt (by index into the last image's pistons).

@@ -148,6 +148,19 @@ impl Automaton {
         })
     }
 
+    /// [`Automaton::new`] for a caller that runs the laws `laws`: a mode whose law is not
+    /// among them (a typo in a TOML task) is refused here rather than ending a cycle silently
+    /// when it is reached.
+    ///
+    /// # Errors
+    /// As [`Automaton::new`]; [`ControlError::Description`] naming the mode and its law.
+    pub fn with_laws(spec: &AutomatonSpec, laws: &[&str]) -> Result<Automaton> {
+        if let Some(m) = spec.modes.iter().find(|m| !laws.contains(&m.law.as_str())) {
+            return Err(bad(format!("mode `{}`: no law `{}` (this runner knows {})", m.name, m.law, laws.join(", "))));
+        }
+        Automaton::new(spec)
+    }
+
     /// The current mode.
     pub fn mode(&self) -> &str {
         &self.modes[self.current].name
@@ -394,6 +407,21 @@ impl Parser<'_> {
         }
     }
 }
+
+/// The laws of [`servoing_task`], as its runner implements them.
+pub const SERVOING_LAWS: [&str; 7] = [
+    "ibvs_four_points",
+    "center_pitch_yaw_advance_z",
+    "perpendicular_and_recenter",
+    "move_gripper_to_camera",
+    "descend_until_contact",
+    "close_along_major_axis",
+    "hold",
+];
+
+/// The laws of [`piston_cycle_task`].
+pub const PISTON_CYCLE_LAWS: [&str; 5] =
+    ["perceive_and_plan", "stretch_grasp_standing", "push_then_grasp", "render_and_count", "hold"];
 
 /// A mode of a built-in task.
 fn mode(name: &str, law: &str) -> ModeSpec {
@@ -667,6 +695,12 @@ mod tests {
         };
         assert!(run(&mut a, 0.0, &[("points", 4.0), ("area", 3000.0)]).is_none());
         assert_eq!(a.law(), "ibvs_four_points");
+        assert!(Automaton::with_laws(&servoing_task(), &SERVOING_LAWS).is_ok());
+        assert!(Automaton::with_laws(&piston_cycle_task(), &PISTON_CYCLE_LAWS).is_ok());
+        let mut typo = servoing_task();
+        typo.modes[2].law = "perpendicular_and_recentre".into();
+        let e = Automaton::with_laws(&typo, &SERVOING_LAWS).unwrap_err().to_string();
+        assert!(e.contains("pregrasp") && e.contains("perpendicular_and_recentre"), "{e}");
         // Points lost, then found again: data transitions.
         assert_eq!(run(&mut a, 0.1, &[("points", 2.0), ("area", 4000.0)]).unwrap().kind, TransitionKind::Data);
         assert_eq!(a.mode(), "approach_centroid");

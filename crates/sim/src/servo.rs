@@ -290,7 +290,8 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         Ok(s) => s.q,
         Err(_) => nominal.to_vec(),
     };
-    let mut automaton = Automaton::new(&servoing_task()).expect("the built-in task is valid");
+    let mut automaton = Automaton::with_laws(&servoing_task(), &binpick_control::automaton::SERVOING_LAWS)
+        .expect("the built-in task is valid");
     let area_goal = 9000.0;
     // The part's top face is known (60 x 30 mm): its image area gives the depth, and the four
     // points' goal is that face centred, its major axis along the image's x (the jaws' line),
