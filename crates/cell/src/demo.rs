@@ -190,6 +190,16 @@ impl DemoReport {
                 slip.iter().copied().fold(0.0, Real::max)
             );
         }
+        let mut by_stage: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+        for a in self.runs.iter().flat_map(|r| r.attempts.iter()) {
+            if let Some(stage) = a.failed_at {
+                *by_stage.entry(format!("{stage:?}").to_lowercase()).or_default() += 1;
+            }
+        }
+        if !by_stage.is_empty() {
+            let list: Vec<String> = by_stage.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            let _ = writeln!(s, "failed picks by stage: {}", list.join(", "));
+        }
         let walls: Vec<Real> = self.runs.iter().flat_map(|r| r.attempts.iter().map(|a| a.pick_wall_s * 1e3)).collect();
         if !walls.is_empty() {
             let _ = writeln!(
@@ -299,7 +309,7 @@ impl DemoReport {
 fn failure_text(f: &binpick_sim::bin_world::PickFailure) -> String {
     use binpick_sim::bin_world::PickFailure;
     match f {
-        PickFailure::Collision { gripper_part, obstacle } => format!("{gripper_part} hit {obstacle}"),
+        PickFailure::Collision { gripper_part, obstacle } => format!("approach: the {gripper_part} hit {obstacle}"),
         PickFailure::Empty => "closing: nothing between the fingers".into(),
         PickFailure::Several { parts } => format!("lift: {parts} parts came up"),
         PickFailure::Slipped => "lift: the part slipped out".into(),

@@ -79,8 +79,10 @@ pub struct Attempt {
     pub success: bool,
     /// The simulator's instance id of the part that came out.
     pub picked_instance: Option<u32>,
-    /// Why not (its stage: [`PickFailure::stage`]).
+    /// Why not.
     pub failure: Option<PickFailure>,
+    /// The stage it failed in: `approach`, `closing`, `lift` or `hold`.
+    pub failed_at: Option<binpick_sim::pick::PickStage>,
     /// Where the part sat in the hand against where the plan put it: centre distance, mm,
     /// and orientation, degrees (a picked part only).
     pub grasp_error: Option<(Real, Real)>,
@@ -217,6 +219,7 @@ pub async fn run_pick_cycles(
                             success: false,
                             picked_instance: None,
                             failure: None,
+                            failed_at: None,
                             grasp_error: None,
                             slip_mm: 0.0,
                             pick_wall_s: 0.0,
@@ -258,6 +261,7 @@ pub async fn run_pick_cycles(
                     .map_err(|e| CellError::Sim { context: "the simulated pick".into(), source: e })?;
                 a.success = outcome.picked.is_some();
                 a.picked_instance = outcome.picked;
+                a.failed_at = outcome.failure.as_ref().map(PickFailure::stage);
                 a.failure = outcome.failure;
                 a.grasp_error = outcome.grasp_error.map(|(d, r)| (d * 1e3, r.to_degrees()));
                 a.slip_mm = outcome.slip * 1e3;
