@@ -319,11 +319,6 @@ impl WebHub {
     /// (the robot has its answer already).
     pub fn capture_done(self: &Arc<Self>, cell: Arc<Cell>, record: Arc<CaptureRecord>) {
         let hub = Arc::clone(self);
-        {
-            let mut s = hub.lock();
-            s.stats.stage = "perceive";
-            s.stage_since = Some(Instant::now());
-        }
         tokio::task::spawn_blocking(move || hub.publish_capture(&cell, &record));
     }
 

@@ -286,7 +286,7 @@ impl BinWorld {
 }
 
 /// A gripper solid at a pose as a parry shape (parry's cylinders lie along y, binpick's along z).
-fn solid(pose: &Pose, shape: &Shape) -> (Pose, SharedShape) {
+pub(crate) fn solid(pose: &Pose, shape: &Shape) -> (Pose, SharedShape) {
     match *shape {
         Shape::Cuboid { half } => (*pose, SharedShape::new(Cuboid::new(DVec3::new(half.x, half.y, half.z)))),
         Shape::Cylinder { radius, half_height } => (

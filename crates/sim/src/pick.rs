@@ -20,7 +20,7 @@
 //! pose in the hand gives the grasp's accuracy against the plan; its movement in the hand
 //! during the hold is the slip. Neighbours that the fingers pushed stay where they went.
 
-use binpick_core::{Mesh, Pose, Real, Translation3, UnitQuaternion};
+use binpick_core::{Mesh, Pose, Real};
 use binpick_grasp::{Finger, Gripper, Shape};
 use rapier3d_f64::prelude::{
     ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis,
@@ -153,17 +153,10 @@ fn gripper_groups() -> InteractionGroups {
     InteractionGroups::new(Group::GROUP_2, !Group::GROUP_2, InteractionTestMode::And)
 }
 
-/// A gripper part's collider at `pose` in its body's frame.
+/// A gripper part's collider at `pose` in its body's frame (the approach check's solid).
 fn collider_at(shape: &Shape, pose: &Pose) -> ColliderBuilder {
-    match *shape {
-        Shape::Cuboid { half } => ColliderBuilder::cuboid(half.x, half.y, half.z).position(to_rapier(pose)),
-        // Rapier's cylinders run along y, binpick's along z.
-        Shape::Cylinder { radius, half_height } => {
-            let turn = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
-            ColliderBuilder::cylinder(half_height, radius)
-                .position(to_rapier(&(pose * Pose::from_parts(Translation3::identity(), turn))))
-        }
-    }
+    let (at, solid) = crate::bin_world::solid(pose, shape);
+    ColliderBuilder::new(solid).position(to_rapier(&at))
 }
 
 fn insert_hand(
@@ -286,7 +279,6 @@ pub fn play_pick(
         part_colliders.push(c);
     }
     let hand = insert_hand(&mut world, gripper, t_world_tcp, opening, o);
-    let start: Vec<Pose> = poses.to_vec();
     let mut time = 0.0;
 
     // 1. Closing: until the fingers have not moved 0.05 mm in 20 ms.
@@ -346,7 +338,7 @@ pub fn play_pick(
     let risen = |w: &PhysicsWorld| -> Vec<usize> {
         (0..bodies.len())
             .filter(|&k| {
-                from_rapier(w.bodies[bodies[k]].position()).translation.z - start[k].translation.z > 0.8 * o.lift
+                from_rapier(w.bodies[bodies[k]].position()).translation.z - poses[k].translation.z > 0.8 * o.lift
             })
             .collect()
     };
@@ -363,7 +355,8 @@ pub fn play_pick(
         world.step();
         time += o.dt;
     }
-    let held: Vec<usize> = risen(&world).into_iter().filter(|k| between(&world).contains(k)).collect();
+    let touching = between(&world);
+    let held: Vec<usize> = risen(&world).into_iter().filter(|k| touching.contains(k)).collect();
     match held.as_slice() {
         [] => Ok(outcome(&world, None, Some(PickStage::Hold), 0, None, 0.0, time)),
         [k] => {
@@ -389,6 +382,7 @@ pub fn grasp_error(actual: &Pose, planned: &Pose, centre: &binpick_core::Point3)
 mod tests {
     use super::*;
     use crate::shapes::BinParams;
+    use binpick_core::{Translation3, UnitQuaternion};
 
     /// binpick's sample gripper (samples/gripper.toml) with another force.
     fn sample_gripper(force: Real) -> Gripper {
