@@ -14,6 +14,7 @@ pub mod error;
 pub mod overlay;
 pub mod pipeline;
 pub mod piston;
+pub mod piston_cycle;
 pub mod protocol;
 pub mod robot;
 pub mod server;

@@ -352,13 +352,137 @@ impl PistonRobotReport {
     }
 }
 
-/// Runs the piston cell's cycle through `client` against a simulated belt, on the automaton
-/// [`binpick_control::automaton::piston_cycle_task`]: perceive (capture; every planned piston
-/// handed out), grasp the pistons standing (a lying one is refused with `needs_push`), push the
-/// lying ones and grasp each where it now stands, look again; at most `max_rounds` rounds. A
-/// push that would touch a neighbour (`kind` 3) waits for a later round, unless the round
-/// before did nothing else or this is the last. Every pick is reported; an object whose push
-/// waited is left unreported (the next capture hands the piston out again).
+/// The robot's side of the piston cell: every step a request to the cell's server, the
+/// pushes and grasps executed on the simulated belt.
+struct TcpStation<'a> {
+    client: &'a mut Client,
+    world: &'a Mutex<crate::piston::BeltWorld>,
+    t_world_base: &'a Pose,
+    attempts: Vec<PistonAttempt>,
+    capture_ms: Vec<Real>,
+}
+
+impl TcpStation<'_> {
+    fn belt(&self) -> Result<std::sync::MutexGuard<'_, crate::piston::BeltWorld>> {
+        self.world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))
+    }
+
+    /// Executes the stretch grasp of `object` (after its push, if it lay) and reports it;
+    /// `None` when the cell says it needs a push first.
+    async fn grasp_and_report(&mut self, object: i32, rt: &mut RoundTrips) -> Result<Option<bool>> {
+        let t = Instant::now();
+        let reply = self.client.call(Request::Grasp { object }).await;
+        rt.grasp_ms += ms(t);
+        let (pose, force) = match reply {
+            Ok(Reply::Grasp { pose, force, .. }) => (pose, force),
+            Err(ClientError::Refused { status: Status::NeedsPush, .. }) => return Ok(None),
+            Ok(other) => return Err(CellError::Pipeline(format!("grasp answered {other:?}"))),
+            Err(e) => return Err(lost(e)),
+        };
+        let at =
+            (self.t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?).translation;
+        let success = self.belt()?.stretch_grasp([at.x, at.y, at.z], force).is_some();
+        let t = Instant::now();
+        self.client.call(Request::Report { object, success }).await.map_err(lost)?;
+        rt.report_ms = ms(t);
+        Ok(Some(success))
+    }
+
+    fn attempt(
+        &mut self,
+        round: usize,
+        object: i32,
+        push_travel: Option<Real>,
+        success: bool,
+        rt: RoundTrips,
+    ) -> Result<()> {
+        let remaining = self.belt()?.remaining();
+        self.attempts.push(PistonAttempt {
+            round,
+            object,
+            pushed: push_travel.is_some(),
+            push_travel,
+            success,
+            remaining,
+            round_trips: rt,
+        });
+        Ok(())
+    }
+}
+
+impl crate::piston_cycle::PistonStation for TcpStation<'_> {
+    async fn perceive(&mut self, _round: usize) -> Result<crate::piston_cycle::Perceived> {
+        let t = Instant::now();
+        let reply = self.client.call(Request::Capture).await;
+        self.capture_ms.push(ms(t));
+        let planned = match reply {
+            Ok(Reply::Captured { pickable, .. }) => pickable as usize,
+            Err(ClientError::Refused { status: Status::NoObject, .. }) => 0,
+            Ok(other) => return Err(CellError::Pipeline(format!("capture answered {other:?}"))),
+            Err(e) => return Err(lost(e)),
+        };
+        let mut handed = Vec::new();
+        loop {
+            match self.client.call(Request::NextObject).await {
+                // Kind 3: a push the image says would touch a neighbour (the piston is handed
+                // out again under a new id if it waits).
+                Ok(Reply::Object { object, kind, .. }) => {
+                    handed.push(crate::piston_cycle::Handed { object, blocked: kind == 3 });
+                }
+                Err(ClientError::Refused { status: Status::NoObject, .. }) => break,
+                Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
+                Err(e) => return Err(lost(e)),
+            }
+        }
+        Ok(crate::piston_cycle::Perceived { planned, handed })
+    }
+
+    async fn grasp_standing(&mut self, round: usize, piston: crate::piston_cycle::Handed) -> Result<Option<bool>> {
+        let mut rt = RoundTrips::default();
+        let held = self.grasp_and_report(piston.object, &mut rt).await?;
+        if let Some(success) = held {
+            self.attempt(round, piston.object, None, success, rt)?;
+        }
+        Ok(held)
+    }
+
+    async fn push_then_grasp(&mut self, round: usize, piston: crate::piston_cycle::Handed) -> Result<bool> {
+        let object = piston.object;
+        let mut rt = RoundTrips::default();
+        let t = Instant::now();
+        let reply = self.client.call(Request::Push { object }).await.map_err(lost)?;
+        rt.next_object_ms = ms(t);
+        let Reply::Push { pose, force, stroke, .. } = reply else {
+            return Err(CellError::Pipeline(format!("push answered {reply:?}")));
+        };
+        let p = self.t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?;
+        let start = binpick_core::Point3::from(p.translation.vector);
+        let r = self.belt()?.push(start, p.rotation * binpick_core::Vector3::x(), force, stroke)?;
+        let success = self
+            .grasp_and_report(object, &mut rt)
+            .await?
+            .ok_or_else(|| CellError::Pipeline(format!("object {object}: no grasp after its push")))?;
+        self.attempt(round, object, Some(r.travel), success, rt)?;
+        Ok(success)
+    }
+
+    async fn look_again(&mut self) -> Result<()> {
+        // The cell's next capture sees the belt as it is.
+        Ok(())
+    }
+
+    fn remaining(&self) -> Result<usize> {
+        Ok(self.belt()?.remaining())
+    }
+}
+
+/// Runs the piston cell's cycle ([`crate::piston_cycle::drive_piston_cycle`]) through `client`
+/// against a simulated belt: perceive (capture; every planned piston handed out), grasp the
+/// pistons standing (a lying one is refused with `needs_push`), push the lying ones and grasp
+/// each where it now stands, look again; at most `max_rounds` rounds. A push that would touch a
+/// neighbour (`kind` 3) waits for a later round, unless the round before did nothing else or
+/// this is the last. Every pick is reported; an object whose push waited is left unreported
+/// (the next capture hands the piston out again).
 ///
 /// # Errors
 /// [`CellError::Pipeline`] when the connection fails or the cell refuses a step it should not.
@@ -368,148 +492,22 @@ pub async fn run_piston_cycles(
     t_world_base: &Pose,
     max_rounds: usize,
 ) -> Result<PistonRobotReport> {
-    use binpick_control::automaton::{piston_cycle_task, PistonCycleSignals};
     let start = Instant::now();
-    let lock = || world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()));
-    let pistons_at_start = lock()?.remaining();
-    let mut automaton = Automaton::with_laws(&piston_cycle_task(), &binpick_control::automaton::PISTON_CYCLE_LAWS)
-        .map_err(|e| CellError::Control { context: "the piston cycle".into(), source: e })?;
-    let mut attempts: Vec<PistonAttempt> = Vec::new();
-    let mut capture_ms = Vec::new();
-    let (mut round, mut planned, mut progress, mut deferred, mut forced) = (0usize, 0usize, 0usize, 0usize, false);
-    let mut handed: Vec<(i32, i32)> = Vec::new();
-    let mut lying: Vec<(i32, i32)> = Vec::new();
-    // Executes the stretch grasp of `object` (after its push, if it lay) and reports it.
-    async fn grasp_and_report(
-        client: &mut Client,
-        world: &Mutex<crate::piston::BeltWorld>,
-        t_world_base: &Pose,
-        object: i32,
-        rt: &mut RoundTrips,
-    ) -> Result<Option<bool>> {
-        let t = Instant::now();
-        let reply = client.call(Request::Grasp { object }).await;
-        rt.grasp_ms += ms(t);
-        let (pose, force) = match reply {
-            Ok(Reply::Grasp { pose, force, .. }) => (pose, force),
-            Err(ClientError::Refused { status: Status::NeedsPush, .. }) => return Ok(None),
-            Ok(other) => return Err(CellError::Pipeline(format!("grasp answered {other:?}"))),
-            Err(e) => return Err(lost(e)),
-        };
-        let at = (t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?).translation;
-        let success = world
-            .lock()
-            .map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))?
-            .stretch_grasp([at.x, at.y, at.z], force)
-            .is_some();
-        let t = Instant::now();
-        client.call(Request::Report { object, success }).await.map_err(lost)?;
-        rt.report_ms = ms(t);
-        Ok(Some(success))
-    }
-    let ending = loop {
-        match automaton.law() {
-            "perceive_and_plan" => {
-                round += 1;
-                // A round after one that did nothing but put off blocked pushes, and the last
-                // round, push regardless.
-                forced = round > 1 && (progress == 0 || round >= max_rounds);
-                progress = 0;
-                deferred = 0;
-                handed.clear();
-                lying.clear();
-                let t = Instant::now();
-                let reply = client.call(Request::Capture).await;
-                capture_ms.push(ms(t));
-                planned = match reply {
-                    Ok(Reply::Captured { pickable, .. }) => pickable as usize,
-                    Err(ClientError::Refused { status: Status::NoObject, .. }) => 0,
-                    Ok(other) => return Err(CellError::Pipeline(format!("capture answered {other:?}"))),
-                    Err(e) => return Err(lost(e)),
-                };
-                loop {
-                    match client.call(Request::NextObject).await {
-                        Ok(Reply::Object { object, kind, .. }) => handed.push((object, kind)),
-                        Err(ClientError::Refused { status: Status::NoObject, .. }) => break,
-                        Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
-                        Err(e) => return Err(lost(e)),
-                    }
-                }
-            }
-            "stretch_grasp_standing" => {
-                for &(object, kind) in &handed {
-                    let mut rt = RoundTrips::default();
-                    match grasp_and_report(client, world, t_world_base, object, &mut rt).await? {
-                        None => lying.push((object, kind)),
-                        Some(success) => {
-                            progress += success as usize;
-                            attempts.push(PistonAttempt {
-                                round,
-                                object,
-                                pushed: false,
-                                push_travel: None,
-                                success,
-                                remaining: lock()?.remaining(),
-                                round_trips: rt,
-                            });
-                        }
-                    }
-                }
-            }
-            "push_then_grasp" => {
-                for &(object, kind) in &lying {
-                    // A push the image says would touch a neighbour waits for a later round
-                    // (the piston is handed out again under a new id then).
-                    if kind == 3 && !forced {
-                        deferred += 1;
-                        continue;
-                    }
-                    let mut rt = RoundTrips::default();
-                    let t = Instant::now();
-                    let reply = client.call(Request::Push { object }).await.map_err(lost)?;
-                    rt.next_object_ms = ms(t);
-                    let Reply::Push { pose, force, stroke, .. } = reply else {
-                        return Err(CellError::Pipeline(format!("push answered {reply:?}")));
-                    };
-                    let p = t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?;
-                    let start = binpick_core::Point3::from(p.translation.vector);
-                    let r = lock()?.push(start, p.rotation * binpick_core::Vector3::x(), force, stroke)?;
-                    progress += 1;
-                    let success = grasp_and_report(client, world, t_world_base, object, &mut rt)
-                        .await?
-                        .ok_or_else(|| CellError::Pipeline(format!("object {object}: no grasp after its push")))?;
-                    attempts.push(PistonAttempt {
-                        round,
-                        object,
-                        pushed: true,
-                        push_travel: Some(r.travel),
-                        success,
-                        remaining: lock()?.remaining(),
-                        round_trips: rt,
-                    });
-                }
-            }
-            "render_and_count" => {}
-            _ => {
-                break if automaton.mode() == "done" { Ending::Done } else { Ending::GaveUp };
-            }
-        }
-        let remaining = lock()?.remaining();
-        let signals =
-            PistonCycleSignals { planned, remaining, rounds_done: round, max_rounds, progress, deferred, forced }
-                .to_map();
-        automaton
-            .step(start.elapsed().as_secs_f64(), &signals)
-            .map_err(|e| CellError::Control { context: "the piston cycle".into(), source: e })?;
-    };
+    let mut station = TcpStation { client, world, t_world_base, attempts: Vec::new(), capture_ms: Vec::new() };
+    let pistons_at_start = station.belt()?.remaining();
+    let run = crate::piston_cycle::drive_piston_cycle(&mut station, max_rounds).await?;
+    let pistons_left = station.belt()?.remaining();
     Ok(PistonRobotReport {
-        attempts,
+        attempts: station.attempts,
         pistons_at_start,
-        pistons_left: lock()?.remaining(),
-        rounds: round,
-        capture_ms,
-        ending,
-        trace: automaton.trace().to_vec(),
+        pistons_left,
+        rounds: run.rounds,
+        capture_ms: station.capture_ms,
+        ending: match run.ending {
+            crate::piston_cycle::CycleEnding::Done => Ending::Done,
+            crate::piston_cycle::CycleEnding::GaveUp => Ending::GaveUp,
+        },
+        trace: run.trace,
         wall_s: start.elapsed().as_secs_f64(),
     })
 }

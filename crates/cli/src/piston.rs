@@ -7,26 +7,23 @@
 //! (`binpick_sim::push`), each followed by its grasp where the piston should now stand → a
 //! new image of the belt as the round left it → the next round for whatever is left (a
 //! piston that landed off the planned place, one the first image missed), at most four
-//! rounds. The stages and rounds run on the hybrid automaton
-//! `binpick_control::automaton::piston_cycle_task`; each scene's report lists its switches. A grasp succeeds when the pins, closed, go into
+//! rounds. The cycle is the cell's own (`binpick_cell::piston_cycle::drive_piston_cycle`, the
+//! driver the robot over TCP uses too) on the hybrid automaton
+//! `binpick_control::automaton::piston_cycle_task`; each scene's report lists its switches.
+//! A grasp succeeds when the pins, closed, go into
 //! the true cavity of a piston standing on its crown with their clearance, and the plan's
 //! spreading force holds the weight by friction with the gripper's margin (a kinematic check:
 //! the spreading and lifting are not simulated in rapier).
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::time::Instant;
 
 use anyhow::Context;
-use binpick_cell::piston::{
-    belt_camera_above, draw_plans, nearest, perceive_pistons, stretch_grasp_hits, PistonPerception, MAX_ROUNDS,
-    PUSH_MARGIN,
-};
-use binpick_control::automaton::{piston_cycle_task, Automaton, PistonCycleSignals};
-use binpick_core::{Point3, Pose, Real, Vector3};
-use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec};
-use binpick_sim::conveyor::{make_conveyor_scene, render_conveyor, ConveyorOptions};
-use binpick_sim::push::{tilt_from_upright, Belt, Pins, PistonBody, PushCommand};
+use binpick_cell::piston::{belt_camera_above, draw_plans, perceive_pistons, BeltWorld, MAX_ROUNDS};
+use binpick_cell::piston_cycle::{drive_piston_cycle, BeltStation, PushRecord};
+use binpick_core::{Point3, Real};
+use binpick_grasp::piston::{PistonAction, PistonSpec};
+use binpick_sim::push::tilt_from_upright;
 use binpick_vision::{DetectOptions, EllipseDetector};
 use serde::Serialize;
 
@@ -112,18 +109,6 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
 }
 
 #[derive(Debug, Clone, Serialize)]
-struct PushRecord {
-    round: usize,
-    force: Real,
-    window: [Real; 2],
-    travel: Real,
-    stalled: bool,
-    /// The pushed piston's angle from standing after the push, radians.
-    tilt: Option<Real>,
-    upright: bool,
-}
-
-#[derive(Debug, Clone, Serialize)]
 struct SceneReport {
     seed: u64,
     pistons: usize,
@@ -142,8 +127,8 @@ struct SceneReport {
     left: Vec<String>,
 }
 
-/// `binpick sim piston-cycle`.
-pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
+/// Checks `sim piston-cycle`'s numbers.
+fn check_cycle_args(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     if !(1..=12).contains(&a.pistons) {
         return Err(bad_input(anyhow::anyhow!("--pistons {}: must be 1 to 12", a.pistons)));
     }
@@ -157,161 +142,63 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     if !(1..=10_000).contains(&a.scenes) {
         return Err(bad_input(anyhow::anyhow!("--scenes {}: must be 1 to 10000", a.scenes)));
     }
+    Ok(())
+}
+
+/// One scene of `sim piston-cycle`: a simulated belt, the cycle
+/// ([`binpick_cell::piston_cycle::drive_piston_cycle`]) on it in this process, its report and
+/// the first image's plans.
+fn run_scene(
+    a: &SimPistonCycleArgs,
+    spec: &PistonSpec,
+    seed: u64,
+    detector: &mut EllipseDetector,
+    runtime: &tokio::runtime::Runtime,
+) -> anyhow::Result<(SceneReport, Option<image::RgbImage>)> {
+    let world = BeltWorld::new(spec, a.pistons as usize, a.facing_forward as usize, seed).map_err(bad_input)?;
+    let mut station = BeltStation::new(world, detector, a.report.is_some());
+    let run = runtime.block_on(drive_piston_cycle(&mut station, MAX_ROUNDS)).map_err(anyhow::Error::new)?;
+    let left = station
+        .world()
+        .poses()
+        .into_iter()
+        .flatten()
+        .map(|p| {
+            let t = tilt_from_upright(&p).to_degrees();
+            let c = p * Point3::new(0.0, 0.0, spec.height / 2.0);
+            format!("at ({:.0}, {:.0}) mm, {t:.0}° from standing", c.x * 1e3, c.y * 1e3)
+        })
+        .collect();
+    let report = SceneReport {
+        seed,
+        pistons: a.pistons as usize,
+        facing_forward: a.facing_forward as usize,
+        picked: station.picked,
+        rounds: run.rounds,
+        pushes: std::mem::take(&mut station.pushes),
+        detect_ms: std::mem::take(&mut station.detect_ms),
+        plan_ms: std::mem::take(&mut station.plan_ms),
+        deferred: run.deferred,
+        modes: run.trace.iter().map(|s| format!("{:.3}s {} -> {}", s.time, s.from, s.to)).collect(),
+        left,
+    };
+    Ok((report, station.first_overlay.take()))
+}
+
+/// `binpick sim piston-cycle`.
+pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
+    check_cycle_args(a)?;
     let spec = read_spec(a.piston.as_deref())?;
     if let Some(dir) = &a.report {
         binpick_io::write::create_dir_all(dir).map_err(anyhow::Error::new)?;
     }
-    let body = PistonBody::from_spec(&spec);
-    let pins = Pins::closed(&spec);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
+    let runtime = tokio::runtime::Builder::new_current_thread().build().context("starting the cycle's runtime")?;
     let bar = crate::sim::progress(a.scenes as usize, "sim piston-cycle");
     let mut reports = Vec::new();
     for k in 0..a.scenes {
         let seed = a.seed.wrapping_add(k);
-        let mut o = ConveyorOptions::new(a.pistons, a.facing_forward, seed);
-        o.piston = body.shape;
-        let scene = make_conveyor_scene(&o).map_err(bad_input)?;
-        let t_belt_cam = binpick_core::pose_from_rows(&scene.truth.t_world_cam).map_err(anyhow::Error::new)?;
-        let truth = scene
-            .truth
-            .pistons
-            .iter()
-            .map(|t| binpick_core::pose_from_rows(&t.pose).map(|p| t_belt_cam * p))
-            .collect::<Result<Vec<Pose>, _>>()
-            .map_err(anyhow::Error::new)?;
-        let mut belt = Belt::new(&body, &truth).map_err(anyhow::Error::new)?;
-        let mut report = SceneReport {
-            seed,
-            pistons: a.pistons,
-            facing_forward: a.facing_forward,
-            picked: 0,
-            rounds: 0,
-            pushes: Vec::new(),
-            detect_ms: Vec::new(),
-            plan_ms: Vec::new(),
-            deferred: 0,
-            modes: Vec::new(),
-            left: Vec::new(),
-        };
-        let mut image = scene.image.clone();
-        let mut first_overlay = None;
-        // The cycle runs on the hybrid automaton (binpick_control::automaton::piston_cycle_task).
-        let mut cycle = Automaton::with_laws(&piston_cycle_task(), &binpick_control::automaton::PISTON_CYCLE_LAWS)
-            .map_err(anyhow::Error::new)?;
-        let clock = Instant::now();
-        let mut perceived: Option<PistonPerception> = None;
-        // What the cell believes is on the belt (by index into the last image's pistons).
-        let mut present: Vec<Option<BeltPiston>> = Vec::new();
-        let (mut round, mut progress, mut deferred, mut forced) = (0usize, 0usize, 0usize, false);
-        loop {
-            match cycle.law() {
-                "perceive_and_plan" => {
-                    let p = perceive_pistons(&image, &mut detector, &scene.camera, &t_belt_cam, &spec)
-                        .map_err(bad_input)?;
-                    report.detect_ms.push(p.detect_s * 1e3);
-                    report.plan_ms.push(p.plan_s * 1e3);
-                    if round == 0 && a.report.is_some() {
-                        first_overlay = Some(draw_plans(&image, &p, &scene.camera, &t_belt_cam));
-                    }
-                    present = p.pistons.iter().map(|q| q.belt).collect();
-                    (progress, deferred) = (0, 0);
-                    perceived = Some(p);
-                }
-                "stretch_grasp_standing" => {
-                    let pistons = perceived.as_ref().map_or(&[][..], |p| &p.pistons[..]);
-                    for (i, q) in pistons.iter().enumerate() {
-                        if let Some(PistonAction::StretchGrasp { grasp }) = &q.action {
-                            if let Some(j) =
-                                stretch_grasp_hits(&spec, grasp.waypoints[1].position, grasp.force, &belt.poses())
-                            {
-                                belt.remove(j);
-                                report.picked += 1;
-                                progress += 1;
-                                present[i] = None;
-                            }
-                        }
-                    }
-                }
-                "push_then_grasp" => {
-                    // The pushes whose way is clear of what is left; a blocked one waits for a
-                    // later round unless this round is forced.
-                    let pistons = perceived.as_ref().map_or(&[][..], |p| &p.pistons[..]);
-                    for (i, q) in pistons.iter().enumerate() {
-                        let Some(PistonAction::PushThenStretchGrasp { push, grasp }) = &q.action else { continue };
-                        let others: Vec<BeltPiston> =
-                            present.iter().enumerate().filter(|(j, _)| *j != i).filter_map(|(_, b)| *b).collect();
-                        if !forced && push_blocked(&spec, push, &others, PUSH_MARGIN) {
-                            report.deferred += 1;
-                            deferred += 1;
-                            continue;
-                        }
-                        let s = push.waypoints[1].position;
-                        let cmd = PushCommand {
-                            start: Point3::new(s[0], s[1], s[2]),
-                            direction: Vector3::from(push.direction),
-                            force: push.force,
-                            stroke: push.stroke,
-                        };
-                        let before = belt.poses();
-                        let r = belt.push(&pins, &cmd, 1.0).map_err(anyhow::Error::new)?;
-                        let after = belt.poses();
-                        // The pushed piston: the one whose footprint was nearest the plan's.
-                        let pushed = nearest(&before, q.position, spec.height);
-                        let tilt = pushed.and_then(|j| after[j]).map(|p| tilt_from_upright(&p));
-                        report.pushes.push(PushRecord {
-                            round: round + 1,
-                            force: push.force,
-                            window: [push.window.lower, push.window.upper],
-                            travel: r.travel,
-                            stalled: r.stalled,
-                            tilt,
-                            upright: tilt.is_some_and(|t| t < 5f64.to_radians()),
-                        });
-                        progress += 1;
-                        // The pins stand where the piston's axis should now be: the grasp.
-                        present[i] =
-                            Some(BeltPiston { position: push.standing_position, facing_up: true, axis_angle: None });
-                        if let Some(j) = stretch_grasp_hits(&spec, grasp.waypoints[1].position, grasp.force, &after) {
-                            belt.remove(j);
-                            report.picked += 1;
-                            present[i] = None;
-                        }
-                    }
-                }
-                "render_and_count" => {
-                    let remaining: Vec<Pose> = belt.poses().into_iter().flatten().collect();
-                    if !remaining.is_empty() {
-                        image = render_conveyor(&o, &remaining).map_err(anyhow::Error::new)?.image;
-                    }
-                }
-                _ => break,
-            }
-            let planned = perceived.as_ref().map_or(0, |p| p.pistons.iter().filter(|q| q.action.is_some()).count());
-            let signals = PistonCycleSignals {
-                planned,
-                remaining: belt.poses().iter().flatten().count(),
-                rounds_done: round + 1,
-                max_rounds: MAX_ROUNDS,
-                progress,
-                deferred,
-                forced,
-            }
-            .to_map();
-            if let Some(switch) = cycle.step(clock.elapsed().as_secs_f64(), &signals).map_err(anyhow::Error::new)? {
-                if switch.to == "perceive" {
-                    round += 1;
-                    // A round that only put off blocked pushes, and the last, push regardless.
-                    forced = progress == 0 || round + 1 >= MAX_ROUNDS;
-                }
-            }
-        }
-        report.rounds = round + 1;
-        report.modes = cycle.trace().iter().map(|s| format!("{:.3}s {} -> {}", s.time, s.from, s.to)).collect();
-        for p in belt.poses().into_iter().flatten() {
-            let t = tilt_from_upright(&p).to_degrees();
-            let c = p * Point3::new(0.0, 0.0, spec.height / 2.0);
-            report.left.push(format!("at ({:.0}, {:.0}) mm, {t:.0}° from standing", c.x * 1e3, c.y * 1e3));
-        }
+        let (report, first_overlay) = run_scene(a, &spec, seed, &mut detector, &runtime)?;
         // The first image with its plans, for the first scene and every scene that left a
         // piston behind (a noisy 1024x768 image is 2 MB as PNG: not one per scene).
         if let (Some(dir), Some(img)) = (&a.report, first_overlay) {
