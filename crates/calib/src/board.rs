@@ -41,13 +41,17 @@ impl Pattern {
     /// Parses [`Self::name`].
     ///
     /// # Errors
-    /// A message naming the accepted names.
-    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+    /// [`CalibError::Unparsable`] naming the accepted names.
+    pub fn parse(s: &str) -> Result<Self> {
         match s {
             "chessboard" => Ok(Pattern::Chessboard),
             "circles" => Ok(Pattern::Circles),
             "asymmetric-circles" | "acircles" => Ok(Pattern::AsymmetricCircles),
-            _ => Err(format!("unknown pattern `{s}`: expected chessboard, circles or asymmetric-circles")),
+            _ => Err(CalibError::Unparsable {
+                what: "pattern",
+                text: s.into(),
+                why: "expected chessboard, circles or asymmetric-circles".into(),
+            }),
         }
     }
 
@@ -230,13 +234,14 @@ impl Board {
 /// Parses a grid `CxR` (e.g. `9x6`).
 ///
 /// # Errors
-/// A message when the text is not two positive integers joined by `x`.
-pub fn parse_grid(s: &str) -> std::result::Result<(usize, usize), String> {
-    let (c, r) = s.split_once(['x', 'X']).ok_or_else(|| format!("grid `{s}`: expected COLSxROWS, e.g. 9x6"))?;
-    let c: usize = c.trim().parse().map_err(|_| format!("grid `{s}`: `{c}` is not a count"))?;
-    let r: usize = r.trim().parse().map_err(|_| format!("grid `{s}`: `{r}` is not a count"))?;
+/// [`CalibError::Unparsable`] when the text is not two positive integers joined by `x`.
+pub fn parse_grid(s: &str) -> Result<(usize, usize)> {
+    let bad = |why: String| CalibError::Unparsable { what: "grid", text: s.into(), why };
+    let (c, r) = s.split_once(['x', 'X']).ok_or_else(|| bad("expected COLSxROWS, e.g. 9x6".into()))?;
+    let c: usize = c.trim().parse().map_err(|_| bad(format!("`{c}` is not a count")))?;
+    let r: usize = r.trim().parse().map_err(|_| bad(format!("`{r}` is not a count")))?;
     if c == 0 || r == 0 {
-        return Err(format!("grid `{s}`: counts must be > 0"));
+        return Err(bad("counts must be > 0".into()));
     }
     Ok((c, r))
 }

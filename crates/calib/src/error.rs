@@ -44,6 +44,16 @@ pub enum CalibError {
         /// What it must be.
         reason: &'static str,
     },
+    /// A name or a size written in text that does not parse (a pattern, a grid).
+    #[error("{what} `{text}`: {why}")]
+    Unparsable {
+        /// What the text should name.
+        what: &'static str,
+        /// The text.
+        text: String,
+        /// What it should look like.
+        why: String,
+    },
     /// Inputs of different lengths that must match.
     #[error("{what}: {a} against {b}")]
     LengthMismatch {

@@ -262,7 +262,7 @@ impl CellConfig {
             binpick_io::config::read_toml(path).map_err(|e| CellError::input("the cell's configuration", e))?;
         let base = path.parent().unwrap_or(Path::new("."));
         c.resolve(base);
-        c.check().map_err(|e| CellError::config(format!("{}: {e}", path.display())))?;
+        c.check().map_err(|e| CellError::config(format!("{}: {}", path.display(), e.message())))?;
         Ok(c)
     }
 
@@ -315,8 +315,12 @@ impl CellConfig {
     /// Checks the values (not the files).
     ///
     /// # Errors
-    /// A message naming the field.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    /// [`CellError::Config`] naming the field.
+    pub fn check(&self) -> Result<()> {
+        self.check_fields().map_err(CellError::config)
+    }
+
+    fn check_fields(&self) -> std::result::Result<(), String> {
         let s = &self.server;
         if !(s.request_timeout_s > 0.0 && s.request_timeout_s <= 3600.0) {
             return Err(format!("server.request_timeout_s = {}: must be in (0, 3600] s", s.request_timeout_s));
@@ -343,7 +347,7 @@ impl CellConfig {
             }
             _ => {}
         }
-        self.t_base_cam()?;
+        self.t_base_cam().map_err(|e| e.message())?;
         if !(self.plan.approach >= 0.0 && self.plan.approach <= 1.0) {
             return Err(format!("plan.approach = {}: must be in [0, 1] m", self.plan.approach));
         }
@@ -389,8 +393,8 @@ impl CellConfig {
     /// `T_base_cam`.
     ///
     /// # Errors
-    /// When the matrix is no rigid transform.
-    pub fn t_base_cam(&self) -> std::result::Result<Pose, String> {
-        pose_from_rows(&self.camera.t_base_cam).map_err(|e| format!("camera.t_base_cam: {e}"))
+    /// [`CellError::Config`] when the matrix is no rigid transform.
+    pub fn t_base_cam(&self) -> Result<Pose> {
+        pose_from_rows(&self.camera.t_base_cam).map_err(|e| CellError::config_from("camera.t_base_cam", e))
     }
 }

@@ -139,7 +139,7 @@ impl Cell {
     /// # Errors
     /// [`CellError::Config`] for files that are missing or wrong.
     pub fn new(config: &CellConfig, source: Option<Source>) -> Result<Cell> {
-        config.check().map_err(CellError::config)?;
+        config.check()?;
         let (parts, grippers) = crate::pipeline::load(config)?;
         let source = match (source, &config.source) {
             (Some(s), _) => s,
@@ -163,7 +163,7 @@ impl Cell {
             parts,
             grippers,
             source,
-            t_base_cam: config.t_base_cam().map_err(CellError::config)?,
+            t_base_cam: config.t_base_cam()?,
             plan: config.plan.clone(),
             state: Mutex::new(state),
             capture_lock: tokio::sync::Mutex::new(()),

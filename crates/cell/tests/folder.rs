@@ -93,15 +93,15 @@ fn the_sample_cell_configuration_reads_and_runs() {
     // Parts and sources of the wrong kind for each other are refused with the field named.
     let mut wrong = config.clone();
     wrong.parts[0].kind = binpick_cell::config::PartKind::Piston;
-    assert!(wrong.check().unwrap_err().contains("parts[0]"));
+    assert!(wrong.check().unwrap_err().message().contains("parts[0]"));
     wrong.parts[0].mesh = None;
     wrong.parts[0].grasps = None;
-    assert!(wrong.check().unwrap_err().contains("piston"));
+    assert!(wrong.check().unwrap_err().message().contains("piston"));
     let mut wrong = config.clone();
     wrong.source = SourceConfig::SimBelt { pistons: 6, facing_forward: 3, seed: 0 };
-    assert!(wrong.check().unwrap_err().contains("bin part"));
+    assert!(wrong.check().unwrap_err().message().contains("bin part"));
     wrong.source = SourceConfig::SimBelt { pistons: 6, facing_forward: 7, seed: 0 };
-    assert!(wrong.check().unwrap_err().contains("facing_forward"));
+    assert!(wrong.check().unwrap_err().message().contains("facing_forward"));
     // Served from a temporary folder, it starts.
     let dir = tempfile::tempdir().unwrap();
     config.source = SourceConfig::Folder { dir: dir.path().join("scans"), camera: None, bin: None };

@@ -31,7 +31,7 @@ use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
-use crate::error::{ControlError, Result};
+use crate::error::{ControlError, GuardError, Result};
 
 /// Task- or data-specific.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -112,22 +112,21 @@ pub struct Automaton {
     trace: Vec<Switch>,
 }
 
-fn bad(s: impl Into<String>) -> ControlError {
-    ControlError::Description(s.into())
-}
-
 impl Automaton {
     /// Checks the spec (modes exist, names are unique, guards parse) and starts it at time 0.
     ///
     /// # Errors
-    /// [`ControlError::Description`] naming the problem.
+    /// [`ControlError::NoMode`], [`ControlError::DuplicateMode`] or [`ControlError::Guard`].
     pub fn new(spec: &AutomatonSpec) -> Result<Automaton> {
         let index = |name: &str, what: &str| -> Result<usize> {
-            spec.modes.iter().position(|m| m.name == name).ok_or_else(|| bad(format!("{what}: no mode `{name}`")))
+            spec.modes
+                .iter()
+                .position(|m| m.name == name)
+                .ok_or_else(|| ControlError::NoMode { at: what.into(), name: name.into() })
         };
         for (i, m) in spec.modes.iter().enumerate() {
             if spec.modes[..i].iter().any(|o| o.name == m.name) {
-                return Err(bad(format!("mode `{}` is defined twice", m.name)));
+                return Err(ControlError::DuplicateMode(m.name.clone()));
             }
         }
         let current = index(&spec.initial, "initial")?;
@@ -135,7 +134,11 @@ impl Automaton {
         for (k, t) in spec.transitions.iter().enumerate() {
             let what = format!("transitions[{k}]");
             let (a, b) = (index(&t.from, &what)?, index(&t.to, &what)?);
-            let e = Expr::parse(&t.guard).map_err(|e| bad(format!("{what}.guard `{}`: {e}", t.guard)))?;
+            let e = Expr::parse(&t.guard).map_err(|error| ControlError::Guard {
+                at: what.clone(),
+                guard: t.guard.clone(),
+                error,
+            })?;
             transitions.push((a, b, t.kind, e, t.guard.clone(), t.resets.clone()));
         }
         Ok(Automaton {
@@ -153,10 +156,14 @@ impl Automaton {
     /// when it is reached.
     ///
     /// # Errors
-    /// As [`Automaton::new`]; [`ControlError::Description`] naming the mode and its law.
+    /// As [`Automaton::new`]; [`ControlError::UnknownLaw`] naming the mode and its law.
     pub fn with_laws(spec: &AutomatonSpec, laws: &[&str]) -> Result<Automaton> {
         if let Some(m) = spec.modes.iter().find(|m| !laws.contains(&m.law.as_str())) {
-            return Err(bad(format!("mode `{}`: no law `{}` (this runner knows {})", m.name, m.law, laws.join(", "))));
+            return Err(ControlError::UnknownLaw {
+                mode: m.name.clone(),
+                law: m.law.clone(),
+                known: laws.iter().map(|l| (*l).to_string()).collect(),
+            });
         }
         Automaton::new(spec)
     }
@@ -233,20 +240,69 @@ pub enum Expr {
     /// `-x`.
     Neg(Box<Expr>),
     /// A binary operation.
-    Bin(Box<Expr>, &'static str, Box<Expr>),
+    Bin(Box<Expr>, BinOp, Box<Expr>),
+}
+
+/// A guard's binary operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BinOp {
+    /// `||`
+    Or,
+    /// `&&`
+    And,
+    /// `<`
+    Lt,
+    /// `<=`
+    Le,
+    /// `>`
+    Gt,
+    /// `>=`
+    Ge,
+    /// `==`
+    Eq,
+    /// `!=`
+    Ne,
+    /// `+`
+    Add,
+    /// `-`
+    Sub,
+    /// `*`
+    Mul,
+    /// `/`
+    Div,
+}
+
+impl BinOp {
+    /// The operator as a guard writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BinOp::Or => "||",
+            BinOp::And => "&&",
+            BinOp::Lt => "<",
+            BinOp::Le => "<=",
+            BinOp::Gt => ">",
+            BinOp::Ge => ">=",
+            BinOp::Eq => "==",
+            BinOp::Ne => "!=",
+            BinOp::Add => "+",
+            BinOp::Sub => "-",
+            BinOp::Mul => "*",
+            BinOp::Div => "/",
+        }
+    }
 }
 
 impl Expr {
     /// Parses a guard.
     ///
     /// # Errors
-    /// A message saying where the text stops making sense.
-    pub fn parse(text: &str) -> std::result::Result<Expr, String> {
+    /// A [`GuardError`] saying where the text stops making sense.
+    pub fn parse(text: &str) -> std::result::Result<Expr, GuardError> {
         let toks = tokens(text)?;
         let mut p = Parser { t: &toks, at: 0 };
         let e = p.or()?;
         if p.at != toks.len() {
-            return Err(format!("unexpected `{}`", toks[p.at]));
+            return Err(GuardError::Token(toks[p.at].clone()));
         }
         Ok(e)
     }
@@ -254,44 +310,42 @@ impl Expr {
     /// Evaluates with `lookup` for names.
     ///
     /// # Errors
-    /// [`ControlError::Description`] for a name `lookup` does not know.
+    /// [`ControlError::UnknownSignal`] for a name `lookup` does not know.
     pub fn eval(&self, lookup: &dyn Fn(&str) -> Option<f64>) -> Result<f64> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
         Ok(match self {
             Expr::Num(v) => *v,
-            Expr::Var(n) => {
-                lookup(n).ok_or_else(|| bad(format!("guard reads `{n}`, which no signal or reset sets")))?
-            }
+            Expr::Var(n) => lookup(n).ok_or_else(|| ControlError::UnknownSignal(n.clone()))?,
             Expr::Not(e) => b(e.eval(lookup)? == 0.0),
             Expr::Neg(e) => -e.eval(lookup)?,
             Expr::Bin(l, op, r) => {
                 let x = l.eval(lookup)?;
                 // Short-circuit the logical operators.
                 match *op {
-                    "&&" if x == 0.0 => return Ok(0.0),
-                    "||" if x != 0.0 => return Ok(1.0),
+                    BinOp::And if x == 0.0 => return Ok(0.0),
+                    BinOp::Or if x != 0.0 => return Ok(1.0),
                     _ => {}
                 }
                 let y = r.eval(lookup)?;
                 match *op {
-                    "&&" | "||" => b(y != 0.0),
-                    "<" => b(x < y),
-                    "<=" => b(x <= y),
-                    ">" => b(x > y),
-                    ">=" => b(x >= y),
-                    "==" => b(x == y),
-                    "!=" => b(x != y),
-                    "+" => x + y,
-                    "-" => x - y,
-                    "*" => x * y,
-                    _ => x / y,
+                    BinOp::And | BinOp::Or => b(y != 0.0),
+                    BinOp::Lt => b(x < y),
+                    BinOp::Le => b(x <= y),
+                    BinOp::Gt => b(x > y),
+                    BinOp::Ge => b(x >= y),
+                    BinOp::Eq => b(x == y),
+                    BinOp::Ne => b(x != y),
+                    BinOp::Add => x + y,
+                    BinOp::Sub => x - y,
+                    BinOp::Mul => x * y,
+                    BinOp::Div => x / y,
                 }
             }
         })
     }
 }
 
-fn tokens(s: &str) -> std::result::Result<Vec<String>, String> {
+fn tokens(s: &str) -> std::result::Result<Vec<String>, GuardError> {
     let c: Vec<char> = s.chars().collect();
     let mut out = Vec::new();
     let mut i = 0;
@@ -325,7 +379,7 @@ fn tokens(s: &str) -> std::result::Result<Vec<String>, String> {
                 out.push(ch.to_string());
                 i += 1;
             } else {
-                return Err(format!("unexpected character `{ch}`"));
+                return Err(GuardError::Character(ch));
             }
         }
     }
@@ -343,33 +397,33 @@ impl Parser<'_> {
     }
     fn binary(
         &mut self,
-        ops: &[&'static str],
-        next: fn(&mut Self) -> std::result::Result<Expr, String>,
-    ) -> std::result::Result<Expr, String> {
+        ops: &[BinOp],
+        next: fn(&mut Self) -> std::result::Result<Expr, GuardError>,
+    ) -> std::result::Result<Expr, GuardError> {
         let mut l = next(self)?;
-        while let Some(op) = self.peek().and_then(|p| ops.iter().find(|o| **o == p).copied()) {
+        while let Some(op) = self.peek().and_then(|p| ops.iter().find(|o| o.as_str() == p).copied()) {
             self.at += 1;
             let r = next(self)?;
             l = Expr::Bin(Box::new(l), op, Box::new(r));
         }
         Ok(l)
     }
-    fn or(&mut self) -> std::result::Result<Expr, String> {
-        self.binary(&["||"], Self::and)
+    fn or(&mut self) -> std::result::Result<Expr, GuardError> {
+        self.binary(&[BinOp::Or], Self::and)
     }
-    fn and(&mut self) -> std::result::Result<Expr, String> {
-        self.binary(&["&&"], Self::cmp)
+    fn and(&mut self) -> std::result::Result<Expr, GuardError> {
+        self.binary(&[BinOp::And], Self::cmp)
     }
-    fn cmp(&mut self) -> std::result::Result<Expr, String> {
-        self.binary(&["<", "<=", ">", ">=", "==", "!="], Self::sum)
+    fn cmp(&mut self) -> std::result::Result<Expr, GuardError> {
+        self.binary(&[BinOp::Lt, BinOp::Le, BinOp::Gt, BinOp::Ge, BinOp::Eq, BinOp::Ne], Self::sum)
     }
-    fn sum(&mut self) -> std::result::Result<Expr, String> {
-        self.binary(&["+", "-"], Self::product)
+    fn sum(&mut self) -> std::result::Result<Expr, GuardError> {
+        self.binary(&[BinOp::Add, BinOp::Sub], Self::product)
     }
-    fn product(&mut self) -> std::result::Result<Expr, String> {
-        self.binary(&["*", "/"], Self::unary)
+    fn product(&mut self) -> std::result::Result<Expr, GuardError> {
+        self.binary(&[BinOp::Mul, BinOp::Div], Self::unary)
     }
-    fn unary(&mut self) -> std::result::Result<Expr, String> {
+    fn unary(&mut self) -> std::result::Result<Expr, GuardError> {
         match self.peek() {
             Some("!") => {
                 self.at += 1;
@@ -383,7 +437,7 @@ impl Parser<'_> {
                 self.at += 1;
                 let e = self.or()?;
                 if self.peek() != Some(")") {
-                    return Err("missing `)`".into());
+                    return Err(GuardError::MissingParen);
                 }
                 self.at += 1;
                 Ok(e)
@@ -400,10 +454,10 @@ impl Parser<'_> {
                         _ => Expr::Var(tok),
                     })
                 } else {
-                    Err(format!("unexpected `{tok}`"))
+                    Err(GuardError::Token(tok))
                 }
             }
-            None => Err("the expression ends too early".into()),
+            None => Err(GuardError::EndsEarly),
         }
     }
 }

@@ -13,5 +13,5 @@ pub mod kinematics;
 pub mod urdf;
 
 pub use automaton::{Automaton, AutomatonSpec, TransitionKind};
-pub use error::{ControlError, Result};
+pub use error::{ControlError, GuardError, Result};
 pub use kinematics::{Chain, DhLink, IkOptions, IkSolution, Joint, JointKind};

@@ -21,7 +21,7 @@ use crate::error::{ControlError, Result};
 use crate::kinematics::{Chain, Joint, JointKind};
 
 fn bad(s: impl Into<String>) -> ControlError {
-    ControlError::Description(s.into())
+    ControlError::Urdf(s.into())
 }
 
 fn floats<const N: usize>(s: Option<&str>, default: [Real; N], what: &str) -> Result<[Real; N]> {
@@ -53,7 +53,7 @@ struct UJoint {
 /// Parses a URDF document into the chain from its root to `tip` (or its only leaf).
 ///
 /// # Errors
-/// [`ControlError::Description`] for malformed XML, a missing attribute, an unknown joint
+/// [`ControlError::Urdf`] for malformed XML, a missing attribute, an unknown joint
 /// type, a branching tree without `tip`, a tip that is not a link, a cycle.
 pub fn chain_from_urdf(text: &str, tip: Option<&str>) -> Result<Chain> {
     let doc = roxmltree::Document::parse(text).map_err(|e| bad(format!("not valid XML: {e}")))?;

@@ -25,6 +25,7 @@ use binpick_core::{CameraIntrinsics, Ellipse, Point2, Point3, Pose, Real};
 use image::GrayImage;
 
 use crate::detect::Detection;
+use crate::error::VisionError;
 
 /// Which way a piston faces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,25 +77,26 @@ impl PistonModel {
     /// Checks that the sizes are positive and the belt is beyond the pistons.
     ///
     /// # Errors
-    /// A message naming the bad value.
-    pub fn validate(&self) -> Result<(), String> {
+    /// [`VisionError::InvalidOption`] naming the bad value.
+    pub fn validate(&self) -> Result<(), VisionError> {
         for (name, v) in [
-            ("focal length", self.focal_px),
-            ("belt distance", self.belt_distance),
+            ("focal_px", self.focal_px),
+            ("belt_distance", self.belt_distance),
             ("radius", self.radius),
             ("cavity_radius", self.cavity_radius),
             ("pin_hole_radius", self.pin_hole_radius),
             ("height", self.height),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v}: must be finite and > 0"));
+                return Err(VisionError::InvalidOption { name, value: v, reason: "must be finite and > 0" });
             }
         }
         if self.belt_distance <= self.height.max(2.0 * self.radius) {
-            return Err(format!(
-                "belt distance = {} m: the camera must be farther from the belt than the pistons are tall",
-                self.belt_distance
-            ));
+            return Err(VisionError::InvalidOption {
+                name: "belt_distance",
+                value: self.belt_distance,
+                reason: "the camera must be farther from the belt (m) than the pistons are tall",
+            });
         }
         Ok(())
     }
