@@ -250,6 +250,20 @@ pub struct CellConfig {
     /// `[web]`: the operator's view ([`crate::web`]); none when absent.
     #[serde(default)]
     pub web: Option<crate::web::WebConfig>,
+    /// `[locate]` (and `[locate.icp]`): the bin cell's search, [`binpick_locate::LocateOptions`];
+    /// its `max_parts` comes from `[plan]` and its seed from the capture's number.
+    #[serde(default)]
+    pub locate: binpick_locate::LocateOptions,
+    /// `[grasp]`: the bin cell's grasp planning, [`binpick_grasp::PlanOptions`].
+    #[serde(default)]
+    pub grasp: binpick_grasp::PlanOptions,
+    /// `[detect]` (and `[detect.edges]`, `[detect.curves]`): the piston cell's ellipse
+    /// detector, [`binpick_vision::DetectOptions`].
+    #[serde(default)]
+    pub detect: binpick_vision::DetectOptions,
+    /// `[push]`: how the piston cell chooses a push, [`binpick_grasp::piston::PushOptions`].
+    #[serde(default)]
+    pub push: binpick_grasp::piston::PushOptions,
 }
 
 impl CellConfig {
@@ -387,6 +401,22 @@ impl CellConfig {
         if let Some(w) = &self.web {
             w.check().map_err(|e| e.message())?;
         }
+        self.check_stages()
+    }
+
+    /// The stages' sections: their own checks, and the two fields the cell sets itself.
+    fn check_stages(&self) -> std::result::Result<(), String> {
+        let defaults = binpick_locate::LocateOptions::default();
+        if self.locate.max_parts != defaults.max_parts {
+            return Err("locate.max_parts: the cell takes it from plan.max_parts".into());
+        }
+        if self.locate.seed != defaults.seed {
+            return Err("locate.seed: the cell seeds each capture with its number".into());
+        }
+        self.locate.validate().map_err(|e| format!("locate: {e}"))?;
+        self.grasp.validate().map_err(|e| format!("grasp: {e}"))?;
+        self.detect.validate().map_err(|e| format!("detect: {e}"))?;
+        self.push.validate().map_err(|e| format!("push: {e}"))?;
         Ok(())
     }
 

@@ -210,7 +210,8 @@ fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
     Ok(LoadedPart { name: p.name.clone(), kind: LoadedKind::Bin(Box::new(BinPart { mesh, model, kgfs })) })
 }
 
-/// Locates `part` in the scan and plans the grasps of `gripper` (the `gripper`-th KGF list).
+/// Locates `part` in the scan with `locate_options` and plans the grasps of `gripper` (the
+/// `gripper`-th KGF list) with `plan_options`.
 ///
 /// # Errors
 /// [`CellError::Pipeline`] when the scan is unusable (no points, NaN) or a stage fails.
@@ -219,8 +220,8 @@ pub fn perceive(
     part: &BinPart,
     gripper_index: usize,
     gripper: &Gripper,
-    max_parts: usize,
-    seed: u64,
+    locate_options: &LocateOptions,
+    plan_options: &PlanOptions,
 ) -> Result<Perception> {
     let context = |stage: &str| format!("{}: {stage}", scan.name);
     let fail_locate =
@@ -237,8 +238,7 @@ pub fn perceive(
     .map_err(|e| fail_locate("scan", e))?;
     let scan_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
-    let found = locate(&part.model, &prepared, &LocateOptions { max_parts, seed, ..Default::default() })
-        .map_err(|e| fail_locate("locate", e))?;
+    let found = locate(&part.model, &prepared, locate_options).map_err(|e| fail_locate("locate", e))?;
     let locate_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
     let poses: Vec<Pose> = found.poses.iter().map(|l| l.pose).collect();
@@ -260,8 +260,7 @@ pub fn perceive(
     // The located parts' own models: space they fill is known, not unseen.
     gs.add_known(&part.mesh, &poses).map_err(|e| fail_grasp("grasp", e))?;
     let kgfs = &part.kgfs[gripper_index];
-    let grasps =
-        plan_grasps(&gs, gripper, &poses, kgfs, &PlanOptions::default()).map_err(|e| fail_grasp("grasp", e))?;
+    let grasps = plan_grasps(&gs, gripper, &poses, kgfs, plan_options).map_err(|e| fail_grasp("grasp", e))?;
     let plan_ms = t2.elapsed().as_secs_f64() * 1e3;
     // Parts in the order of their best feasible grasp, then the rest by score.
     let mut objects: Vec<Planned> = Vec::with_capacity(poses.len());

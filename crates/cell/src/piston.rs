@@ -72,6 +72,7 @@ pub fn perceive_pistons(
     camera: &CameraIntrinsics,
     t_belt_cam: &Pose,
     spec: &PistonSpec,
+    push: &PushOptions,
 ) -> Result<PistonPerception> {
     let t0 = Instant::now();
     let found = detector.detect(image).map_err(|e| CellError::Pipeline(format!("the belt image: {e}")))?;
@@ -89,11 +90,11 @@ pub fn perceive_pistons(
         classify_pistons(image, &found.ellipses, &PistonOptions { model: Some(model), ..Default::default() });
     let detect_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let o = PushOptions::default();
+    let o = push;
     let mut pistons = Vec::with_capacity(detections.len());
     for d in &detections {
         let Some(b) = on_belt(d, camera, t_belt_cam, spec.radius, spec.height, spec.pin_hole_height) else { continue };
-        let (action, no_plan) = plan_one(spec, &b, &o);
+        let (action, no_plan) = plan_one(spec, &b, o);
         let belt = (b.facing == Facing::Up || b.crown_angle.is_some()).then_some(BeltPiston {
             position: b.position,
             facing_up: b.facing == Facing::Up,

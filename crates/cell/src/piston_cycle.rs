@@ -13,7 +13,7 @@ use std::time::Instant;
 use binpick_control::automaton::{piston_cycle_task, PistonCycleSignals, Switch, PISTON_CYCLE_LAWS};
 use binpick_control::Automaton;
 use binpick_core::{Point3, Real, Vector3};
-use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction};
+use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PushOptions};
 use binpick_sim::push::tilt_from_upright;
 use binpick_vision::EllipseDetector;
 use image::RgbImage;
@@ -187,6 +187,7 @@ pub struct PushRecord {
 pub struct BeltStation<'a> {
     world: BeltWorld,
     detector: &'a mut EllipseDetector,
+    push: PushOptions,
     keep_overlay: bool,
     perceived: Option<PistonPerception>,
     /// What the cell believes is on the belt (by index into the last perception's pistons).
@@ -204,11 +205,13 @@ pub struct BeltStation<'a> {
 }
 
 impl<'a> BeltStation<'a> {
-    /// A station on `world` with `detector`; `keep_overlay` keeps the first image's plans drawn.
-    pub fn new(world: BeltWorld, detector: &'a mut EllipseDetector, keep_overlay: bool) -> Self {
+    /// A station on `world` with `detector`, choosing pushes with `push`; `keep_overlay` keeps
+    /// the first image's plans drawn.
+    pub fn new(world: BeltWorld, detector: &'a mut EllipseDetector, push: PushOptions, keep_overlay: bool) -> Self {
         Self {
             world,
             detector,
+            push,
             keep_overlay,
             perceived: None,
             present: Vec::new(),
@@ -239,7 +242,7 @@ impl PistonStation for BeltStation<'_> {
     async fn perceive(&mut self, round: usize) -> Result<Perceived> {
         let image = self.world.capture()?;
         let (camera, t_belt_cam) = (self.world.camera(), self.world.t_belt_cam());
-        let p = perceive_pistons(&image, self.detector, &camera, &t_belt_cam, self.world.spec())?;
+        let p = perceive_pistons(&image, self.detector, &camera, &t_belt_cam, self.world.spec(), &self.push)?;
         self.detect_ms.push(p.detect_s * 1e3);
         self.plan_ms.push(p.plan_s * 1e3);
         if round == 1 && self.keep_overlay {

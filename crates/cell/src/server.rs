@@ -29,7 +29,7 @@ use crate::piston::{perceive_pistons, piston_records, BeltWorld, PistonPerceptio
 use crate::protocol::{error_frame, FrameReader, JsonRequest, JsonResponse, MessageType, Reply, Request, Status};
 use crate::source::{sim_world, BeltImage, FolderSource, Source};
 use crate::state::{CellState, ObjectRecord, Refusal};
-use binpick_vision::{DetectOptions, EllipseDetector};
+use binpick_vision::EllipseDetector;
 
 /// The longest JSON line accepted, bytes.
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
@@ -118,6 +118,10 @@ pub struct Cell {
     source: Source,
     t_base_cam: Pose,
     plan: PlanConfig,
+    /// `[locate]`, `[grasp]` and `[push]` of cell.toml.
+    locate: binpick_locate::LocateOptions,
+    grasp: binpick_grasp::PlanOptions,
+    push: binpick_grasp::piston::PushOptions,
     state: Mutex<CellState>,
     capture_lock: tokio::sync::Mutex<()>,
     looks: AtomicU64,
@@ -165,6 +169,9 @@ impl Cell {
             source,
             t_base_cam: config.t_base_cam()?,
             plan: config.plan.clone(),
+            locate: config.locate,
+            grasp: config.grasp,
+            push: config.push,
             state: Mutex::new(state),
             capture_lock: tokio::sync::Mutex::new(()),
             looks: AtomicU64::new(0),
@@ -172,7 +179,7 @@ impl Cell {
             observer: Mutex::new(Observer(None)),
             hub: Mutex::new(None),
             detector: Mutex::new(
-                EllipseDetector::new(DetectOptions::default())
+                EllipseDetector::new(config.detect)
                     .map_err(|e| CellError::config(format!("the ellipse detector: {e}")))?,
             ),
             request_timeout: Duration::from_secs_f64(config.server.request_timeout_s),
@@ -286,7 +293,8 @@ impl Cell {
             match &cell.parts[p].kind {
                 LoadedKind::Bin(part) => {
                     let scan = cell.source.capture()?;
-                    let perception = perceive(&scan, part, g, &cell.grippers[g].gripper, cell.plan.max_parts, seed)?;
+                    let locate = binpick_locate::LocateOptions { max_parts: cell.plan.max_parts, seed, ..cell.locate };
+                    let perception = perceive(&scan, part, g, &cell.grippers[g].gripper, &locate, &cell.grasp)?;
                     Ok(CaptureView::Bin { scan, perception })
                 }
                 LoadedKind::Piston(spec) => {
@@ -296,7 +304,7 @@ impl Cell {
                         .lock()
                         .map_err(|_| CellError::Pipeline("the ellipse detector's lock was poisoned".into()))?;
                     let perception =
-                        perceive_pistons(&look.image, &mut detector, &look.camera, &look.t_belt_cam, spec)?;
+                        perceive_pistons(&look.image, &mut detector, &look.camera, &look.t_belt_cam, spec, &cell.push)?;
                     Ok(CaptureView::Belt { look, perception })
                 }
             }

@@ -138,3 +138,48 @@ fn a_pcd_cloud_in_the_folder_is_the_scan_its_camera_saw() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+#[test]
+fn stage_sections_of_cell_toml_set_the_stages_options_and_are_checked() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/cell.toml");
+    let sample = std::fs::read_to_string(&path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let write = |extra: &str| {
+        let p = dir.path().join("cell.toml");
+        std::fs::write(&p, format!("{sample}\n{extra}\n")).unwrap();
+        for f in ["gear.grasps.toml", "gripper.toml"] {
+            std::fs::copy(path.with_file_name(f), dir.path().join(f)).unwrap();
+        }
+        binpick_cell::config::CellConfig::read(&p)
+    };
+    // Absent sections keep the libraries' defaults.
+    let plain = write("").unwrap();
+    assert_eq!(plain.locate, binpick_locate::LocateOptions::default());
+    assert_eq!(plain.detect, binpick_vision::DetectOptions::default());
+    // Set fields change, the others keep their defaults, nested sections included.
+    let c = write(
+        "[locate]\nmode = \"tripole\"\nrounds = 3\n[locate.icp]\niterations = 9\n[grasp]\npixel = 0.001\n\
+         [detect]\nmin_axis = 3.0\n[detect.edges]\nhigh_sigmas = 5.0\n[push]\nlift = 0.2\n",
+    )
+    .unwrap();
+    assert_eq!(c.locate.mode, binpick_locate::SearchMode::Tripole);
+    assert_eq!((c.locate.rounds, c.locate.icp.iterations), (3, 9));
+    assert_eq!(c.locate.dipoles, binpick_locate::LocateOptions::default().dipoles);
+    assert_eq!(c.grasp.pixel, 0.001);
+    assert_eq!((c.detect.min_axis, c.detect.edges.high_sigmas), (3.0, 5.0));
+    assert_eq!(c.detect.max_residual, binpick_vision::DetectOptions::default().max_residual);
+    assert_eq!(c.push.lift, 0.2);
+    // A typo, a value out of range, and the two fields the cell sets itself are refused by name.
+    for (extra, names) in [
+        ("[locate]\nround = 3\n", "round"),
+        ("[locate]\nmin_quality = 1.5\n", "min_quality"),
+        ("[locate]\nmax_parts = 3\n", "plan.max_parts"),
+        ("[locate]\nseed = 3\n", "locate.seed"),
+        ("[grasp]\npixel = 0.5\n", "pixel"),
+        ("[detect]\nbeta = 2.0\n", "beta"),
+        ("[push]\nlift = -1.0\n", "lift"),
+    ] {
+        let e = write(extra).unwrap_err().message();
+        assert!(e.contains(names), "{extra}: {e}");
+    }
+}

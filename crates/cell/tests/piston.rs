@@ -119,3 +119,28 @@ async fn a_piston_cell_reads_belt_images_from_a_folder() {
     assert!((pose[2][3] - o.camera_height).abs() < 1e-6, "{pose:?}");
     let _ = tx.send(());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_piston_cells_detector_takes_its_options_from_the_configuration() {
+    let dir = tempfile::tempdir().unwrap();
+    for (min_axis, expect_found) in [(6.0, true), (400.0, false)] {
+        let world = BeltWorld::new(&PistonSpec::default(), 6, 3, 1004).unwrap();
+        let t_base_cam = sim_t_world_base().inverse() * world.t_belt_cam();
+        let mut config =
+            write_piston_demo_config(dir.path(), binpick_core::pose_to_rows(&t_base_cam), 6, 3, 1004).unwrap();
+        // `[detect] min_axis`: no rim of these pistons is 400 px across.
+        config.detect.min_axis = min_axis;
+        config.detect.small_axis = min_axis;
+        let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::new(Mutex::new(world))))).unwrap());
+        let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
+        let addr = server.local_addr().unwrap().to_string();
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        tokio::spawn(server.run(async {
+            let _ = rx.await;
+        }));
+        let mut c = Client::connect(&addr, Encoding::Json).await.unwrap();
+        let Reply::Captured { found, .. } = c.call(Request::Capture).await.unwrap() else { panic!() };
+        assert_eq!(found, if expect_found { 6 } else { 0 }, "min_axis {min_axis}");
+        let _ = tx.send(());
+    }
+}

@@ -141,7 +141,6 @@ fn targets(a: &BenchBopArgs, dataset: &Path) -> anyhow::Result<Vec<Target>> {
 
 /// Runs `binpick bench bop`.
 pub fn run(a: &BenchBopArgs) -> anyhow::Result<()> {
-    crate::locate::set_threads(a.threads)?;
     if !a.split.is_dir() {
         return Err(bad_input(anyhow::anyhow!(
             "{}: no such folder (give a split such as DATASET/test)",

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use binpick_vision::DetectOptions;
 use clap::{Parser, Subcommand};
 
 /// binpick: vision-guided robotic picking — find parts in images and depth scans, plan
@@ -9,6 +10,9 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "binpick", version, about, long_about = None, propagate_version = true)]
 pub struct Args {
+    /// Worker threads of every parallel stage (default: all cores).
+    #[arg(long, value_name = "N", global = true)]
+    pub threads: Option<usize>,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
@@ -291,7 +295,7 @@ pub struct GraspArgs {
     #[arg(long, default_value_t = 1.0, value_name = "METRES", requires = "part")]
     pub mesh_unit: f64,
     /// Pixel size of the through-the-gripper images, metres.
-    #[arg(long, default_value_t = 0.002, value_name = "METRES")]
+    #[arg(long, default_value_t = binpick_grasp::PlanOptions::default().pixel, value_name = "METRES")]
     pub pixel: f64,
     /// Print the grasps as JSON: {"grasps": [{"part", "kgf", "pose", "opening", "penalty", ...}]}.
     #[arg(long)]
@@ -401,7 +405,7 @@ pub struct LocateArgs {
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,
     /// Most parts to return.
-    #[arg(long, default_value_t = 50, value_name = "N")]
+    #[arg(long, default_value_t = binpick_locate::LocateOptions::default().max_parts, value_name = "N")]
     pub max: usize,
     /// Search mode.
     #[arg(long, value_enum, default_value_t = LocateMode::Auto)]
@@ -409,9 +413,6 @@ pub struct LocateArgs {
     /// Seed of the random search.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
-    pub threads: Option<usize>,
     /// Print the poses as JSON: {"poses": [{"pose": 4x4 T_cam_part, "score", "inliers"}]}.
     #[arg(long)]
     pub json: bool,
@@ -603,9 +604,6 @@ pub struct BenchBopArgs {
     /// Seed of the random search.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
-    pub threads: Option<usize>,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -638,20 +636,20 @@ pub struct DetectEllipsesArgs {
     /// report the run with the median total time (1 to 1000).
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub repeat: usize,
-    /// Fraction of the perimeter that edge pixels must support (default 0.6).
-    #[arg(long, value_name = "FRACTION")]
-    pub min_support: Option<f64>,
-    /// Largest RMS distance of an ellipse's edge pixels, pixels (default 1.5).
-    #[arg(long, value_name = "PX")]
-    pub max_residual: Option<f64>,
+    /// Fraction of the perimeter that edge pixels must support.
+    #[arg(long, value_name = "FRACTION", default_value_t = DetectOptions::default().min_support)]
+    pub min_support: f64,
+    /// Largest RMS distance of an ellipse's edge pixels, pixels.
+    #[arg(long, value_name = "PX", default_value_t = DetectOptions::default().max_residual)]
+    pub max_residual: f64,
     /// Keep only ellipses whose contrast runs one way along this share of their support
-    /// (0.9-0.95 for parts on a plain background; default 0, off).
-    #[arg(long, value_name = "FRACTION")]
-    pub min_polarity: Option<f64>,
-    /// Smallest semi-minor axis of an ellipse, pixels (default 6; down to 3 for small dots and
-    /// holes, which must then pass stricter tests: support 0.9, one contrast all round).
-    #[arg(long, value_name = "PX")]
-    pub min_axis: Option<f64>,
+    /// (0.9-0.95 for parts on a plain background; 0: off).
+    #[arg(long, value_name = "FRACTION", default_value_t = DetectOptions::default().min_polarity)]
+    pub min_polarity: f64,
+    /// Smallest semi-minor axis of an ellipse, pixels (down to 3 for small dots and holes,
+    /// which must then pass stricter tests: support 0.9, one contrast all round).
+    #[arg(long, value_name = "PX", default_value_t = DetectOptions::default().min_axis)]
+    pub min_axis: f64,
 }
 
 /// Arguments of `binpick detect pistons`.
@@ -674,9 +672,9 @@ pub struct DetectPistonsArgs {
     /// Write the image with each piston's ellipse drawn and numbered.
     #[arg(long, value_name = "OUT.png")]
     pub overlay: Option<PathBuf>,
-    /// Fraction of the perimeter that edge pixels must support (default 0.6).
-    #[arg(long, value_name = "FRACTION")]
-    pub min_support: Option<f64>,
+    /// Fraction of the perimeter that edge pixels must support.
+    #[arg(long, value_name = "FRACTION", default_value_t = DetectOptions::default().min_support)]
+    pub min_support: f64,
 }
 
 /// The `binpick sim` subcommands.

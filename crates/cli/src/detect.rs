@@ -16,27 +16,8 @@ use serde::Serialize;
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
 use crate::{bad_input, emit};
 
-fn options(
-    min_support: Option<f64>,
-    max_residual: Option<f64>,
-    min_polarity: Option<f64>,
-    min_axis: Option<f64>,
-) -> DetectOptions {
-    let mut o = DetectOptions::default();
-    if let Some(v) = min_axis {
-        o.min_axis = v;
-    }
-
-    if let Some(v) = min_polarity {
-        o.min_polarity = v;
-    }
-    if let Some(v) = min_support {
-        o.min_support = v;
-    }
-    if let Some(v) = max_residual {
-        o.max_residual = v;
-    }
-    o
+fn options(min_support: f64, max_residual: f64, min_polarity: f64, min_axis: f64) -> DetectOptions {
+    DetectOptions { min_support, max_residual, min_polarity, min_axis, ..DetectOptions::default() }
 }
 
 fn user_error(e: VisionError) -> anyhow::Error {
@@ -172,7 +153,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
         }
         (None, None) => None,
     };
-    let found = detect(&image, &options(a.min_support, None, None, None), 1)?;
+    let found = detect(&image, &DetectOptions { min_support: a.min_support, ..DetectOptions::default() }, 1)?;
     let pistons = classify_pistons(&image, &found.ellipses, &PistonOptions { model, ..Default::default() });
     if let Some(out) = &a.overlay {
         let ellipses: Vec<Ellipse> = pistons.iter().map(|p| p.ellipse).collect();

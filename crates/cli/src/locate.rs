@@ -181,7 +181,7 @@ pub(crate) fn read_depth_scan(
     Ok(depth)
 }
 
-/// Sets the worker threads of the search (`--threads`; default: all cores).
+/// Sets the worker threads of every parallel stage (`--threads`; default: all cores).
 pub(crate) fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(n) = threads {
         if !(1..=256).contains(&n) {
@@ -195,7 +195,6 @@ pub(crate) fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
 
 /// `binpick locate`.
 pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
-    set_threads(a.threads)?;
     let inp = inputs(a)?;
     let t0 = Instant::now();
     let model = load_model(&inp.model, inp.mesh_unit)?;

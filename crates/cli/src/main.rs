@@ -48,6 +48,7 @@ pub fn bad_input<E: Into<anyhow::Error>>(e: E) -> anyhow::Error {
 }
 
 fn run(args: cli::Args) -> anyhow::Result<()> {
+    locate::set_threads(args.threads)?;
     match args.command {
         cli::Command::Info(a) => info::run(&a),
         cli::Command::Sim(cli::SimCommand::Bin(a)) => sim::run_bin(&a),

@@ -22,7 +22,7 @@ use anyhow::Context;
 use binpick_cell::piston::{belt_camera_above, draw_plans, perceive_pistons, BeltWorld, MAX_ROUNDS};
 use binpick_cell::piston_cycle::{drive_piston_cycle, BeltStation, PushRecord};
 use binpick_core::{Point3, Real};
-use binpick_grasp::piston::{PistonAction, PistonSpec};
+use binpick_grasp::piston::{PistonAction, PistonSpec, PushOptions};
 use binpick_sim::push::tilt_from_upright;
 use binpick_vision::{DetectOptions, EllipseDetector};
 use serde::Serialize;
@@ -56,7 +56,8 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     }
     let t_belt_cam = belt_camera_above(a.belt_distance);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
-    let p = perceive_pistons(&image, &mut detector, &camera, &t_belt_cam, &spec).map_err(bad_input)?;
+    let p = perceive_pistons(&image, &mut detector, &camera, &t_belt_cam, &spec, &PushOptions::default())
+        .map_err(bad_input)?;
     if let Some(out) = &a.overlay {
         binpick_io::image::write_rgb8(out, &draw_plans(&image, &p, &camera, &t_belt_cam))
             .with_context(|| format!("writing the overlay {}", out.display()))?;
@@ -156,7 +157,7 @@ fn run_scene(
     runtime: &tokio::runtime::Runtime,
 ) -> anyhow::Result<(SceneReport, Option<image::RgbImage>)> {
     let world = BeltWorld::new(spec, a.pistons as usize, a.facing_forward as usize, seed).map_err(bad_input)?;
-    let mut station = BeltStation::new(world, detector, a.report.is_some());
+    let mut station = BeltStation::new(world, detector, PushOptions::default(), a.report.is_some());
     let run = runtime.block_on(drive_piston_cycle(&mut station, MAX_ROUNDS)).map_err(anyhow::Error::new)?;
     let left = station
         .world()

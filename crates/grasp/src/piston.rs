@@ -200,11 +200,12 @@ pub struct ForceWindow {
     pub worst_angle: Real,
 }
 
-/// How a push is chosen.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How a push is chosen (the cell's `[push]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PushOptions {
-    /// Height of the pin tips above the belt; `None`: the middle of the open end's rim
-    /// annulus at its top, `2R − (R − r_c)/2`.
+    /// Height of the pin tips above the belt, metres; `None` (default): the middle of the open
+    /// end's rim annulus at its top, `2R − (R − r_c)/2`.
     pub push_height: Option<Real>,
     /// Relative uncertainty of the mass (default 0.1).
     pub mass_uncertainty: Real,
@@ -219,6 +220,34 @@ pub struct PushOptions {
 impl Default for PushOptions {
     fn default() -> Self {
         Self { push_height: None, mass_uncertainty: 0.1, friction_uncertainty: 0.2, clearance: 0.05, lift: 0.1 }
+    }
+}
+
+impl PushOptions {
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidParameter`] naming the bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, value, reason| Err(GraspError::InvalidParameter { name, value, reason });
+        for (name, v) in
+            [("mass_uncertainty", self.mass_uncertainty), ("friction_uncertainty", self.friction_uncertainty)]
+        {
+            if !(v.is_finite() && (0.0..0.9).contains(&v)) {
+                return bad(name, v, "must be in [0, 0.9)");
+            }
+        }
+        for (name, v) in [("clearance", self.clearance), ("lift", self.lift)] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return bad(name, v, "must be in [0, 1] m");
+            }
+        }
+        if let Some(h) = self.push_height {
+            if !(h.is_finite() && h > 0.0 && h < 1.0) {
+                return bad("push_height", h, "must be in (0, 1) m");
+            }
+        }
+        Ok(())
     }
 }
 
@@ -648,6 +677,7 @@ impl PistonSpec {
     /// As [`PistonSpec::plan_push`] and [`PistonSpec::plan_stretch`]; a lying piston without an
     /// axis direction.
     pub fn plan(&self, p: &BeltPiston, o: &PushOptions) -> Result<PistonAction> {
+        o.validate()?;
         if p.facing_up {
             return Ok(PistonAction::StretchGrasp { grasp: self.plan_stretch(p.position, 0.0, o)? });
         }

@@ -37,16 +37,34 @@ use rayon::prelude::*;
 use crate::error::{GraspError, Result};
 use crate::gripper::{Dof, Gripper, Kgf};
 
-/// Planning settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Planning settings (the cell's `[grasp]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlanOptions {
-    /// Pixel size of the through-the-gripper images, metres.
+    /// Pixel size of the through-the-gripper images, metres (default 0.002).
     pub pixel: Real,
 }
 
 impl Default for PlanOptions {
     fn default() -> Self {
         Self { pixel: 0.002 }
+    }
+}
+
+impl PlanOptions {
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidParameter`] naming the bad one.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.pixel.is_finite() && (1e-4..=0.02).contains(&self.pixel)) {
+            return Err(GraspError::InvalidParameter {
+                name: "pixel",
+                value: self.pixel,
+                reason: "must be in [0.1 mm, 2 cm]",
+            });
+        }
+        Ok(())
     }
 }
 
@@ -708,13 +726,7 @@ pub fn plan_grasps(
     kgfs: &[Kgf],
     o: &PlanOptions,
 ) -> Result<Vec<Grasp>> {
-    if !(o.pixel.is_finite() && (1e-4..=0.02).contains(&o.pixel)) {
-        return Err(GraspError::InvalidParameter {
-            name: "pixel",
-            value: o.pixel,
-            reason: "must be in [0.1 mm, 2 cm]",
-        });
-    }
+    o.validate()?;
     let jobs: Vec<(usize, usize)> = (0..parts.len()).flat_map(|p| (0..kgfs.len()).map(move |k| (p, k))).collect();
     let mut out: Vec<Grasp> =
         jobs.par_iter().map(|&(p, k)| plan_kgf(scene, gripper, &parts[p], &kgfs[k], (p, k), o)).collect();

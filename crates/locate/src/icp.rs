@@ -16,23 +16,24 @@ type Vector6 = binpick_core::nalgebra::Vector6<Real>;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 /// ICP settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct IcpOptions {
-    /// Most iterations.
+    /// Most iterations (default 25).
     pub iterations: usize,
-    /// Trim distance of the first iteration, in sample spacings.
+    /// Trim distance of the first iteration, in sample spacings (default 2).
     pub start_distance: Real,
-    /// Trim distance from mid-way on, in sample spacings.
+    /// Trim distance from mid-way on, in sample spacings (default 0.8).
     pub end_distance: Real,
-    /// Huber threshold, in sample spacings.
+    /// Huber threshold, in sample spacings (default 0.15).
     pub huber: Real,
-    /// Smallest cosine between a model normal and its scan point's normal.
+    /// Smallest cosine between a model normal and its scan point's normal (default 0.7).
     pub min_normal_cos: Real,
     /// Weight of the point-to-point term beside the point-to-plane one: on a part seen mostly
     /// as planes facing the sensor (a flat gear's top face), only the outline holds the pose
-    /// in the plane, and only point-to-point pairs feel the outline.
+    /// in the plane, and only point-to-point pairs feel the outline (default 0).
     pub point_weight: Real,
-    /// Levenberg damping, relative to the number of pairs.
+    /// Levenberg damping, relative to the number of pairs (default 0.01).
     pub damping: Real,
 }
 

@@ -58,8 +58,9 @@ use crate::occupancy::Occupancy;
 use crate::scan::Scan;
 use crate::voxel::{cell_key, CellMap};
 
-/// Which features RANSAM samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Which features RANSAM samples (`"dipole"` or `"tripole"` in a configuration file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum SearchMode {
     /// Oriented point pairs on the whole surface (section II.A).
     #[default]
@@ -70,40 +71,45 @@ pub enum SearchMode {
     Tripole,
 }
 
-/// Search settings; the defaults suit parts of 2–20 cm in bins of a few hundred.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Search settings; the defaults suit parts of 2–20 cm in bins of a few hundred. A
+/// configuration file (the cell's `[locate]`) may set any of them; the rest keep their
+/// defaults.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct LocateOptions {
-    /// Features to sample.
+    /// Features to sample (default dipoles).
     pub mode: SearchMode,
-    /// Most parts to return.
+    /// Most parts to return (default 50).
     pub max_parts: usize,
-    /// Scan dipoles sampled per round.
+    /// Scan dipoles sampled per round (default 10,000).
     pub dipoles: usize,
-    /// Model dipoles tried per collision.
+    /// Model dipoles tried per collision (default 3).
     pub per_cell: usize,
-    /// Most rounds.
+    /// Most rounds (default 8).
     pub rounds: usize,
-    /// Contact cell edge, in sample spacings.
+    /// Contact cell edge, in sample spacings (default 0.7).
     pub contact: Real,
-    /// Least number of model points in contact, as a fraction of the model's samples.
+    /// Least number of model points in contact, as a fraction of the model's samples
+    /// (default 0.05).
     pub min_inliers: Real,
-    /// Least fraction of the visible model points in contact.
+    /// Least fraction of the visible model points in contact (default 0.4).
     pub min_quality: Real,
-    /// Most fraction of the visible model points in front of the measured surface.
+    /// Most fraction of the visible model points in front of the measured surface (default
+    /// 0.12).
     pub max_violation: Real,
-    /// ICP settings.
+    /// ICP settings (`[locate.icp]`).
     pub icp: IcpOptions,
-    /// Candidates at one place (other orientations) that are refined and compete.
+    /// Candidates at one place (other orientations) that are refined and compete (default 2).
     pub cluster: usize,
     /// A round ends after this many refined places in a row were rejected (the rest rank
-    /// lower still): bounds the time on scans with much clutter.
+    /// lower still): bounds the time on scans with much clutter (default 40).
     pub max_misses: usize,
-    /// Reach of the edge alignment along the image plane, in sample spacings.
+    /// Reach of the edge alignment along the image plane, in sample spacings (default 3).
     pub edge_reach: Real,
-    /// Reach of the edge alignment about the line of sight, radians.
+    /// Reach of the edge alignment about the line of sight, radians (default 0.25).
     pub edge_angle: Real,
     /// Least fraction of the visible crease samples within 1.5 px of a depth edge (organised
-    /// scans; the paper's edge check).
+    /// scans; the paper's edge check; default 0.3).
     pub min_edge_support: Real,
     /// Poses whose confidence is within this share of the best left tie, and are ordered by
     /// place ([`LocateOptions::rank_level`]) rather than by confidence (the picking order; 0
@@ -113,9 +119,11 @@ pub struct LocateOptions {
     /// of the nearest one's depth are level, and the one nearest the optical axis of them
     /// comes first. Default [`RANK_LEVEL`].
     pub rank_level: Real,
-    /// Seed.
+    /// Seed (default 0).
     pub seed: u64,
-    /// Stop starting new rounds after this long (breaks determinism; `None` by default).
+    /// Stop starting new rounds after this long (breaks determinism; `None` by default; not
+    /// read from configuration files).
+    #[serde(skip)]
     pub time_budget: Option<Duration>,
 }
 

@@ -19,8 +19,9 @@
 use binpick_core::{Point2, Real};
 use image::GrayImage;
 
-/// Options of [`neat_curves`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Options of [`neat_curves`] (the cell's `[detect.curves]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CurveOptions {
     /// Pixels behind and ahead used to measure a curve's direction (default 5).
     pub window: usize,

@@ -56,12 +56,14 @@ use crate::edges::{edge_map_into, EdgeBuffers, EdgeOptions, Gradients};
 use crate::error::VisionError;
 use crate::fit::{fit_conic_direct, fit_ellipse_direct, rms_residual};
 
-/// Options of [`detect_ellipses`]; the defaults suit 8-bit camera images of 0.3–5 Mpx.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Options of [`detect_ellipses`]; the defaults suit 8-bit camera images of 0.3–5 Mpx. A
+/// configuration file (the cell's `[detect]`) may set any of them.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct DetectOptions {
-    /// The edge map (stage 1).
+    /// The edge map (stage 1; `[detect.edges]`).
     pub edges: EdgeOptions,
-    /// Neat curves (stages 2–3).
+    /// Neat curves (stages 2–3; `[detect.curves]`).
     pub curves: CurveOptions,
     /// Smallest semi-minor axis of an ellipse, pixels (default 6: below that, chance
     /// alignments of texture edges — the relief of a coin, a scratch — fit ellipses as well as

@@ -16,11 +16,12 @@ use image::GrayImage;
 
 use crate::error::VisionError;
 
-/// Options of [`edge_map`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Options of [`edge_map`] (the cell's `[detect.edges]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct EdgeOptions {
     /// Hysteresis thresholds `(low, high)` in Sobel gradient units; `None` chooses them from
-    /// the image's noise (module docs).
+    /// the image's noise (module docs; default `None`).
     pub thresholds: Option<(f32, f32)>,
     /// The high threshold's multiple of the noise scale (default 4.5).
     pub high_sigmas: f32,
