@@ -79,11 +79,7 @@ pub fn perceive_pistons(
     let model = PistonModel {
         focal_px: (camera.fx + camera.fy) / 2.0,
         belt_distance: t_belt_cam.translation.z,
-        radius: spec.radius,
-        cavity_radius: spec.cavity_radius,
-        pin_hole_radius: spec.pin_hole_radius,
-        height: spec.height,
-        pin_hole_height: spec.pin_hole_height,
+        piston: spec.shape,
     };
     model.validate().map_err(|e| CellError::Pipeline(format!("the camera over the belt: {e}")))?;
     let detections: Vec<PistonDetection> =
@@ -93,7 +89,7 @@ pub fn perceive_pistons(
     let o = push;
     let mut pistons = Vec::with_capacity(detections.len());
     for d in &detections {
-        let Some(b) = on_belt(d, camera, t_belt_cam, spec.radius, spec.height, spec.pin_hole_height) else { continue };
+        let Some(b) = on_belt(d, camera, t_belt_cam, &spec.shape) else { continue };
         let (action, no_plan) = plan_one(spec, &b, o);
         let belt = (b.facing == Facing::Up || b.crown_angle.is_some()).then_some(BeltPiston {
             position: b.position,
@@ -190,7 +186,7 @@ pub fn stretch_grasp_hits(spec: &PistonSpec, at: [Real; 3], force: Real, poses: 
         // The open end's centre, on top.
         let top = p * Point3::origin();
         let off = (top.x - at[0]).hypot(top.y - at[1]);
-        (off + pins <= spec.cavity_radius - 0.0005 && force <= spec.gripper.max_force).then_some(i)
+        (off + pins <= spec.shape.cavity_radius - 0.0005 && force <= spec.gripper.max_force).then_some(i)
     })
 }
 

@@ -296,7 +296,7 @@ impl PistonStation for BeltStation<'_> {
             self.world.push(Point3::new(s[0], s[1], s[2]), Vector3::from(push.direction), push.force, push.stroke)?;
         let after = self.world.poses();
         // The pushed piston: the one whose footprint was nearest the plan's.
-        let pushed = nearest(&before, position, self.world.spec().height);
+        let pushed = nearest(&before, position, self.world.spec().shape.height);
         let tilt = pushed.and_then(|j| after[j]).map(|p| tilt_from_upright(&p));
         self.pushes.push(PushRecord {
             round,

@@ -7,7 +7,6 @@ use std::path::Path;
 use anyhow::Context;
 use binpick_core::{Ellipse, Real};
 use binpick_io::json::EllipseJson;
-use binpick_sim::shapes::PistonParams;
 use binpick_vision::pistons::{classify_pistons, PistonDetection, PistonModel, PistonOptions};
 use binpick_vision::{DetectOptions, Detections, EllipseDetector, VisionError};
 use image::{GrayImage, Rgb, RgbImage};
@@ -129,19 +128,13 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
     let model = match (&a.camera, &a.piston) {
         (Some(cam), piston) => {
             let camera = binpick_io::json::read_camera(cam).map_err(bad_input)?.intrinsics;
-            let p: PistonParams = match piston {
-                Some(path) => binpick_io::config::read_toml(path).map_err(bad_input)?,
-                None => PistonParams::default(),
-            };
-            p.validate().map_err(bad_input)?;
+            // The same piston.toml as `piston plan` and `sim piston-cycle` read (its mass,
+            // friction and gripper are not needed here).
+            let spec = crate::piston::read_spec(piston.as_deref())?;
             let model = PistonModel {
                 focal_px: (camera.fx + camera.fy) / 2.0,
                 belt_distance: a.belt_distance,
-                radius: p.radius,
-                cavity_radius: p.cavity_radius,
-                pin_hole_radius: p.pin_hole_radius,
-                height: p.height,
-                pin_hole_height: p.pin_hole_height,
+                piston: spec.shape,
             };
             model.validate().map_err(|e| bad_input(anyhow::anyhow!("--belt-distance: {e}")))?;
             Some(model)

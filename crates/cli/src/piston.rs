@@ -31,7 +31,7 @@ use crate::cli::{PistonPlanArgs, SimPistonCycleArgs};
 use crate::{bad_input, emit};
 
 /// Reads `piston.toml` (or binpick's defaults) and checks it.
-fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
+pub(crate) fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
     let spec: PistonSpec = match path {
         Some(p) => binpick_io::config::read_toml(p).map_err(bad_input)?,
         None => PistonSpec::default(),
@@ -48,7 +48,7 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
     let camera = binpick_io::json::read_camera(&a.camera).map_err(bad_input)?.intrinsics;
     let spec = read_spec(a.piston.as_deref())?;
-    if !(a.belt_distance.is_finite() && a.belt_distance > 2.0 * spec.radius.max(spec.height / 2.0)) {
+    if !(a.belt_distance.is_finite() && a.belt_distance > 2.0 * spec.shape.radius.max(spec.shape.height / 2.0)) {
         return Err(bad_input(anyhow::anyhow!(
             "--belt-distance {}: must be finite and farther than the pistons are tall",
             a.belt_distance
@@ -166,7 +166,7 @@ fn run_scene(
         .flatten()
         .map(|p| {
             let t = tilt_from_upright(&p).to_degrees();
-            let c = p * Point3::new(0.0, 0.0, spec.height / 2.0);
+            let c = p * Point3::new(0.0, 0.0, spec.shape.height / 2.0);
             format!("at ({:.0}, {:.0}) mm, {t:.0}° from standing", c.x * 1e3, c.y * 1e3)
         })
         .collect();

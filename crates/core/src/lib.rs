@@ -25,6 +25,7 @@ pub mod error;
 pub mod homography;
 pub mod math;
 pub mod mesh;
+pub mod piston;
 pub mod rigid;
 
 pub use bvh::MeshBvh;
@@ -36,4 +37,5 @@ pub use error::CoreError;
 pub use homography::Homography;
 pub use math::*;
 pub use mesh::Mesh;
+pub use piston::PistonShape;
 pub use rigid::{rigid_fit, RigidFit};

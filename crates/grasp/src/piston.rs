@@ -62,7 +62,7 @@
 //! window by the mass and friction uncertainties), stop over where the standing piston's
 //! axis will be — then the same stretch grasp there.
 
-use binpick_core::{Point3, Real, Vector3};
+use binpick_core::{PistonShape, Point3, Real, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GraspError, Result};
@@ -70,33 +70,20 @@ use crate::error::{GraspError, Result};
 /// Standard gravity, m/s².
 pub const GRAVITY: Real = 9.81;
 
-/// A piston and the two-pin gripper that handles it (`piston.toml`).
+/// A piston and the two-pin gripper that handles it (`piston.toml`: the shape's sizes at the
+/// top level, `mass`, `friction`, `[gripper]`; an unknown field is refused by name, and the
+/// simulator's `segments` is accepted).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "PistonFile")]
 pub struct PistonSpec {
-    /// Outer radius of the skirt, metres.
-    pub radius: Real,
-    /// Overall height (open end to crown).
-    pub height: Real,
-    /// Length of the crown band at the closed end.
-    pub crown_height: Real,
-    /// How much narrower the crown band is than the skirt.
-    pub crown_step: Real,
-    /// Radius of the inner cavity.
-    pub cavity_radius: Real,
-    /// Depth of the cavity from the open end.
-    pub cavity_depth: Real,
-    /// Radius of the pin hole (its axis is the piston frame's x).
-    pub pin_hole_radius: Real,
-    /// Height of the pin-hole axis above the open end.
-    pub pin_hole_height: Real,
-    /// Mass, kilograms.
-    #[serde(default = "default_mass")]
+    /// The piston's sizes (the file's top-level `radius`, `height`, ...).
+    #[serde(flatten)]
+    pub shape: PistonShape,
+    /// Mass, kilograms (default 0.45).
     pub mass: Real,
-    /// Coulomb friction between the piston and the belt.
-    #[serde(default = "default_friction")]
+    /// Coulomb friction between the piston and the belt (default 0.6).
     pub friction: Real,
     /// The gripper.
-    #[serde(default)]
     pub gripper: PinGripper,
 }
 
@@ -108,9 +95,66 @@ fn default_friction() -> Real {
     0.6
 }
 
+/// `piston.toml` as written: [`PistonSpec`] with the shape's fields flat. (serde's `flatten`
+/// would take the shape but let a misspelt field pass unnoticed; this reader refuses it.)
+#[derive(Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PistonFile {
+    radius: Real,
+    height: Real,
+    crown_height: Real,
+    crown_step: Real,
+    cavity_radius: Real,
+    cavity_depth: Real,
+    pin_hole_radius: Real,
+    pin_hole_height: Real,
+    mass: Real,
+    friction: Real,
+    gripper: PinGripper,
+    /// The simulator's tessellation (`binpick sim conveyor` writes it); not the planner's.
+    #[allow(dead_code)]
+    segments: Option<u32>,
+}
+
+impl Default for PistonFile {
+    fn default() -> Self {
+        let (s, d) = (PistonShape::default(), PistonSpec::default());
+        Self {
+            radius: s.radius,
+            height: s.height,
+            crown_height: s.crown_height,
+            crown_step: s.crown_step,
+            cavity_radius: s.cavity_radius,
+            cavity_depth: s.cavity_depth,
+            pin_hole_radius: s.pin_hole_radius,
+            pin_hole_height: s.pin_hole_height,
+            mass: d.mass,
+            friction: d.friction,
+            gripper: d.gripper,
+            segments: None,
+        }
+    }
+}
+
+impl From<PistonFile> for PistonSpec {
+    fn from(f: PistonFile) -> Self {
+        let shape = PistonShape {
+            radius: f.radius,
+            height: f.height,
+            crown_height: f.crown_height,
+            crown_step: f.crown_step,
+            cavity_radius: f.cavity_radius,
+            cavity_depth: f.cavity_depth,
+            pin_hole_radius: f.pin_hole_radius,
+            pin_hole_height: f.pin_hole_height,
+        };
+        PistonSpec { shape, mass: f.mass, friction: f.friction, gripper: f.gripper }
+    }
+}
+
 /// A two-pin gripper that grasps a cavity from inside by spreading its pins.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PinGripper {
     /// Pin diameter, metres.
     pub pin_diameter: Real,
@@ -146,14 +190,7 @@ impl Default for PistonSpec {
     /// binpick's default piston (`binpick-sim`'s `PistonParams::default`), 0.45 kg, μ 0.6.
     fn default() -> Self {
         Self {
-            radius: 0.042,
-            height: 0.070,
-            crown_height: 0.012,
-            crown_step: 0.0015,
-            cavity_radius: 0.034,
-            cavity_depth: 0.055,
-            pin_hole_radius: 0.011,
-            pin_hole_height: 0.042,
+            shape: PistonShape::default(),
             mass: default_mass(),
             friction: default_friction(),
             gripper: PinGripper::default(),
@@ -333,14 +370,13 @@ impl PistonSpec {
     /// # Errors
     /// [`GraspError::Invalid`] naming the field.
     pub fn validate(&self) -> Result<()> {
+        self.shape.validate().map_err(|e| match e {
+            binpick_core::CoreError::InvalidParameter { name, value, reason } => {
+                GraspError::invalid(name, format!("{value}: {reason}"))
+            }
+            other => GraspError::invalid("piston", other.to_string()),
+        })?;
         let fields = [
-            ("radius", self.radius),
-            ("height", self.height),
-            ("crown_height", self.crown_height),
-            ("cavity_radius", self.cavity_radius),
-            ("cavity_depth", self.cavity_depth),
-            ("pin_hole_radius", self.pin_hole_radius),
-            ("pin_hole_height", self.pin_hole_height),
             ("mass", self.mass),
             ("friction", self.friction),
             ("gripper.pin_diameter", self.gripper.pin_diameter),
@@ -356,18 +392,6 @@ impl PistonSpec {
                 return Err(GraspError::invalid(name, format!("{v}: must be finite and > 0")));
             }
         }
-        if !(self.crown_step.is_finite() && self.crown_step >= 0.0 && self.crown_step < self.radius) {
-            return Err(GraspError::invalid("crown_step", format!("{}: must be in [0, radius)", self.crown_step)));
-        }
-        if self.cavity_radius >= self.radius {
-            return Err(GraspError::invalid("cavity_radius", "must be smaller than radius"));
-        }
-        if self.cavity_depth + self.crown_height > self.height {
-            return Err(GraspError::invalid("cavity_depth", "the cavity reaches into the crown band"));
-        }
-        if self.pin_hole_height + self.pin_hole_radius >= self.height - self.crown_height {
-            return Err(GraspError::invalid("pin_hole_height", "the pin hole reaches into the crown band"));
-        }
         let g = &self.gripper;
         if g.spread_min < g.pin_diameter {
             return Err(GraspError::invalid("gripper.spread_min", "closed pins would overlap (< pin_diameter)"));
@@ -375,7 +399,7 @@ impl PistonSpec {
         if g.spread_max <= g.spread_min {
             return Err(GraspError::invalid("gripper.spread_max", "must exceed spread_min"));
         }
-        if g.insert_depth >= self.cavity_depth {
+        if g.insert_depth >= self.shape.cavity_depth {
             return Err(GraspError::invalid("gripper.insert_depth", "must be less than the cavity's depth"));
         }
         if self.friction > 5.0 || g.pin_friction > 5.0 {
@@ -385,16 +409,16 @@ impl PistonSpec {
     }
 
     fn crown_radius(&self) -> Real {
-        self.radius - self.crown_step
+        self.shape.radius - self.shape.crown_step
     }
 
     /// Solid pieces along the axis: (radius, z from, z to, sign) — skirt, crown band, cavity.
     fn pieces(&self) -> [(Real, Real, Real, Real); 3] {
-        let h = self.height;
+        let h = self.shape.height;
         [
-            (self.radius, 0.0, h - self.crown_height, 1.0),
-            (self.crown_radius(), h - self.crown_height, h, 1.0),
-            (self.cavity_radius, 0.0, self.cavity_depth, -1.0),
+            (self.shape.radius, 0.0, h - self.shape.crown_height, 1.0),
+            (self.crown_radius(), h - self.shape.crown_height, h, 1.0),
+            (self.shape.cavity_radius, 0.0, self.shape.cavity_depth, -1.0),
         ]
     }
 
@@ -417,7 +441,7 @@ impl PistonSpec {
 
     /// The centre of mass's distance from the crown face, metres.
     pub fn com_from_crown(&self) -> Real {
-        self.height - self.mass_properties().com_z
+        self.shape.height - self.mass_properties().com_z
     }
 
     /// The axis (crown to open end, belt frame) tilted by θx about x and θy about y.
@@ -433,9 +457,9 @@ impl PistonSpec {
         // Rim circles: (distance from the crown face along the axis, radius).
         let rims = [
             (0.0, self.crown_radius()),
-            (self.crown_height, self.crown_radius()),
-            (self.crown_height, self.radius),
-            (self.height, self.radius),
+            (self.shape.crown_height, self.crown_radius()),
+            (self.shape.crown_height, self.shape.radius),
+            (self.shape.height, self.shape.radius),
         ];
         rims.iter().map(|&(t, r)| r * s - t * a.z).fold(Real::NEG_INFINITY, Real::max)
     }
@@ -447,7 +471,7 @@ impl PistonSpec {
 
     /// The default push height: the middle of the open end's rim annulus at its top.
     pub fn default_push_height(&self) -> Real {
-        2.0 * self.radius - (self.radius - self.cavity_radius) / 2.0
+        2.0 * self.shape.radius - (self.shape.radius - self.shape.cavity_radius) / 2.0
     }
 
     /// The horizontal force needed to keep tipping at tilt `phi` with the pins' tips at
@@ -455,17 +479,17 @@ impl PistonSpec {
     /// falls upright by itself), infinite where the pins cannot tip it (they would slip
     /// over the top).
     pub fn tipping_force(&self, push_height: Real, phi: Real) -> Option<Real> {
-        let (r, h) = (self.radius, self.height);
+        let (r, h) = (self.shape.radius, self.shape.height);
         let xg = self.com_from_crown();
         // The profile through the axis: x from the crown face towards the open end, z up
         // from the skirt's lowest line.
         let (c, s) = (phi.cos(), phi.sin());
         let turn = |x: Real, z: Real| (x * c - z * s, x * s + z * c);
         let outline = [
-            (0.0, self.crown_step),
-            (0.0, 2.0 * r - self.crown_step),
-            (self.crown_height, 0.0),
-            (self.crown_height, 2.0 * r),
+            (0.0, self.shape.crown_step),
+            (0.0, 2.0 * r - self.shape.crown_step),
+            (self.shape.crown_height, 0.0),
+            (self.shape.crown_height, 2.0 * r),
             (h, 0.0),
             (h, 2.0 * r),
         ];
@@ -489,12 +513,12 @@ impl PistonSpec {
         // The open end's face: body x = h. The tips at world height push_height meet it at
         // body z* (measured from the skirt's lowest line).
         let z_star = (push_height - lift - h * s) / c;
-        let arm = if z_star >= r + self.cavity_radius && z_star <= 2.0 * r {
+        let arm = if z_star >= r + self.shape.cavity_radius && z_star <= 2.0 * r {
             let contact = (h * c - z_star * s, push_height);
             (contact.1 - (pivot.1 + lift)) - (contact.0 - pivot.0) * s / c
-        } else if z_star < r + self.cavity_radius {
+        } else if z_star < r + self.shape.cavity_radius {
             // Past the rim's inner edge: the pins' sides press on it horizontally.
-            let k = turn(h, r + self.cavity_radius);
+            let k = turn(h, r + self.shape.cavity_radius);
             (k.1 + lift) - (pivot.1 + lift)
         } else {
             0.0
@@ -530,8 +554,8 @@ impl PistonSpec {
         // f = F − m·α·b and gets N = G + m·α·a, with α = (F·z_p − G·a) / I_pivot; the pivot
         // holds while f ≤ μ·N.
         let mp = self.mass_properties();
-        let a = self.com_from_crown() - self.crown_height;
-        let b = self.radius;
+        let a = self.com_from_crown() - self.shape.crown_height;
+        let b = self.shape.radius;
         let onset = weight * a / push_height;
         let i_pivot = mp.inertia_transverse + self.mass * (a * a + b * b);
         let k = self.mass * (b + mu * a) / i_pivot;
@@ -564,7 +588,7 @@ impl PistonSpec {
     pub fn plan_stretch(&self, position: [Real; 2], yaw: Real, o: &PushOptions) -> Result<StretchPlan> {
         let g = &self.gripper;
         let pin_r = g.pin_diameter / 2.0;
-        let spread = 2.0 * (self.cavity_radius - pin_r);
+        let spread = 2.0 * (self.shape.cavity_radius - pin_r);
         if spread > g.spread_max || spread < g.spread_min {
             return Err(GraspError::invalid(
                 "gripper.spread_max",
@@ -587,7 +611,7 @@ impl PistonSpec {
                 ),
             ));
         }
-        let top = self.height;
+        let top = self.shape.height;
         let [x, y] = position;
         let wp = |name, z: Real, spread: Real| Waypoint { name, position: [x, y, z], yaw, spread, force: 0.0 };
         Ok(StretchPlan {
@@ -608,13 +632,13 @@ impl PistonSpec {
     /// [`GraspError::Invalid`] when the window, shrunk by the uncertainties, is empty.
     pub fn plan_push(&self, position: [Real; 2], axis_angle: Real, o: &PushOptions) -> Result<PushPlan> {
         let z_p = o.push_height.unwrap_or_else(|| self.default_push_height());
-        if !(z_p > self.radius + self.cavity_radius && z_p < 2.0 * self.radius) {
+        if !(z_p > self.shape.radius + self.shape.cavity_radius && z_p < 2.0 * self.shape.radius) {
             return Err(GraspError::invalid(
                 "push_height",
                 format!(
                     "{z_p} m: the pins must touch the open end's rim annulus, between {:.4} and {:.4} m",
-                    self.radius + self.cavity_radius,
-                    2.0 * self.radius
+                    self.shape.radius + self.shape.cavity_radius,
+                    2.0 * self.shape.radius
                 ),
             ));
         }
@@ -640,7 +664,7 @@ impl PistonSpec {
         let u = Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0);
         let c = Point3::new(position[0], position[1], 0.0);
         let pin_r = self.gripper.pin_diameter / 2.0;
-        let h = self.height;
+        let h = self.shape.height;
         let open_end = c - u * (h / 2.0);
         let start = open_end - u * (pin_r + 0.0005);
         // Standing on its crown, the axis is a crown radius beyond the crown's rim.
@@ -664,7 +688,7 @@ impl PistonSpec {
             stroke,
             standing_position: [standing.x, standing.y],
             waypoints: vec![
-                wp("above the open end", start, 2.0 * self.radius + o.clearance, 0.0),
+                wp("above the open end", start, 2.0 * self.shape.radius + o.clearance, 0.0),
                 wp("pins down before the rim", start, z_p, 0.0),
                 wp("push to where the piston will stand", standing, z_p, force),
             ],
@@ -697,7 +721,8 @@ fn footprint_distance(spec: &PistonSpec, p: &BeltPiston, q: [Real; 2]) -> Real {
         (false, Some(a)) => {
             // Along and across the axis: a rectangle height × 2R.
             let (c, s) = (a.cos(), a.sin());
-            let (u, v) = ((dx * c + dy * s).abs() - spec.height / 2.0, (-dx * s + dy * c).abs() - spec.radius);
+            let (u, v) =
+                ((dx * c + dy * s).abs() - spec.shape.height / 2.0, (-dx * s + dy * c).abs() - spec.shape.radius);
             let outside = (u.max(0.0)).hypot(v.max(0.0));
             if outside > 0.0 {
                 outside
@@ -705,7 +730,7 @@ fn footprint_distance(spec: &PistonSpec, p: &BeltPiston, q: [Real; 2]) -> Real {
                 u.max(v)
             }
         }
-        _ => dx.hypot(dy) - spec.radius,
+        _ => dx.hypot(dy) - spec.shape.radius,
     }
 }
 
@@ -718,7 +743,7 @@ pub fn push_blocked(spec: &PistonSpec, push: &PushPlan, others: &[BeltPiston], m
     let pin_reach = spec.gripper.spread_min / 2.0 + spec.gripper.pin_diameter / 2.0;
     others.iter().any(|o| {
         // The standing piston.
-        if footprint_distance(spec, o, end) < spec.radius + margin {
+        if footprint_distance(spec, o, end) < spec.shape.radius + margin {
             return true;
         }
         // The pins on their way.
@@ -735,11 +760,31 @@ mod tests {
     use super::*;
 
     #[test]
+    fn piston_files_read_flat_take_defaults_and_refuse_unknown_fields() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../samples/piston.toml")).unwrap();
+        let spec: PistonSpec = toml::from_str(&text).unwrap();
+        assert_eq!(spec, PistonSpec::default());
+        // The simulator's file (sizes and segments only): the rest are defaults.
+        let sim: PistonSpec = toml::from_str("radius = 0.05\nsegments = 64\n").unwrap();
+        assert_eq!(sim.shape.radius, 0.05);
+        assert_eq!(sim.shape.height, PistonShape::default().height);
+        assert_eq!(sim.gripper, PinGripper::default());
+        // A round trip writes the same file.
+        let again: PistonSpec = toml::from_str(&toml::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(again, spec);
+        for bad in ["radus = 0.05\n", "[gripper]\nmax_forse = 3.0\n"] {
+            let e = toml::from_str::<PistonSpec>(bad).unwrap_err().to_string();
+            assert!(e.contains("unknown field"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
     fn mass_properties_of_a_solid_cylinder_are_closed_form() {
         // No cavity to speak of, no crown band: a uniform cylinder.
-        let p = PistonSpec { crown_step: 0.0, cavity_radius: 1e-6, cavity_depth: 1e-6, ..PistonSpec::default() };
+        let shape = PistonShape { crown_step: 0.0, cavity_radius: 1e-6, cavity_depth: 1e-6, ..PistonShape::default() };
+        let p = PistonSpec { shape, ..PistonSpec::default() };
         let m = p.mass_properties();
-        let (r, h) = (p.radius, p.height);
+        let (r, h) = (p.shape.radius, p.shape.height);
         assert!((m.com_z - h / 2.0).abs() < 1e-9);
         assert!((m.inertia_axial - p.mass * r * r / 2.0).abs() < 1e-9);
         assert!((m.inertia_transverse - p.mass * (3.0 * r * r + h * h) / 12.0).abs() < 1e-9);
@@ -765,12 +810,12 @@ mod tests {
         assert_eq!((min.1, min.2), (0.0, 0.0));
         // Lying: d is the crown's radius; a small tilt t: (R − step)·sin t.
         let half = std::f64::consts::FRAC_PI_2;
-        assert!((p.support_distance(half, 0.0) - p.radius).abs() < 1e-9);
-        assert!((p.support_distance(0.0, 0.1) - (p.radius - p.crown_step) * 0.1f64.sin()).abs() < 1e-12);
+        assert!((p.support_distance(half, 0.0) - p.shape.radius).abs() < 1e-9);
+        assert!((p.support_distance(0.0, 0.1) - (p.shape.radius - p.shape.crown_step) * 0.1f64.sin()).abs() < 1e-12);
         // The centre of mass must climb a barrier between lying and standing.
         let lying = p.centre_height(0.0, half);
         let barrier = (0..=90).map(|k| p.centre_height(0.0, k as Real * half / 90.0)).fold(0.0, Real::max);
-        assert!((lying - p.radius).abs() < 1e-9);
+        assert!((lying - p.shape.radius).abs() < 1e-9);
         assert!(barrier > lying + 0.001 && p.centre_height(0.0, 0.0) < lying);
     }
 
@@ -780,13 +825,13 @@ mod tests {
         let z_p = p.default_push_height();
         // At φ = 0 the pivot is the shoulder edge and the push acts at the tip height.
         let f0 = p.tipping_force(z_p, 0.0).unwrap();
-        let expect = p.mass * GRAVITY * (p.com_from_crown() - p.crown_height) / z_p;
+        let expect = p.mass * GRAVITY * (p.com_from_crown() - p.shape.crown_height) / z_p;
         assert!((f0 - expect).abs() < 1e-9, "{f0} vs {expect}");
         let w = p.force_window(z_p);
         assert!(w.lower >= f0 && w.lower < w.upper);
         assert!((w.upper - p.friction * w.weight).abs() < 1e-12);
         // The centre of mass passes over the crown's rim at atan(x_g / (R − step)).
-        let crit = (p.com_from_crown() / (p.radius - p.crown_step)).atan();
+        let crit = (p.com_from_crown() / (p.shape.radius - p.shape.crown_step)).atan();
         assert!((w.critical_angle - crit).abs() < 0.01, "{} vs {crit}", w.critical_angle);
         // The paper's bounds for comparison.
         assert!((w.paper_lower - w.weight / 4.0).abs() < 1e-12);
@@ -808,7 +853,7 @@ mod tests {
         let end = push.waypoints.last().unwrap().position;
         let g0 = grasp.waypoints[0].position;
         assert!((end[0] - g0[0]).hypot(end[1] - g0[1]) < 1e-12);
-        assert!((grasp.spread - 2.0 * (p.cavity_radius - p.gripper.pin_diameter / 2.0)).abs() < 1e-12);
+        assert!((grasp.spread - 2.0 * (p.shape.cavity_radius - p.gripper.pin_diameter / 2.0)).abs() < 1e-12);
         let up = BeltPiston { position: [0.0, 0.0], facing_up: true, axis_angle: None };
         assert!(matches!(p.plan(&up, &o).unwrap(), PistonAction::StretchGrasp { .. }));
         // Too little friction for the uncertainties: no push.
@@ -817,7 +862,7 @@ mod tests {
         // A gripper too weak to hold it.
         let weak = PistonSpec { gripper: PinGripper { max_force: 1.0, ..p.gripper }, ..p };
         assert!(weak.plan(&up, &o).is_err());
-        assert!(PistonSpec { cavity_radius: 0.05, ..p }.validate().is_err());
+        assert!(PistonSpec { shape: PistonShape { cavity_radius: 0.05, ..p.shape }, ..p }.validate().is_err());
         // A piston standing where this one would land blocks the push; one behind it does not.
         let PistonAction::PushThenStretchGrasp { push, .. } = p.plan(&lying, &o).unwrap() else { unreachable!() };
         let at = |x: [Real; 2]| BeltPiston { position: x, facing_up: true, axis_angle: None };

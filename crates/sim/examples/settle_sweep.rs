@@ -15,9 +15,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let params = PistonParams::default();
     let part = piston(&params)?;
     let bin = BinParams::default();
-    let cyl = Cylinder::new(params.height / 2.0, params.radius);
+    let cyl = Cylinder::new(params.shape.height / 2.0, params.shape.radius);
     let local = Pose::from_parts(
-        Translation3::new(0.0, 0.0, params.height / 2.0),
+        Translation3::new(0.0, 0.0, params.shape.height / 2.0),
         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
     );
     let (mut rested, mut worst_all, mut outside) = (0, 0.0f64, 0);

@@ -171,13 +171,14 @@ pub struct ConveyorScene {
 fn place(o: &ConveyorOptions, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<(Pose, bool)>> {
     let p = &o.piston;
     // Half the belt area the camera sees, with a margin of a piston radius.
-    let half_w = o.camera_height * (o.camera.width as Real / 2.0) / o.camera.fx - p.radius * 1.5;
-    let half_h = o.camera_height * (o.camera.height as Real / 2.0) / o.camera.fy - p.radius * 1.5;
+    let half_w = o.camera_height * (o.camera.width as Real / 2.0) / o.camera.fx - p.shape.radius * 1.5;
+    let half_h = o.camera_height * (o.camera.height as Real / 2.0) / o.camera.fy - p.shape.radius * 1.5;
     let mut placed: Vec<(Pose, bool, Point2, Real)> = Vec::new();
     for k in 0..o.pistons {
         let forward = k < o.facing_forward;
         // Bounding circle on the belt, about the footprint's centre.
-        let reach = if forward { (p.radius.powi(2) + (p.height / 2.0).powi(2)).sqrt() } else { p.radius };
+        let reach =
+            if forward { (p.shape.radius.powi(2) + (p.shape.height / 2.0).powi(2)).sqrt() } else { p.shape.radius };
         let mut ok = None;
         for _ in 0..2000 {
             let c = Point2::new(rng.random_range(-half_w..half_w), rng.random_range(-half_h..half_h));
@@ -197,12 +198,12 @@ fn place(o: &ConveyorOptions, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<(
             let y = axis.cross(&x);
             let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_basis_unchecked(&[x, y, axis]));
             // The open end's centre sits half a height back from the footprint's centre.
-            let origin = Vector3::new(c.x, c.y, p.radius) - axis * (p.height / 2.0);
+            let origin = Vector3::new(c.x, c.y, p.shape.radius) - axis * (p.shape.height / 2.0);
             Pose::from_parts(Translation3::from(origin), rot)
         } else {
             let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
                 * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-            Pose::from_parts(Translation3::new(c.x, c.y, p.height), rot)
+            Pose::from_parts(Translation3::new(c.x, c.y, p.shape.height), rot)
         };
         placed.push((pose, forward, c, reach));
     }
@@ -224,15 +225,16 @@ fn occluder_bars(o: &ConveyorOptions, placed: &[(Pose, bool)]) -> Result<Vec<(bi
     }
     let p = &o.piston;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed ^ 0x6f63_636c_7564_6572);
-    let top = p.height.max(2.0 * p.radius) + 0.01;
+    let top = p.shape.height.max(2.0 * p.shape.radius) + 0.01;
     let mut out = Vec::with_capacity(o.occluders);
     for k in 0..o.occluders {
         let (pose, forward) = &placed[rng.random_range(0..placed.len())];
-        let centre = if *forward { pose * Point3::new(0.0, 0.0, p.height / 2.0) } else { pose * Point3::origin() };
+        let centre =
+            if *forward { pose * Point3::new(0.0, 0.0, p.shape.height / 2.0) } else { pose * Point3::origin() };
         let dir: Real = rng.random_range(0.0..std::f64::consts::PI);
         let [lo, hi] = o.occluder_offset;
         let offset = if lo < hi { rng.random_range(lo..hi) } else { lo };
-        let offset = offset * p.radius * if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let offset = offset * p.shape.radius * if rng.random::<bool>() { 1.0 } else { -1.0 };
         let width = rng.random_range(0.01..0.025);
         let along = Vector3::new(dir.cos(), dir.sin(), 0.0);
         let across = Vector3::new(-dir.sin(), dir.cos(), 0.0);
@@ -255,7 +257,7 @@ fn check(o: &ConveyorOptions) -> Result<()> {
             return Err(SimError::param(name, v, "must be in [0, 50]"));
         }
     }
-    if !(o.camera_height > o.piston.height * 2.0 && o.camera_height.is_finite()) {
+    if !(o.camera_height > o.piston.shape.height * 2.0 && o.camera_height.is_finite()) {
         return Err(SimError::param("camera_height", o.camera_height, "must be well above the pistons"));
     }
     Ok(())
@@ -330,9 +332,9 @@ fn render_placed(
         let q = t_part_cam[id as usize] * pc;
         if forward {
             // The bore runs along part x at height pin_hole_height.
-            in_bore[k] = (q.y * q.y + (q.z - p.pin_hole_height).powi(2)).sqrt() < p.pin_hole_radius;
+            in_bore[k] = (q.y * q.y + (q.z - p.shape.pin_hole_height).powi(2)).sqrt() < p.shape.pin_hole_radius;
         } else {
-            in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.cavity_radius + 1e-5;
+            in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.shape.cavity_radius + 1e-5;
         }
     }
     // Shade.
@@ -383,16 +385,26 @@ fn render_placed(
         // Every circular edge of the piston; those on faces turned away from the camera come out
         // (mostly) occluded by the depth test.
         let mut circles: Vec<(&'static str, Point3, Vector3, Real)> = vec![
-            ("outer_rim", Point3::origin(), -Vector3::z(), p.radius),
-            ("cavity_rim", Point3::origin(), -Vector3::z(), p.cavity_radius),
-            ("crown_rim", Point3::new(0.0, 0.0, p.height), Vector3::z(), p.radius - p.crown_step),
+            ("outer_rim", Point3::origin(), -Vector3::z(), p.shape.radius),
+            ("cavity_rim", Point3::origin(), -Vector3::z(), p.shape.cavity_radius),
+            ("crown_rim", Point3::new(0.0, 0.0, p.shape.height), Vector3::z(), p.shape.radius - p.shape.crown_step),
         ];
-        if p.crown_step > 0.0 {
-            circles.push(("shoulder", Point3::new(0.0, 0.0, p.height - p.crown_height), Vector3::z(), p.radius));
+        if p.shape.crown_step > 0.0 {
+            circles.push((
+                "shoulder",
+                Point3::new(0.0, 0.0, p.shape.height - p.shape.crown_height),
+                Vector3::z(),
+                p.shape.radius,
+            ));
         }
         if *forward {
             // The bore's circle in the plane tangent to the skirt's top (part x = radius).
-            circles.push(("pin_hole", Point3::new(p.radius, 0.0, p.pin_hole_height), Vector3::x(), p.pin_hole_radius));
+            circles.push((
+                "pin_hole",
+                Point3::new(p.shape.radius, 0.0, p.shape.pin_hole_height),
+                Vector3::x(),
+                p.shape.pin_hole_radius,
+            ));
         }
         let mut ellipses = Vec::new();
         for (kind, c, n, r) in circles {
@@ -417,7 +429,7 @@ fn render_placed(
             });
         }
         let centre_world =
-            if *forward { pose * Point3::new(0.0, 0.0, p.height / 2.0) } else { pose * Point3::origin() };
+            if *forward { pose * Point3::new(0.0, 0.0, p.shape.height / 2.0) } else { pose * Point3::origin() };
         let axis = pose.rotation * Vector3::z();
         pistons.push(PistonTruth {
             id: i as u32,

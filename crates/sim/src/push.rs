@@ -168,7 +168,7 @@ impl Belt {
         world.gravity = RVector::new(0.0, 0.0, -9.81);
         let dt = 1.0 / 480.0;
         world.integration_parameters.dt = dt;
-        world.integration_parameters.length_unit = body.shape.radius;
+        world.integration_parameters.length_unit = body.shape.shape.radius;
         world.integration_parameters.num_solver_iterations = 8;
         world.integration_parameters.friction_model = FrictionModel::Coulomb;
         let ground = world.insert_body(RigidBodyBuilder::fixed());
@@ -206,26 +206,26 @@ impl Belt {
                 UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
             ))
         };
-        let crown_r = p.radius - p.crown_step;
-        let band = (p.height - p.crown_height, p.height);
-        let solid = (p.cavity_depth, p.height - p.crown_height);
+        let crown_r = p.shape.radius - p.shape.crown_step;
+        let band = (p.shape.height - p.shape.crown_height, p.shape.height);
+        let solid = (p.shape.cavity_depth, p.shape.height - p.shape.crown_height);
         let mut colliders = vec![
             ColliderBuilder::cylinder((band.1 - band.0) / 2.0, crown_r).position(along_z((band.0 + band.1) / 2.0))
         ];
         if solid.1 > solid.0 + 1e-6 {
             colliders.push(
-                ColliderBuilder::cylinder((solid.1 - solid.0) / 2.0, p.radius)
+                ColliderBuilder::cylinder((solid.1 - solid.0) / 2.0, p.shape.radius)
                     .position(along_z((solid.0 + solid.1) / 2.0)),
             );
         }
-        let thick = p.radius - p.cavity_radius;
-        let half_w = p.radius * (std::f64::consts::PI / SKIRT_SLABS as Real).tan();
+        let thick = p.shape.radius - p.shape.cavity_radius;
+        let half_w = p.shape.radius * (std::f64::consts::PI / SKIRT_SLABS as Real).tan();
         for k in 0..SKIRT_SLABS {
             let a = std::f64::consts::TAU * k as Real / SKIRT_SLABS as Real;
             let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a);
-            let c = rot * Vector3::new(p.radius - thick / 2.0, 0.0, p.cavity_depth / 2.0);
+            let c = rot * Vector3::new(p.shape.radius - thick / 2.0, 0.0, p.shape.cavity_depth / 2.0);
             colliders.push(
-                ColliderBuilder::cuboid(thick / 2.0, half_w, p.cavity_depth / 2.0)
+                ColliderBuilder::cuboid(thick / 2.0, half_w, p.shape.cavity_depth / 2.0)
                     .position(to_rapier(&Pose::from_parts(Translation3::from(c), rot))),
             );
         }
@@ -403,7 +403,7 @@ pub fn lying_pose(p: &PistonParams, centre: [Real; 2], yaw: Real) -> Pose {
     let x = Vector3::z();
     let y = axis.cross(&x);
     let rot = UnitQuaternion::from_rotation_matrix(&binpick_core::Rotation3::from_basis_unchecked(&[x, y, axis]));
-    let origin = Vector3::new(centre[0], centre[1], p.radius) - axis * (p.height / 2.0);
+    let origin = Vector3::new(centre[0], centre[1], p.shape.radius) - axis * (p.shape.height / 2.0);
     Pose::from_parts(Translation3::from(origin), rot)
 }
 
@@ -447,8 +447,8 @@ pub fn pivot_slip(
     critical: Real,
 ) -> Option<Real> {
     let u = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
-    let start = Point3::new(before[0], before[1], 0.0) + u * (p.height / 2.0);
-    let r = p.radius - p.crown_step;
+    let start = Point3::new(before[0], before[1], 0.0) + u * (p.shape.height / 2.0);
+    let r = p.shape.radius - p.shape.crown_step;
     samples.iter().find_map(|s| {
         let pose = s.poses.get(index).copied().flatten()?;
         if std::f64::consts::FRAC_PI_2 - tilt_from_upright(&pose) < critical {
@@ -458,7 +458,7 @@ pub fn pivot_slip(
         let axis = pose.rotation * Vector3::z();
         let down = -Vector3::z() + axis * axis.z;
         let down = if down.norm() > 1e-9 { down.normalize() } else { Vector3::zeros() };
-        let low = pose * Point3::new(0.0, 0.0, p.height) + down * r;
+        let low = pose * Point3::new(0.0, 0.0, p.shape.height) + down * r;
         Some((low.x - start.x).hypot(low.y - start.y))
     })
 }
@@ -471,10 +471,10 @@ pub fn push_outcome(p: &PistonParams, before: [Real; 2], standing: [Real; 2], af
     let upright = tilt < 5f64.to_radians();
     let lying = axis.z.abs() < 10f64.to_radians().sin();
     let slip = if upright {
-        let crown = after * Point3::new(0.0, 0.0, p.height);
+        let crown = after * Point3::new(0.0, 0.0, p.shape.height);
         (crown.x - standing[0]).hypot(crown.y - standing[1])
     } else if lying {
-        let centre = after * Point3::new(0.0, 0.0, p.height / 2.0);
+        let centre = after * Point3::new(0.0, 0.0, p.shape.height / 2.0);
         (centre.x - before[0]).hypot(centre.y - before[1])
     } else {
         0.0

@@ -16,48 +16,25 @@
 //!   bin frame has its origin at the centre of the floor's top face and +z up. The same cuboids
 //!   serve as the physics colliders.
 
-use binpick_core::{Mesh, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use binpick_core::{Mesh, PistonShape, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::{Result, SimError};
 
-/// Parameters of a piston, metres.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// A piston to render and simulate: its shape and the tessellation of its mesh (written flat
+/// as the scene's `piston.toml`, which `binpick_grasp::PistonSpec` reads).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct PistonParams {
-    /// Outer radius of the skirt.
-    pub radius: Real,
-    /// Overall height (open end to crown).
-    pub height: Real,
-    /// Height of the crown band at the closed end, whose radius is `radius - crown_step`.
-    pub crown_height: Real,
-    /// How much narrower the crown band is than the skirt.
-    pub crown_step: Real,
-    /// Radius of the inner cavity.
-    pub cavity_radius: Real,
-    /// Depth of the inner cavity from the open end.
-    pub cavity_depth: Real,
-    /// Radius of the pin hole through the skirt.
-    pub pin_hole_radius: Real,
-    /// Height of the pin-hole axis above the open end.
-    pub pin_hole_height: Real,
-    /// Segments around the axis.
+    /// The sizes (written flat: `radius`, `height`, ...).
+    #[serde(flatten)]
+    pub shape: PistonShape,
+    /// Segments around the axis (default 256).
     pub segments: u32,
 }
 
 impl Default for PistonParams {
-    /// An 84 mm automotive piston.
+    /// An 84 mm automotive piston ([`PistonShape::default`]).
     fn default() -> Self {
-        Self {
-            radius: 0.042,
-            height: 0.070,
-            crown_height: 0.012,
-            crown_step: 0.0015,
-            cavity_radius: 0.034,
-            cavity_depth: 0.055,
-            pin_hole_radius: 0.011,
-            pin_hole_height: 0.042,
-            segments: 256,
-        }
+        Self { shape: PistonShape::default(), segments: 256 }
     }
 }
 
@@ -65,59 +42,18 @@ impl PistonParams {
     /// The shape of a planned piston (`binpick_grasp::PistonSpec`), with the default
     /// tessellation.
     pub fn from_spec(spec: &binpick_grasp::PistonSpec) -> PistonParams {
-        PistonParams {
-            radius: spec.radius,
-            height: spec.height,
-            crown_height: spec.crown_height,
-            crown_step: spec.crown_step,
-            cavity_radius: spec.cavity_radius,
-            cavity_depth: spec.cavity_depth,
-            pin_hole_radius: spec.pin_hole_radius,
-            pin_hole_height: spec.pin_hole_height,
-            ..PistonParams::default()
-        }
+        PistonParams { shape: spec.shape, ..PistonParams::default() }
     }
 
-    /// Checks that every size is positive and the parts fit inside each other.
+    /// Checks the shape and the tessellation.
     ///
     /// # Errors
     /// [`SimError::InvalidParameter`] naming the first bad parameter.
     pub fn validate(&self) -> Result<()> {
-        let pos = [
-            ("radius", self.radius),
-            ("height", self.height),
-            ("cavity_radius", self.cavity_radius),
-            ("cavity_depth", self.cavity_depth),
-            ("pin_hole_radius", self.pin_hole_radius),
-        ];
-        for (name, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(SimError::param(name, v, "must be finite and > 0"));
-            }
-        }
-        for (name, v) in [("crown_height", self.crown_height), ("crown_step", self.crown_step)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::param(name, v, "must be finite and >= 0"));
-            }
-        }
-        if self.cavity_radius >= self.radius - self.crown_step.max(0.0) {
-            return Err(SimError::param("cavity_radius", self.cavity_radius, "must be smaller than the radius"));
-        }
-        if self.cavity_depth >= self.height - 1e-4 {
-            return Err(SimError::param("cavity_depth", self.cavity_depth, "must be smaller than the height"));
-        }
-        if self.crown_height >= self.height {
-            return Err(SimError::param("crown_height", self.crown_height, "must be smaller than the height"));
-        }
-        if self.pin_hole_height - self.pin_hole_radius <= 0.0
-            || self.pin_hole_height + self.pin_hole_radius >= self.cavity_depth
-        {
-            return Err(SimError::param(
-                "pin_hole_height",
-                self.pin_hole_height,
-                "the pin hole must lie within the skirt",
-            ));
-        }
+        self.shape.validate().map_err(|e| match e {
+            binpick_core::CoreError::InvalidParameter { name, value, reason } => SimError::param(name, value, reason),
+            other => SimError::Core(other),
+        })?;
         if self.segments < 8 {
             return Err(SimError::param("segments", self.segments as f64, "must be >= 8"));
         }
@@ -129,9 +65,9 @@ impl PistonParams {
     /// The piston's collision shape: its skirt's cylinder.
     pub fn collider(&self) -> crate::physics::PartCollider {
         crate::physics::PartCollider::Cylinder {
-            radius: self.radius,
-            half_height: self.height / 2.0,
-            center_z: self.height / 2.0,
+            radius: self.shape.radius,
+            half_height: self.shape.height / 2.0,
+            center_z: self.shape.height / 2.0,
         }
     }
 }
@@ -200,16 +136,16 @@ pub fn signed_volume(mesh: &Mesh) -> Real {
 /// [`SimError::InvalidParameter`] for inconsistent parameters.
 pub fn piston(p: &PistonParams) -> Result<Mesh> {
     p.validate()?;
-    let crown_r = p.radius - p.crown_step;
+    let crown_r = p.shape.radius - p.shape.crown_step;
     let profile = [
-        (0.0, p.height),
-        (crown_r, p.height),
-        (crown_r, p.height - p.crown_height),
-        (p.radius, p.height - p.crown_height),
-        (p.radius, 0.0),
-        (p.cavity_radius, 0.0),
-        (p.cavity_radius, p.cavity_depth),
-        (0.0, p.cavity_depth),
+        (0.0, p.shape.height),
+        (crown_r, p.shape.height),
+        (crown_r, p.shape.height - p.shape.crown_height),
+        (p.shape.radius, p.shape.height - p.shape.crown_height),
+        (p.shape.radius, 0.0),
+        (p.shape.cavity_radius, 0.0),
+        (p.shape.cavity_radius, p.shape.cavity_depth),
+        (0.0, p.shape.cavity_depth),
     ];
     Ok(revolve(&profile, p.segments))
 }
@@ -534,15 +470,15 @@ mod tests {
     fn piston_volume_matches_closed_form() {
         let p = PistonParams { segments: 1024, ..Default::default() };
         let m = piston(&p).unwrap();
-        let cr = p.radius - p.crown_step;
+        let cr = p.shape.radius - p.shape.crown_step;
         let exact = std::f64::consts::PI
-            * (p.radius.powi(2) * (p.height - p.crown_height) + cr.powi(2) * p.crown_height
-                - p.cavity_radius.powi(2) * p.cavity_depth);
+            * (p.shape.radius.powi(2) * (p.shape.height - p.shape.crown_height) + cr.powi(2) * p.shape.crown_height
+                - p.shape.cavity_radius.powi(2) * p.shape.cavity_depth);
         let v = signed_volume(&m);
         // A 1024-gon loses (2π/1024)²/6 of each disc's area.
         assert!((v - exact).abs() / exact < 1e-5, "{v} vs {exact}");
-        assert!(piston(&PistonParams { cavity_radius: 0.05, ..p }).is_err());
-        assert!(piston(&PistonParams { radius: -1.0, ..p }).is_err());
+        assert!(piston(&PistonParams { shape: PistonShape { cavity_radius: 0.05, ..p.shape }, ..p }).is_err());
+        assert!(piston(&PistonParams { shape: PistonShape { radius: -1.0, ..p.shape }, ..p }).is_err());
     }
 
     #[test]

@@ -15,7 +15,7 @@ fn rp(p: &binpick_core::Pose) -> RPose {
 /// The piston's collision cylinder in the part frame, as physics places it.
 fn cylinder_pose(p: &PistonParams) -> binpick_core::Pose {
     binpick_core::Pose::from_parts(
-        binpick_core::Translation3::new(0.0, 0.0, p.height / 2.0),
+        binpick_core::Translation3::new(0.0, 0.0, p.shape.height / 2.0),
         binpick_core::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
     )
 }
@@ -30,7 +30,7 @@ fn thirty_pistons_settle_inside_the_bin_at_rest_without_interpenetrating() {
     let opts = DropOptions { count: 30, seed, collider: params.collider(), ..Default::default() };
     let s = settle_in_bin(&part, &bin, &opts).unwrap();
     assert!(s.at_rest, "not at rest after {} s", s.time);
-    let cyl = Cylinder::new(params.height / 2.0, params.radius);
+    let cyl = Cylinder::new(params.shape.height / 2.0, params.shape.radius);
     let local = cylinder_pose(&params);
     let mut worst: f64 = 0.0;
     for (i, p) in s.poses.iter().enumerate() {

@@ -21,7 +21,7 @@
 //! out pixels on edges (a bar lying across the piston), is perpendicular to the axis. The axis is a line: its angle is given modulo π (which end is the
 //! crown is not told by the image from above).
 
-use binpick_core::{CameraIntrinsics, Ellipse, Point2, Point3, Pose, Real};
+use binpick_core::{CameraIntrinsics, Ellipse, PistonShape, Point2, Point3, Pose, Real};
 use image::GrayImage;
 
 use crate::detect::Detection;
@@ -53,25 +53,18 @@ pub struct PistonModel {
     pub focal_px: Real,
     /// Distance from the camera centre to the belt along the optical axis, metres.
     pub belt_distance: Real,
-    /// Outer radius of the skirt.
-    pub radius: Real,
-    /// Radius of the inner cavity.
-    pub cavity_radius: Real,
-    /// Radius of the pin hole.
-    pub pin_hole_radius: Real,
-    /// Height of a piston standing on its crown (open end to crown).
-    pub height: Real,
-    /// Height of the pin-hole axis above the open end (which end is the crown, when only one
-    /// end of a lying piston is in the image).
-    pub pin_hole_height: Real,
+    /// The piston: its rims' sizes, its height standing on its crown, and the pin hole's
+    /// height above the open end (which end is the crown, when only one end of a lying piston
+    /// is in the image).
+    pub piston: PistonShape,
 }
 
 impl PistonModel {
     /// Expected semi-axes, pixels: (outer rim, cavity rim, pin hole).
     pub fn expected_radii(&self) -> (Real, Real, Real) {
-        let up = self.focal_px / (self.belt_distance - self.height);
-        let lying = self.focal_px / (self.belt_distance - 2.0 * self.radius);
-        (self.radius * up, self.cavity_radius * up, self.pin_hole_radius * lying)
+        let up = self.focal_px / (self.belt_distance - self.piston.height);
+        let lying = self.focal_px / (self.belt_distance - 2.0 * self.piston.radius);
+        (self.piston.radius * up, self.piston.cavity_radius * up, self.piston.pin_hole_radius * lying)
     }
 
     /// Checks that the sizes are positive and the belt is beyond the pistons.
@@ -82,16 +75,16 @@ impl PistonModel {
         for (name, v) in [
             ("focal_px", self.focal_px),
             ("belt_distance", self.belt_distance),
-            ("radius", self.radius),
-            ("cavity_radius", self.cavity_radius),
-            ("pin_hole_radius", self.pin_hole_radius),
-            ("height", self.height),
+            ("radius", self.piston.radius),
+            ("cavity_radius", self.piston.cavity_radius),
+            ("pin_hole_radius", self.piston.pin_hole_radius),
+            ("height", self.piston.height),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(VisionError::InvalidOption { name, value: v, reason: "must be finite and > 0" });
             }
         }
-        if self.belt_distance <= self.height.max(2.0 * self.radius) {
+        if self.belt_distance <= self.piston.height.max(2.0 * self.piston.radius) {
             return Err(VisionError::InvalidOption {
                 name: "belt_distance",
                 value: self.belt_distance,
@@ -177,9 +170,12 @@ pub fn classify_pistons(image: &GrayImage, detections: &[Detection], options: &P
         let ellipse = outer.ellipse;
         let axis_angle = (facing == Facing::Forward).then(|| axis_from_shading(image, &ellipse)).flatten();
         // Distances from the pin hole to the crown and to the open end, in hole radii.
-        let ends = options
-            .model
-            .map(|m| ((m.height - m.pin_hole_height) / m.pin_hole_radius, m.pin_hole_height / m.pin_hole_radius));
+        let ends = options.model.map(|m| {
+            (
+                (m.piston.height - m.piston.pin_hole_height) / m.piston.pin_hole_radius,
+                m.piston.pin_hole_height / m.piston.pin_hole_radius,
+            )
+        });
         let crown_angle = axis_angle.and_then(|a| crown_direction(image, &ellipse, a, ends));
         out.push(PistonDetection {
             facing,
@@ -425,10 +421,9 @@ pub fn on_belt(
     d: &PistonDetection,
     camera: &CameraIntrinsics,
     t_belt_cam: &Pose,
-    radius: Real,
-    height: Real,
-    pin_hole_height: Real,
+    piston: &PistonShape,
 ) -> Option<PistonOnBelt> {
+    let (radius, height, pin_hole_height) = (piston.radius, piston.height, piston.pin_hole_height);
     match d.facing {
         Facing::Up => {
             let p = belt_point(camera, t_belt_cam, &d.center, height)?;

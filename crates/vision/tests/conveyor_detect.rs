@@ -71,15 +71,10 @@ fn ellipses_are_found_with_high_f_score() {
 
 #[test]
 fn pistons_are_told_apart_and_lying_axes_found() {
-    let p = binpick_sim::shapes::PistonParams::default();
     let model = PistonModel {
         focal_px: 1200.0,
         belt_distance: 0.8,
-        radius: p.radius,
-        cavity_radius: p.cavity_radius,
-        pin_hole_radius: p.pin_hole_radius,
-        height: p.height,
-        pin_hole_height: p.pin_hole_height,
+        piston: binpick_sim::shapes::PistonParams::default().shape,
     };
     for model in [Some(model), None] {
         let (mut right, mut total, mut extra) = (0, 0, 0);
@@ -115,7 +110,7 @@ fn pistons_are_told_apart_and_lying_axes_found() {
                             m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
                         )),
                     );
-                    let b = on_belt(d, &s.camera, &t_belt_cam, p.radius, p.height, p.pin_hole_height).unwrap();
+                    let b = on_belt(d, &s.camera, &t_belt_cam, &binpick_core::PistonShape::default()).unwrap();
                     let known = b.facing == Facing::Up || b.crown_angle.is_some();
                     if known {
                         let err = (b.position[0] - t.belt_position[0]).hypot(b.position[1] - t.belt_position[1]);
