@@ -10,6 +10,7 @@
 pub mod automaton;
 pub mod error;
 pub mod kinematics;
+pub mod servo;
 pub mod urdf;
 
 pub use automaton::{Automaton, AutomatonSpec, TransitionKind};
