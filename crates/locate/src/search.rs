@@ -328,55 +328,119 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         rejected: Rejections::default(),
         timings: Default::default(),
     };
-    let n_model = model.points.len();
-    let min_contacts = min_contacts(model, o);
     if scan.points.len() < 3 || scan.dense.is_empty() {
         report.timings.total = start.elapsed();
         return Ok(report);
     }
-    let mut occ = contact_grid(model, scan, o);
-    // The visiting order of the forecast.
-    let order = {
-        let mut rng = ChaCha8Rng::seed_from_u64(o.seed ^ 0x0bde_5eed);
-        let mut v: Vec<u32> = (0..n_model as u32).collect();
-        for i in (1..v.len()).rev() {
-            v.swap(i, rng.random_range(0..=i));
-        }
-        v
-    };
-    let tree = tree_of(&scan.points);
-    // Dense points bucketed by half-diameter cells, for the removal of explained points.
-    let bucket = model.diameter / 2.0;
-    let mut dense_buckets: CellMap<Vec<u32>> = CellMap::default();
-    for (i, p) in scan.dense.iter().enumerate() {
-        dense_buckets.entry(cell_key(p, 1.0 / bucket)).or_default().push(i as u32);
-    }
-    let mut dense_alive = vec![true; scan.dense.len()];
-    let mut alive = vec![true; scan.points.len()];
-    let mut edge_alive = vec![true; scan.edge_points.len()];
-    if o.mode == SearchMode::Tripole && model.tri_triples.is_empty() {
-        return Err(LocateError::Model("the part has no crease edges for the tripole search".into()));
-    }
-    report.timings.setup = start.elapsed();
-
-    let mut tabu: Vec<(Point3, u32)> = Vec::new();
-    let place = place_radius(model);
+    let mut search = Search::new(model, scan, o, start, report)?;
     for round in 0..o.rounds {
-        if report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
+        if search.report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
             break;
         }
+        let Some(cands) = search.hypothesise(round) else { break };
+        let t1 = Instant::now();
+        let accepted = search.verify(&cands);
+        search.report.timings.refine += t1.elapsed();
+        if accepted == 0 {
+            break;
+        }
+    }
+    let mut report = search.report;
+    rank(&mut report.poses, &model.centre, model.diameter(), o.rank_tie, o.rank_level);
+    report.timings.total = start.elapsed();
+    Ok(report)
+}
+
+/// A search's state across its rounds: the contact grid and the scan points still to be
+/// explained, the places refined and rejected, the report so far.
+struct Search<'a> {
+    model: &'a Model,
+    scan: &'a Scan,
+    o: &'a LocateOptions,
+    start: Instant,
+    min_contacts: u32,
+    occ: Occupancy,
+    /// The visiting order of the forecast.
+    order: Vec<u32>,
+    tree: kiddo::ImmutableKdTree<Real, 3>,
+    /// Dense points bucketed by half-diameter cells, for the removal of explained points.
+    bucket: Real,
+    dense_buckets: CellMap<Vec<u32>>,
+    dense_alive: Vec<bool>,
+    alive: Vec<bool>,
+    edge_alive: Vec<bool>,
+    /// Places refined and rejected, with their raw contacts.
+    tabu: Vec<(Point3, u32)>,
+    /// Two centres closer than this are one place.
+    place: Real,
+    report: LocateReport,
+}
+
+impl<'a> Search<'a> {
+    fn new(
+        model: &'a Model,
+        scan: &'a Scan,
+        o: &'a LocateOptions,
+        start: Instant,
+        report: LocateReport,
+    ) -> Result<Self> {
+        let n_model = model.points.len();
+        let min_contacts = min_contacts(model, o);
+        let occ = contact_grid(model, scan, o);
+        let order = {
+            let mut rng = ChaCha8Rng::seed_from_u64(o.seed ^ 0x0bde_5eed);
+            let mut v: Vec<u32> = (0..n_model as u32).collect();
+            for i in (1..v.len()).rev() {
+                v.swap(i, rng.random_range(0..=i));
+            }
+            v
+        };
+        let tree = tree_of(&scan.points);
+        let bucket = model.diameter / 2.0;
+        let mut dense_buckets: CellMap<Vec<u32>> = CellMap::default();
+        for (i, p) in scan.dense.iter().enumerate() {
+            dense_buckets.entry(cell_key(p, 1.0 / bucket)).or_default().push(i as u32);
+        }
+        if o.mode == SearchMode::Tripole && model.tri_triples.is_empty() {
+            return Err(LocateError::Model("the part has no crease edges for the tripole search".into()));
+        }
+        let mut s = Search {
+            model,
+            scan,
+            o,
+            start,
+            min_contacts,
+            occ,
+            order,
+            tree,
+            bucket,
+            dense_buckets,
+            dense_alive: vec![true; scan.dense.len()],
+            alive: vec![true; scan.points.len()],
+            edge_alive: vec![true; scan.edge_points.len()],
+            tabu: Vec::new(),
+            place: place_radius(model),
+            report,
+        };
+        s.report.timings.setup = start.elapsed();
+        Ok(s)
+    }
+
+    /// One round's hypotheses, best first, one per place (none when too few points are left).
+    fn hypothesise(&mut self, round: usize) -> Option<Vec<(u64, Hypothesis)>> {
+        let (model, scan, o) = (self.model, self.scan, self.o);
         let (source, source_alive) = match o.mode {
-            SearchMode::Dipole => (&scan.points, &alive),
-            SearchMode::Tripole => (&scan.edge_points, &edge_alive),
+            SearchMode::Dipole => (&scan.points, &self.alive),
+            SearchMode::Tripole => (&scan.edge_points, &self.edge_alive),
         };
         let live: Vec<u32> = (0..source.len() as u32).filter(|&i| source_alive[i as usize]).collect();
         if live.len() < 3 {
-            break;
+            return None;
         }
-        report.rounds = round + 1;
+        self.report.rounds = round + 1;
         let t0 = Instant::now();
         let sampler = PairSampler::new(source, &live, model.diameter);
-        let ctx = Ctx { model, occ: &occ, order: &order, min_contacts };
+        let ctx = Ctx { model, occ: &self.occ, order: &self.order, min_contacts: self.min_contacts };
         let per_chunk = o.dipoles.div_ceil(CHUNKS);
         let results: Vec<(CellMap<Hypothesis>, u64, u64)> = (0..CHUNKS)
             .into_par_iter()
@@ -390,8 +454,8 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             .collect();
         let mut places: CellMap<Hypothesis> = CellMap::default();
         for (map, h, f) in results {
-            report.hypotheses += h;
-            report.full_scores += f;
+            self.report.hypotheses += h;
+            self.report.full_scores += f;
             for (k, hyp) in map {
                 let e = places.entry(k).or_insert(hyp);
                 if hyp.contacts > e.contacts {
@@ -401,24 +465,26 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         }
         let mut cands: Vec<(u64, Hypothesis)> = places.into_iter().collect();
         cands.sort_by(|a, b| b.1.contacts.cmp(&a.1.contacts).then(a.0.cmp(&b.0)));
-        report.timings.search += t0.elapsed();
+        self.report.timings.search += t0.elapsed();
+        Some(cands)
+    }
 
-        // Greedy, best first. The candidates near the best remaining one (other orientations
-        // at the same place: a part turned over shows much the same faces) compete: each is
-        // refined, and the one that explains most goes on to verification.
-        let t1 = Instant::now();
+    /// Greedy, best first. The candidates near the best remaining one (other orientations at
+    /// the same place: a part turned over shows much the same faces) compete: each is refined,
+    /// and the one that explains most goes on to verification. Returns the poses accepted.
+    fn verify(&mut self, cands: &[(u64, Hypothesis)]) -> usize {
+        let (model, o, place) = (self.model, self.o, self.place);
         let mut accepted_here = 0;
         let mut consumed = vec![false; cands.len()];
         let centres: Vec<Point3> = cands.iter().map(|(_, h)| h.pose * model.centre).collect();
         let mut misses = 0;
         for c0 in 0..cands.len() {
-            if report.poses.len() >= o.max_parts || misses >= o.max_misses {
+            if self.report.poses.len() >= o.max_parts || misses >= o.max_misses {
                 break;
             }
             if consumed[c0] {
                 continue;
             }
-            let near = |c: &Point3, r: Real| report.poses.iter().any(|l| (l.pose * model.centre - c).norm() < r);
             let cluster: Vec<usize> = (c0..cands.len())
                 .filter(|&k| !consumed[k] && (centres[k] - centres[c0]).norm() < place)
                 .take(o.cluster)
@@ -426,82 +492,88 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
             for &k in &cluster {
                 consumed[k] = true;
             }
-            if near(&centres[c0], place) {
+            if self.report.poses.iter().any(|l| (l.pose * model.centre - centres[c0]).norm() < place) {
                 continue;
             }
             // A place that was refined and rejected is not refined again unless a clearly
             // better hypothesis turns up there (the data only lose points between rounds).
             let raw = cands[c0].1.contacts;
-            if tabu.iter().any(|(c, n)| (c - centres[c0]).norm() < place && raw as Real <= 1.1 * *n as Real) {
+            if self.tabu.iter().any(|(c, n)| (c - centres[c0]).norm() < place && raw as Real <= 1.1 * *n as Real) {
                 continue;
             }
             let ti = Instant::now();
-            let env = RefineEnv { model, scan, occ: &occ, tree: &tree, o, min_contacts };
+            let env = RefineEnv {
+                model,
+                scan: self.scan,
+                occ: &self.occ,
+                tree: &self.tree,
+                o,
+                min_contacts: self.min_contacts,
+            };
             let refined: Vec<Refined> = cluster.par_iter().filter_map(|&k| env.refine(&cands[k].1.pose)).collect();
-            report.timings.icp += ti.elapsed();
-            report.icp_runs += refined.len();
+            self.report.timings.icp += ti.elapsed();
+            self.report.icp_runs += refined.len();
             // Counted as a miss until accepted below.
             misses += !refined.is_empty() as usize;
             let Some(best) =
                 refined.into_iter().max_by(|a, b| a.contacts.cmp(&b.contacts).then(b.rms.total_cmp(&a.rms)))
             else {
-                report.rejected.score += 1;
-                tabu.push((centres[c0], raw));
+                self.report.rejected.score += 1;
+                self.tabu.push((centres[c0], raw));
                 continue;
             };
             let best = env.try_turned(best);
-            if report.poses.iter().any(|l| same_part(model, &l.pose, &best.pose)) {
-                report.rejected.duplicate += 1;
+            if self.report.poses.iter().any(|l| same_part(model, &l.pose, &best.pose)) {
+                self.report.rejected.duplicate += 1;
                 continue;
             }
-            if let Some(bound) = best.failed_bound(o, min_contacts) {
+            if let Some(bound) = best.failed_bound(o, self.min_contacts) {
                 *match bound {
-                    Bound::Score => &mut report.rejected.score,
-                    Bound::FreeSpace => &mut report.rejected.free_space,
-                    Bound::Edges => &mut report.rejected.edges,
+                    Bound::Score => &mut self.report.rejected.score,
+                    Bound::FreeSpace => &mut self.report.rejected.free_space,
+                    Bound::Edges => &mut self.report.rejected.edges,
                 } += 1;
-                tabu.push((centres[c0], raw));
+                self.tabu.push((centres[c0], raw));
                 continue;
             }
-            // Accept: the points it explains leave the matching set and the contact grid.
-            let tr = Instant::now();
-            let pose = best.pose;
-            remove_explained(
-                model,
-                &pose,
-                &scan.dense,
-                &dense_buckets,
-                bucket,
-                &mut dense_alive,
-                &mut occ,
-                |i| alive[i] = false,
-                &scan.points,
-                &tree,
-            );
-            kill_edge_points(model, &pose, &scan.edge_points, &mut edge_alive);
-            report.timings.removal += tr.elapsed();
-            report.poses.push(Located {
-                pose,
-                score: best.contacts as Real / best.visible.max(1) as Real,
-                inliers: best.contacts as usize,
-                visible: best.visible as usize,
-                rms: best.rms,
-                edge_support: best.edge_support,
-            });
+            self.accept(&best);
             accepted_here += 1;
             misses = 0;
-            if report.timings.first_pose.is_none() {
-                report.timings.first_pose = Some(start.elapsed());
-            }
         }
-        report.timings.refine += t1.elapsed();
-        if accepted_here == 0 {
-            break;
+        accepted_here
+    }
+
+    /// Accepts a pose: the points it explains leave the matching set and the contact grid.
+    fn accept(&mut self, best: &Refined) {
+        let tr = Instant::now();
+        let (model, scan, pose) = (self.model, self.scan, best.pose);
+        let alive = &mut self.alive;
+        remove_explained(
+            model,
+            &pose,
+            &scan.dense,
+            &self.dense_buckets,
+            self.bucket,
+            &mut self.dense_alive,
+            &mut self.occ,
+            |i| alive[i] = false,
+            &scan.points,
+            &self.tree,
+        );
+        kill_edge_points(model, &pose, &scan.edge_points, &mut self.edge_alive);
+        self.report.timings.removal += tr.elapsed();
+        self.report.poses.push(Located {
+            pose,
+            score: best.contacts as Real / best.visible.max(1) as Real,
+            inliers: best.contacts as usize,
+            visible: best.visible as usize,
+            rms: best.rms,
+            edge_support: best.edge_support,
+        });
+        if self.report.timings.first_pose.is_none() {
+            self.report.timings.first_pose = Some(self.start.elapsed());
         }
     }
-    rank(&mut report.poses, &model.centre, model.diameter(), o.rank_tie, o.rank_level);
-    report.timings.total = start.elapsed();
-    Ok(report)
 }
 
 /// Confidences within this share of the best left are a tie (the default of
