@@ -50,6 +50,80 @@ struct UJoint {
     unusable: Option<String>,
 }
 
+/// One `<joint>` element, checked (its problems that matter only on the chain kept aside).
+fn read_joint(j: roxmltree::Node) -> Result<UJoint> {
+    let jname = j.attribute("name").ok_or_else(|| bad("a <joint> without a name"))?.to_string();
+    let ty = j.attribute("type").ok_or_else(|| bad(format!("joint `{jname}`: no type")))?;
+    let kind = match ty {
+        "revolute" | "continuous" => Some(JointKind::Revolute),
+        "prismatic" => Some(JointKind::Prismatic),
+        "fixed" | "floating" | "planar" => None,
+        other => {
+            return Err(bad(format!(
+                "joint `{jname}`: type `{other}` is not a URDF joint type (revolute, continuous, prismatic, fixed, floating, planar)"
+            )))
+        }
+    };
+    // Problems that matter only if the chain passes through this joint.
+    let mut unusable = match ty {
+        "floating" | "planar" => Some(format!("joint `{jname}`: a {ty} joint on the chain is not supported")),
+        _ => None,
+    };
+    if j.children().any(|n| n.has_tag_name("mimic")) && kind.is_some() {
+        unusable = Some(format!("joint `{jname}`: a mimic joint on the chain is not supported (name a tip before it)"));
+    }
+    let child_of = |tag: &str| -> Result<String> {
+        j.children()
+            .find(|n| n.has_tag_name(tag))
+            .and_then(|n| n.attribute("link"))
+            .map(String::from)
+            .ok_or_else(|| bad(format!("joint `{jname}`: no <{tag} link=...>")))
+    };
+    let (parent, child) = (child_of("parent")?, child_of("child")?);
+    let origin_el = j.children().find(|n| n.has_tag_name("origin"));
+    let xyz =
+        floats::<3>(origin_el.and_then(|o| o.attribute("xyz")), [0.0; 3], &format!("joint `{jname}` origin xyz"))?;
+    let rpy =
+        floats::<3>(origin_el.and_then(|o| o.attribute("rpy")), [0.0; 3], &format!("joint `{jname}` origin rpy"))?;
+    let origin = Pose::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    );
+    let axis_v = floats::<3>(
+        j.children().find(|n| n.has_tag_name("axis")).and_then(|a| a.attribute("xyz")),
+        [1.0, 0.0, 0.0],
+        &format!("joint `{jname}` axis"),
+    )?;
+    let axis = match Vector3::from(axis_v).try_normalize(1e-12) {
+        Some(a) => a,
+        // URDF ignores a fixed joint's axis; a moving one needs one.
+        None if kind.is_none() => Vector3::x(),
+        None => return Err(bad(format!("joint `{jname}`: zero axis"))),
+    };
+    let limits = if ty == "continuous" || kind.is_none() {
+        [Real::NEG_INFINITY, Real::INFINITY]
+    } else {
+        let l = j
+            .children()
+            .find(|n| n.has_tag_name("limit"))
+            .ok_or_else(|| bad(format!("joint `{jname}`: no <limit>")))?;
+        let num = |a: &str| -> Result<Real> {
+            l.attribute(a)
+                .ok_or_else(|| bad(format!("joint `{jname}`: <limit> has no `{a}`")))?
+                .parse::<Real>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("joint `{jname}`: limit `{a}` is not a number")))
+        };
+        let (lo, hi) = (num("lower")?, num("upper")?);
+        if lo > hi {
+            return Err(bad(format!("joint `{jname}`: lower limit {lo} above upper {hi}")));
+        }
+        [lo, hi]
+    };
+    Ok(UJoint { name: jname, kind, parent, child, origin, axis, limits, unusable })
+}
+
 /// Parses a URDF document into the chain from its root to `tip` (or its only leaf).
 ///
 /// # Errors
@@ -67,80 +141,8 @@ pub fn chain_from_urdf(text: &str, tip: Option<&str>) -> Result<Chain> {
         .filter(|n| n.has_tag_name("link"))
         .filter_map(|n| n.attribute("name").map(String::from))
         .collect();
-    let mut joints = Vec::new();
-    for j in robot.children().filter(|n| n.has_tag_name("joint")) {
-        let jname = j.attribute("name").ok_or_else(|| bad("a <joint> without a name"))?.to_string();
-        let ty = j.attribute("type").ok_or_else(|| bad(format!("joint `{jname}`: no type")))?;
-        let kind = match ty {
-            "revolute" | "continuous" => Some(JointKind::Revolute),
-            "prismatic" => Some(JointKind::Prismatic),
-            "fixed" | "floating" | "planar" => None,
-            other => {
-                return Err(bad(format!(
-                    "joint `{jname}`: type `{other}` is not a URDF joint type (revolute, continuous, prismatic, fixed, floating, planar)"
-                )))
-            }
-        };
-        // Problems that matter only if the chain passes through this joint.
-        let mut unusable = match ty {
-            "floating" | "planar" => Some(format!("joint `{jname}`: a {ty} joint on the chain is not supported")),
-            _ => None,
-        };
-        if j.children().any(|n| n.has_tag_name("mimic")) && kind.is_some() {
-            unusable =
-                Some(format!("joint `{jname}`: a mimic joint on the chain is not supported (name a tip before it)"));
-        }
-        let child_of = |tag: &str| -> Result<String> {
-            j.children()
-                .find(|n| n.has_tag_name(tag))
-                .and_then(|n| n.attribute("link"))
-                .map(String::from)
-                .ok_or_else(|| bad(format!("joint `{jname}`: no <{tag} link=...>")))
-        };
-        let (parent, child) = (child_of("parent")?, child_of("child")?);
-        let origin_el = j.children().find(|n| n.has_tag_name("origin"));
-        let xyz =
-            floats::<3>(origin_el.and_then(|o| o.attribute("xyz")), [0.0; 3], &format!("joint `{jname}` origin xyz"))?;
-        let rpy =
-            floats::<3>(origin_el.and_then(|o| o.attribute("rpy")), [0.0; 3], &format!("joint `{jname}` origin rpy"))?;
-        let origin = Pose::from_parts(
-            Translation3::new(xyz[0], xyz[1], xyz[2]),
-            UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
-        );
-        let axis_v = floats::<3>(
-            j.children().find(|n| n.has_tag_name("axis")).and_then(|a| a.attribute("xyz")),
-            [1.0, 0.0, 0.0],
-            &format!("joint `{jname}` axis"),
-        )?;
-        let axis = match Vector3::from(axis_v).try_normalize(1e-12) {
-            Some(a) => a,
-            // URDF ignores a fixed joint's axis; a moving one needs one.
-            None if kind.is_none() => Vector3::x(),
-            None => return Err(bad(format!("joint `{jname}`: zero axis"))),
-        };
-        let limits = if ty == "continuous" || kind.is_none() {
-            [Real::NEG_INFINITY, Real::INFINITY]
-        } else {
-            let l = j
-                .children()
-                .find(|n| n.has_tag_name("limit"))
-                .ok_or_else(|| bad(format!("joint `{jname}`: no <limit>")))?;
-            let num = |a: &str| -> Result<Real> {
-                l.attribute(a)
-                    .ok_or_else(|| bad(format!("joint `{jname}`: <limit> has no `{a}`")))?
-                    .parse::<Real>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| bad(format!("joint `{jname}`: limit `{a}` is not a number")))
-            };
-            let (lo, hi) = (num("lower")?, num("upper")?);
-            if lo > hi {
-                return Err(bad(format!("joint `{jname}`: lower limit {lo} above upper {hi}")));
-            }
-            [lo, hi]
-        };
-        joints.push(UJoint { name: jname, kind, parent, child, origin, axis, limits, unusable });
-    }
+    let joints =
+        robot.children().filter(|n| n.has_tag_name("joint")).map(read_joint).collect::<Result<Vec<UJoint>>>()?;
     let by_parent: HashMap<&str, Vec<usize>> = joints.iter().enumerate().fold(HashMap::new(), |mut m, (i, j)| {
         m.entry(j.parent.as_str()).or_default().push(i);
         m
