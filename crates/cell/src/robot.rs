@@ -147,6 +147,92 @@ fn lost(e: ClientError) -> CellError {
     CellError::Pipeline(format!("the cell: {e}"))
 }
 
+/// Puts a fresh look of the bin into `dir` for a server that reads a folder
+/// (`look_NNNN.png`, written under a temporary name and renamed).
+fn drop_look(world: &Mutex<BinWorld>, dir: &std::path::Path, look: usize, depth_unit_m: Real) -> Result<()> {
+    let scene = world
+        .lock()
+        .map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))?
+        .capture()
+        .map_err(|e| CellError::Sim { context: "the simulated bin".into(), source: e })?;
+    let path = dir.join(format!("look_{look:04}.png"));
+    binpick_io::depth::write_depth(&path, &scene.frame.depth, depth_unit_m)
+        .map_err(|e| CellError::Pipeline(e.to_string()))
+}
+
+/// `capture`: (capture id, parts found, pickable) and the round trip; nothing to see (an
+/// empty folder, an unreadable scan) is nothing to pick.
+async fn capture(client: &mut Client) -> Result<((i32, i32, i32), RoundTrips)> {
+    let t = Instant::now();
+    let reply = client.call(Request::Capture).await;
+    let rt = RoundTrips { capture_ms: ms(t), ..Default::default() };
+    match reply {
+        Ok(Reply::Captured { found, pickable, capture }) => Ok(((capture, found, pickable), rt)),
+        Err(ClientError::Refused { status: Status::NoObject, .. }) => Ok(((0, 0, 0), rt)),
+        Ok(other) => Err(CellError::Pipeline(format!("capture answered {other:?}"))),
+        Err(e) => Err(lost(e)),
+    }
+}
+
+/// `next_object`: the attempt at the object handed out, or none when the cell has none.
+async fn next_object(client: &mut Client, captured: (i32, i32, i32), rt: &mut RoundTrips) -> Result<Option<Attempt>> {
+    let t = Instant::now();
+    let reply = client.call(Request::NextObject).await;
+    rt.next_object_ms = ms(t);
+    match reply {
+        Ok(Reply::Object { object, score, pose, .. }) => Ok(Some(Attempt {
+            capture: captured.0,
+            found: captured.1,
+            pickable: captured.2,
+            object,
+            score,
+            grasp: [[0.0; 4]; 4],
+            success: false,
+            picked_instance: None,
+            failure: None,
+            failed_at: None,
+            grasp_error: None,
+            slip_mm: 0.0,
+            pick_wall_s: 0.0,
+            located: pose,
+            remaining: 0,
+            round_trips: *rt,
+            settle_time_s: 0.0,
+        })),
+        Err(ClientError::Refused { status: Status::NoObject, .. }) => Ok(None),
+        Ok(other) => Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
+        Err(e) => Err(lost(e)),
+    }
+}
+
+/// Executes the pick of `a` in the simulated bin (the gripper at `T_world_base · T_base_tcp`,
+/// its opening within the gripper's range) and records its outcome.
+fn execute(
+    w: &mut BinWorld,
+    gripper: &Gripper,
+    t_world_base: &Pose,
+    a: &mut Attempt,
+    t_base_tcp: &Pose,
+    opening: Real,
+) -> Result<()> {
+    let opening = opening.clamp(gripper.opening[0], gripper.opening[1]);
+    let planned = pose_from_rows(&a.located).ok().map(|p| t_world_base * p);
+    let t = Instant::now();
+    let outcome = w
+        .execute_pick_planned(gripper, &(t_world_base * t_base_tcp), opening, planned.as_ref())
+        .map_err(|e| CellError::Sim { context: "the simulated pick".into(), source: e })?;
+    a.success = outcome.picked.is_some();
+    a.picked_instance = outcome.picked;
+    a.failed_at = outcome.failure.as_ref().map(PickFailure::stage);
+    a.failure = outcome.failure;
+    a.grasp_error = outcome.grasp_error.map(|(d, r)| (d * 1e3, r.to_degrees()));
+    a.slip_mm = outcome.slip * 1e3;
+    a.pick_wall_s = t.elapsed().as_secs_f64();
+    a.settle_time_s = outcome.settle_time_s;
+    a.remaining = w.remaining();
+    Ok(())
+}
+
 /// Runs pick cycles through `client` against `world` until the cell finds nothing to pick,
 /// the robot gives up, or the attempt limit; `t_world_base` is where the robot stands.
 ///
@@ -183,58 +269,14 @@ pub async fn run_pick_cycles(
         match automaton.mode() {
             "perceive" => {
                 if let Some(dir) = &options.scans {
-                    let scene = lock()?
-                        .capture()
-                        .map_err(|e| CellError::Sim { context: "the simulated bin".into(), source: e })?;
                     looks += 1;
-                    let path = dir.join(format!("look_{looks:04}.png"));
-                    binpick_io::depth::write_depth(&path, &scene.frame.depth, options.depth_unit_m)
-                        .map_err(|e| CellError::Pipeline(e.to_string()))?;
+                    drop_look(world, dir, looks, options.depth_unit_m)?;
                 }
-                let t = Instant::now();
-                let reply = client.call(Request::Capture).await;
-                rt = RoundTrips { capture_ms: ms(t), ..Default::default() };
-                match reply {
-                    Ok(Reply::Captured { found, pickable, capture }) => captured = (capture, found, pickable),
-                    // Nothing to see (an empty folder, an unreadable scan): nothing to pick.
-                    Err(ClientError::Refused { status: Status::NoObject, .. }) => captured = (0, 0, 0),
-                    Ok(other) => return Err(CellError::Pipeline(format!("capture answered {other:?}"))),
-                    Err(e) => return Err(lost(e)),
-                }
+                (captured, rt) = capture(client).await?;
             }
             "next_object" => {
-                let t = Instant::now();
-                let reply = client.call(Request::NextObject).await;
-                rt.next_object_ms = ms(t);
-                match reply {
-                    Ok(Reply::Object { object, score, pose, .. }) => {
-                        signals.insert("objects".into(), 1.0);
-                        current = Some(Attempt {
-                            capture: captured.0,
-                            found: captured.1,
-                            pickable: captured.2,
-                            object,
-                            score,
-                            grasp: [[0.0; 4]; 4],
-                            success: false,
-                            picked_instance: None,
-                            failure: None,
-                            failed_at: None,
-                            grasp_error: None,
-                            slip_mm: 0.0,
-                            pick_wall_s: 0.0,
-                            located: pose,
-                            remaining: 0,
-                            round_trips: rt,
-                            settle_time_s: 0.0,
-                        });
-                    }
-                    Err(ClientError::Refused { status: Status::NoObject, .. }) => {
-                        signals.insert("objects".into(), 0.0);
-                    }
-                    Ok(other) => return Err(CellError::Pipeline(format!("next_object answered {other:?}"))),
-                    Err(e) => return Err(lost(e)),
-                }
+                current = next_object(client, captured, &mut rt).await?;
+                signals.insert("objects".into(), if current.is_some() { 1.0 } else { 0.0 });
             }
             "grasp" => {
                 let a = current.as_mut().ok_or_else(|| CellError::Pipeline("grasp without an object".into()))?;
@@ -252,22 +294,7 @@ pub async fn run_pick_cycles(
                 let a = current.as_mut().ok_or_else(|| CellError::Pipeline("execute without an object".into()))?;
                 let (t_base_tcp, opening) =
                     grasp.take().ok_or_else(|| CellError::Pipeline("execute without a grasp".into()))?;
-                let opening = opening.clamp(gripper.opening[0], gripper.opening[1]);
-                let planned = pose_from_rows(&a.located).ok().map(|p| t_world_base * p);
-                let mut w = lock()?;
-                let t = Instant::now();
-                let outcome = w
-                    .execute_pick_planned(gripper, &(t_world_base * t_base_tcp), opening, planned.as_ref())
-                    .map_err(|e| CellError::Sim { context: "the simulated pick".into(), source: e })?;
-                a.success = outcome.picked.is_some();
-                a.picked_instance = outcome.picked;
-                a.failed_at = outcome.failure.as_ref().map(PickFailure::stage);
-                a.failure = outcome.failure;
-                a.grasp_error = outcome.grasp_error.map(|(d, r)| (d * 1e3, r.to_degrees()));
-                a.slip_mm = outcome.slip * 1e3;
-                a.pick_wall_s = t.elapsed().as_secs_f64();
-                a.settle_time_s = outcome.settle_time_s;
-                a.remaining = w.remaining();
+                execute(&mut *lock()?, gripper, t_world_base, a, &t_base_tcp, opening)?;
             }
             "verify" => {
                 let mut a = current.take().ok_or_else(|| CellError::Pipeline("verify without an object".into()))?;

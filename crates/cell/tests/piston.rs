@@ -12,10 +12,17 @@ use binpick_cell::server::{Cell, Server};
 use binpick_cell::source::{sim_t_world_base, Source};
 use binpick_grasp::piston::PistonSpec;
 
-async fn serve(dir: &std::path::Path, seed: u64) -> (String, Arc<Mutex<BeltWorld>>, tokio::sync::oneshot::Sender<()>) {
+/// A piston cell on a simulated belt of 6 pistons (3 lying), its configuration changed by
+/// `configure`, served on a free port: its address, the belt, and the server's stop.
+async fn serve_with(
+    dir: &std::path::Path,
+    seed: u64,
+    configure: impl FnOnce(&mut binpick_cell::config::CellConfig),
+) -> (String, Arc<Mutex<BeltWorld>>, tokio::sync::oneshot::Sender<()>) {
     let world = BeltWorld::new(&PistonSpec::default(), 6, 3, seed).unwrap();
     let t_base_cam = sim_t_world_base().inverse() * world.t_belt_cam();
-    let config = write_piston_demo_config(dir, binpick_core::pose_to_rows(&t_base_cam), 6, 3, seed).unwrap();
+    let mut config = write_piston_demo_config(dir, binpick_core::pose_to_rows(&t_base_cam), 6, 3, seed).unwrap();
+    configure(&mut config);
     let world = Arc::new(Mutex::new(world));
     let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world)))).unwrap());
     let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
@@ -25,6 +32,10 @@ async fn serve(dir: &std::path::Path, seed: u64) -> (String, Arc<Mutex<BeltWorld
         let _ = rx.await;
     }));
     (addr, world, tx)
+}
+
+async fn serve(dir: &std::path::Path, seed: u64) -> (String, Arc<Mutex<BeltWorld>>, tokio::sync::oneshot::Sender<()>) {
+    serve_with(dir, seed, |_| {}).await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -124,20 +135,12 @@ async fn a_piston_cell_reads_belt_images_from_a_folder() {
 async fn the_piston_cells_detector_takes_its_options_from_the_configuration() {
     let dir = tempfile::tempdir().unwrap();
     for (min_axis, expect_found) in [(6.0, true), (400.0, false)] {
-        let world = BeltWorld::new(&PistonSpec::default(), 6, 3, 1004).unwrap();
-        let t_base_cam = sim_t_world_base().inverse() * world.t_belt_cam();
-        let mut config =
-            write_piston_demo_config(dir.path(), binpick_core::pose_to_rows(&t_base_cam), 6, 3, 1004).unwrap();
         // `[detect] min_axis`: no rim of these pistons is 400 px across.
-        config.detect.min_axis = min_axis;
-        config.detect.small_axis = min_axis;
-        let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::new(Mutex::new(world))))).unwrap());
-        let server = Server::bind(cell, "127.0.0.1:0").await.unwrap();
-        let addr = server.local_addr().unwrap().to_string();
-        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        tokio::spawn(server.run(async {
-            let _ = rx.await;
-        }));
+        let (addr, _world, tx) = serve_with(dir.path(), 1004, |config| {
+            config.detect.min_axis = min_axis;
+            config.detect.small_axis = min_axis;
+        })
+        .await;
         let mut c = Client::connect(&addr, Encoding::Json).await.unwrap();
         let Reply::Captured { found, .. } = c.call(Request::Capture).await.unwrap() else { panic!() };
         assert_eq!(found, if expect_found { 6 } else { 0 }, "min_axis {min_axis}");

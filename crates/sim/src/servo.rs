@@ -367,18 +367,10 @@ mod tests {
     use super::*;
     use crate::render::render;
 
-    fn camera() -> CameraIntrinsics {
-        CameraIntrinsics { fx: 300.0, fy: 300.0, cx: 159.5, cy: 119.5, width: 320, height: 240, distortion: None }
-    }
-
-    fn project(c: &CameraIntrinsics, p: &Point3) -> (Real, Real) {
-        (c.fx * p.x / p.z + c.cx, c.fy * p.y / p.z + c.cy)
-    }
-
     /// The corners the vision reports lie on the rendered face's true corners.
     #[test]
     fn corners_match_the_projected_face() {
-        let c = camera();
+        let c = Setup::new(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).camera;
         let half = Vector3::new(0.03, 0.015, 0.005);
         let part = Mesh::cuboid(half);
         let pose = Pose::from_parts(
@@ -393,7 +385,8 @@ mod tests {
         // pixel grid's reach: the segmentation keeps pixels whose centres lie on the part).
         let truth: Vec<(Real, Real)> = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
             .iter()
-            .map(|&(a, b)| project(&c, &(pose * Point3::new(a * half.x, b * half.y, -half.z))))
+            .filter_map(|&(a, b)| c.project(&(pose * Point3::new(a * half.x, b * half.y, -half.z))))
+            .map(|q| (q.x, q.y))
             .collect();
         for p in found {
             let d = truth.iter().map(|q| (p.0 - q.0).hypot(p.1 - q.1)).fold(Real::INFINITY, Real::min);
