@@ -150,7 +150,7 @@ fn stage_sections_of_cell_toml_set_the_stages_options_and_are_checked() {
         for f in ["gear.grasps.toml", "gripper.toml"] {
             std::fs::copy(path.with_file_name(f), dir.path().join(f)).unwrap();
         }
-        binpick_cell::config::CellConfig::read(&p)
+        binpick_cell::config::CellConfig::read(&p).map_err(|e| e.message())
     };
     // Absent sections keep the libraries' defaults.
     let plain = write("").unwrap();
@@ -179,7 +179,7 @@ fn stage_sections_of_cell_toml_set_the_stages_options_and_are_checked() {
         ("[detect]\nbeta = 2.0\n", "beta"),
         ("[push]\nlift = -1.0\n", "lift"),
     ] {
-        let e = write(extra).unwrap_err().message();
+        let e = write(extra).unwrap_err();
         assert!(e.contains(names), "{extra}: {e}");
     }
 }

@@ -156,7 +156,7 @@ fn run_scene(
     detector: &mut EllipseDetector,
     runtime: &tokio::runtime::Runtime,
 ) -> anyhow::Result<(SceneReport, Option<image::RgbImage>)> {
-    let world = BeltWorld::new(spec, a.pistons as usize, a.facing_forward as usize, seed).map_err(bad_input)?;
+    let world = BeltWorld::new(spec, a.pistons, a.facing_forward, seed).map_err(bad_input)?;
     let mut station = BeltStation::new(world, detector, PushOptions::default(), a.report.is_some());
     let run = runtime.block_on(drive_piston_cycle(&mut station, MAX_ROUNDS)).map_err(anyhow::Error::new)?;
     let left = station
@@ -172,8 +172,8 @@ fn run_scene(
         .collect();
     let report = SceneReport {
         seed,
-        pistons: a.pistons as usize,
-        facing_forward: a.facing_forward as usize,
+        pistons: a.pistons,
+        facing_forward: a.facing_forward,
         picked: station.picked,
         rounds: run.rounds,
         pushes: std::mem::take(&mut station.pushes),
