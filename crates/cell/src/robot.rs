@@ -149,12 +149,8 @@ fn lost(e: ClientError) -> CellError {
 
 /// Puts a fresh look of the bin into `dir` for a server that reads a folder
 /// (`look_NNNN.png`, written under a temporary name and renamed).
-fn drop_look(world: &Mutex<BinWorld>, dir: &std::path::Path, look: usize, depth_unit_m: Real) -> Result<()> {
-    let scene = world
-        .lock()
-        .map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))?
-        .capture()
-        .map_err(|e| CellError::Sim { context: "the simulated bin".into(), source: e })?;
+fn drop_look(world: &mut BinWorld, dir: &std::path::Path, look: usize, depth_unit_m: Real) -> Result<()> {
+    let scene = world.capture().map_err(|e| CellError::Sim { context: "the simulated bin".into(), source: e })?;
     let path = dir.join(format!("look_{look:04}.png"));
     binpick_io::depth::write_depth(&path, &scene.frame.depth, depth_unit_m)
         .map_err(|e| CellError::Pipeline(e.to_string()))
@@ -270,7 +266,7 @@ pub async fn run_pick_cycles(
             "perceive" => {
                 if let Some(dir) = &options.scans {
                     looks += 1;
-                    drop_look(world, dir, looks, options.depth_unit_m)?;
+                    drop_look(&mut *lock()?, dir, looks, options.depth_unit_m)?;
                 }
                 (captured, rt) = capture(client).await?;
             }

@@ -187,7 +187,7 @@ impl Default for PinGripper {
 }
 
 impl Default for PistonSpec {
-    /// binpick's default piston (`binpick-sim`'s `PistonParams::default`), 0.45 kg, μ 0.6.
+    /// binpick's default piston ([`PistonShape::default`]), 0.45 kg, μ 0.6.
     fn default() -> Self {
         Self {
             shape: PistonShape::default(),

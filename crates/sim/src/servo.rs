@@ -228,7 +228,14 @@ impl Setup {
             Err(_) => nominal.to_vec(),
         };
         let area_goal = 9000.0;
-        let mut s = Setup {
+        // The part's top face is known (60 x 30 mm): its image area gives the depth, and the
+        // four points' goal is that face centred, its major axis along the image's x (the
+        // jaws' line), seen from straight above a little closer than the area at which
+        // pre-grasp begins.
+        let z_goal = face_depth(&camera, &half, 1.15 * area_goal);
+        let (ga, gb) = (half.x * camera.fx / z_goal, half.y * camera.fy / z_goal);
+        let corners = [(ga, gb), (-ga, gb), (-ga, -gb), (ga, -gb)].map(|(a, b)| (camera.cx + a, camera.cy + b));
+        Setup {
             chain,
             camera,
             t_flange_cam: Pose::from_parts(Translation3::new(0.05, 0.0, 0.0), UnitQuaternion::identity()),
@@ -238,32 +245,28 @@ impl Setup {
             part_yaw,
             t_world_part,
             q,
-            goal: FourPointGoal { corners: [(0.0, 0.0); 4], depth: 0.0 },
+            goal: FourPointGoal { corners, depth: z_goal },
             area_goal,
-        };
-        // The part's top face is known (60 x 30 mm): its image area gives the depth, and the
-        // four points' goal is that face centred, its major axis along the image's x (the
-        // jaws' line), seen from straight above a little closer than the area at which
-        // pre-grasp begins.
-        let z_goal = s.depth_of(1.15 * area_goal);
-        let (ga, gb) = (half.x * camera.fx / z_goal, half.y * camera.fy / z_goal);
-        let corners = [(ga, gb), (-ga, gb), (-ga, -gb), (ga, -gb)].map(|(a, b)| (camera.cx + a, camera.cy + b));
-        s.goal = FourPointGoal { corners, depth: z_goal };
-        s
+        }
     }
 
     /// The depth of the part's top face from its image area.
     fn depth_of(&self, area: Real) -> Real {
-        let top_area = 4.0 * self.half.x * self.half.y;
-        (self.camera.fx * self.camera.fy * top_area / area.max(1.0)).sqrt()
+        face_depth(&self.camera, &self.half, area)
     }
+}
+
+/// The depth at which a face of half extents `half` (x, y) fills `area` pixels of `camera`.
+fn face_depth(camera: &CameraIntrinsics, half: &Vector3, area: Real) -> Real {
+    let top_area = 4.0 * half.x * half.y;
+    (camera.fx * camera.fy * top_area / area.max(1.0)).sqrt()
 }
 
 /// Runs one trial (see the module docs).
 pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut s = Setup::new(&mut rng);
-    let (camera, chain) = (s.camera, s.chain.clone());
+    let camera = s.camera;
     let part = Mesh::cuboid(s.half);
     let table = crate::shapes::plane(2.0);
     let t_world_table = Pose::translation(0.0, 0.0, s.table_z);
@@ -274,7 +277,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
     let (mut mask, mut pixels) = (Vec::new(), Vec::new());
     let mut buf = crate::render::RenderBuffers::new(&camera);
     while t < o.timeout && automaton.mode() != "done" {
-        let t_world_flange = chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
+        let t_world_flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
         let t_world_cam = t_world_flange * s.t_flange_cam;
         let t_cam_world = t_world_cam.inverse();
         buf.clear();
@@ -331,7 +334,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         let cmd = servo_command(automaton.law(), &inputs).expect("the task's laws are the servo module's");
         closed |= cmd.close;
         let twist = flange_twist(&cmd, &t_world_flange, &t_world_cam, &tcp);
-        let (dq, limited) = dls_joint_rates(&chain, &s.q, &twist, o.dt);
+        let (dq, limited) = dls_joint_rates(&s.chain, &s.q, &twist, o.dt);
         limited_steps += limited as usize;
         for (qi, d) in s.q.iter_mut().zip(dq) {
             *qi += d * o.dt;
@@ -339,7 +342,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         t += o.dt;
         steps += 1;
     }
-    let flange = chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
+    let flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let tcp = flange * s.t_flange_tcp;
     let position_error = (tcp.translation.vector - s.t_world_part.translation.vector).xy().norm();
     let tilt_error = (flange.rotation * Vector3::z()).angle(&-Vector3::z());
@@ -355,7 +358,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         roll_error,
         success,
         limited_steps,
-        within_limits: chain.within_limits(&s.q),
+        within_limits: s.chain.within_limits(&s.q),
         loop_hz: steps as Real / wall.elapsed().as_secs_f64().max(1e-9),
         time: t,
         trace: automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect(),
