@@ -137,18 +137,34 @@ async fn bad_requests_and_slow_browsers_are_turned_away_and_the_robot_goes_on() 
     let (status, head, body) = raw(&web, b"HEAD /api/stats HTTP/1.1\r\n\r\n").await;
     assert!(status.contains("200") && head.contains("Content-Length") && body.is_empty());
 
-    // Browsers that never finish their request.
-    let mut slow = Vec::new();
-    for _ in 0..10 {
-        let mut s = TcpStream::connect(&web).await.unwrap();
-        s.write_all(b"GET / HTTP/1.1\r\nHost:").await.unwrap();
-        slow.push(s);
-    }
+    // Browsers that never finish their request: a new one every 300 ms (some 17 at once, under
+    // the view's 32) for as long as the robot's capture runs, so that some are always waiting on
+    // their deadline whatever the capture costs on this machine. A cell that served the robot
+    // only between browsers would never answer it.
+    let stalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let roller = {
+        let (web, stalled) = (web.clone(), Arc::clone(&stalled));
+        tokio::spawn(async move {
+            let mut slow = Vec::new();
+            while !stalled.load(std::sync::atomic::Ordering::SeqCst) {
+                let mut s = TcpStream::connect(&web).await.unwrap();
+                s.write_all(b"GET / HTTP/1.1\r\nHost:").await.unwrap();
+                slow.push(s);
+                tokio::time::sleep(Duration::from_millis(300)).await;
+            }
+            slow
+        })
+    };
+    tokio::time::sleep(Duration::from_millis(500)).await;
     // The robot's work is not held up by them, nor is a browser that asks properly.
     let mut robot = Client::connect(&running.addr, Encoding::Frames).await.unwrap();
-    let t = Instant::now();
-    let Reply::Captured { capture, .. } = robot.call(Request::Capture).await.unwrap() else { panic!() };
-    assert!(t.elapsed() < HEAD_TIMEOUT, "the capture waited for the slow browsers");
+    let answer = tokio::time::timeout(Duration::from_secs(120), robot.call(Request::Capture)).await;
+    stalled.store(true, std::sync::atomic::Ordering::SeqCst);
+    let slow = roller.await.unwrap();
+    let Ok(Ok(Reply::Captured { capture, .. })) = answer else {
+        panic!("the capture was not answered while slow browsers were waiting")
+    };
+    assert!(slow.len() >= 3, "only {} slow browsers were waiting", slow.len());
     until(&web, "/api/capture", |v| v["capture"] == capture).await;
     // The slow ones are closed at the deadline.
     for mut s in slow {
