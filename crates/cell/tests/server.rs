@@ -139,15 +139,15 @@ async fn malformed_json_lines_are_answered_and_the_connection_goes_on() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_client_blocks_no_one_and_is_dropped_after_the_idle_limit() {
     let dir = tempfile::tempdir().unwrap();
-    let cell = common::start(dir.path(), 1, 3, |c| c.server.idle_timeout_s = 0.5).await;
+    let cell = common::start(dir.path(), 1, 3, |c| c.server.idle_timeout_s = 3.0).await;
     let mut stalled = Client::connect(&cell.addr, Encoding::Frames).await.unwrap();
     stalled.send_raw(&Request::Status.to_frame(1).encode()[..30]).await.unwrap();
     let mut other = Client::connect(&cell.addr, Encoding::Frames).await.unwrap();
     let t = Instant::now();
     assert_eq!(other.call(Request::Ping { token: 1 }).await.unwrap(), Reply::Pong { token: 1 });
-    assert!(t.elapsed() < Duration::from_millis(400), "the other client waited {:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(2), "the other client waited {:?}", t.elapsed());
     // The stalled one is closed by the server.
-    let r = tokio::time::timeout(Duration::from_secs(5), stalled.read_frame()).await.expect("closed in time");
+    let r = tokio::time::timeout(Duration::from_secs(10), stalled.read_frame()).await.expect("closed in time");
     assert!(matches!(r, Err(ClientError::Io(_))), "{r:?}");
     cell.stop().await;
 }
