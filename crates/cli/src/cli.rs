@@ -761,6 +761,12 @@ pub struct SimServoArgs {
     /// Image noise, grey levels.
     #[arg(long, default_value_t = 6.0)]
     pub noise: f64,
+    /// Camera frames per second (the control loop runs at 100 Hz on the latest frame).
+    #[arg(long, default_value_t = 30.0)]
+    pub frame_rate: f64,
+    /// Lens blur of the camera image, pixels (σ).
+    #[arg(long, default_value_t = 0.8)]
+    pub blur: f64,
     /// Print the trials as JSON.
     #[arg(long)]
     pub json: bool,

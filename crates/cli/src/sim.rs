@@ -219,11 +219,22 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     if !(a.noise.is_finite() && (0.0..=60.0).contains(&a.noise)) {
         return Err(bad_input(anyhow::anyhow!("--noise {}: must be in [0, 60] grey levels", a.noise)));
     }
-    let o = binpick_sim::servo::ServoOptions { noise: a.noise, ..Default::default() };
+    if !(a.frame_rate.is_finite() && (1.0..=100.0).contains(&a.frame_rate)) {
+        return Err(bad_input(anyhow::anyhow!("--frame-rate {}: must be in [1, 100] frames per second", a.frame_rate)));
+    }
+    if !(a.blur.is_finite() && (0.0..=5.0).contains(&a.blur)) {
+        return Err(bad_input(anyhow::anyhow!("--blur {}: must be in [0, 5] pixels", a.blur)));
+    }
+    let o = binpick_sim::servo::ServoOptions {
+        noise: a.noise,
+        frame_rate: a.frame_rate,
+        blur: a.blur,
+        ..Default::default()
+    };
     let bar = progress(a.trials as usize, "sim servo");
     let mut trials = Vec::new();
     for i in 0..a.trials {
-        trials.push(binpick_sim::servo::run_trial(a.seed.wrapping_add(i), &o));
+        trials.push(binpick_sim::servo::run_trial(a.seed.wrapping_add(i), &o).map_err(anyhow::Error::new)?);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -234,6 +245,12 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
             serde_json::json!({
                 "seed": t.seed,
                 "success": t.success,
+                "reached": t.reached,
+                "held": t.held,
+                "failed_at": t.failed_at,
+                "slip": t.slip,
+                "contact_force": t.contact_force,
+                "contact_torque": t.contact_torque,
                 "position_error": t.position_error,
                 "tilt_error": t.tilt_error,
                 "roll_error": t.roll_error,
@@ -249,12 +266,17 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     let mut summary = String::new();
     for t in &trials {
         summary.push_str(&format!(
-            "seed {:4}: {}  position {:.2} mm  tilt {:.3}°  roll {:.2}°  {:.1} s simulated  {:.0} Hz\n",
+            "seed {:4}: {}  position {:.2} mm  tilt {:.3}°  roll {:.2}°  contact {:.1} N  {:.1} s simulated  {:.0} Hz\n",
             t.seed,
-            if t.success { "grasped" } else { "FAILED " },
+            match (t.success, t.reached, t.failed_at) {
+                (true, ..) => "held   ".to_string(),
+                (false, false, _) => "NOT REACHED".to_string(),
+                (false, true, f) => format!("DROPPED at {}", f.map_or("?".into(), |f| format!("{f:?}").to_lowercase())),
+            },
             t.position_error * 1e3,
             t.tilt_error.to_degrees(),
             t.roll_error.to_degrees(),
+            t.contact_force,
             t.time,
             t.loop_hz
         ));
@@ -262,9 +284,10 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     let mut hz: Vec<f64> = trials.iter().map(|t| t.loop_hz).collect();
     hz.sort_by(|x, y| x.total_cmp(y));
     let worst = |f: fn(&binpick_sim::servo::ServoTrial) -> f64| trials.iter().map(f).fold(0.0, f64::max);
+    let reached = trials.iter().filter(|t| t.reached).count();
     let fallbacks: usize = trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == "approach_centroid").count()).sum();
     summary.push_str(&format!(
-        "{ok}/{} grasps succeeded; worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {fallbacks} fallbacks from four points to the centroid\n",
+        "{ok}/{} parts held (servoed to the grasp, jaws closed, lifted and held in rapier; {reached} reached the grasp); worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {fallbacks} fallbacks from four points to the centroid\n",
         trials.len(),
         worst(|t| t.position_error) * 1e3,
         worst(|t| t.tilt_error).to_degrees(),

@@ -752,12 +752,16 @@ fn sim_servo_grasps_the_part() {
     for t in v["trials"].as_array().unwrap() {
         assert!(t["position_error"].as_f64().unwrap() < 0.002);
         assert!(t["tilt_error"].as_f64().unwrap() < 0.5f64.to_radians());
+        assert!(t["held"] == true && t["failed_at"].is_null() && t["contact_force"].as_f64().unwrap() > 5.0, "{t}");
         let modes: Vec<&str> = t["trace"].as_array().unwrap().iter().map(|s| s["to"].as_str().unwrap()).collect();
         assert_eq!(modes.last(), Some(&"done"));
         assert!(modes.contains(&"pregrasp") && modes.contains(&"descend"));
     }
-    let out = binpick().args(["sim", "servo", "--trials", "0"]).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    for bad in [["--trials", "0"], ["--frame-rate", "0"], ["--blur", "nan"]] {
+        let out = binpick().args(["sim", "servo"]).args(bad).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(bad[0]), "{bad:?}");
+    }
 }
 
 #[test]

@@ -9,7 +9,13 @@ fn main() {
     let o = ServoOptions { noise, ..Default::default() };
     let (mut ok, mut worst, mut hz, mut fallbacks, mut limited) = (0, [0.0f64; 3], Vec::new(), 0, 0);
     for s in s0..s0 + n {
-        let r = run_trial(s, &o);
+        let r = match run_trial(s, &o) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("seed {s}: {e}");
+                std::process::exit(2);
+            }
+        };
         ok += r.success as usize;
         if r.success {
             worst[0] = worst[0].max(r.position_error);
@@ -20,11 +26,13 @@ fn main() {
         fallbacks += r.trace.iter().filter(|t| t.2 == "approach_centroid").count();
         limited += (r.limited_steps > 0) as usize;
         println!(
-            "seed {s}: {} pos {:.2} mm tilt {:.3}° roll {:.2}° t {:.1} s {:.0} Hz limit steps {} modes {:?}",
+            "seed {s}: {} pos {:.2} mm tilt {:.3}° roll {:.2}° contact {:.1} N{} t {:.1} s {:.0} Hz limit steps {} modes {:?}",
             if r.success { "ok" } else { "FAIL" },
             r.position_error * 1e3,
             r.tilt_error.to_degrees(),
             r.roll_error.to_degrees(),
+            r.contact_force,
+            r.failed_at.map_or(String::new(), |f| format!(" grasp failed at {f:?}")),
             r.time,
             r.loop_hz,
             r.limited_steps,

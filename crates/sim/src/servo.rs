@@ -4,9 +4,12 @@
 //! contact, and closes along the part's major axis. The mode switches run on
 //! `binpick_control::automaton` with the paper's task (`servoing_task`).
 //!
-//! Each control step renders the flange camera's view (binpick's rasteriser), adds image
-//! noise, segments the part by its brightness, and takes its centroid, area, second-order
-//! moments and — when the whole top face is in view — its four corners. The approach runs
+//! At the camera's frame rate (30 Hz by default; the control loop runs at 100 Hz between
+//! frames on the latest one) the flange camera's view is rendered (binpick's rasteriser) into a
+//! gray image: a light part on a wood-grained table under a light from above and to the side,
+//! lens blur and sensor noise. binpick's vision ([`binpick_vision::blob`]) finds the part in
+//! that image alone, by Otsu's threshold and the largest bright blob, and takes its centroid,
+//! area, second-order moments and — when the whole top face is in view — its four corners. The approach runs
 //! the classic four-point image-based law (all six camera velocities from the corners' image
 //! errors, interaction matrices with the depth from the known face's image area); when a
 //! corner is lost (the part runs off the image edge) the automaton's data transition falls
@@ -15,8 +18,12 @@
 //! pseudo-inverse of the robot Jacobian, with joints locked at a margin from their limits. The
 //! laws and the damped least squares are `binpick_control::servo`'s; this module renders,
 //! senses and steps.
-//! The force-torque sensor is a spring: contact force grows with the gripper's penetration of
-//! the part's top face.
+//! The force-torque sensor reads rapier's contacts: near the part the gripper is a body in a
+//! rapier world with the table and the part, held to the arm's wrist by a fixed joint whose
+//! reaction is the sensor's reading; the descent ends when the fingertips (or a finger on the
+//! part, after a yaw error) push with the task's contact force. The jaws then close in rapier
+//! ([`crate::pick::play_pick`]): the part is held through a 10 cm lift and a 1 s hold, or the
+//! trial reports where the grasp failed.
 //!
 //! The part lies 0.6–0.72 m in front of the base, where the Puma's forearm stays well away
 //! from vertical when the tool looks down (nearer, the wrist passes its q5 = 0 singularity).
@@ -32,7 +39,20 @@ use binpick_core::{
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::render::{render_into, RenderItem, RenderOptions};
+use binpick_vision::blob::{bright_blob, BlobFeatures, BlobOptions};
+use image::GrayImage;
+
+use binpick_grasp::{Finger, GraspKind, Gripper, GripperPart, Shape};
+use rapier3d_f64::prelude::{
+    ColliderBuilder, FixedJointBuilder, ImpulseJointHandle, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
+    Vector as RVector,
+};
+
+use crate::error::Result;
+use crate::physics::{bin_physics, from_rapier, insert_bin, part_body, to_rapier, PartCollider, PART_DENSITY};
+use crate::pick::{play_pick, PickPhysics, PickStage};
+use crate::render::{render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::shapes::BinParams;
 
 /// Settings of the trials.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,11 +63,15 @@ pub struct ServoOptions {
     pub timeout: Real,
     /// Image noise, grey levels.
     pub noise: Real,
+    /// Camera frames per second; the control loop uses the latest frame in between.
+    pub frame_rate: Real,
+    /// Lens blur, pixels (σ of a Gaussian).
+    pub blur: Real,
 }
 
 impl Default for ServoOptions {
     fn default() -> Self {
-        Self { dt: 0.01, timeout: 20.0, noise: 6.0 }
+        Self { dt: 0.01, timeout: 20.0, noise: 6.0, frame_rate: 30.0, blur: 0.8 }
     }
 }
 
@@ -62,7 +86,21 @@ pub struct ServoTrial {
     pub tilt_error: Real,
     /// Final angle between the jaws and the part's major axis (mod π), radians.
     pub roll_error: Real,
-    /// Whether it ended in `done` within the timeout with the errors inside 2 mm, 0.5° and 5°.
+    /// Whether the servoing ended in `done` within the timeout with the errors inside 2 mm,
+    /// 0.5° and 5°.
+    pub reached: bool,
+    /// Whether the jaws, closed in rapier where the servoing left them, held the part through
+    /// the lift and the hold.
+    pub held: bool,
+    /// Where the physical grasp failed (closing, lift, hold), when it did.
+    pub failed_at: Option<PickStage>,
+    /// How far the part moved in the hand during the hold, metres.
+    pub slip: Real,
+    /// The force the sensor read when it ended the descent, N (0 when it never did).
+    pub contact_force: Real,
+    /// The torque it read then, N·m.
+    pub contact_torque: Real,
+    /// Reached and held.
     pub success: bool,
     /// Control steps in which a joint was held at its limit margin.
     pub limited_steps: usize,
@@ -76,103 +114,195 @@ pub struct ServoTrial {
     pub trace: Vec<(Real, String, String)>,
 }
 
-/// What the flange camera's vision delivers each step.
-#[derive(Debug, Clone, Copy)]
-struct Features {
-    /// Segmented pixels.
-    area: Real,
-    /// Centroid, pixels.
-    centroid: (Real, Real),
-    /// Direction of the major axis from the second-order central moments, radians in (-π/2, π/2].
-    axis: Real,
-    /// The four corners of the part's top face, when the whole face is in view: in the order
-    /// (+major, +minor), (−, +), (−, −), (+, −) of the principal frame.
-    corners: Option<[(Real, Real); 4]>,
+/// The part's albedo (a light grey anodised part) and the table's range (wood).
+const PART_ALBEDO: Real = 0.8;
+
+/// A smooth random field in [0, 1] over the plane: values on a unit lattice, hashed from the
+/// cell's corners, interpolated with smoothstep weights.
+fn value_noise(x: Real, y: Real) -> Real {
+    let hash = |i: i64, j: i64| {
+        let mut h = (i.wrapping_mul(0x9E37_79B9) ^ j.wrapping_mul(0x85EB_CA6B)) as u64;
+        h ^= h >> 15;
+        h = h.wrapping_mul(0x2C1B_3C6D);
+        h ^= h >> 12;
+        (h & 0xFFFF) as Real / 65535.0
+    };
+    let (fx, fy) = (x.floor(), y.floor());
+    let (i, j) = (fx as i64, fy as i64);
+    let smooth = |t: Real| t * t * (3.0 - 2.0 * t);
+    let (sx, sy) = (smooth(x - fx), smooth(y - fy));
+    let top = hash(i, j) + sx * (hash(i + 1, j) - hash(i, j));
+    let bottom = hash(i, j + 1) + sx * (hash(i + 1, j + 1) - hash(i, j + 1));
+    top + sy * (bottom - top)
 }
 
-/// Segments the part by brightness (noise added to the rendered ids) and takes its moments
-/// and corners. `mask` and `pixels` are scratch space.
-fn measure(
-    instance: &[u32],
+/// The table's albedo at (`x`, `y`) metres on it: wood grain (bands some 7 mm apart that
+/// wander along x) over blotches 2 cm across; from about 0.15 to 0.45.
+fn table_albedo(x: Real, y: Real) -> Real {
+    let grain = (y * 900.0 + 3.0 * (x * 40.0).sin() + 1.5 * (x * 13.0 + y * 7.0).sin()).sin();
+    0.3 + 0.06 * grain + 0.16 * (value_noise(x / 0.02, y / 0.02) - 0.5)
+}
+
+/// The flange camera's gray image of a render of the part (id 1) on the table (id 2):
+/// Lambertian shading with some ambient light, the table's grain, lens blur of `blur` pixels
+/// (σ) and Gaussian noise of `noise` grey levels.
+fn camera_image(
+    buf: &RenderBuffers,
     camera: &CameraIntrinsics,
-    noise: Real,
+    t_world_cam: &Pose,
+    (blur, noise): (Real, Real),
     rng: &mut impl rand::Rng,
-    mask: &mut Vec<bool>,
-    pixels: &mut Vec<(Real, Real)>,
-) -> Option<Features> {
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    let (wr, hr) = (camera.width as Real, camera.height as Real);
-    mask.clear();
-    mask.extend(instance.iter().map(|&id| {
-        let base = if id == 1 { 200.0 } else { 70.0 };
-        let g: Real = StandardNormal.sample(&mut *rng);
-        base + noise * g > 135.0
-    }));
-    // A pixel belongs to the part when it and at least two of its four neighbours pass the
-    // threshold: isolated noise pixels would otherwise pull the corners and touch the border.
-    pixels.clear();
-    let mut touches_border = false;
-    for y in 0..h {
-        for x in 0..w {
-            let k = y * w + x;
-            if !mask[k] {
-                continue;
-            }
-            let neighbours = (x > 0 && mask[k - 1]) as u8
-                + (x + 1 < w && mask[k + 1]) as u8
-                + (y > 0 && mask[k - w]) as u8
-                + (y + 1 < h && mask[k + w]) as u8;
-            if neighbours >= 2 {
-                let (u, v) = (x as Real, y as Real);
-                touches_border |= u < 2.0 || v < 2.0 || u > wr - 3.0 || v > hr - 3.0;
-                pixels.push((u, v));
-            }
+) -> GrayImage {
+    // The lamp: above the table, a little to the side, fixed in the cell.
+    let to_light = t_world_cam.rotation.inverse() * Vector3::new(0.3, -0.2, 1.0).normalize();
+    let mut img = GrayImage::new(buf.width, buf.height);
+    for (k, px) in img.as_mut().iter_mut().enumerate() {
+        let albedo = match buf.instance[k] {
+            1 => PART_ALBEDO,
+            2 => buf.point(camera, k).map_or(0.3, |p| {
+                let q = t_world_cam * p;
+                table_albedo(q.x, q.y)
+            }),
+            _ => 0.08,
+        };
+        let shade = if buf.instance[k] == NO_INSTANCE { 1.0 } else { 0.2 + 0.8 * buf.lambert(k, &to_light) };
+        *px = (255.0 * albedo * shade).round().clamp(0.0, 255.0) as u8;
+    }
+    if blur > 0.0 {
+        img = image::imageops::blur(&img, blur as f32);
+    }
+    if noise > 0.0 {
+        for px in img.as_mut().iter_mut() {
+            let g: Real = StandardNormal.sample(&mut *rng);
+            *px = (*px as Real + noise * g).round().clamp(0.0, 255.0) as u8;
         }
     }
-    let n = pixels.len() as Real;
-    if n <= 30.0 {
-        return None;
-    }
-    let (cu, cv) = pixels.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-    let (cu, cv) = (cu / n, cv / n);
-    let (mut mxx, mut myy, mut mxy) = (0.0, 0.0, 0.0);
-    for &(u, v) in pixels.iter() {
-        let (du, dv) = (u - cu, v - cv);
-        mxx += du * du;
-        myy += dv * dv;
-        mxy += du * dv;
-    }
-    let (mxx, myy, mxy) = (mxx / n, myy / n, mxy / n);
-    let axis = 0.5 * (2.0 * mxy).atan2(mxx - myy);
-    // Corners: the extreme pixels along the four diagonals of the principal frame scaled by
-    // the spreads (a rectangle's corners, also under moderate perspective).
-    let corners = if touches_border || n < 200.0 {
-        None
-    } else {
-        let (c, s) = (axis.cos(), axis.sin());
-        let half = 0.5 * (mxx + myy);
-        let root = (0.25 * (mxx - myy).powi(2) + mxy * mxy).sqrt();
-        let (sa, sb) = ((half + root).max(1e-9).sqrt(), (half - root).max(1e-9).sqrt());
-        let signs = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
-        let mut best = [(Real::NEG_INFINITY, (0.0, 0.0)); 4];
-        for &(u, v) in pixels.iter() {
-            let (du, dv) = (u - cu, v - cv);
-            let (a, b) = ((c * du + s * dv) / sa, (-s * du + c * dv) / sb);
-            for (slot, (ka, kb)) in best.iter_mut().zip(signs) {
-                let score = ka * a + kb * b;
-                if score > slot.0 {
-                    *slot = (score, (u, v));
-                }
-            }
-        }
-        let pts = best.map(|b| b.1);
-        let distinct = (0..4).all(|i| {
-            let (p, q) = (pts[i], pts[(i + 1) % 4]);
-            (p.0 - q.0).hypot(p.1 - q.1) > 6.0
-        });
-        distinct.then_some(pts)
+    img
+}
+
+/// The servo cell's gripper: the sample gripper's parallel jaws (6 x 12 x 40 mm fingers, a
+/// palm, the flange), opening to 90 mm, squeezing with 40 N; the TCP between the fingertips.
+pub fn servo_gripper() -> Gripper {
+    let cuboid = |name: &str, half: [Real; 3], at: [Real; 3], finger| GripperPart {
+        name: name.into(),
+        shape: Shape::Cuboid { half: Vector3::from(half) },
+        pose: Pose::translation(at[0], at[1], at[2]),
+        finger,
     };
-    Some(Features { area: n, centroid: (cu, cv), axis, corners })
+    Gripper {
+        parts: vec![
+            cuboid("left finger", [0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
+            cuboid("right finger", [0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
+            cuboid("palm", [0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
+        ],
+        opening: [0.0, 0.09],
+        kind: GraspKind::External,
+        tolerance: 1e-9,
+        threat_weight: 0.5,
+        margin: 0.0015,
+        force: 40.0,
+    }
+}
+
+/// The jaws' opening on the way down: 20 mm more than the part's 60 mm length.
+const SERVO_OPENING: Real = 0.08;
+
+/// Rapier steps per control step while the gripper is near the part.
+const TOUCH_SUBSTEPS: usize = 4;
+
+/// The cell's contacts while servoing: the table (as a wide, flat bin), the part, and the
+/// gripper on a force-torque sensor at the flange. The wrist is kinematic (it follows the
+/// arm); the gripper is a dynamic body held to it by a fixed joint, whose reaction is what the
+/// sensor reads (zeroed: the gripper is weightless in this world, as a tared sensor reads it).
+/// Everything is in the table's frame (z up, its top at z = 0, centred under the part).
+struct Touch {
+    world: PhysicsWorld,
+    wrist: RigidBodyHandle,
+    tool: RigidBodyHandle,
+    joint: ImpulseJointHandle,
+    part: RigidBodyHandle,
+    t_table_world: Pose,
+    t_flange_tcp: Pose,
+    last: Pose,
+}
+
+/// The table as a bin: 0.8 m square, walls 5 mm high (out of the gripper's way).
+fn table_bin() -> BinParams {
+    BinParams { length: 0.8, width: 0.8, height: 0.005, wall_thickness: 0.01, wall_slope: 0.0 }
+}
+
+impl Touch {
+    fn new(s: &Setup, gripper: &Gripper, t_world_flange: &Pose, dt: Real) -> Touch {
+        let t_world_table = Pose::translation(s.t_world_part.translation.x, s.t_world_part.translation.y, s.table_z);
+        let t_table_world = t_world_table.inverse();
+        let size = 2.0 * s.half.norm();
+        let mut world = bin_physics(size, dt / TOUCH_SUBSTEPS as Real);
+        world.integration_parameters.contact_softness.natural_frequency = 300.0;
+        insert_bin(&mut world, &table_bin(), size, 0.5);
+        let (body, _) = world.insert(
+            part_body(&(t_table_world * s.t_world_part)).can_sleep(false),
+            ColliderBuilder::cuboid(s.half.x, s.half.y, s.half.z).friction(0.5).density(PART_DENSITY),
+        );
+        let flange = t_table_world * t_world_flange;
+        let wrist = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&flange)));
+        let tcp = flange * s.t_flange_tcp;
+        let tool =
+            world.insert_body(RigidBodyBuilder::dynamic().pose(to_rapier(&tcp)).gravity_scale(0.0).can_sleep(false));
+        for p in &gripper.parts {
+            let dx = match p.finger {
+                Finger::Left => -SERVO_OPENING / 2.0,
+                Finger::Right => SERVO_OPENING / 2.0,
+                Finger::None => 0.0,
+            };
+            let (at, solid) = crate::bin_world::solid(&(Pose::translation(dx, 0.0, 0.0) * p.pose), &p.shape);
+            world.insert_collider(
+                ColliderBuilder::new(solid).position(to_rapier(&at)).friction(0.5).density(8000.0),
+                Some(tool),
+            );
+        }
+        let joint =
+            world.insert_impulse_joint(wrist, tool, FixedJointBuilder::new().local_frame1(to_rapier(&s.t_flange_tcp)));
+        Touch { world, wrist, tool, joint, part: body, t_table_world, t_flange_tcp: s.t_flange_tcp, last: flange }
+    }
+
+    /// Moves the wrist to `t_world_flange` over one control step and returns the sensor's
+    /// force and torque (newtons, newton-metres, magnitudes). Far from the part the gripper is
+    /// moved without stepping the world (nothing can touch).
+    fn follow(&mut self, t_world_flange: &Pose, near: bool) -> (Real, Real) {
+        let target = self.t_table_world * t_world_flange;
+        if !near {
+            let tcp = target * self.t_flange_tcp;
+            for (b, p) in [(self.wrist, target), (self.tool, tcp)] {
+                let body = &mut self.world.bodies[b];
+                body.set_position(to_rapier(&p), true);
+                body.set_linvel(RVector::ZERO, true);
+                body.set_angvel(RVector::ZERO, true);
+            }
+            self.last = target;
+            return (0.0, 0.0);
+        }
+        let (mut force, mut torque) = (0.0, 0.0);
+        let dt = self.world.integration_parameters.dt;
+        for k in 1..=TOUCH_SUBSTEPS {
+            let f = k as Real / TOUCH_SUBSTEPS as Real;
+            let t = self.last.translation.vector.lerp(&target.translation.vector, f);
+            let r = self.last.rotation.slerp(&target.rotation, f);
+            self.world.bodies[self.wrist].set_next_kinematic_position(to_rapier(&Pose::from_parts(t.into(), r)));
+            self.world.step();
+            if let Some(j) = self.world.impulse_joints.get(self.joint) {
+                let i = j.impulses;
+                force = Vector3::new(i[0], i[1], i[2]).norm() / dt;
+                torque = Vector3::new(i[3], i[4], i[5]).norm() / dt;
+            }
+        }
+        self.last = target;
+        (force, torque)
+    }
+
+    /// The part's pose, `T_world_part`.
+    fn part_pose(&self) -> Pose {
+        self.t_table_world.inverse() * from_rapier(self.world.bodies[self.part].position())
+    }
 }
 
 /// The scene and the arm of one trial: a 60 x 30 x 10 mm part on a table at z = 0.2 m
@@ -184,7 +314,6 @@ struct Setup {
     t_flange_tcp: Pose,
     table_z: Real,
     half: Vector3,
-    part_yaw: Real,
     t_world_part: Pose,
     q: Vec<Real>,
     goal: FourPointGoal,
@@ -242,7 +371,6 @@ impl Setup {
             t_flange_tcp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.12), UnitQuaternion::identity()),
             table_z,
             half,
-            part_yaw,
             t_world_part,
             q,
             goal: FourPointGoal { corners, depth: z_goal },
@@ -263,7 +391,21 @@ fn face_depth(camera: &CameraIntrinsics, half: &Vector3, area: Real) -> Real {
 }
 
 /// Runs one trial (see the module docs).
-pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
+///
+/// # Errors
+/// [`crate::SimError::InvalidParameter`] for options out of range (a time step, timeout or
+/// frame rate that is not a positive number, negative noise or blur).
+pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
+    for (name, v) in [("dt", o.dt), ("timeout", o.timeout), ("frame_rate", o.frame_rate)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(crate::SimError::param(name, v, "must be finite and > 0"));
+        }
+    }
+    for (name, v) in [("noise", o.noise), ("blur", o.blur)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(crate::SimError::param(name, v, "must be finite and >= 0"));
+        }
+    }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut s = Setup::new(&mut rng);
     let camera = s.camera;
@@ -274,21 +416,33 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
     let mut shift: Option<(Point3, Real)> = None;
     let (mut t, mut steps, wall) = (0.0, 0usize, Instant::now());
     let (mut closed, mut last_axis, mut limited_steps) = (false, 0.0, 0usize);
-    let (mut mask, mut pixels) = (Vec::new(), Vec::new());
     let mut buf = crate::render::RenderBuffers::new(&camera);
+    let (mut seen, mut next_frame): (Option<BlobFeatures>, Real) = (None, 0.0);
+    let vision = BlobOptions::default();
+    let gripper = servo_gripper();
+    let start = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
+    let mut touch = Touch::new(&s, &gripper, &start, o.dt);
+    let mut contact: (Real, Real) = (0.0, 0.0);
     while t < o.timeout && automaton.mode() != "done" {
         let t_world_flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
         let t_world_cam = t_world_flange * s.t_flange_cam;
-        let t_cam_world = t_world_cam.inverse();
-        buf.clear();
-        for item in [
-            RenderItem { mesh: &part, pose: t_cam_world * s.t_world_part, id: 1 },
-            RenderItem { mesh: &table, pose: t_cam_world * t_world_table, id: 2 },
-        ] {
-            render_into(&camera, &item, &RenderOptions::default(), &mut buf);
+        // The force-torque sensor: the contacts of the gripper in rapier, near the part.
+        let tcp_z = (t_world_flange * s.t_flange_tcp).translation.z;
+        let (force, torque) = touch.follow(&t_world_flange, tcp_z < s.table_z + 2.0 * s.half.z + 0.03);
+        if t + 1e-9 >= next_frame {
+            // A camera frame: render, shade, and find the part in the gray image alone.
+            let t_cam_world = t_world_cam.inverse();
+            buf.clear();
+            for item in [
+                RenderItem { mesh: &part, pose: t_cam_world * s.t_world_part, id: 1 },
+                RenderItem { mesh: &table, pose: t_cam_world * t_world_table, id: 2 },
+            ] {
+                render_into(&camera, &item, &RenderOptions::default(), &mut buf);
+            }
+            let image = camera_image(&buf, &camera, &t_world_cam, (o.blur, o.noise), &mut rng);
+            seen = bright_blob(&image, &vision);
+            next_frame += 1.0 / o.frame_rate;
         }
-        // The image: a bright part on a dark table, with noise; segmented by brightness.
-        let seen = measure(&buf.instance, &camera, o.noise, &mut rng, &mut mask, &mut pixels);
         let (n, centroid) = seen.map_or((0.0, (camera.cx, camera.cy)), |f| (f.area, f.centroid));
         let depth = if seen.is_some() { s.depth_of(n) } else { 0.4 };
         if let Some(f) = seen {
@@ -296,8 +450,6 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         }
         let corners = seen.and_then(|f| f.corners);
         let tcp = Point3::from((t_world_flange * s.t_flange_tcp).translation.vector);
-        // The force-torque sensor: a spring on the gripper's penetration of the part's top.
-        let force = (((s.table_z + 2.0 * s.half.z) - tcp.z).max(0.0) * 20000.0).min(200.0);
         let arrived = shift.is_some_and(|(p, _)| (tcp.coords - p.coords).xy().norm() < 0.0003);
         let signals = [
             ("points", if corners.is_some() { 4.0 } else { 0.0 }),
@@ -316,6 +468,9 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
         if let Ok(Some(sw)) = automaton.step(t, &signals) {
             if sw.to == "shift" {
                 shift = Some(shift_target(&camera, centroid, depth, last_axis, &t_world_cam, tcp.z));
+            }
+            if sw.from == "descend" {
+                contact = (force, torque);
             }
         }
         let inputs = ServoInputs {
@@ -344,25 +499,53 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> ServoTrial {
     }
     let flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let tcp = flange * s.t_flange_tcp;
-    let position_error = (tcp.translation.vector - s.t_world_part.translation.vector).xy().norm();
+    // Where the part is now (a finger may have pushed it on the way down).
+    let t_world_part = touch.part_pose();
+    let part_x = t_world_part.rotation * Vector3::x();
+    let position_error = (tcp.translation.vector - t_world_part.translation.vector).xy().norm();
     let tilt_error = (flange.rotation * Vector3::z()).angle(&-Vector3::z());
-    let roll_error = binpick_control::servo::roll_error(&(flange.rotation * Vector3::x()), s.part_yaw);
-    let success = automaton.mode() == "done"
+    let roll_error = binpick_control::servo::roll_error(&(flange.rotation * Vector3::x()), part_x.y.atan2(part_x.x));
+    let reached = automaton.mode() == "done"
         && position_error <= 0.002
         && tilt_error <= 0.5f64.to_radians()
         && roll_error <= 5f64.to_radians();
-    ServoTrial {
+    // The grasp itself, in rapier: the jaws close on the part from where the servoing left
+    // them (backed off 1 mm from the contact), lift it 10 cm and hold it a second.
+    let pick = if automaton.mode() == "done" {
+        let back_off = Pose::translation(0.0, 0.0, 0.001);
+        let t_table_tcp = touch.t_table_world * back_off * tcp;
+        Some(play_pick(
+            &Mesh::cuboid(s.half),
+            &PartCollider::Hull,
+            &table_bin(),
+            &[touch.t_table_world * t_world_part],
+            &gripper,
+            &t_table_tcp,
+            SERVO_OPENING,
+            &PickPhysics::default(),
+        )?)
+    } else {
+        None
+    };
+    let held = pick.as_ref().is_some_and(|p| p.held.is_some());
+    Ok(ServoTrial {
         seed,
         position_error,
         tilt_error,
         roll_error,
-        success,
+        reached,
+        held,
+        failed_at: pick.as_ref().and_then(|p| p.failed_at),
+        slip: pick.as_ref().map_or(0.0, |p| p.slip),
+        contact_force: contact.0,
+        contact_torque: contact.1,
+        success: reached && held,
         limited_steps,
         within_limits: s.chain.within_limits(&s.q),
         loop_hz: steps as Real / wall.elapsed().as_secs_f64().max(1e-9),
         time: t,
         trace: automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect(),
-    }
+    })
 }
 
 #[cfg(test)]
@@ -370,7 +553,25 @@ mod tests {
     use super::*;
     use crate::render::render;
 
-    /// The corners the vision reports lie on the rendered face's true corners.
+    /// The gray image of `part` at `pose` (camera frame) over the table 1 cm behind it, seen
+    /// looking down.
+    fn view(c: &CameraIntrinsics, part: &Mesh, pose: Pose, seed: u64) -> GrayImage {
+        let t_world_cam = Pose::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        );
+        let table = crate::shapes::plane(2.0);
+        let t_cam_table = t_world_cam.inverse() * Pose::translation(0.0, 0.0, -0.21);
+        let buf = render(
+            c,
+            &[RenderItem { mesh: part, pose, id: 1 }, RenderItem { mesh: &table, pose: t_cam_table, id: 2 }],
+            &RenderOptions::default(),
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        camera_image(&buf, c, &t_world_cam, (0.8, 6.0), &mut rng)
+    }
+
+    /// The corners the vision finds in the gray image lie on the rendered face's true corners.
     #[test]
     fn corners_match_the_projected_face() {
         let c = Setup::new(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).camera;
@@ -380,12 +581,9 @@ mod tests {
             Translation3::new(0.01, -0.005, 0.2),
             UnitQuaternion::from_scaled_axis(Vector3::new(0.1, -0.05, 0.7)),
         );
-        let buf = render(&c, &[RenderItem { mesh: &part, pose, id: 1 }], &RenderOptions::default());
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let f = measure(&buf.instance, &c, 6.0, &mut rng, &mut Vec::new(), &mut Vec::new()).unwrap();
+        let f = bright_blob(&view(&c, &part, pose, 1), &BlobOptions::default()).unwrap();
         let found = f.corners.expect("the whole face is in view");
-        // The face nearest the camera (z = −half.z in the part's frame; corners within the
-        // pixel grid's reach: the segmentation keeps pixels whose centres lie on the part).
+        // The face nearest the camera (z = −half.z in the part's frame).
         let truth: Vec<(Real, Real)> = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
             .iter()
             .filter_map(|&(a, b)| c.project(&(pose * Point3::new(a * half.x, b * half.y, -half.z))))
@@ -395,18 +593,55 @@ mod tests {
             let d = truth.iter().map(|q| (p.0 - q.0).hypot(p.1 - q.1)).fold(Real::INFINITY, Real::min);
             assert!(d < 2.5, "corner {p:?} is {d:.2} px from the nearest true corner {truth:?}");
         }
-        // A part cut by the image edge has no corners.
+        // The segmented area is the top face's (the darker sides and the table left out).
+        let face = 4.0 * half.x * half.y * c.fx * c.fy / (0.2 - half.z).powi(2);
+        assert!((f.area / face - 1.0).abs() < 0.15, "area {} against the face's {face:.0}", f.area);
+        // A part cut by the image edge has no corners; the bare table has no part.
         let off = Pose::from_parts(Translation3::new(0.1, 0.0, 0.2), UnitQuaternion::identity());
-        let buf = render(&c, &[RenderItem { mesh: &part, pose: off, id: 1 }], &RenderOptions::default());
-        let f = measure(&buf.instance, &c, 6.0, &mut rng, &mut Vec::new(), &mut Vec::new()).unwrap();
+        let f = bright_blob(&view(&c, &part, off, 2), &BlobOptions::default()).unwrap();
         assert!(f.corners.is_none());
+        let away = Pose::from_parts(Translation3::new(1.0, 0.0, 0.2), UnitQuaternion::identity());
+        assert_eq!(bright_blob(&view(&c, &part, away, 3), &BlobOptions::default()), None);
+    }
+
+    /// The force sensor reads the contacts where the fingers are: lowered with its jaws along
+    /// the part, the fingertips reach the table on both sides of it; shifted 40 mm along the
+    /// part, one finger lands on its top, 10 mm higher.
+    #[test]
+    fn the_sensor_reads_contact_where_the_fingers_touch() {
+        let s = Setup::new(&mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        let part = s.t_world_part;
+        let along = part.rotation * Vector3::x();
+        let jaws = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), along.y.atan2(along.x))
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let contact_height = |shift: Real| {
+            let tcp_at = |z: Real| {
+                let p = part.translation.vector + shift * along;
+                Pose::from_parts(Translation3::new(p.x, p.y, s.table_z + z), jaws)
+            };
+            let mut touch = Touch::new(&s, &servo_gripper(), &(tcp_at(0.03) * s.t_flange_tcp.inverse()), 0.01);
+            let mut z = 0.03;
+            while z > -0.01 {
+                let (force, _) = touch.follow(&(tcp_at(z) * s.t_flange_tcp.inverse()), true);
+                if force > 5.0 {
+                    return z;
+                }
+                z -= 0.0005;
+            }
+            Real::NAN
+        };
+        let beside = contact_height(0.0);
+        assert!(beside.abs() < 0.0015, "the fingertips reached the table at {:.2} mm", beside * 1e3);
+        let on_top = contact_height(0.04);
+        assert!((on_top - 2.0 * s.half.z).abs() < 0.0015, "a finger reached the part's top at {:.2} mm", on_top * 1e3);
     }
 
     #[test]
     fn trials_grasp_within_the_tolerances_and_fall_back_when_corners_leave_the_image() {
         for seed in [1000, 1010, 1032] {
-            let r = run_trial(seed, &ServoOptions::default());
-            assert!(r.success, "seed {seed}: {r:?}");
+            let r = run_trial(seed, &ServoOptions::default()).unwrap();
+            assert!(r.success && r.reached && r.held, "seed {seed}: {r:?}");
+            assert!(r.contact_force > 5.0 && r.failed_at.is_none() && r.slip < 0.002, "{r:?}");
             assert!(r.position_error < 0.002 && r.tilt_error < 0.5f64.to_radians(), "{r:?}");
             assert!(r.within_limits);
             let modes: Vec<&str> = r.trace.iter().map(|t| t.2.as_str()).collect();

@@ -8,9 +8,12 @@
 //! branch-free curves ([`curves`]), the direct least-squares ellipse fit ([`fit`]), the
 //! seven-parameter curve descriptor with the size and direction tests ([`descriptor`]),
 //! candidates, targets and the whole detector ([`detect`]), pistons facing up or forwards
-//! ([`pistons`]), and scoring against ground truth ([`eval`]).
+//! ([`pistons`]), and scoring against ground truth ([`eval`]). Beside them: bright parts on a
+//! table by Otsu's threshold and image moments ([`blob`], the servoing paper's part features)
+//! and puzzle pieces by contour curvature ([`puzzle`]).
 #![deny(missing_docs)]
 
+pub mod blob;
 pub mod curves;
 pub mod descriptor;
 pub mod detect;
