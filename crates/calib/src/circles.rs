@@ -100,47 +100,16 @@ pub fn detect_circles(image: &GrayImage, board: &Board) -> Result<DotGrid> {
     })
 }
 
-/// 8-connected components of a mask, as pixel lists; blobs touching the border are dropped.
+/// 8-connected components of a mask ([`binpick_vision::blob::components`]), as pixel lists;
+/// blobs touching the border, under 8 pixels or over a fiftieth of the image are dropped.
 fn components(mask: &[bool], w: usize, h: usize) -> Vec<Vec<(usize, usize)>> {
-    let mut seen = vec![false; mask.len()];
-    let mut out = Vec::new();
     let max_area = w * h / 50;
-    let mut stack = Vec::new();
-    for start in 0..mask.len() {
-        if !mask[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        stack.push(start);
-        let mut blob = Vec::new();
-        let mut border = false;
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            if blob.len() <= max_area {
-                blob.push((x, y));
-            }
-            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                border = true;
-            }
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let j = ny as usize * w + nx as usize;
-                    if mask[j] && !seen[j] {
-                        seen[j] = true;
-                        stack.push(j);
-                    }
-                }
-            }
-        }
-        if !border && blob.len() >= 8 && blob.len() <= max_area {
-            out.push(blob);
-        }
-    }
-    out
+    binpick_vision::blob::components(mask, w, h)
+        .into_iter()
+        .filter(|b| (8..=max_area).contains(&b.len()))
+        .map(|b| b.into_iter().map(|i| (i % w, i / w)).collect::<Vec<_>>())
+        .filter(|b| !b.iter().any(|&(x, y)| x == 0 || y == 0 || x + 1 == w || y + 1 == h))
+        .collect()
 }
 
 /// The ellipse of a dot blob, or `None` when the blob is not dot-shaped.

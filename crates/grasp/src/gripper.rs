@@ -88,6 +88,31 @@ pub struct Gripper {
 }
 
 impl Gripper {
+    /// The parallel jaws of `samples/gripper.toml` without its flange: two 6 x 12 x 40 mm
+    /// fingers (closed at x = ±3 mm, the TCP between their tips) on a 100 x 30 x 20 mm palm
+    /// 40 mm behind the TCP; opening 0 to 90 mm, 40 N, 1.5 mm margin.
+    pub fn sample_jaws() -> Gripper {
+        let cuboid = |name: &str, half: [Real; 3], at: [Real; 3], finger| GripperPart {
+            name: name.into(),
+            shape: Shape::Cuboid { half: Vector3::from(half) },
+            pose: Pose::translation(at[0], at[1], at[2]),
+            finger,
+        };
+        Gripper {
+            parts: vec![
+                cuboid("left finger", [0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
+                cuboid("right finger", [0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
+                cuboid("palm", [0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
+            ],
+            opening: [0.0, 0.09],
+            kind: GraspKind::External,
+            tolerance: 1e-9,
+            threat_weight: 0.5,
+            margin: 0.0015,
+            force: 40.0,
+        }
+    }
+
     /// The gripper with every part grown by its margin.
     pub fn grown(&self) -> Gripper {
         let m = self.margin;
@@ -584,6 +609,15 @@ impl GraspsFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sample_jaws_are_the_sample_file_without_its_flange() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/gripper.toml");
+        let file: GripperFile = binpick_io::config::read_toml(&path).unwrap();
+        let mut g = file.into_gripper().unwrap();
+        g.parts.retain(|p| p.name != "flange");
+        assert_eq!(g, Gripper::sample_jaws());
+    }
 
     #[test]
     fn ray_intervals_of_a_box_and_a_cylinder() {

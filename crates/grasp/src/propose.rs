@@ -224,29 +224,9 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gripper::{GripperPart, Shape};
-    use binpick_core::Pose;
 
     fn gripper() -> Gripper {
-        let cuboid = |half: [Real; 3], at: [Real; 3], finger| GripperPart {
-            name: String::new(),
-            shape: Shape::Cuboid { half: Vector3::from(half) },
-            pose: Pose::translation(at[0], at[1], at[2]),
-            finger,
-        };
-        Gripper {
-            parts: vec![
-                cuboid([0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
-                cuboid([0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
-                cuboid([0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
-            ],
-            opening: [0.0, 0.09],
-            kind: GraspKind::External,
-            tolerance: 1e-9,
-            threat_weight: 0.5,
-            margin: 0.0015,
-            force: 40.0,
-        }
+        Gripper::sample_jaws()
     }
 
     #[test]

@@ -42,10 +42,10 @@ use rand_distr::{Distribution, StandardNormal};
 use binpick_vision::blob::{bright_blob, BlobFeatures, BlobOptions};
 use image::GrayImage;
 
-use binpick_grasp::{Finger, GraspKind, Gripper, GripperPart, Shape};
+use binpick_grasp::{Finger, Gripper, Shape};
 use rapier3d_f64::prelude::{
-    ColliderBuilder, FixedJointBuilder, ImpulseJointHandle, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
-    Vector as RVector,
+    ColliderBuilder, GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
+    RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
 };
 
 use crate::error::Result;
@@ -180,40 +180,37 @@ fn camera_image(
     img
 }
 
-/// The servo cell's gripper: the sample gripper's parallel jaws (6 x 12 x 40 mm fingers, a
-/// palm, the flange), opening to 90 mm, squeezing with 40 N; the TCP between the fingertips.
-pub fn servo_gripper() -> Gripper {
-    let cuboid = |name: &str, half: [Real; 3], at: [Real; 3], finger| GripperPart {
-        name: name.into(),
-        shape: Shape::Cuboid { half: Vector3::from(half) },
-        pose: Pose::translation(at[0], at[1], at[2]),
-        finger,
-    };
-    Gripper {
-        parts: vec![
-            cuboid("left finger", [0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
-            cuboid("right finger", [0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
-            cuboid("palm", [0.05, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
-        ],
-        opening: [0.0, 0.09],
-        kind: GraspKind::External,
-        tolerance: 1e-9,
-        threat_weight: 0.5,
-        margin: 0.0015,
-        force: 40.0,
-    }
-}
-
 /// The jaws' opening on the way down: 20 mm more than the part's 60 mm length.
 const SERVO_OPENING: Real = 0.08;
+
+/// Stiffness of the force sensor's flexure along the tool axis, N/m: 5 N at 0.25 mm (a
+/// compliant wrist; at the 5 cm/s descent the reading grows 10 N per control step).
+const SENSOR_STIFFNESS: Real = 2.0e4;
+
+/// Density of the gripper's parts, kg/m³ (steel).
+const GRIPPER_DENSITY: Real = 8000.0;
+
+/// The gripper's mass, kg (its cuboid and cylinder parts at [`GRIPPER_DENSITY`]).
+fn gripper_mass(gripper: &Gripper) -> Real {
+    let volume: Real = gripper
+        .parts
+        .iter()
+        .map(|p| match p.shape {
+            Shape::Cuboid { half } => 8.0 * half.x * half.y * half.z,
+            Shape::Cylinder { radius, half_height } => std::f64::consts::PI * radius * radius * 2.0 * half_height,
+        })
+        .sum();
+    GRIPPER_DENSITY * volume
+}
 
 /// Rapier steps per control step while the gripper is near the part.
 const TOUCH_SUBSTEPS: usize = 4;
 
 /// The cell's contacts while servoing: the table (as a wide, flat bin), the part, and the
 /// gripper on a force-torque sensor at the flange. The wrist is kinematic (it follows the
-/// arm); the gripper is a dynamic body held to it by a fixed joint, whose reaction is what the
-/// sensor reads (zeroed: the gripper is weightless in this world, as a tared sensor reads it).
+/// arm); the gripper is a dynamic body held to it by the sensor's flexure (a joint rigid but
+/// for a stiff spring along the tool axis), whose deflection and reactions are what the sensor
+/// reads (zeroed: the gripper is weightless in this world, as a tared sensor reads it).
 /// Everything is in the table's frame (z up, its top at z = 0, centred under the part).
 struct Touch {
     world: PhysicsWorld,
@@ -256,12 +253,19 @@ impl Touch {
             };
             let (at, solid) = crate::bin_world::solid(&(Pose::translation(dx, 0.0, 0.0) * p.pose), &p.shape);
             world.insert_collider(
-                ColliderBuilder::new(solid).position(to_rapier(&at)).friction(0.5).density(8000.0),
+                ColliderBuilder::new(solid).position(to_rapier(&at)).friction(0.5).density(GRIPPER_DENSITY),
                 Some(tool),
             );
         }
-        let joint =
-            world.insert_impulse_joint(wrist, tool, FixedJointBuilder::new().local_frame1(to_rapier(&s.t_flange_tcp)));
+        // The sensor's flexure: rigid but for the tool axis, along which it is a spring of
+        // SENSOR_STIFFNESS, damped near critically, with a 5 mm overload stop.
+        let mass = gripper_mass(gripper);
+        let flexure = GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES & !JointAxesMask::LIN_Z)
+            .local_frame1(to_rapier(&s.t_flange_tcp))
+            .limits(JointAxis::LinZ, [-0.005, 0.005])
+            .motor_model(JointAxis::LinZ, MotorModel::ForceBased)
+            .motor_position(JointAxis::LinZ, 0.0, SENSOR_STIFFNESS, 2.0 * (SENSOR_STIFFNESS * mass).sqrt());
+        let joint = world.insert_impulse_joint(wrist, tool, flexure);
         Touch { world, wrist, tool, joint, part: body, t_table_world, t_flange_tcp: s.t_flange_tcp, last: flange }
     }
 
@@ -289,9 +293,13 @@ impl Touch {
             let r = self.last.rotation.slerp(&target.rotation, f);
             self.world.bodies[self.wrist].set_next_kinematic_position(to_rapier(&Pose::from_parts(t.into(), r)));
             self.world.step();
+            // Along the tool axis: the flexure's deflection times its stiffness; across it and
+            // about every axis: what the rigid axes of the joint held.
+            let wrist = from_rapier(self.world.bodies[self.wrist].position()) * self.t_flange_tcp;
+            let deflection = (wrist.inverse() * from_rapier(self.world.bodies[self.tool].position())).translation.z;
             if let Some(j) = self.world.impulse_joints.get(self.joint) {
                 let i = j.impulses;
-                force = Vector3::new(i[0], i[1], i[2]).norm() / dt;
+                force = Vector3::new(i[0] / dt, i[1] / dt, SENSOR_STIFFNESS * deflection).norm();
                 torque = Vector3::new(i[3], i[4], i[5]).norm() / dt;
             }
         }
@@ -419,7 +427,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
     let mut buf = crate::render::RenderBuffers::new(&camera);
     let (mut seen, mut next_frame): (Option<BlobFeatures>, Real) = (None, 0.0);
     let vision = BlobOptions::default();
-    let gripper = servo_gripper();
+    let gripper = Gripper::sample_jaws();
     let start = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let mut touch = Touch::new(&s, &gripper, &start, o.dt);
     let mut contact: (Real, Real) = (0.0, 0.0);
@@ -619,7 +627,7 @@ mod tests {
                 let p = part.translation.vector + shift * along;
                 Pose::from_parts(Translation3::new(p.x, p.y, s.table_z + z), jaws)
             };
-            let mut touch = Touch::new(&s, &servo_gripper(), &(tcp_at(0.03) * s.t_flange_tcp.inverse()), 0.01);
+            let mut touch = Touch::new(&s, &Gripper::sample_jaws(), &(tcp_at(0.03) * s.t_flange_tcp.inverse()), 0.01);
             let mut z = 0.03;
             while z > -0.01 {
                 let (force, _) = touch.follow(&(tcp_at(z) * s.t_flange_tcp.inverse()), true);
