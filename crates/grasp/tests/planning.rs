@@ -1,32 +1,16 @@
 //! Grasp planning on scenes with known free and blocked space.
 
 use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
-use binpick_grasp::{
-    plan_grasps, Dof, DofKind, Finger, GraspKind, GraspScene, Gripper, GripperPart, Kgf, PlanOptions, Shape,
-};
+use binpick_grasp::{plan_grasps, Dof, DofKind, Finger, GraspScene, Gripper, Kgf, PlanOptions, Shape};
 
-/// A parallel gripper: two 6 x 12 x 40 mm fingers (closed at x = ±3 mm) on a 90 x 30 x 20 mm
-/// palm 40 mm behind the TCP.
+/// The sample's jaws (two 6 x 12 x 40 mm fingers, closed at x = ±3 mm) with a narrower
+/// 90 x 30 x 20 mm palm 40 mm behind the TCP, opening to 80 mm, a 2 mm margin.
 fn gripper() -> Gripper {
-    let cuboid = |name: &str, half: [Real; 3], at: [Real; 3], finger| GripperPart {
-        name: name.into(),
-        shape: Shape::Cuboid { half: Vector3::from(half) },
-        pose: Pose::translation(at[0], at[1], at[2]),
-        finger,
-    };
-    Gripper {
-        parts: vec![
-            cuboid("left", [0.003, 0.006, 0.02], [-0.003, 0.0, -0.02], Finger::Left),
-            cuboid("right", [0.003, 0.006, 0.02], [0.003, 0.0, -0.02], Finger::Right),
-            cuboid("palm", [0.045, 0.015, 0.01], [0.0, 0.0, -0.05], Finger::None),
-        ],
-        opening: [0.0, 0.08],
-        kind: GraspKind::External,
-        tolerance: 1e-8,
-        threat_weight: 0.5,
-        margin: 0.002,
-        force: 40.0,
+    let mut g = Gripper { opening: [0.0, 0.08], tolerance: 1e-8, margin: 0.002, ..Gripper::sample_jaws() };
+    for p in g.parts.iter_mut().filter(|p| p.finger == Finger::None) {
+        p.shape = Shape::Cuboid { half: Vector3::new(0.045, 0.015, 0.01) };
     }
+    g
 }
 
 /// Points every millimetre over a rectangle at depth z (camera frame).
