@@ -42,6 +42,17 @@ pub enum Finger {
     Right,
 }
 
+impl Finger {
+    /// How far along x a part of this finger sits from its closed place at `opening`.
+    pub fn offset(self, opening: Real) -> Real {
+        match self {
+            Finger::None => 0.0,
+            Finger::Left => -opening / 2.0,
+            Finger::Right => opening / 2.0,
+        }
+    }
+}
+
 /// One convex part of a gripper.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GripperPart {
@@ -151,12 +162,8 @@ impl Gripper {
 impl GripperPart {
     /// The part's pose in the gripper frame at an opening.
     pub fn pose_at(&self, opening: Real) -> Pose {
-        let dx = match self.finger {
-            Finger::None => 0.0,
-            Finger::Left => -opening / 2.0,
-            Finger::Right => opening / 2.0,
-        };
-        Pose::from_parts(Translation3::new(dx, 0.0, 0.0), UnitQuaternion::identity()) * self.pose
+        Pose::from_parts(Translation3::new(self.finger.offset(opening), 0.0, 0.0), UnitQuaternion::identity())
+            * self.pose
     }
 
     /// The entry and exit distances along the ray `o + t·d` through the part placed at

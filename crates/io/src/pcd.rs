@@ -106,17 +106,172 @@ struct Header {
 
 const MAX_POINTS: usize = 200_000_000;
 
+/// The header's lines as read so far, before its `DATA` line closes it.
+#[derive(Default)]
+struct HeaderLines {
+    names: Option<Vec<String>>,
+    sizes: Option<Vec<usize>>,
+    kinds: Option<Vec<Kind>>,
+    counts: Option<Vec<usize>>,
+    width: Option<usize>,
+    height: Option<usize>,
+    points: Option<usize>,
+    viewpoint: Option<Pose>,
+}
+
+/// A header line's words after its keyword, with the line's number for messages.
+struct Words<'a> {
+    path: &'a Path,
+    line: usize,
+    rest: Vec<&'a str>,
+}
+
+impl Words<'_> {
+    fn error(&self, detail: String) -> IoError {
+        IoError::Parse { path: self.path.to_path_buf(), line: self.line, column: None, detail }
+    }
+
+    fn numbers(&self, what: &str) -> Result<Vec<usize>> {
+        self.rest
+            .iter()
+            .map(|w| w.parse::<usize>().map_err(|_| self.error(format!("{what}: `{w}` is not a whole number"))))
+            .collect()
+    }
+
+    fn one(&self, what: &str) -> Result<usize> {
+        match self.numbers(what)?.as_slice() {
+            [n] => Ok(*n),
+            _ => Err(self.error(format!("{what} takes one number, got `{}`", self.rest.join(" ")))),
+        }
+    }
+
+    fn kinds(&self) -> Result<Vec<Kind>> {
+        self.rest
+            .iter()
+            .map(|w| match *w {
+                "I" | "i" => Ok(Kind::I),
+                "U" | "u" => Ok(Kind::U),
+                "F" | "f" => Ok(Kind::F),
+                other => Err(self.error(format!("TYPE `{other}`: must be I, U or F"))),
+            })
+            .collect()
+    }
+
+    fn viewpoint(&self) -> Result<Pose> {
+        let v: Vec<f64> = self
+            .rest
+            .iter()
+            .map(|w| w.parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<_>>()
+            .filter(|v: &Vec<f64>| v.len() == 7)
+            .ok_or_else(|| {
+                self.error(format!("VIEWPOINT takes 7 numbers (tx ty tz qw qx qy qz), got `{}`", self.rest.join(" ")))
+            })?;
+        let q = Quaternion::new(v[3], v[4], v[5], v[6]);
+        if q.norm() < 1e-9 {
+            return Err(self.error("VIEWPOINT: the quaternion is zero".into()));
+        }
+        Ok(Pose::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::from_quaternion(q)))
+    }
+
+    fn encoding(&self) -> Result<PcdEncoding> {
+        match self.rest.first().map(|s| s.to_ascii_lowercase()).as_deref() {
+            Some("ascii") => Ok(PcdEncoding::Ascii),
+            Some("binary") => Ok(PcdEncoding::Binary),
+            Some("binary_compressed") => Ok(PcdEncoding::BinaryCompressed),
+            other => {
+                Err(self.error(format!("DATA `{}`: must be ascii, binary or binary_compressed", other.unwrap_or(""))))
+            }
+        }
+    }
+}
+
+impl HeaderLines {
+    /// Takes one line before `DATA`.
+    fn take(&mut self, key: &str, w: &Words) -> Result<()> {
+        match key {
+            "VERSION" => {}
+            "FIELDS" | "COLUMNS" => self.names = Some(w.rest.iter().map(|s| s.to_string()).collect()),
+            "SIZE" => self.sizes = Some(w.numbers("SIZE")?),
+            "TYPE" => self.kinds = Some(w.kinds()?),
+            "COUNT" => self.counts = Some(w.numbers("COUNT")?),
+            "WIDTH" => self.width = Some(w.one("WIDTH")?),
+            "HEIGHT" => self.height = Some(w.one("HEIGHT")?),
+            "POINTS" => self.points = Some(w.one("POINTS")?),
+            "VIEWPOINT" => self.viewpoint = Some(w.viewpoint()?),
+            other => return Err(w.error(format!("`{other}` is not a PCD header keyword"))),
+        }
+        Ok(())
+    }
+
+    /// The fields' layout in a packed record, and the record's size.
+    fn fields(&self, path: &Path) -> Result<(Vec<Field>, usize)> {
+        let names = self.names.as_ref().ok_or_else(|| IoError::format(path, "the PCD header has no FIELDS line"))?;
+        let n = names.len();
+        let sizes = self.sizes.clone().unwrap_or_else(|| vec![4; n]);
+        let kinds = self.kinds.clone().unwrap_or_else(|| vec![Kind::F; n]);
+        let counts = self.counts.clone().unwrap_or_else(|| vec![1; n]);
+        if sizes.len() != n || kinds.len() != n || counts.len() != n {
+            return Err(IoError::format(
+                path,
+                format!(
+                    "the header's FIELDS ({n}), SIZE ({}), TYPE ({}) and COUNT ({}) disagree in length",
+                    sizes.len(),
+                    kinds.len(),
+                    counts.len()
+                ),
+            ));
+        }
+        let mut fields = Vec::with_capacity(n);
+        let mut offset = 0usize;
+        for i in 0..n {
+            let ok = match kinds[i] {
+                Kind::F => matches!(sizes[i], 4 | 8),
+                _ => matches!(sizes[i], 1 | 2 | 4 | 8),
+            };
+            if !ok || counts[i] == 0 || counts[i] > 4096 {
+                return Err(IoError::field(
+                    path,
+                    format!("field {}", names[i]),
+                    format!("SIZE {} TYPE {:?} COUNT {}", sizes[i], kinds[i], counts[i]),
+                    "not a PCD field type (F takes 4 or 8 bytes, I and U 1, 2, 4 or 8; COUNT 1..4096)",
+                ));
+            }
+            fields.push(Field { name: names[i].clone(), size: sizes[i], kind: kinds[i], count: counts[i], offset });
+            offset += sizes[i] * counts[i];
+        }
+        for axis in ["x", "y", "z"] {
+            if !fields.iter().any(|f| f.name == axis) {
+                return Err(IoError::format(
+                    path,
+                    format!("the cloud has no `{axis}` field (FIELDS {})", names.join(" ")),
+                ));
+            }
+        }
+        Ok((fields, offset))
+    }
+
+    /// The header, closed by its `DATA` line; the data start at byte `data_start`.
+    fn finish(self, path: &Path, encoding: PcdEncoding, data_start: usize) -> Result<Header> {
+        let (fields, record) = self.fields(path)?;
+        let width = self.width.ok_or_else(|| IoError::format(path, "the PCD header has no WIDTH line"))?;
+        let height = self.height.unwrap_or(1);
+        let points = self.points.unwrap_or(width.saturating_mul(height));
+        if points > MAX_POINTS {
+            return Err(IoError::field(path, "POINTS", points, format!("more than {MAX_POINTS} points")));
+        }
+        if width.checked_mul(height) != Some(points) {
+            return Err(IoError::format(path, format!("WIDTH {width} x HEIGHT {height} is not POINTS {points}")));
+        }
+        let viewpoint = self.viewpoint.unwrap_or_else(Pose::identity);
+        Ok(Header { fields, width, height, points, viewpoint, encoding, record, data_start })
+    }
+}
+
 fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     let mut pos = 0;
     let mut line_no = 0;
-    let mut names: Option<Vec<String>> = None;
-    let mut sizes: Option<Vec<usize>> = None;
-    let mut kinds: Option<Vec<Kind>> = None;
-    let mut counts: Option<Vec<usize>> = None;
-    let (mut width, mut height, mut points) = (None, None, None);
-    let mut viewpoint = Pose::identity();
-    let parse_err =
-        |line: usize, detail: String| IoError::Parse { path: path.to_path_buf(), line, column: None, detail };
+    let mut lines = HeaderLines::default();
     loop {
         if pos >= bytes.len() {
             return Err(IoError::format(
@@ -127,7 +282,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| pos + e);
         line_no += 1;
         let line = std::str::from_utf8(&bytes[pos..end])
-            .map_err(|_| parse_err(line_no, "the header is not text (not a PCD file?)".into()))?
+            .map_err(|_| IoError::Parse {
+                path: path.to_path_buf(),
+                line: line_no,
+                column: None,
+                detail: "the header is not text (not a PCD file?)".into(),
+            })?
             .trim();
         pos = (end + 1).min(bytes.len());
         if line.is_empty() || line.starts_with('#') {
@@ -135,147 +295,14 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         }
         let mut words = line.split_whitespace();
         let key = words.next().unwrap_or("").to_ascii_uppercase();
-        let rest: Vec<&str> = words.collect();
-        let numbers = |what: &str| -> Result<Vec<usize>> {
-            rest.iter()
-                .map(|w| {
-                    w.parse::<usize>().map_err(|_| parse_err(line_no, format!("{what}: `{w}` is not a whole number")))
-                })
-                .collect()
-        };
-        let one = |what: &str| -> Result<usize> {
-            match numbers(what)?.as_slice() {
-                [n] => Ok(*n),
-                _ => Err(parse_err(line_no, format!("{what} takes one number, got `{}`", rest.join(" ")))),
-            }
-        };
-        match key.as_str() {
-            "VERSION" => {}
-            "FIELDS" | "COLUMNS" => names = Some(rest.iter().map(|s| s.to_string()).collect()),
-            "SIZE" => sizes = Some(numbers("SIZE")?),
-            "TYPE" => {
-                kinds = Some(
-                    rest.iter()
-                        .map(|w| match *w {
-                            "I" | "i" => Ok(Kind::I),
-                            "U" | "u" => Ok(Kind::U),
-                            "F" | "f" => Ok(Kind::F),
-                            other => Err(parse_err(line_no, format!("TYPE `{other}`: must be I, U or F"))),
-                        })
-                        .collect::<Result<_>>()?,
-                )
-            }
-            "COUNT" => counts = Some(numbers("COUNT")?),
-            "WIDTH" => width = Some(one("WIDTH")?),
-            "HEIGHT" => height = Some(one("HEIGHT")?),
-            "POINTS" => points = Some(one("POINTS")?),
-            "VIEWPOINT" => {
-                let v: Vec<f64> = rest
-                    .iter()
-                    .map(|w| w.parse::<f64>().ok().filter(|x| x.is_finite()))
-                    .collect::<Option<_>>()
-                    .filter(|v: &Vec<f64>| v.len() == 7)
-                    .ok_or_else(|| {
-                        parse_err(
-                            line_no,
-                            format!("VIEWPOINT takes 7 numbers (tx ty tz qw qx qy qz), got `{}`", rest.join(" ")),
-                        )
-                    })?;
-                let q = Quaternion::new(v[3], v[4], v[5], v[6]);
-                if q.norm() < 1e-9 {
-                    return Err(parse_err(line_no, "VIEWPOINT: the quaternion is zero".into()));
-                }
-                viewpoint = Pose::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::from_quaternion(q));
-            }
-            "DATA" => {
-                let encoding = match rest.first().map(|s| s.to_ascii_lowercase()).as_deref() {
-                    Some("ascii") => PcdEncoding::Ascii,
-                    Some("binary") => PcdEncoding::Binary,
-                    Some("binary_compressed") => PcdEncoding::BinaryCompressed,
-                    other => {
-                        return Err(parse_err(
-                            line_no,
-                            format!("DATA `{}`: must be ascii, binary or binary_compressed", other.unwrap_or("")),
-                        ))
-                    }
-                };
-                let names = names.ok_or_else(|| IoError::format(path, "the PCD header has no FIELDS line"))?;
-                let n = names.len();
-                let sizes = sizes.unwrap_or_else(|| vec![4; n]);
-                let kinds = kinds.unwrap_or_else(|| vec![Kind::F; n]);
-                let counts = counts.unwrap_or_else(|| vec![1; n]);
-                if sizes.len() != n || kinds.len() != n || counts.len() != n {
-                    return Err(IoError::format(
-                        path,
-                        format!(
-                            "the header's FIELDS ({n}), SIZE ({}), TYPE ({}) and COUNT ({}) disagree in length",
-                            sizes.len(),
-                            kinds.len(),
-                            counts.len()
-                        ),
-                    ));
-                }
-                let mut fields = Vec::with_capacity(n);
-                let mut offset = 0usize;
-                for i in 0..n {
-                    let ok = match kinds[i] {
-                        Kind::F => matches!(sizes[i], 4 | 8),
-                        _ => matches!(sizes[i], 1 | 2 | 4 | 8),
-                    };
-                    if !ok || counts[i] == 0 || counts[i] > 4096 {
-                        return Err(IoError::field(
-                            path,
-                            format!("field {}", names[i]),
-                            format!("SIZE {} TYPE {:?} COUNT {}", sizes[i], kinds[i], counts[i]),
-                            "not a PCD field type (F takes 4 or 8 bytes, I and U 1, 2, 4 or 8; COUNT 1..4096)",
-                        ));
-                    }
-                    fields.push(Field {
-                        name: names[i].clone(),
-                        size: sizes[i],
-                        kind: kinds[i],
-                        count: counts[i],
-                        offset,
-                    });
-                    offset += sizes[i] * counts[i];
-                }
-                let width = width.ok_or_else(|| IoError::format(path, "the PCD header has no WIDTH line"))?;
-                let height = height.unwrap_or(1);
-                let points = points.unwrap_or(width.saturating_mul(height));
-                if points > MAX_POINTS {
-                    return Err(IoError::field(path, "POINTS", points, format!("more than {MAX_POINTS} points")));
-                }
-                if width.checked_mul(height) != Some(points) {
-                    return Err(IoError::format(
-                        path,
-                        format!("WIDTH {width} x HEIGHT {height} is not POINTS {points}"),
-                    ));
-                }
-                for axis in ["x", "y", "z"] {
-                    if !fields.iter().any(|f| f.name == axis) {
-                        return Err(IoError::format(
-                            path,
-                            format!("the cloud has no `{axis}` field (FIELDS {})", names.join(" ")),
-                        ));
-                    }
-                }
-                return Ok(Header {
-                    fields,
-                    width,
-                    height,
-                    points,
-                    viewpoint,
-                    encoding,
-                    record: offset,
-                    data_start: pos,
-                });
-            }
-            other => return Err(parse_err(line_no, format!("`{other}` is not a PCD header keyword"))),
+        let w = Words { path, line: line_no, rest: words.collect() };
+        if key == "DATA" {
+            return lines.finish(path, w.encoding()?, pos);
         }
+        lines.take(&key, &w)?;
     }
 }
 
-/// Decompresses an LZF stream (liblzf's format, as PCL writes it) into exactly `out_len` bytes.
 fn lzf_decompress(input: &[u8], out_len: usize) -> Option<Vec<u8>> {
     let mut out = Vec::with_capacity(out_len);
     let mut ip = 0;
@@ -459,187 +486,29 @@ pub fn read_pcd(path: &Path) -> Result<PcdCloud> {
     let h = parse_header(path, &bytes)?;
     let data = &bytes[h.data_start.min(bytes.len())..];
     let n = h.points;
-    // One row of f64 per point, and the raw bytes of the colour field.
-    let find = |name: &str| h.fields.iter().position(|f| f.name == name);
-    let (ix, iy, iz) = (find("x"), find("y"), find("z"));
-    let normal = match (find("normal_x"), find("normal_y"), find("normal_z")) {
-        (Some(a), Some(b), Some(c)) => Some([a, b, c]),
-        _ => None,
-    };
-    let i_int = find("intensity");
-    let i_rgb = find("rgb").or_else(|| find("rgba"));
-    if let Some(k) = i_rgb {
-        if h.fields[k].size != 4 {
-            return Err(IoError::field(
-                path,
-                h.fields[k].name.clone(),
-                h.fields[k].size,
-                "a packed colour takes 4 bytes",
-            ));
-        }
-    }
-    let wanted: Vec<usize> =
-        [ix, iy, iz].into_iter().flatten().chain(normal.into_iter().flatten()).chain(i_int).collect();
-    // values[w][i]: wanted field w of point i.
+    let wanted = Wanted::of(path, &h)?;
     // Every point takes at least one byte of payload (LZF packs at most ~90 bytes into one):
     // a header that claims more points than that cannot allocate for them.
     if n > data.len().saturating_mul(96).max(64) {
         return Err(IoError::format(path, format!("the payload ({} bytes) is too short for POINTS {n}", data.len())));
     }
-    let ascii = h.encoding == PcdEncoding::Ascii;
-    let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(if ascii { n } else { 0 }); wanted.len()];
-    let mut assembled = None;
-    let mut colours: Vec<[u8; 3]> = Vec::new();
-    let truncated =
-        |got: usize| IoError::format(path, format!("the payload is truncated: {got} of {n} points present"));
-    match h.encoding {
+    let Assembled { points, normals, index, intensity, rgb } = match h.encoding {
         PcdEncoding::Ascii => {
-            let text = std::str::from_utf8(data)
-                .map_err(|_| IoError::format(path, "an ascii PCD payload that is not text"))?;
             let header_lines = bytes[..h.data_start.min(bytes.len())].iter().filter(|&&b| b == b'\n').count();
-            let words_per_point: usize = h.fields.iter().map(|f| f.count).sum();
-            let mut got = 0;
-            for (li, line) in text.lines().enumerate() {
-                let line = line.trim();
-                if line.is_empty() {
-                    continue;
-                }
-                if got == n {
-                    return Err(IoError::Parse {
-                        path: path.to_path_buf(),
-                        line: header_lines + li + 1,
-                        column: None,
-                        detail: format!("more points than POINTS {n}"),
-                    });
-                }
-                let words: Vec<&str> = line.split_whitespace().collect();
-                if words.len() != words_per_point {
-                    return Err(IoError::Parse {
-                        path: path.to_path_buf(),
-                        line: header_lines + li + 1,
-                        column: None,
-                        detail: format!("{} values where the fields give {words_per_point}", words.len()),
-                    });
-                }
-                let mut word_of = Vec::with_capacity(h.fields.len());
-                let mut w = 0;
-                for f in &h.fields {
-                    word_of.push(w);
-                    w += f.count;
-                }
-                let parse = |k: usize| -> Result<f64> {
-                    let s = words[word_of[k]];
-                    let v = if s.eq_ignore_ascii_case("nan") { Some(f64::NAN) } else { s.parse::<f64>().ok() };
-                    v.ok_or_else(|| IoError::Parse {
-                        path: path.to_path_buf(),
-                        line: header_lines + li + 1,
-                        column: None,
-                        detail: format!("field `{}`: `{s}` is not a number", h.fields[k].name),
-                    })
-                };
-                for (slot, &k) in wanted.iter().enumerate() {
-                    values[slot].push(parse(k)?);
-                }
-                if let Some(k) = i_rgb {
-                    let v = parse(k)?;
-                    // PCL writes a float-typed rgb as the float whose bits are the colour.
-                    let bits = match h.fields[k].kind {
-                        Kind::F => (v as f32).to_bits(),
-                        _ => v as u32,
-                    };
-                    colours.push(colour(&bits.to_le_bytes()));
-                }
-                got += 1;
+            read_ascii(path, data, header_lines, &h, &wanted)?
+        }
+        PcdEncoding::Binary => {
+            let need = h.record * n;
+            if data.len() < need {
+                return Err(truncated(path, data.len() / h.record.max(1), n));
             }
-            if got < n {
-                return Err(truncated(got));
-            }
+            read_packed(&data[..need], true, &h, &wanted)
         }
-        PcdEncoding::Binary | PcdEncoding::BinaryCompressed => {
-            let soa;
-            let (buf, interleaved): (&[u8], bool) = if h.encoding == PcdEncoding::Binary {
-                let need = h.record * n;
-                if data.len() < need {
-                    return Err(truncated(data.len() / h.record.max(1)));
-                }
-                (&data[..need], true)
-            } else {
-                let word = |i: usize| data.get(i..i + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
-                let (Some(packed), Some(unpacked)) = (word(0), word(4)) else {
-                    return Err(IoError::format(path, "the compressed payload is truncated before its sizes"));
-                };
-                if unpacked != h.record * n || unpacked > packed.saturating_mul(96).max(64) {
-                    return Err(IoError::format(
-                        path,
-                        format!(
-                            "the compressed payload unpacks to {unpacked} bytes, but {n} points of {} bytes need {}",
-                            h.record,
-                            h.record * n
-                        ),
-                    ));
-                }
-                let body = data.get(8..8 + packed).ok_or_else(|| {
-                    IoError::format(
-                        path,
-                        format!(
-                            "the compressed payload is truncated: {} of {packed} bytes",
-                            data.len().saturating_sub(8)
-                        ),
-                    )
-                })?;
-                soa = if unpacked == 0 {
-                    Vec::new()
-                } else {
-                    lzf_decompress(body, unpacked)
-                        .ok_or_else(|| IoError::format(path, "the compressed payload is corrupt (LZF)"))?
-                };
-                (&soa[..], false)
-            };
-            // Byte position of element 0 of field k of point i.
-            let at = |k: usize, i: usize| -> usize {
-                let f = &h.fields[k];
-                if interleaved {
-                    i * h.record + f.offset
-                } else {
-                    f.offset * n + i * f.size * f.count
-                }
-            };
-            // Per wanted field: where point 0's value is, the step between points, its reader.
-            let meta: Vec<FieldReader> = wanted
-                .iter()
-                .map(|&k| {
-                    let f = &h.fields[k];
-                    let stride = if interleaved { h.record } else { f.size * f.count };
-                    (at(k, 0), stride, decoder(f.kind, f.size), (f.kind, f.size) == (Kind::F, 4))
-                })
-                .collect();
-            let get = |slot: usize, i: usize| {
-                let (first, stride, decode, f4) = meta[slot];
-                let b = &buf[first + i * stride..];
-                if f4 {
-                    // The common case, inlined: PCL writes 4-byte floats.
-                    f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
-                } else {
-                    decode(b)
-                }
-            };
-            let rgb_at = i_rgb.map(|k| at(k, 0));
-            let rgb_stride =
-                i_rgb.map_or(0, |k| if interleaved { h.record } else { h.fields[k].size * h.fields[k].count });
-            let col = |i: usize| rgb_at.map_or([0; 3], |first| colour(&buf[first + i * rgb_stride..]));
-            assembled = Some(assemble(n, h.height > 1, normal.is_some(), i_int.is_some(), i_rgb.is_some(), get, col));
-        }
-    }
-    let organised = h.height > 1;
-    let Assembled { points, normals, index, intensity, rgb } = match assembled {
-        Some(a) => a,
-        None => {
-            let get = |slot: usize, i: usize| values[slot][i];
-            assemble(n, organised, normal.is_some(), i_int.is_some(), i_rgb.is_some(), get, |i| colours[i])
-        }
+        PcdEncoding::BinaryCompressed => read_packed(&unpack(path, data, &h)?, false, &h, &wanted),
     };
+    let organised = h.height > 1;
     let mut cloud = PointCloud::new(points);
-    if normal.is_some() {
+    if wanted.normal.is_some() {
         cloud = cloud.with_normals(normals).map_err(|e| IoError::format(path, e.to_string()))?;
     }
     if organised {
@@ -651,14 +520,193 @@ pub fn read_pcd(path: &Path) -> Result<PcdCloud> {
     }
     Ok(PcdCloud {
         cloud,
-        intensity: i_int.map(|_| intensity),
-        rgb: i_rgb.map(|_| rgb),
+        intensity: wanted.intensity.map(|_| intensity),
+        rgb: wanted.rgb.map(|_| rgb),
         width: h.width as u32,
         height: h.height as u32,
         viewpoint: h.viewpoint,
         encoding: h.encoding,
         points_in_file: n,
     })
+}
+
+/// The fields binpick reads, by their index in the header.
+struct Wanted {
+    /// x, y, z, then the normal's three when present, then intensity when present: the
+    /// slots [`assemble`] reads.
+    slots: Vec<usize>,
+    normal: Option<[usize; 3]>,
+    intensity: Option<usize>,
+    rgb: Option<usize>,
+}
+
+impl Wanted {
+    fn of(path: &Path, h: &Header) -> Result<Wanted> {
+        let find = |name: &str| h.fields.iter().position(|f| f.name == name);
+        let normal = match (find("normal_x"), find("normal_y"), find("normal_z")) {
+            (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+            _ => None,
+        };
+        let intensity = find("intensity");
+        let rgb = find("rgb").or_else(|| find("rgba"));
+        if let Some(k) = rgb {
+            if h.fields[k].size != 4 {
+                return Err(IoError::field(
+                    path,
+                    h.fields[k].name.clone(),
+                    h.fields[k].size,
+                    "a packed colour takes 4 bytes",
+                ));
+            }
+        }
+        let slots = [find("x"), find("y"), find("z")]
+            .into_iter()
+            .flatten()
+            .chain(normal.into_iter().flatten())
+            .chain(intensity)
+            .collect();
+        Ok(Wanted { slots, normal, intensity, rgb })
+    }
+
+    fn assemble(
+        &self,
+        n: usize,
+        h: &Header,
+        get: impl Fn(usize, usize) -> f64,
+        col: impl Fn(usize) -> [u8; 3],
+    ) -> Assembled {
+        assemble(n, h.height > 1, self.normal.is_some(), self.intensity.is_some(), self.rgb.is_some(), get, col)
+    }
+}
+
+fn truncated(path: &Path, got: usize, n: usize) -> IoError {
+    IoError::format(path, format!("the payload is truncated: {got} of {n} points present"))
+}
+
+/// An `ascii` payload: one point per line (the header took `header_lines` lines).
+fn read_ascii(path: &Path, data: &[u8], header_lines: usize, h: &Header, wanted: &Wanted) -> Result<Assembled> {
+    let n = h.points;
+    let text = std::str::from_utf8(data).map_err(|_| IoError::format(path, "an ascii PCD payload that is not text"))?;
+    let words_per_point: usize = h.fields.iter().map(|f| f.count).sum();
+    // The word of each field's first element on a line.
+    let mut word_of = Vec::with_capacity(h.fields.len());
+    let mut w = 0;
+    for f in &h.fields {
+        word_of.push(w);
+        w += f.count;
+    }
+    // values[w][i]: wanted field w of point i.
+    let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(n); wanted.slots.len()];
+    let mut colours: Vec<[u8; 3]> = Vec::new();
+    let mut got = 0;
+    for (li, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let error = |detail: String| IoError::Parse {
+            path: path.to_path_buf(),
+            line: header_lines + li + 1,
+            column: None,
+            detail,
+        };
+        if got == n {
+            return Err(error(format!("more points than POINTS {n}")));
+        }
+        let words: Vec<&str> = line.split_whitespace().collect();
+        if words.len() != words_per_point {
+            return Err(error(format!("{} values where the fields give {words_per_point}", words.len())));
+        }
+        let parse = |k: usize| -> Result<f64> {
+            let s = words[word_of[k]];
+            let v = if s.eq_ignore_ascii_case("nan") { Some(f64::NAN) } else { s.parse::<f64>().ok() };
+            v.ok_or_else(|| error(format!("field `{}`: `{s}` is not a number", h.fields[k].name)))
+        };
+        for (slot, &k) in wanted.slots.iter().enumerate() {
+            values[slot].push(parse(k)?);
+        }
+        if let Some(k) = wanted.rgb {
+            let v = parse(k)?;
+            // PCL writes a float-typed rgb as the float whose bits are the colour.
+            let bits = match h.fields[k].kind {
+                Kind::F => (v as f32).to_bits(),
+                _ => v as u32,
+            };
+            colours.push(colour(&bits.to_le_bytes()));
+        }
+        got += 1;
+    }
+    if got < n {
+        return Err(truncated(path, got, n));
+    }
+    Ok(wanted.assemble(n, h, |slot, i| values[slot][i], |i| colours[i]))
+}
+
+/// A `binary_compressed` payload unpacked to its field-by-field arrays.
+fn unpack(path: &Path, data: &[u8], h: &Header) -> Result<Vec<u8>> {
+    let n = h.points;
+    let word = |i: usize| data.get(i..i + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let (Some(packed), Some(unpacked)) = (word(0), word(4)) else {
+        return Err(IoError::format(path, "the compressed payload is truncated before its sizes"));
+    };
+    if unpacked != h.record * n || unpacked > packed.saturating_mul(96).max(64) {
+        return Err(IoError::format(
+            path,
+            format!(
+                "the compressed payload unpacks to {unpacked} bytes, but {n} points of {} bytes need {}",
+                h.record,
+                h.record * n
+            ),
+        ));
+    }
+    let body = data.get(8..8 + packed).ok_or_else(|| {
+        IoError::format(
+            path,
+            format!("the compressed payload is truncated: {} of {packed} bytes", data.len().saturating_sub(8)),
+        )
+    })?;
+    if unpacked == 0 {
+        return Ok(Vec::new());
+    }
+    lzf_decompress(body, unpacked).ok_or_else(|| IoError::format(path, "the compressed payload is corrupt (LZF)"))
+}
+
+/// Packed records (`interleaved`: point by point, as `binary` stores them; else field by
+/// field, as `binary_compressed` does once unpacked), long enough for every point.
+fn read_packed(buf: &[u8], interleaved: bool, h: &Header, wanted: &Wanted) -> Assembled {
+    let n = h.points;
+    // Byte position of element 0 of field k of point 0, and the step between points.
+    let first = |k: usize| -> usize {
+        let f = &h.fields[k];
+        if interleaved {
+            f.offset
+        } else {
+            f.offset * n
+        }
+    };
+    let stride = |k: usize| if interleaved { h.record } else { h.fields[k].size * h.fields[k].count };
+    // Per wanted field: where point 0's value is, the step between points, its reader.
+    let meta: Vec<FieldReader> = wanted
+        .slots
+        .iter()
+        .map(|&k| {
+            let f = &h.fields[k];
+            (first(k), stride(k), decoder(f.kind, f.size), (f.kind, f.size) == (Kind::F, 4))
+        })
+        .collect();
+    let get = |slot: usize, i: usize| {
+        let (first, stride, decode, f4) = meta[slot];
+        let b = &buf[first + i * stride..];
+        if f4 {
+            // The common case, inlined: PCL writes 4-byte floats.
+            f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
+        } else {
+            decode(b)
+        }
+    };
+    let rgb = wanted.rgb.map(|k| (first(k), stride(k)));
+    let col = |i: usize| rgb.map_or([0; 3], |(first, stride)| colour(&buf[first + i * stride..]));
+    wanted.assemble(n, h, get, col)
 }
 
 /// Reads a PCD file as a scan: its finite points (and normals) in the sensor's frame, i.e.

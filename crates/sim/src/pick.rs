@@ -175,8 +175,7 @@ fn insert_hand(
             continue;
         }
         // One body per finger, in the tool's orientation, at its place at `opening`.
-        let dx = if side == Finger::Left { -opening / 2.0 } else { opening / 2.0 };
-        let body_pose = t_world_tcp * Pose::translation(dx, 0.0, 0.0);
+        let body_pose = t_world_tcp * Pose::translation(side.offset(opening), 0.0, 0.0);
         let body = world
             .insert_body(RigidBodyBuilder::dynamic().pose(to_rapier(&body_pose)).can_sleep(false).linear_damping(1.0));
         let colliders = parts

@@ -28,6 +28,7 @@
 //! The part lies 0.6–0.72 m in front of the base, where the Puma's forearm stays well away
 //! from vertical when the tool looks down (nearer, the wrist passes its q5 = 0 singularity).
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use binpick_control::automaton::{servoing_task, Automaton, SERVOING_LAWS};
@@ -42,7 +43,7 @@ use rand_distr::{Distribution, StandardNormal};
 use binpick_vision::blob::{bright_blob, BlobFeatures, BlobOptions};
 use image::GrayImage;
 
-use binpick_grasp::{Finger, Gripper, Shape};
+use binpick_grasp::{Gripper, Shape};
 use rapier3d_f64::prelude::{
     ColliderBuilder, GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
     RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
@@ -246,12 +247,7 @@ impl Touch {
         let tool =
             world.insert_body(RigidBodyBuilder::dynamic().pose(to_rapier(&tcp)).gravity_scale(0.0).can_sleep(false));
         for p in &gripper.parts {
-            let dx = match p.finger {
-                Finger::Left => -SERVO_OPENING / 2.0,
-                Finger::Right => SERVO_OPENING / 2.0,
-                Finger::None => 0.0,
-            };
-            let (at, solid) = crate::bin_world::solid(&(Pose::translation(dx, 0.0, 0.0) * p.pose), &p.shape);
+            let (at, solid) = crate::bin_world::solid(&p.pose_at(SERVO_OPENING), &p.shape);
             world.insert_collider(
                 ColliderBuilder::new(solid).position(to_rapier(&at)).friction(0.5).density(GRIPPER_DENSITY),
                 Some(tool),
@@ -398,12 +394,8 @@ fn face_depth(camera: &CameraIntrinsics, half: &Vector3, area: Real) -> Real {
     (camera.fx * camera.fy * top_area / area.max(1.0)).sqrt()
 }
 
-/// Runs one trial (see the module docs).
-///
-/// # Errors
-/// [`crate::SimError::InvalidParameter`] for options out of range (a time step, timeout or
-/// frame rate that is not a positive number, negative noise or blur).
-pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
+/// The options' ranges (see [`run_trial`]).
+fn check_options(o: &ServoOptions) -> Result<()> {
     for (name, v) in [("dt", o.dt), ("timeout", o.timeout), ("frame_rate", o.frame_rate)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(crate::SimError::param(name, v, "must be finite and > 0"));
@@ -414,19 +406,107 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
             return Err(crate::SimError::param(name, v, "must be finite and >= 0"));
         }
     }
+    Ok(())
+}
+
+/// The eye-in-hand camera: it renders a frame at its rate and finds the part in the gray
+/// image alone; between frames the loop works on the last one's features.
+struct Eyes {
+    part: Mesh,
+    table: Mesh,
+    t_world_table: Pose,
+    buf: RenderBuffers,
+    vision: BlobOptions,
+    seen: Option<BlobFeatures>,
+    next_frame: Real,
+}
+
+impl Eyes {
+    fn new(s: &Setup) -> Eyes {
+        Eyes {
+            part: Mesh::cuboid(s.half),
+            table: crate::shapes::plane(2.0),
+            t_world_table: Pose::translation(0.0, 0.0, s.table_z),
+            buf: RenderBuffers::new(&s.camera),
+            vision: BlobOptions::default(),
+            seen: None,
+            next_frame: 0.0,
+        }
+    }
+
+    /// The part's features at time `t`: a new frame when one is due, else the last one's.
+    fn look(
+        &mut self,
+        s: &Setup,
+        t: Real,
+        t_world_cam: &Pose,
+        o: &ServoOptions,
+        rng: &mut impl rand::Rng,
+    ) -> Option<BlobFeatures> {
+        if t + 1e-9 >= self.next_frame {
+            let t_cam_world = t_world_cam.inverse();
+            self.buf.clear();
+            for item in [
+                RenderItem { mesh: &self.part, pose: t_cam_world * s.t_world_part, id: 1 },
+                RenderItem { mesh: &self.table, pose: t_cam_world * self.t_world_table, id: 2 },
+            ] {
+                render_into(&s.camera, &item, &RenderOptions::default(), &mut self.buf);
+            }
+            let image = camera_image(&self.buf, &s.camera, t_world_cam, (o.blur, o.noise), rng);
+            self.seen = bright_blob(&image, &self.vision);
+            self.next_frame += 1.0 / o.frame_rate;
+        }
+        self.seen
+    }
+}
+
+/// What the automaton's guards read at one step.
+struct Sensed {
+    area: Real,
+    centroid: (Real, Real),
+    corners: Option<[(Real, Real); 4]>,
+    tilt: Real,
+    arrived: bool,
+    force: Real,
+    closed: bool,
+}
+
+impl Sensed {
+    /// The signals by the names the servoing task's guards use.
+    fn signals(&self, s: &Setup) -> BTreeMap<String, Real> {
+        let c = &s.camera;
+        [
+            ("points", if self.corners.is_some() { 4.0 } else { 0.0 }),
+            ("area", self.area),
+            ("area_grasp", s.area_goal),
+            ("tilt", self.tilt),
+            ("offset", ((self.centroid.0 - c.cx).powi(2) + (self.centroid.1 - c.cy).powi(2)).sqrt()),
+            ("arrived", Real::from(u8::from(self.arrived))),
+            ("force", self.force),
+            ("contact_force", 5.0),
+            ("closed", Real::from(u8::from(self.closed))),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), *v))
+        .collect()
+    }
+}
+
+/// Runs one trial (see the module docs).
+///
+/// # Errors
+/// [`crate::SimError::InvalidParameter`] for options out of range (a time step, timeout or
+/// frame rate that is not a positive number, negative noise or blur).
+pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
+    check_options(o)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut s = Setup::new(&mut rng);
     let camera = s.camera;
-    let part = Mesh::cuboid(s.half);
-    let table = crate::shapes::plane(2.0);
-    let t_world_table = Pose::translation(0.0, 0.0, s.table_z);
     let mut automaton = Automaton::with_laws(&servoing_task(), &SERVOING_LAWS).expect("the built-in task is valid");
     let mut shift: Option<(Point3, Real)> = None;
     let (mut t, mut steps, wall) = (0.0, 0usize, Instant::now());
     let (mut closed, mut last_axis, mut limited_steps) = (false, 0.0, 0usize);
-    let mut buf = crate::render::RenderBuffers::new(&camera);
-    let (mut seen, mut next_frame): (Option<BlobFeatures>, Real) = (None, 0.0);
-    let vision = BlobOptions::default();
+    let mut eyes = Eyes::new(&s);
     let gripper = Gripper::sample_jaws();
     let start = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let mut touch = Touch::new(&s, &gripper, &start, o.dt);
@@ -434,46 +514,25 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
     while t < o.timeout && automaton.mode() != "done" {
         let t_world_flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
         let t_world_cam = t_world_flange * s.t_flange_cam;
+        let tcp = Point3::from((t_world_flange * s.t_flange_tcp).translation.vector);
         // The force-torque sensor: the contacts of the gripper in rapier, near the part.
-        let tcp_z = (t_world_flange * s.t_flange_tcp).translation.z;
-        let (force, torque) = touch.follow(&t_world_flange, tcp_z < s.table_z + 2.0 * s.half.z + 0.03);
-        if t + 1e-9 >= next_frame {
-            // A camera frame: render, shade, and find the part in the gray image alone.
-            let t_cam_world = t_world_cam.inverse();
-            buf.clear();
-            for item in [
-                RenderItem { mesh: &part, pose: t_cam_world * s.t_world_part, id: 1 },
-                RenderItem { mesh: &table, pose: t_cam_world * t_world_table, id: 2 },
-            ] {
-                render_into(&camera, &item, &RenderOptions::default(), &mut buf);
-            }
-            let image = camera_image(&buf, &camera, &t_world_cam, (o.blur, o.noise), &mut rng);
-            seen = bright_blob(&image, &vision);
-            next_frame += 1.0 / o.frame_rate;
-        }
-        let (n, centroid) = seen.map_or((0.0, (camera.cx, camera.cy)), |f| (f.area, f.centroid));
-        let depth = if seen.is_some() { s.depth_of(n) } else { 0.4 };
+        let (force, torque) = touch.follow(&t_world_flange, tcp.z < s.table_z + 2.0 * s.half.z + 0.03);
+        let seen = eyes.look(&s, t, &t_world_cam, o, &mut rng);
+        let (area, centroid) = seen.map_or((0.0, (camera.cx, camera.cy)), |f| (f.area, f.centroid));
+        let depth = if seen.is_some() { s.depth_of(area) } else { 0.4 };
         if let Some(f) = seen {
             last_axis = f.axis;
         }
-        let corners = seen.and_then(|f| f.corners);
-        let tcp = Point3::from((t_world_flange * s.t_flange_tcp).translation.vector);
-        let arrived = shift.is_some_and(|(p, _)| (tcp.coords - p.coords).xy().norm() < 0.0003);
-        let signals = [
-            ("points", if corners.is_some() { 4.0 } else { 0.0 }),
-            ("area", n),
-            ("area_grasp", s.area_goal),
-            ("tilt", (t_world_flange.rotation * Vector3::z()).angle(&-Vector3::z())),
-            ("offset", ((centroid.0 - camera.cx).powi(2) + (centroid.1 - camera.cy).powi(2)).sqrt()),
-            ("arrived", Real::from(u8::from(arrived))),
-            ("force", force),
-            ("contact_force", 5.0),
-            ("closed", Real::from(u8::from(closed))),
-        ]
-        .iter()
-        .map(|(k, v)| (k.to_string(), *v))
-        .collect();
-        if let Ok(Some(sw)) = automaton.step(t, &signals) {
+        let sensed = Sensed {
+            area,
+            centroid,
+            corners: seen.and_then(|f| f.corners),
+            tilt: (t_world_flange.rotation * Vector3::z()).angle(&-Vector3::z()),
+            arrived: shift.is_some_and(|(p, _)| (tcp.coords - p.coords).xy().norm() < 0.0003),
+            force,
+            closed,
+        };
+        if let Ok(Some(sw)) = automaton.step(t, &sensed.signals(&s)) {
             if sw.to == "shift" {
                 shift = Some(shift_target(&camera, centroid, depth, last_axis, &t_world_cam, tcp.z));
             }
@@ -483,9 +542,9 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
         }
         let inputs = ServoInputs {
             camera: &camera,
-            area: n,
+            area,
             centroid,
-            corners,
+            corners: sensed.corners,
             depth,
             goal: &s.goal,
             area_goal: s.area_goal,
@@ -505,6 +564,22 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
         t += o.dt;
         steps += 1;
     }
+    let done = automaton.mode() == "done";
+    let mut trial = score_trial(&s, &touch, &gripper, done)?;
+    trial.seed = seed;
+    trial.contact_force = contact.0;
+    trial.contact_torque = contact.1;
+    trial.limited_steps = limited_steps;
+    trial.loop_hz = steps as Real / wall.elapsed().as_secs_f64().max(1e-9);
+    trial.time = t;
+    trial.trace = automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect();
+    Ok(trial)
+}
+
+/// Where the servoing left the gripper against the part, and the grasp from there: the jaws
+/// close on the part (backed off 1 mm from the contact), lift it 10 cm and hold it a second,
+/// in rapier. The loop's own figures (seed, contact, rates, trace) are left at zero.
+fn score_trial(s: &Setup, touch: &Touch, gripper: &Gripper, done: bool) -> Result<ServoTrial> {
     let flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let tcp = flange * s.t_flange_tcp;
     // Where the part is now (a finger may have pushed it on the way down).
@@ -513,13 +588,9 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
     let position_error = (tcp.translation.vector - t_world_part.translation.vector).xy().norm();
     let tilt_error = (flange.rotation * Vector3::z()).angle(&-Vector3::z());
     let roll_error = binpick_control::servo::roll_error(&(flange.rotation * Vector3::x()), part_x.y.atan2(part_x.x));
-    let reached = automaton.mode() == "done"
-        && position_error <= 0.002
-        && tilt_error <= 0.5f64.to_radians()
-        && roll_error <= 5f64.to_radians();
-    // The grasp itself, in rapier: the jaws close on the part from where the servoing left
-    // them (backed off 1 mm from the contact), lift it 10 cm and hold it a second.
-    let pick = if automaton.mode() == "done" {
+    let reached =
+        done && position_error <= 0.002 && tilt_error <= 0.5f64.to_radians() && roll_error <= 5f64.to_radians();
+    let pick = if done {
         let back_off = Pose::translation(0.0, 0.0, 0.001);
         let t_table_tcp = touch.t_table_world * back_off * tcp;
         Some(play_pick(
@@ -527,7 +598,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
             &PartCollider::Hull,
             &table_bin(),
             &[touch.t_table_world * t_world_part],
-            &gripper,
+            gripper,
             &t_table_tcp,
             SERVO_OPENING,
             &PickPhysics::default(),
@@ -537,7 +608,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
     };
     let held = pick.as_ref().is_some_and(|p| p.held.is_some());
     Ok(ServoTrial {
-        seed,
+        seed: 0,
         position_error,
         tilt_error,
         roll_error,
@@ -545,14 +616,14 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
         held,
         failed_at: pick.as_ref().and_then(|p| p.failed_at),
         slip: pick.as_ref().map_or(0.0, |p| p.slip),
-        contact_force: contact.0,
-        contact_torque: contact.1,
+        contact_force: 0.0,
+        contact_torque: 0.0,
         success: reached && held,
-        limited_steps,
+        limited_steps: 0,
         within_limits: s.chain.within_limits(&s.q),
-        loop_hz: steps as Real / wall.elapsed().as_secs_f64().max(1e-9),
-        time: t,
-        trace: automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect(),
+        loop_hz: 0.0,
+        time: 0.0,
+        trace: Vec::new(),
     })
 }
 

@@ -54,10 +54,20 @@ pub struct BlobFeatures {
 /// Otsu's threshold of `image`: pixels above the level are the bright class. With it, the two
 /// classes' means and the darker class's standard deviation. `None` for an image of one level.
 pub fn otsu(image: &GrayImage) -> Option<(u8, Real, Real, Real)> {
+    otsu_of(&histogram(image))
+}
+
+/// The count of pixels at each level.
+fn histogram(image: &GrayImage) -> [u64; 256] {
     let mut hist = [0u64; 256];
     for p in image.as_raw() {
         hist[*p as usize] += 1;
     }
+    hist
+}
+
+/// [`otsu`] on a histogram.
+fn otsu_of(hist: &[u64; 256]) -> Option<(u8, Real, Real, Real)> {
     let total: u64 = hist.iter().sum();
     let sum: Real = hist.iter().enumerate().map(|(i, &c)| i as Real * c as Real).sum();
     let (mut best, mut level) = (-1.0, 0u8);
@@ -95,24 +105,21 @@ pub fn otsu(image: &GrayImage) -> Option<(u8, Real, Real, Real)> {
 /// The level above which pixels are the part's (module docs); `None` when no level separates
 /// a bright part from the table.
 pub fn threshold(image: &GrayImage, o: &BlobOptions) -> Option<u8> {
-    let (level, dark, bright, spread) = otsu(image)?;
+    let hist = histogram(image);
+    let (level, dark, bright, spread) = otsu_of(&hist)?;
     if bright - dark >= o.min_separation * spread.max(1.0) {
         return Some(level);
     }
-    let mut hist = [0usize; 256];
-    for p in image.as_raw() {
-        hist[*p as usize] += 1;
-    }
-    let quantile = |h: &[usize; 256], q: usize| {
+    let quantile = |h: &[u64; 256], q: u64| {
         let mut seen = 0;
         h.iter().position(|&c| {
             seen += c;
             seen > q
         })
     };
-    let n = image.as_raw().len();
+    let n = image.as_raw().len() as u64;
     let median = quantile(&hist, n / 2)?;
-    let mut deviations = [0usize; 256];
+    let mut deviations = [0u64; 256];
     for (v, &c) in hist.iter().enumerate() {
         deviations[v.abs_diff(median)] += c;
     }
