@@ -152,9 +152,6 @@ impl DemoReport {
 
     /// The text summary.
     pub fn summary(&self) -> String {
-        let (attempts, picked) = self.picks();
-        let parts: usize = self.runs.iter().map(|r| r.parts_at_start).sum();
-        let left: usize = self.runs.iter().map(|r| r.parts_left).sum();
         let mut s = String::new();
         let _ = writeln!(
             s,
@@ -166,20 +163,46 @@ impl DemoReport {
             self.seed,
             self.encoding
         );
-        if !self.runs.is_empty() {
-            let _ = writeln!(
-                s,
-                "picks: {picked} of {attempts} attempts succeeded ({:.1} %); {} of {parts} parts out of the bins, {left} left",
-                100.0 * picked as Real / attempts.max(1) as Real,
-                parts - left
-            );
+        self.write_bin_picks(&mut s);
+        let n_bin = self.captures.iter().filter(|c| c.cell == "bin").count();
+        if n_bin > 0 {
+            let _ = writeln!(s, "bin cell compute per capture (ms, median / max over {n_bin} captures):");
+            let rows = [
+                ("scan", self.stage_times("bin", |t| t.scan_ms)),
+                ("locate", self.stage_times("bin", |t| t.locate_ms)),
+                ("grasp plan", self.stage_times("bin", |t| t.plan_ms)),
+                ("total", self.stage_times("bin", |t| t.total_ms)),
+            ];
+            write_rows(&mut s, &rows, 1);
         }
-        let errors: Vec<(Real, Real)> =
-            self.runs.iter().flat_map(|r| r.attempts.iter().filter_map(|a| a.grasp_error)).collect();
-        if !errors.is_empty() {
-            let mm: Vec<Real> = errors.iter().map(|e| e.0).collect();
-            let slip: Vec<Real> =
-                self.runs.iter().flat_map(|r| r.attempts.iter().filter(|a| a.success).map(|a| a.slip_mm)).collect();
+        self.write_belts(&mut s);
+        self.write_round_trips(&mut s);
+        s
+    }
+
+    /// One stage's time over the captures of a cell (`bin`, `belt`).
+    fn stage_times(&self, cell: &str, f: fn(&StageTimes) -> Real) -> Vec<Real> {
+        self.captures.iter().filter(|c| c.cell == cell).map(|c| f(&c.times)).collect()
+    }
+
+    /// The bins' picks: success, grasp accuracy, failures by stage, physics time, per bin.
+    fn write_bin_picks(&self, s: &mut String) {
+        if self.runs.is_empty() {
+            return;
+        }
+        let (attempts, picked) = self.picks();
+        let parts: usize = self.runs.iter().map(|r| r.parts_at_start).sum();
+        let left: usize = self.runs.iter().map(|r| r.parts_left).sum();
+        let _ = writeln!(
+            s,
+            "picks: {picked} of {attempts} attempts succeeded ({:.1} %); {} of {parts} parts out of the bins, {left} left",
+            100.0 * picked as Real / attempts.max(1) as Real,
+            parts - left
+        );
+        let attempts = || self.runs.iter().flat_map(|r| r.attempts.iter());
+        let mm: Vec<Real> = attempts().filter_map(|a| a.grasp_error).map(|e| e.0).collect();
+        if !mm.is_empty() {
+            let slip: Vec<Real> = attempts().filter(|a| a.success).map(|a| a.slip_mm).collect();
             let _ = writeln!(
                 s,
                 "grasp accuracy (the part in the hand against the plan, {} picks): median {:.2} mm, p95 {:.2} mm; slip while held: median {:.3} mm, max {:.3} mm",
@@ -191,16 +214,14 @@ impl DemoReport {
             );
         }
         let mut by_stage: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
-        for a in self.runs.iter().flat_map(|r| r.attempts.iter()) {
-            if let Some(stage) = a.failed_at {
-                *by_stage.entry(format!("{stage:?}").to_lowercase()).or_default() += 1;
-            }
+        for stage in attempts().filter_map(|a| a.failed_at) {
+            *by_stage.entry(format!("{stage:?}").to_lowercase()).or_default() += 1;
         }
         if !by_stage.is_empty() {
             let list: Vec<String> = by_stage.iter().map(|(k, v)| format!("{k} {v}")).collect();
             let _ = writeln!(s, "failed picks by stage: {}", list.join(", "));
         }
-        let walls: Vec<Real> = self.runs.iter().flat_map(|r| r.attempts.iter().map(|a| a.pick_wall_s * 1e3)).collect();
+        let walls: Vec<Real> = attempts().map(|a| a.pick_wall_s * 1e3).collect();
         if !walls.is_empty() {
             let _ = writeln!(
                 s,
@@ -227,65 +248,58 @@ impl DemoReport {
                 if failures.is_empty() { String::new() } else { format!("; failed: {}", failures.join(", ")) }
             );
         }
-        let col = |cell: &str, f: fn(&StageTimes) -> Real| -> Vec<Real> {
-            self.captures.iter().filter(|c| c.cell == cell).map(|c| f(&c.times)).collect()
-        };
-        let n_bin = self.captures.iter().filter(|c| c.cell == "bin").count();
-        if n_bin > 0 {
-            let _ = writeln!(s, "bin cell compute per capture (ms, median / max over {n_bin} captures):");
-            for (name, v) in [
-                ("scan", col("bin", |t| t.scan_ms)),
-                ("locate", col("bin", |t| t.locate_ms)),
-                ("grasp plan", col("bin", |t| t.plan_ms)),
-                ("total", col("bin", |t| t.total_ms)),
-            ] {
-                let _ = writeln!(s, "  {name:<11} {:8.1} / {:8.1}", median(&v), v.iter().copied().fold(0.0, Real::max));
-            }
+    }
+
+    /// The belts' picks and the piston cell's compute.
+    fn write_belts(&self, s: &mut String) {
+        if self.belt_runs.is_empty() {
+            return;
         }
-        if !self.belt_runs.is_empty() {
-            let total: usize = self.belt_runs.iter().map(|r| r.pistons_at_start).sum();
-            let picked: usize = self.belt_runs.iter().map(PistonRobotReport::picked).sum();
-            let pushes: Vec<&crate::robot::PistonAttempt> =
-                self.belt_runs.iter().flat_map(|r| r.attempts.iter().filter(|a| a.pushed)).collect();
+        let total: usize = self.belt_runs.iter().map(|r| r.pistons_at_start).sum();
+        let picked: usize = self.belt_runs.iter().map(PistonRobotReport::picked).sum();
+        let pushes: Vec<&crate::robot::PistonAttempt> =
+            self.belt_runs.iter().flat_map(|r| r.attempts.iter().filter(|a| a.pushed)).collect();
+        let _ = writeln!(
+            s,
+            "piston cell: {} belt(s) of {} pistons ({} lying): {picked} of {total} picked ({:.1} %), {} of {} pushed pistons picked after their push",
+            self.belt_runs.len(),
+            self.pistons.0,
+            self.pistons.1,
+            100.0 * picked as Real / total.max(1) as Real,
+            pushes.iter().filter(|a| a.success).count(),
+            pushes.len()
+        );
+        for (k, r) in self.belt_runs.iter().enumerate() {
             let _ = writeln!(
                 s,
-                "piston cell: {} belt(s) of {} pistons ({} lying): {picked} of {total} picked ({:.1} %), {} of {} pushed pistons picked after their push",
-                self.belt_runs.len(),
-                self.pistons.0,
-                self.pistons.1,
-                100.0 * picked as Real / total.max(1) as Real,
-                pushes.iter().filter(|a| a.success).count(),
-                pushes.len()
+                "  belt {k}: {}/{} picked in {} rounds, {} left, {:?}, {:.1} s",
+                r.picked(),
+                r.pistons_at_start,
+                r.rounds,
+                r.pistons_left,
+                r.ending,
+                r.wall_s
             );
-            for (k, r) in self.belt_runs.iter().enumerate() {
-                let _ = writeln!(
-                    s,
-                    "  belt {k}: {}/{} picked in {} rounds, {} left, {:?}, {:.1} s",
-                    r.picked(),
-                    r.pistons_at_start,
-                    r.rounds,
-                    r.pistons_left,
-                    r.ending,
-                    r.wall_s
-                );
-            }
-            let _ = writeln!(s, "piston cell compute per capture (ms, median / max):");
-            for (name, v) in [("detect", col("belt", |t| t.locate_ms)), ("plan", col("belt", |t| t.plan_ms))] {
-                let _ = writeln!(s, "  {name:<11} {:8.2} / {:8.2}", median(&v), v.iter().copied().fold(0.0, Real::max));
-            }
         }
+        let _ = writeln!(s, "piston cell compute per capture (ms, median / max):");
+        let rows =
+            [("detect", self.stage_times("belt", |t| t.locate_ms)), ("plan", self.stage_times("belt", |t| t.plan_ms))];
+        write_rows(s, &rows, 2);
+    }
+
+    /// The protocol's round trips seen by the simulated robots.
+    fn write_round_trips(&self, s: &mut String) {
         let rt: Vec<&crate::robot::RoundTrips> =
             self.runs.iter().flat_map(|r| r.attempts.iter().map(|a| &a.round_trips)).collect();
         if !rt.is_empty() {
             let _ = writeln!(s, "bin cell protocol round trips on loopback (ms, median / max):");
-            for (name, v) in [
+            let rows = [
                 ("capture", rt.iter().map(|r| r.capture_ms).collect::<Vec<_>>()),
                 ("next_object", rt.iter().map(|r| r.next_object_ms).collect()),
                 ("grasp", rt.iter().map(|r| r.grasp_ms).collect()),
                 ("report", rt.iter().map(|r| r.report_ms).collect()),
-            ] {
-                let _ = writeln!(s, "  {name:<11} {:8.3} / {:8.3}", median(&v), v.iter().copied().fold(0.0, Real::max));
-            }
+            ];
+            write_rows(s, &rows, 3);
         }
         let prt: Vec<&crate::robot::RoundTrips> =
             self.belt_runs.iter().flat_map(|r| r.attempts.iter().map(|a| &a.round_trips)).collect();
@@ -293,16 +307,22 @@ impl DemoReport {
             let captures: Vec<Real> = self.belt_runs.iter().flat_map(|r| r.capture_ms.iter().copied()).collect();
             let pushes: Vec<Real> = prt.iter().map(|r| r.next_object_ms).filter(|&t| t > 0.0).collect();
             let _ = writeln!(s, "piston cell protocol round trips on loopback (ms, median / max):");
-            for (name, v) in [
+            let rows = [
                 ("capture", captures),
                 ("push", pushes),
                 ("grasp", prt.iter().map(|r| r.grasp_ms).collect()),
                 ("report", prt.iter().map(|r| r.report_ms).collect()),
-            ] {
-                let _ = writeln!(s, "  {name:<11} {:8.3} / {:8.3}", median(&v), v.iter().copied().fold(0.0, Real::max));
-            }
+            ];
+            write_rows(s, &rows, 3);
         }
-        s
+    }
+}
+
+/// Rows of `name  median / max` with `decimals` decimals.
+fn write_rows(s: &mut String, rows: &[(&str, Vec<Real>)], decimals: usize) {
+    for (name, v) in rows {
+        let max = v.iter().copied().fold(0.0, Real::max);
+        let _ = writeln!(s, "  {name:<11} {:8.*} / {:8.*}", decimals, median(v), decimals, max);
     }
 }
 
@@ -464,8 +484,7 @@ fn record_captures(
     observed: &Mutex<Vec<CaptureRecord>>,
     (kind, index): (&'static str, usize),
     captures: &mut Vec<CaptureSummary>,
-    (written, limit): (&mut usize, usize),
-    dir: &Path,
+    overlays: &mut Overlays,
 ) -> Result<()> {
     cell.set_observer(None);
     let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
@@ -479,9 +498,9 @@ fn record_captures(
             pickable,
             times: c.view.times(),
         });
-        if *written < limit {
-            *written += 1;
-            write_overlay(&dir.join(format!("{kind}{index:02}_capture{:03}.png", c.capture)), c, cell)?;
+        if overlays.written < overlays.limit {
+            overlays.written += 1;
+            write_overlay(&overlays.dir.join(format!("{kind}{index:02}_capture{:03}.png", c.capture)), c, cell)?;
         }
     }
     Ok(())
@@ -492,34 +511,10 @@ fn record_captures(
 /// # Errors
 /// [`CellError`] when the report folder cannot be written or the cell fails.
 pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoReport> {
-    if !(o.bins <= 100 && o.belts <= 100 && o.bins + o.belts >= 1) {
-        return Err(CellError::config(format!("bins = {}, belts = {}: 0 to 100 each, not both 0", o.bins, o.belts)));
-    }
-    if !(1..=60).contains(&o.count) {
-        return Err(CellError::config(format!("count = {}: must be 1 to 60", o.count)));
-    }
-    if !(1..=12).contains(&o.pistons) || o.facing_forward > o.pistons {
-        return Err(CellError::config(format!(
-            "pistons = {}, facing forward = {}: 1 to 12 pistons, at most all lying",
-            o.pistons, o.facing_forward
-        )));
-    }
-    // The bins' part, read and checked before anything is written.
-    let mesh = match &o.part {
-        None => binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::config(e.to_string()))?,
-        Some(p) => {
-            let bad = |e: &dyn std::fmt::Display| CellError::config(format!("the demo's part: {e}"));
-            let mesh = binpick_io::mesh::read_mesh_scaled(&p.mesh, p.mesh_unit).map_err(|e| bad(&e))?;
-            binpick_locate::check_part_size(mesh.diameter()).map_err(|e| bad(&format!("{}: {e}", p.mesh.display())))?;
-            if !p.grasps.is_file() {
-                return Err(bad(&format!("{}: no such grasps file", p.grasps.display())));
-            }
-            mesh
-        }
-    };
-    let overlay_dir = o.out.join("overlays");
+    let mesh = check_demo(o)?;
+    let overlays = Overlays { dir: o.out.join("overlays"), limit: o.overlays, written: 0 };
     if o.overlays > 0 {
-        binpick_io::write::create_dir_all(&overlay_dir).map_err(|e| CellError::output("the overlays' folder", e))?;
+        binpick_io::write::create_dir_all(&overlays.dir).map_err(|e| CellError::output("the overlays' folder", e))?;
     }
     // One web view for the whole demo: the bin cell, then the piston cell, are attached to it.
     let web = match &o.web {
@@ -537,94 +532,15 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     };
     let hub = web.as_ref().map(|(h, _, _)| Arc::clone(h));
     let mut captures = Vec::new();
-    let mut runs = Vec::new();
-    if o.bins > 0 {
-        // The bin's camera is the same for every bin: T_base_cam from the first.
-        let first = sim_bin(&mesh, o.count, o.seed, o.pile)?;
-        let config = write_demo_config(
-            &o.out.join("cell"),
-            pose_to_rows(&sim_t_base_cam(&first)),
-            o.count,
-            o.seed,
-            o.part.as_ref(),
-        )?;
-        let world = Arc::new(Mutex::new(first));
-        let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
-        cell.attach_hub(hub.clone());
-        let gripper = cell.grippers()[0].gripper.clone();
-        let (addr, stop, serving) = start_server(&cell).await?;
-        let mut client = Client::connect(&addr, o.encoding).await?;
-        let mut overlays = 0;
-        for bin in 0..o.bins {
-            if bin > 0 {
-                let w = sim_bin(&mesh, o.count, o.seed + bin as u64, o.pile)?;
-                *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
-            }
-            let observed = observe(&cell);
-            let report =
-                run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
-            record_captures(&cell, &observed, ("bin", bin), &mut captures, (&mut overlays, o.overlays), &overlay_dir)?;
-            progress(&format!(
-                "bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
-                report.picked(),
-                report.parts_at_start,
-                report.attempts.len(),
-                report.wall_s
-            ));
-            runs.push(report);
-        }
-        drop(client);
-        let _ = stop.send(());
-        let _ = serving.await;
-    }
-    let mut belt_runs = Vec::new();
-    if o.belts > 0 {
-        let spec: binpick_grasp::piston::PistonSpec =
-            toml::from_str(SAMPLE_PISTON).map_err(|e| CellError::config(format!("the sample piston: {e}")))?;
-        let first = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed)?;
-        // The belt frame is the piston cell's world; the robot stands where it stands by the bin.
-        let t_base_cam = sim_t_world_base().inverse() * first.t_belt_cam();
-        let config = write_piston_demo_config(
-            &o.out.join("piston-cell"),
-            pose_to_rows(&t_base_cam),
-            o.pistons,
-            o.facing_forward,
-            o.seed,
-        )?;
-        let world = Arc::new(Mutex::new(first));
-        let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
-        cell.attach_hub(hub.clone());
-        let (addr, stop, serving) = start_server(&cell).await?;
-        let mut client = Client::connect(&addr, o.encoding).await?;
-        let mut overlays = 0;
-        for belt in 0..o.belts {
-            if belt > 0 {
-                let w = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed + belt as u64)?;
-                *world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))? = w;
-            }
-            let observed = observe(&cell);
-            let report = run_piston_cycles(&mut client, &world, &sim_t_world_base(), crate::piston::MAX_ROUNDS).await?;
-            record_captures(
-                &cell,
-                &observed,
-                ("belt", belt),
-                &mut captures,
-                (&mut overlays, o.overlays),
-                &overlay_dir,
-            )?;
-            progress(&format!(
-                "belt {belt}: {}/{} pistons picked in {} rounds ({:.1} s)",
-                report.picked(),
-                report.pistons_at_start,
-                report.rounds,
-                report.wall_s
-            ));
-            belt_runs.push(report);
-        }
-        drop(client);
-        let _ = stop.send(());
-        let _ = serving.await;
-    }
+    // Each cell writes up to `o.overlays` of its own.
+    let runs = match o.bins {
+        0 => Vec::new(),
+        _ => run_bins(o, &mesh, hub.clone(), &mut captures, &mut overlays.clone(), &progress).await?,
+    };
+    let belt_runs = match o.belts {
+        0 => Vec::new(),
+        _ => run_belts(o, hub, &mut captures, &mut overlays.clone(), &progress).await?,
+    };
     if let Some((_, stop, serving)) = web {
         if o.web_linger_s > 0.0 {
             tokio::time::sleep(std::time::Duration::from_secs_f64(o.web_linger_s.min(3600.0))).await;
@@ -650,6 +566,142 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
     binpick_io::write::write_bytes(&o.out.join("report.json"), json.as_bytes()).map_err(fail)?;
     binpick_io::write::write_bytes(&o.out.join("summary.txt"), report.summary().as_bytes()).map_err(fail)?;
     Ok(report)
+}
+
+/// Where a cell's overlays go, how many it may write, how many it has.
+#[derive(Debug, Clone)]
+struct Overlays {
+    dir: PathBuf,
+    limit: usize,
+    written: usize,
+}
+
+/// The options' ranges, and the bins' part, read and checked before anything is written.
+fn check_demo(o: &DemoOptions) -> Result<binpick_core::Mesh> {
+    if !(o.bins <= 100 && o.belts <= 100 && o.bins + o.belts >= 1) {
+        return Err(CellError::config(format!("bins = {}, belts = {}: 0 to 100 each, not both 0", o.bins, o.belts)));
+    }
+    if !(1..=60).contains(&o.count) {
+        return Err(CellError::config(format!("count = {}: must be 1 to 60", o.count)));
+    }
+    if !(1..=12).contains(&o.pistons) || o.facing_forward > o.pistons {
+        return Err(CellError::config(format!(
+            "pistons = {}, facing forward = {}: 1 to 12 pistons, at most all lying",
+            o.pistons, o.facing_forward
+        )));
+    }
+    match &o.part {
+        None => binpick_sim::shapes::gear(&Default::default()).map_err(|e| CellError::config(e.to_string())),
+        Some(p) => {
+            let bad = |e: &dyn std::fmt::Display| CellError::config(format!("the demo's part: {e}"));
+            let mesh = binpick_io::mesh::read_mesh_scaled(&p.mesh, p.mesh_unit).map_err(|e| bad(&e))?;
+            binpick_locate::check_part_size(mesh.diameter()).map_err(|e| bad(&format!("{}: {e}", p.mesh.display())))?;
+            if !p.grasps.is_file() {
+                return Err(bad(&format!("{}: no such grasps file", p.grasps.display())));
+            }
+            Ok(mesh)
+        }
+    }
+}
+
+/// The bin cell: a served cell over a simulated bin, emptied by the simulated robot, one bin
+/// after another.
+async fn run_bins(
+    o: &DemoOptions,
+    mesh: &binpick_core::Mesh,
+    hub: Option<Arc<crate::web::WebHub>>,
+    captures: &mut Vec<CaptureSummary>,
+    overlays: &mut Overlays,
+    progress: &impl Fn(&str),
+) -> Result<Vec<RobotReport>> {
+    // The bin's camera is the same for every bin: T_base_cam from the first.
+    let first = sim_bin(mesh, o.count, o.seed, o.pile)?;
+    let config = write_demo_config(
+        &o.out.join("cell"),
+        pose_to_rows(&sim_t_base_cam(&first)),
+        o.count,
+        o.seed,
+        o.part.as_ref(),
+    )?;
+    let world = Arc::new(Mutex::new(first));
+    let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
+    cell.attach_hub(hub);
+    let gripper = cell.grippers()[0].gripper.clone();
+    let (addr, stop, serving) = start_server(&cell).await?;
+    let mut client = Client::connect(&addr, o.encoding).await?;
+    let mut runs = Vec::new();
+    for bin in 0..o.bins {
+        if bin > 0 {
+            let w = sim_bin(mesh, o.count, o.seed + bin as u64, o.pile)?;
+            *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
+        }
+        let observed = observe(&cell);
+        let report =
+            run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
+        record_captures(&cell, &observed, ("bin", bin), captures, overlays)?;
+        progress(&format!(
+            "bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
+            report.picked(),
+            report.parts_at_start,
+            report.attempts.len(),
+            report.wall_s
+        ));
+        runs.push(report);
+    }
+    drop(client);
+    let _ = stop.send(());
+    let _ = serving.await;
+    Ok(runs)
+}
+
+/// The piston cell: a served cell over a simulated belt, cleared by the simulated robot, one
+/// belt after another.
+async fn run_belts(
+    o: &DemoOptions,
+    hub: Option<Arc<crate::web::WebHub>>,
+    captures: &mut Vec<CaptureSummary>,
+    overlays: &mut Overlays,
+    progress: &impl Fn(&str),
+) -> Result<Vec<PistonRobotReport>> {
+    let spec: binpick_grasp::piston::PistonSpec =
+        toml::from_str(SAMPLE_PISTON).map_err(|e| CellError::config(format!("the sample piston: {e}")))?;
+    let first = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed)?;
+    // The belt frame is the piston cell's world; the robot stands where it stands by the bin.
+    let t_base_cam = sim_t_world_base().inverse() * first.t_belt_cam();
+    let config = write_piston_demo_config(
+        &o.out.join("piston-cell"),
+        pose_to_rows(&t_base_cam),
+        o.pistons,
+        o.facing_forward,
+        o.seed,
+    )?;
+    let world = Arc::new(Mutex::new(first));
+    let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
+    cell.attach_hub(hub);
+    let (addr, stop, serving) = start_server(&cell).await?;
+    let mut client = Client::connect(&addr, o.encoding).await?;
+    let mut belt_runs = Vec::new();
+    for belt in 0..o.belts {
+        if belt > 0 {
+            let w = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed + belt as u64)?;
+            *world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))? = w;
+        }
+        let observed = observe(&cell);
+        let report = run_piston_cycles(&mut client, &world, &sim_t_world_base(), crate::piston::MAX_ROUNDS).await?;
+        record_captures(&cell, &observed, ("belt", belt), captures, overlays)?;
+        progress(&format!(
+            "belt {belt}: {}/{} pistons picked in {} rounds ({:.1} s)",
+            report.picked(),
+            report.pistons_at_start,
+            report.rounds,
+            report.wall_s
+        ));
+        belt_runs.push(report);
+    }
+    drop(client);
+    let _ = stop.send(());
+    let _ = serving.await;
+    Ok(belt_runs)
 }
 
 /// Writes a capture's overlay ([`crate::overlay::capture_overlay`]).

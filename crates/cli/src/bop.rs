@@ -139,6 +139,19 @@ fn targets(a: &BenchBopArgs, dataset: &Path) -> anyhow::Result<Vec<Target>> {
     Ok(list)
 }
 
+/// One target's estimates scored against each of its instances.
+struct Scored {
+    scores: Vec<Real>,
+    adds: Vec<Vec<Real>>,
+    mssd: Vec<Vec<Real>>,
+    mspd: Vec<Vec<Real>>,
+    instances: usize,
+    width: u32,
+}
+
+/// Per target: the errors to score and the thresholds to score them at.
+type Pick<'a> = dyn Fn(&Scored) -> (&Vec<Vec<Real>>, Vec<Real>) + 'a;
+
 /// Runs `binpick bench bop`.
 pub fn run(a: &BenchBopArgs) -> anyhow::Result<()> {
     if !a.split.is_dir() {
@@ -164,113 +177,31 @@ pub fn run(a: &BenchBopArgs) -> anyhow::Result<()> {
         }
     }
     // Per object: per target, the errors of each estimate against each scored instance.
-    struct Scored {
-        scores: Vec<Real>,
-        adds: Vec<Vec<Real>>,
-        mssd: Vec<Vec<Real>>,
-        mspd: Vec<Vec<Real>>,
-        instances: usize,
-        width: u32,
-    }
-    /// Per target: the errors to score and the thresholds to score them at.
-    type Pick<'a> = dyn Fn(&Scored) -> (&Vec<Vec<Real>>, Vec<Real>) + 'a;
     let mut scored: BTreeMap<u32, Vec<Scored>> = BTreeMap::new();
     let mut times: BTreeMap<u32, Vec<Real>> = BTreeMap::new();
     let mut rows = Vec::new();
     let bar = crate::sim::progress(targets.len(), "bench bop");
     let mut scene: Option<bop::Scene> = None;
     for t in &targets {
-        let obj = &objects[&t.obj_id];
         // Targets come scene by scene: each scene's annotation files are read once.
         if scene.as_ref().map(bop::Scene::id) != Some(t.scene_id) {
             scene = Some(bop::Scene::open(&a.split, t.scene_id).map_err(bad_input)?);
         }
         let Some(sc) = &scene else { continue };
-        let img = sc.image(t.im_id).map_err(bad_input)?;
-        let start = Instant::now();
-        let mut scan = Scan::from_depth(&img.depth, &img.camera, None, obj.model.spacing())
-            .map_err(|e| anyhow::anyhow!("scene {} image {}: {e}", t.scene_id, t.im_id))?;
-        scan.remove_support_planes(obj.model.diameter(), a.seed, 6);
-        let options = LocateOptions { max_parts: t.inst_count.max(1) as usize, seed: a.seed, ..Default::default() };
-        let report =
-            locate(&obj.model, &scan, &options).with_context(|| format!("scene {} image {}", t.scene_id, t.im_id))?;
-        let secs = start.elapsed().as_secs_f64();
+        let (s, secs) = run_target(a, sc, t, &objects[&t.obj_id], &mut rows)?;
         times.entry(t.obj_id).or_default().push(secs);
-        for l in &report.poses {
-            rows.push(ResultRow {
-                scene_id: t.scene_id,
-                im_id: t.im_id,
-                obj_id: t.obj_id,
-                score: l.score,
-                pose: l.pose,
-                time: secs,
-            });
-        }
-        let truth: Vec<Pose> = img
-            .instances
-            .iter()
-            .filter(|(id, _, visib)| *id == t.obj_id && visib.is_none_or(|v| v >= 0.1))
-            .map(|(_, p, _)| *p)
-            .collect();
-        let errs = |f: &dyn Fn(&Pose, &Pose) -> Real| -> Vec<Vec<Real>> {
-            report.poses.iter().map(|l| truth.iter().map(|g| f(&l.pose, g)).collect()).collect()
-        };
-        scored.entry(t.obj_id).or_default().push(Scored {
-            scores: report.poses.iter().map(|l| l.score).collect(),
-            adds: errs(&|e, g| eval::add_s(&obj.model, e, g)),
-            mssd: errs(&|e, g| eval::mssd(&obj.vertices, &obj.symmetries, e, g)),
-            mspd: errs(&|e, g| eval::mspd(&obj.vertices, &obj.symmetries, &img.camera, e, g)),
-            instances: truth.len(),
-            width: img.camera.width,
-        });
+        scored.entry(t.obj_id).or_default().push(s);
         bar.inc(1);
     }
     bar.finish_and_clear();
     binpick_io::write::write_bytes(&out, bop::results_csv(&rows).as_bytes())
         .with_context(|| format!("writing {}", out.display()))?;
-    let mut summary = Summary {
+    let summary = Summary {
         split: a.split.clone(),
         results: out.clone(),
-        objects: Vec::new(),
+        objects: scored.iter().map(|(id, list)| score_object(*id, &objects[id], list, &times[id])).collect(),
         vsd: "not computed (needs rendering)",
     };
-    for (obj_id, list) in &scored {
-        let o = &objects[obj_id];
-        let n: usize = list.iter().map(|s| s.instances).sum();
-        let recall = |pick: &Pick<'_>| -> Real {
-            // Mean over the thresholds of the share of instances matched.
-            let thresholds = pick(&list[0]).1.len();
-            (0..thresholds)
-                .map(|k| {
-                    let m: usize = list
-                        .iter()
-                        .map(|s| {
-                            let (e, th) = pick(s);
-                            eval::matched_at(e, &s.scores, th[k])
-                        })
-                        .sum();
-                    m as Real / n.max(1) as Real
-                })
-                .sum::<Real>()
-                / thresholds as Real
-        };
-        let adds = recall(&|s| (&s.adds, vec![0.1 * o.diameter]));
-        let ar_mssd = recall(&|s| (&s.mssd, eval::mssd_thresholds(o.diameter)));
-        let ar_mspd = recall(&|s| (&s.mspd, eval::mspd_thresholds(s.width)));
-        let mut t = times[obj_id].clone();
-        t.sort_by(Real::total_cmp);
-        summary.objects.push(ObjectScore {
-            obj_id: *obj_id,
-            targets: list.len(),
-            instances: n,
-            estimates: list.iter().map(|s| s.scores.len()).sum(),
-            adds_recall: adds,
-            ar_mssd,
-            ar_mspd,
-            ar_mssd_mspd: (ar_mssd + ar_mspd) / 2.0,
-            median_time_s: t[t.len() / 2],
-        });
-    }
     let text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&summary)?)
     } else {
@@ -286,4 +217,89 @@ pub fn run(a: &BenchBopArgs) -> anyhow::Result<()> {
         s
     };
     crate::emit(&text)
+}
+
+/// One target located (its estimates added to `rows`) and scored; with the seconds it took.
+fn run_target(
+    a: &BenchBopArgs,
+    sc: &bop::Scene,
+    t: &Target,
+    obj: &Object,
+    rows: &mut Vec<ResultRow>,
+) -> anyhow::Result<(Scored, Real)> {
+    let img = sc.image(t.im_id).map_err(bad_input)?;
+    let start = Instant::now();
+    let mut scan = Scan::from_depth(&img.depth, &img.camera, None, obj.model.spacing())
+        .map_err(|e| anyhow::anyhow!("scene {} image {}: {e}", t.scene_id, t.im_id))?;
+    scan.remove_support_planes(obj.model.diameter(), a.seed, 6);
+    let options = LocateOptions { max_parts: t.inst_count.max(1) as usize, seed: a.seed, ..Default::default() };
+    let report =
+        locate(&obj.model, &scan, &options).with_context(|| format!("scene {} image {}", t.scene_id, t.im_id))?;
+    let secs = start.elapsed().as_secs_f64();
+    for l in &report.poses {
+        rows.push(ResultRow {
+            scene_id: t.scene_id,
+            im_id: t.im_id,
+            obj_id: t.obj_id,
+            score: l.score,
+            pose: l.pose,
+            time: secs,
+        });
+    }
+    let truth: Vec<Pose> = img
+        .instances
+        .iter()
+        .filter(|(id, _, visib)| *id == t.obj_id && visib.is_none_or(|v| v >= 0.1))
+        .map(|(_, p, _)| *p)
+        .collect();
+    let errs = |f: &dyn Fn(&Pose, &Pose) -> Real| -> Vec<Vec<Real>> {
+        report.poses.iter().map(|l| truth.iter().map(|g| f(&l.pose, g)).collect()).collect()
+    };
+    let scored = Scored {
+        scores: report.poses.iter().map(|l| l.score).collect(),
+        adds: errs(&|e, g| eval::add_s(&obj.model, e, g)),
+        mssd: errs(&|e, g| eval::mssd(&obj.vertices, &obj.symmetries, e, g)),
+        mspd: errs(&|e, g| eval::mspd(&obj.vertices, &obj.symmetries, &img.camera, e, g)),
+        instances: truth.len(),
+        width: img.camera.width,
+    };
+    Ok((scored, secs))
+}
+
+/// One object's recalls over its targets.
+fn score_object(obj_id: u32, o: &Object, list: &[Scored], times: &[Real]) -> ObjectScore {
+    let n: usize = list.iter().map(|s| s.instances).sum();
+    let recall = |pick: &Pick<'_>| -> Real {
+        // Mean over the thresholds of the share of instances matched.
+        let thresholds = pick(&list[0]).1.len();
+        (0..thresholds)
+            .map(|k| {
+                let m: usize = list
+                    .iter()
+                    .map(|s| {
+                        let (e, th) = pick(s);
+                        eval::matched_at(e, &s.scores, th[k])
+                    })
+                    .sum();
+                m as Real / n.max(1) as Real
+            })
+            .sum::<Real>()
+            / thresholds as Real
+    };
+    let adds = recall(&|s| (&s.adds, vec![0.1 * o.diameter]));
+    let ar_mssd = recall(&|s| (&s.mssd, eval::mssd_thresholds(o.diameter)));
+    let ar_mspd = recall(&|s| (&s.mspd, eval::mspd_thresholds(s.width)));
+    let mut t = times.to_vec();
+    t.sort_by(Real::total_cmp);
+    ObjectScore {
+        obj_id,
+        targets: list.len(),
+        instances: n,
+        estimates: list.iter().map(|s| s.scores.len()).sum(),
+        adds_recall: adds,
+        ar_mssd,
+        ar_mspd,
+        ar_mssd_mspd: (ar_mssd + ar_mspd) / 2.0,
+        median_time_s: t[t.len() / 2],
+    }
 }

@@ -172,19 +172,28 @@ pub struct PistonPlanArgs {
     /// The camera (camera.json).
     #[arg(long, value_name = "camera.json")]
     pub camera: PathBuf,
-    /// The piston, its mass, friction and gripper (piston.toml); binpick's defaults if not given.
-    #[arg(long, value_name = "piston.toml")]
-    pub piston: Option<PathBuf>,
-    /// Distance from the camera to the belt, metres: the camera looks straight down, image x
-    /// along the belt's x, image y against its y.
-    #[arg(long, default_value_t = 0.8, value_name = "METRES")]
-    pub belt_distance: f64,
+    /// The piston and the belt.
+    #[command(flatten)]
+    pub belt: BeltArgs,
     /// Print the plans as JSON.
     #[arg(long)]
     pub json: bool,
     /// Write the image with each piston's plan drawn.
     #[arg(long, value_name = "OUT.png")]
     pub overlay: Option<PathBuf>,
+}
+
+/// The piston and the belt it lies on.
+#[derive(Debug, clap::Args)]
+pub struct BeltArgs {
+    /// The piston: its dimensions (metres), mass, friction and gripper (piston.toml);
+    /// binpick's default piston if not given.
+    #[arg(long, value_name = "piston.toml")]
+    pub piston: Option<PathBuf>,
+    /// Distance from the camera to the belt, metres: the camera looks straight down, image x
+    /// along the belt's x, image y against its y.
+    #[arg(long, default_value_t = 0.8, value_name = "METRES")]
+    pub belt_distance: f64,
 }
 
 /// The `binpick match` subcommands.
@@ -200,11 +209,11 @@ pub struct MatchPiecesArgs {
     /// An RGB image of the pieces and the board.
     pub image: std::path::PathBuf,
     /// The pieces' RGB box, `rmin,gmin,bmin,rmax,gmax,bmax` (default: colourful pixels).
-    #[arg(long, value_name = "BOX")]
-    pub piece_box: Option<String>,
+    #[arg(long, value_name = "BOX", value_parser = parse_rgb_box)]
+    pub piece_box: Option<binpick_vision::puzzle::RgbBox>,
     /// The slots' RGB box (default: dark pixels).
-    #[arg(long, value_name = "BOX")]
-    pub slot_box: Option<String>,
+    #[arg(long, value_name = "BOX", value_parser = parse_rgb_box)]
+    pub slot_box: Option<binpick_vision::puzzle::RgbBox>,
     /// Print the matches as JSON.
     #[arg(long)]
     pub json: bool,
@@ -246,8 +255,8 @@ pub struct RobotFkArgs {
     #[command(flatten)]
     pub robot: RobotArg,
     /// Joint values, comma-separated (radians, metres for prismatic joints).
-    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true)]
-    pub q: String,
+    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true, value_parser = parse_joints)]
+    pub q: Joints,
 }
 
 /// Arguments of `binpick robot ik`.
@@ -261,8 +270,8 @@ pub struct RobotIkArgs {
     #[arg(long, value_name = "POSE", allow_hyphen_values = true)]
     pub pose: String,
     /// Joint values to start from (default: the middle of the limits).
-    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true)]
-    pub seed_q: Option<String>,
+    #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true, value_parser = parse_joints)]
+    pub seed_q: Option<Joints>,
 }
 
 /// Arguments of `binpick grasp`.
@@ -532,18 +541,45 @@ pub struct CalibrateHandEyeArgs {
     pub json: bool,
 }
 
+/// Comma-separated finite numbers.
+pub(crate) fn numbers(s: &str) -> Result<Vec<f64>, String> {
+    s.split(',')
+        .map(|t| {
+            let t = t.trim();
+            t.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("`{t}` is not a finite number"))
+        })
+        .collect()
+}
+
+/// Joint values as given (`--degrees` decides their unit), comma-separated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joints(pub Vec<f64>);
+
+fn parse_joints(s: &str) -> Result<Joints, String> {
+    numbers(s).map(Joints)
+}
+
+/// `rmin,gmin,bmin,rmax,gmax,bmax`, each 0 to 255, each min at most its max.
+fn parse_rgb_box(s: &str) -> Result<binpick_vision::puzzle::RgbBox, String> {
+    let v: Vec<u8> = s
+        .split(',')
+        .map(|t| t.trim().parse::<u8>().map_err(|_| format!("`{}` is not 0 to 255", t.trim())))
+        .collect::<Result<_, _>>()?;
+    if v.len() != 6 || (0..3).any(|k| v[k] > v[k + 3]) {
+        return Err("expected rmin,gmin,bmin,rmax,gmax,bmax with each min <= max".into());
+    }
+    Ok(binpick_vision::puzzle::RgbBox { min: [v[0], v[1], v[2]], max: [v[3], v[4], v[5]] })
+}
+
 fn parse_sim_noise(s: &str) -> Result<(f64, f64), String> {
-    match s.split(',').map(|t| t.trim().parse::<f64>()).collect::<Result<Vec<_>, _>>() {
+    match numbers(s) {
         Ok(v) if v.len() == 2 && v.iter().all(|x| *x == 0.0) => Ok((0.0, 0.0)),
         _ => parse_noise(s),
     }
 }
 
 fn parse_noise(s: &str) -> Result<(f64, f64), String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("`{t}` is not a number")))
-        .collect::<Result<_, _>>()?;
+    let v = numbers(s)?;
     match v[..] {
         [mm, deg] if mm.is_finite() && deg.is_finite() && mm > 0.0 && deg > 0.0 => Ok((mm, deg)),
         [_, _] => Err("both noises must be finite and > 0".into()),
@@ -660,12 +696,9 @@ pub struct DetectPistonsArgs {
     /// The camera (camera.json): with it, pistons are told apart by their expected sizes.
     #[arg(long, value_name = "camera.json")]
     pub camera: Option<PathBuf>,
-    /// The piston's dimensions (piston.toml, metres); binpick's default piston if not given.
-    #[arg(long, value_name = "piston.toml")]
-    pub piston: Option<PathBuf>,
-    /// Distance from the camera to the belt, metres (used with --camera).
-    #[arg(long, default_value_t = 0.8, value_name = "METRES")]
-    pub belt_distance: f64,
+    /// The piston and the belt (the distance is used with --camera).
+    #[command(flatten)]
+    pub belt: BeltArgs,
     /// Print the pistons as JSON.
     #[arg(long)]
     pub json: bool,
@@ -880,10 +913,7 @@ pub enum SceneFormat {
 
 /// `L,W,H` in metres, each finite and > 0.
 fn parse_bin_size(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("`{t}` is not a number")))
-        .collect::<Result<_, _>>()?;
+    let v = numbers(s)?;
     match v[..] {
         [l, w, h] if v.iter().all(|x| x.is_finite() && *x > 0.0 && *x <= 10.0) => Ok([l, w, h]),
         [_, _, _] => Err("each size must be a number in (0, 10] metres".into()),

@@ -125,7 +125,7 @@ impl PistonJson {
 /// `binpick detect pistons`.
 pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let model = match (&a.camera, &a.piston) {
+    let model = match (&a.camera, &a.belt.piston) {
         (Some(cam), piston) => {
             let camera = binpick_io::json::read_camera(cam).map_err(bad_input)?.intrinsics;
             // The same piston.toml as `piston plan` and `sim piston-cycle` read (its mass,
@@ -133,7 +133,7 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
             let spec = crate::piston::read_spec(piston.as_deref())?;
             let model = PistonModel {
                 focal_px: (camera.fx + camera.fy) / 2.0,
-                belt_distance: a.belt_distance,
+                belt_distance: a.belt.belt_distance,
                 piston: spec.shape,
             };
             model.validate().map_err(|e| bad_input(anyhow::anyhow!("--belt-distance: {e}")))?;

@@ -4,25 +4,12 @@ use std::fmt::Write as _;
 
 use anyhow::Context;
 use binpick_core::Real;
-use binpick_vision::puzzle::{recognise, PuzzleOptions, RgbBox, Segmentation};
+use binpick_vision::puzzle::{recognise, PuzzleOptions, Segmentation};
 use image::Rgb;
 
 use crate::cli::MatchPiecesArgs;
 use crate::{bad_input, emit};
 use binpick_io::draw::put;
-
-fn rgb_box(text: &str, what: &str) -> anyhow::Result<RgbBox> {
-    let v: Vec<u8> = text
-        .split(',')
-        .map(|t| {
-            t.trim().parse::<u8>().map_err(|_| bad_input(anyhow::anyhow!("{what}: `{}` is not 0 to 255", t.trim())))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    if v.len() != 6 || (0..3).any(|k| v[k] > v[k + 3]) {
-        return Err(bad_input(anyhow::anyhow!("{what}: expected rmin,gmin,bmin,rmax,gmax,bmax with each min <= max")));
-    }
-    Ok(RgbBox { min: [v[0], v[1], v[2]], max: [v[3], v[4], v[5]] })
-}
 
 /// `binpick match pieces`.
 pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
@@ -30,10 +17,7 @@ pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
     let mut o = PuzzleOptions::default();
     match (&a.piece_box, &a.slot_box) {
         (None, None) => {}
-        (Some(p), Some(s)) => {
-            o.segmentation =
-                Segmentation::Boxes { pieces: rgb_box(p, "--piece-box")?, slots: rgb_box(s, "--slot-box")? }
-        }
+        (Some(p), Some(s)) => o.segmentation = Segmentation::Boxes { pieces: *p, slots: *s },
         _ => return Err(bad_input(anyhow::anyhow!("give both --piece-box and --slot-box, or neither"))),
     }
     let r = recognise(&img, &o);

@@ -47,14 +47,14 @@ pub(crate) fn read_spec(path: Option<&Path>) -> anyhow::Result<PistonSpec> {
 pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
     let camera = binpick_io::json::read_camera(&a.camera).map_err(bad_input)?.intrinsics;
-    let spec = read_spec(a.piston.as_deref())?;
-    if !(a.belt_distance.is_finite() && a.belt_distance > 2.0 * spec.shape.radius.max(spec.shape.height / 2.0)) {
+    let spec = read_spec(a.belt.piston.as_deref())?;
+    if !(a.belt.belt_distance.is_finite() && a.belt.belt_distance > 2.0 * spec.shape.radius.max(spec.shape.height / 2.0)) {
         return Err(bad_input(anyhow::anyhow!(
             "--belt-distance {}: must be finite and farther than the pistons are tall",
-            a.belt_distance
+            a.belt.belt_distance
         )));
     }
-    let t_belt_cam = belt_camera_above(a.belt_distance);
+    let t_belt_cam = belt_camera_above(a.belt.belt_distance);
     let mut detector = EllipseDetector::new(DetectOptions::default()).map_err(bad_input)?;
     let p = perceive_pistons(&image, &mut detector, &camera, &t_belt_cam, &spec, &PushOptions::default())
         .map_err(bad_input)?;

@@ -31,20 +31,6 @@ pub(crate) fn in_radians(q: &[Real], degrees: bool) -> Vec<Real> {
     q.iter().map(|v| v * scale).collect()
 }
 
-fn joint_values(text: &str, degrees: bool, what: &str) -> anyhow::Result<Vec<Real>> {
-    let q = text
-        .split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<Real>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| bad_input(anyhow::anyhow!("{what}: `{}` is not a finite number", t.trim())))
-        })
-        .collect::<anyhow::Result<Vec<Real>>>()?;
-    Ok(in_radians(&q, degrees))
-}
-
 fn user(e: ControlError) -> anyhow::Error {
     match e {
         ControlError::Unreachable { .. } => anyhow::Error::new(e),
@@ -63,7 +49,7 @@ fn rows_text(p: &Pose) -> String {
 /// `binpick robot fk`.
 pub fn run_fk(a: &RobotFkArgs) -> anyhow::Result<()> {
     let c = chain(&a.robot)?;
-    let q = joint_values(&a.q, a.robot.degrees, "--q")?;
+    let q = in_radians(&a.q.0, a.robot.degrees);
     let t = c.fk(&q).map_err(user)?;
     let mut text = String::new();
     if a.robot.json {
@@ -86,7 +72,7 @@ pub fn run_ik(a: &RobotIkArgs) -> anyhow::Result<()> {
             .map_err(|e| bad_input(anyhow::anyhow!("{}: `pose` must be 4 rows of 4 numbers ({e})", a.pose)))?;
         pose_from_rows(&rows).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", a.pose)))?
     } else {
-        let v = joint_values(&a.pose, false, "--pose")?;
+        let v = crate::cli::numbers(&a.pose).map_err(|e| bad_input(anyhow::anyhow!("--pose: {e}")))?;
         if v.len() != 16 {
             return Err(bad_input(anyhow::anyhow!(
                 "--pose: expected 16 numbers (4x4 row-major) or a JSON file, got {}",
@@ -96,10 +82,7 @@ pub fn run_ik(a: &RobotIkArgs) -> anyhow::Result<()> {
         let rows: [[Real; 4]; 4] = std::array::from_fn(|r| std::array::from_fn(|k| v[r * 4 + k]));
         pose_from_rows(&rows).map_err(|e| bad_input(anyhow::anyhow!("--pose: {e}")))?
     };
-    let seed = match &a.seed_q {
-        Some(s) => Some(joint_values(s, a.robot.degrees, "--seed-q")?),
-        None => None,
-    };
+    let seed = a.seed_q.as_ref().map(|s| in_radians(&s.0, a.robot.degrees));
     let s = c.ik(&goal, seed.as_deref(), &IkOptions::default()).map_err(user)?;
     let scale = if a.robot.degrees { 180.0 / std::f64::consts::PI } else { 1.0 };
     let q: Vec<Real> = s.q.iter().map(|v| v * scale).collect();

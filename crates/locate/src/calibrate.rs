@@ -122,7 +122,6 @@ pub fn calibrate_bin(
     seed: u64,
 ) -> Result<BinCalibration> {
     let cloud = depth.to_cloud(&RayTable::new(camera))?;
-    let grid = cloud.grid().ok_or_else(|| LocateError::Model("the scan has no pixel grid".into()))?;
     // At most ~400k points: every k-th pixel.
     let step = (cloud.len() / 400_000).max(1);
     let pts: Vec<Point3> = cloud.points().iter().step_by(step).copied().collect();
@@ -135,8 +134,62 @@ pub fn calibrate_bin(
         let m = z.len() / 2;
         *z.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
     };
-    let tol = (0.003 * zmed * zmed).max(0.0015);
-    // 1. The floor: the plane through the pixels nearest the image's centre.
+    let (floor, tol) = find_floor(&cloud, camera, &pts, (0.003 * zmed * zmed).max(0.0015), seed)?;
+    let (floor_rms, floor_n) = rms(&pts, &floor, tol);
+    let walls = find_walls(&pts, &floor, tol, zmed, seed);
+    let up = floor.n; // towards the sensor
+    let fc = {
+        let inl: Vec<Point3> = pts.iter().filter(|p| floor.dist(p).abs() <= tol).copied().collect();
+        inl.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / inl.len().max(1) as Real
+    };
+    // Each wall's horizontal inward direction (facing the floor's centroid) and tilt.
+    let ws: Vec<(Vector3, Real)> = walls
+        .iter()
+        .filter_map(|pl| {
+            let n = if pl.n.dot(&fc) + pl.d < 0.0 { -pl.n } else { pl.n };
+            let h = n - up * n.dot(&up);
+            let hn = h.norm();
+            (hn > 1e-6).then(|| (h / hn, n.dot(&up).abs().asin()))
+        })
+        .collect();
+    let (t_cam_bin, length, width) = footprint(&pts, &floor, tol, fc, &ws, size)?;
+    // Height: how far the wall points rise above the floor.
+    let mut heights: Vec<Real> =
+        pts.iter().filter(|p| walls.iter().any(|w| w.dist(p).abs() <= tol)).map(|p| floor.dist(p)).collect();
+    heights.sort_by(Real::total_cmp);
+    let measured_h = heights.get(heights.len() * 99 / 100).copied().unwrap_or(0.0);
+    let height = size.map_or(measured_h, |s| s[2]);
+    let (wall_rms, wall_n): (Vec<Real>, Vec<usize>) = walls.iter().map(|w| rms(&pts, w, tol)).unzip();
+    // The slope, weighted by the walls' points; walls with a few points seen at a grazing angle
+    // (together under 2 % of the floor's) tell too little, and the walls are taken as upright.
+    let total: usize = wall_n.iter().sum();
+    let wall_slope = if ws.len() != walls.len() || (total as Real) < 0.02 * floor_n as Real {
+        0.0
+    } else {
+        ws.iter().zip(&wall_n).map(|((_, tilt), &n)| tilt * n as Real).sum::<Real>() / total.max(1) as Real
+    };
+    Ok(BinCalibration {
+        size: [length, width, height],
+        wall_slope,
+        t_cam_bin,
+        floor_rms,
+        wall_rms,
+        points: (floor_n * step, wall_n.iter().map(|n| n * step).collect()),
+    })
+}
+
+/// Step 1: the floor, and the tolerance from the sensor's noise measured on it (4 σ, at
+/// least 1 mm, at most the first guess `tol`): loose enough for the noise, tight enough that
+/// a wall's fit takes no floor.
+fn find_floor(
+    cloud: &binpick_core::PointCloud,
+    camera: &CameraIntrinsics,
+    pts: &[Point3],
+    tol: Real,
+    seed: u64,
+) -> Result<(Plane, Real)> {
+    let grid = cloud.grid().ok_or_else(|| LocateError::Model("the scan has no pixel grid".into()))?;
+    // The plane through the pixels nearest the image's centre.
     let (cu, cv) = (camera.cx, camera.cy);
     let mut near: Vec<(Real, usize)> = (0..cloud.len())
         .map(|i| {
@@ -150,25 +203,24 @@ pub fn calibrate_bin(
     let seed_plane = ransac(&centre_pts, tol, 200, seed, |_| true).ok_or_else(|| {
         LocateError::Model("no plane at the image's centre: is the sensor looking into the bin?".into())
     })?;
-    let floor = {
-        let inl: Vec<Point3> = pts.iter().filter(|p| seed_plane.dist(p).abs() <= tol).copied().collect();
-        fit(&inl).ok_or_else(|| LocateError::Model("the floor has too few points".into()))?
+    let refit = |pl: &Plane, tol: Real| {
+        let inl: Vec<Point3> = pts.iter().filter(|p| pl.dist(p).abs() <= tol).copied().collect();
+        fit(&inl).ok_or_else(|| LocateError::Model("the floor has too few points".into()))
     };
-    // The sensor's noise, measured on the floor, sets the tolerance from here on (4 σ, at
-    // least 1 mm): loose enough for the noise, tight enough that a wall's fit takes no floor.
+    let floor = refit(&seed_plane, tol)?;
     let tol = {
         let mut d: Vec<Real> = pts.iter().map(|p| floor.dist(p).abs()).filter(|d| *d <= tol).collect();
         let m = d.len() / 2;
         let med = if d.is_empty() { 0.0 } else { *d.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1 };
         (4.0 * 1.4826 * med).clamp(0.001, tol)
     };
-    let floor = {
-        let inl: Vec<Point3> = pts.iter().filter(|p| floor.dist(p).abs() <= tol).copied().collect();
-        fit(&inl).ok_or_else(|| LocateError::Model("the floor has too few points".into()))?
-    };
-    let (floor_rms, floor_n) = rms(&pts, &floor, tol);
-    let up = floor.n; // towards the sensor
-                      // 2. Walls: near-vertical planes whose points stand on the floor (above it, not below).
+    Ok((refit(&floor, tol)?, tol))
+}
+
+/// Step 2: near-vertical planes whose points stand on the floor (above it, not below), the
+/// largest first, at most four.
+fn find_walls(pts: &[Point3], floor: &Plane, tol: Real, zmed: Real, seed: u64) -> Vec<Plane> {
+    let up = floor.n;
     let mut rest: Vec<Point3> = pts.iter().filter(|p| floor.dist(p) > tol).copied().collect();
     let mut walls: Vec<Plane> = Vec::new();
     let min_points = (pts.len() / 1000).max(50);
@@ -194,31 +246,26 @@ pub fn calibrate_bin(
             walls.push(pl);
         }
     }
-    let fc = {
-        let inl: Vec<Point3> = pts.iter().filter(|p| floor.dist(p).abs() <= tol).copied().collect();
-        inl.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / inl.len().max(1) as Real
-    };
-    // Horizontal inward direction and floor-level distance of each wall from the floor's centroid.
-    struct Wall {
-        u: Vector3,
-        tilt: Real,
-    }
-    let ws: Vec<Wall> = walls
-        .iter()
-        .filter_map(|pl| {
-            // Facing the floor's centroid (inward).
-            let n = if pl.n.dot(&fc) + pl.d < 0.0 { -pl.n } else { pl.n };
-            let h = n - up * n.dot(&up);
-            let hn = h.norm();
-            (hn > 1e-6).then(|| Wall { u: h / hn, tilt: n.dot(&up).abs().asin() })
-        })
-        .collect();
+    walls
+}
+
+/// Step 3: the bin's frame, length and width from the floor's extent along the walls'
+/// directions (`ws`: each wall's inward direction and tilt); `fc` is the floor's centroid.
+fn footprint(
+    pts: &[Point3],
+    floor: &Plane,
+    tol: Real,
+    fc: Vector3,
+    ws: &[(Vector3, Real)],
+    size: Option<[Real; 3]>,
+) -> Result<(Pose, Real, Real)> {
+    let up = floor.n;
     // The floor's points: the floor reaches each wall's foot, seen or not (a wall seen at a
     // grazing angle returns nothing to many sensors).
     let floor_pts: Vec<Vector3> = pts.iter().filter(|p| floor.dist(p).abs() <= tol).map(|p| p.coords - fc).collect();
     // Two directions: the first wall's (else the floor's longest axis) and its perpendicular.
     let d0 = match ws.first() {
-        Some(w) => w.u,
+        Some((u, _)) => *u,
         None => {
             let mut cov = Matrix3::zeros();
             for e in &floor_pts {
@@ -232,7 +279,9 @@ pub fn calibrate_bin(
     };
     let d1 = up.cross(&d0).normalize();
     // Per direction: the two sides' floor-level distances from the floor's centroid, from the
-    // floor's extent (its 99.95 % quantile outward).
+    // floor's extent (its 99.95 % quantile outward). The floor's own edge is where it meets
+    // the wall (a box's or a tray's): measured on the floor's many points rather than on a
+    // wall's few, seen at a grazing angle.
     let extent = |dir: &Vector3, sign: Real| -> Real {
         let mut t: Vec<Real> = floor_pts.iter().map(|e| -sign * e.dot(dir)).collect();
         if t.is_empty() {
@@ -241,17 +290,12 @@ pub fn calibrate_bin(
         let k = ((t.len() as Real * 0.9995) as usize).min(t.len() - 1);
         *t.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1
     };
-    let mut seen = 0;
-    let mut side = |dir: &Vector3, sign: Real| -> Real {
-        // A wall on the side of -sign·dir faces inward along +sign·dir.
-        // The floor's own edge is where it meets the wall (a box's or a tray's): measured on
-        // the floor's many points rather than on a wall's few, seen at a grazing angle.
-        if ws.iter().any(|w| (w.u.dot(dir) * sign) > 0.9) {
-            seen += 1;
-        }
-        extent(dir, sign)
-    };
-    let (a_lo, a_hi, b_lo, b_hi) = (side(&d0, 1.0), side(&d0, -1.0), side(&d1, 1.0), side(&d1, -1.0));
+    // A wall on the side of -sign·dir faces inward along +sign·dir.
+    let seen = [(d0, 1.0), (d0, -1.0), (d1, 1.0), (d1, -1.0)]
+        .iter()
+        .filter(|(dir, sign)| ws.iter().any(|(u, _)| u.dot(dir) * sign > 0.9))
+        .count();
+    let (a_lo, a_hi, b_lo, b_hi) = (extent(&d0, 1.0), extent(&d0, -1.0), extent(&d1, 1.0), extent(&d1, -1.0));
     if seen == 0 && size.is_none() {
         return Err(LocateError::Model(
             "no wall found beside the floor (is the whole bin in view? or give its size)".into(),
@@ -277,27 +321,5 @@ pub fn calibrate_bin(
     let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, up]));
     let t_cam_bin =
         Pose::from_parts(binpick_core::Translation3::from(centre), UnitQuaternion::from_rotation_matrix(&rot));
-    // Height: how far the wall points rise above the floor.
-    let mut heights: Vec<Real> =
-        pts.iter().filter(|p| walls.iter().any(|w| w.dist(p).abs() <= tol)).map(|p| floor.dist(p)).collect();
-    heights.sort_by(Real::total_cmp);
-    let measured_h = heights.get(heights.len() * 99 / 100).copied().unwrap_or(0.0);
-    let height = size.map_or(measured_h, |s| s[2]);
-    let (wall_rms, wall_n): (Vec<Real>, Vec<usize>) = walls.iter().map(|w| rms(&pts, w, tol)).unzip();
-    // The slope, weighted by the walls' points; walls with a few points seen at a grazing angle
-    // (together under 2 % of the floor's) tell too little, and the walls are taken as upright.
-    let total: usize = wall_n.iter().sum();
-    let wall_slope = if ws.len() != walls.len() || (total as Real) < 0.02 * floor_n as Real {
-        0.0
-    } else {
-        ws.iter().zip(&wall_n).map(|(w, &n)| w.tilt * n as Real).sum::<Real>() / total.max(1) as Real
-    };
-    Ok(BinCalibration {
-        size: [length, width, height],
-        wall_slope,
-        t_cam_bin,
-        floor_rms,
-        wall_rms,
-        points: (floor_n * step, wall_n.iter().map(|n| n * step).collect()),
-    })
+    Ok((t_cam_bin, length, width))
 }

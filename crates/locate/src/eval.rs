@@ -2,7 +2,9 @@
 //! model point of one pose to the nearest model point of the other — BOP's measure for parts
 //! with symmetries) and greedy matching of returned poses to true instances.
 
-use binpick_core::{Pose, Real};
+use std::f64::consts::{PI, TAU};
+
+use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, UnitVector3, Vector3};
 use kiddo::SquaredEuclidean;
 
 use crate::model::Model;
@@ -107,122 +109,39 @@ impl Symmetries {
     /// the nearest sample, and none three times that. Axes within 3° of the mesh's
     /// own x, y or z are taken to be that axis (CAD parts are drawn along their axes).
     pub fn of_part(mesh: &binpick_core::Mesh, model: &Model) -> Symmetries {
-        use binpick_core::{Translation3, UnitQuaternion, UnitVector3, Vector3};
-        use std::f64::consts::{PI, TAU};
-        // Area-weighted centroid and second moments of the triangles.
-        let (mut area, mut c) = (0.0, Vector3::zeros());
-        for f in 0..mesh.faces().len() {
-            let [a, b, d] = mesh.triangle(f);
-            let w = mesh.face_area(f);
-            area += w;
-            c += w * (a.coords + b.coords + d.coords) / 3.0;
-        }
-        if area <= 0.0 {
-            return Symmetries::default();
-        }
-        c /= area;
-        let mut cov = binpick_core::Matrix3::zeros();
-        for f in 0..mesh.faces().len() {
-            // The exact second moment of a triangle: A/12 (Σ dᵢdᵢᵀ + s sᵀ), s = Σ dᵢ.
-            let d = mesh.triangle(f).map(|p| p.coords - c);
-            let sum = d[0] + d[1] + d[2];
-            cov += mesh.face_area(f) / 12.0
-                * (d.iter().map(|x| x * x.transpose()).sum::<binpick_core::Matrix3>() + sum * sum.transpose());
-        }
-        let eig = cov.symmetric_eigen();
-        let snap = |a: Vector3| -> Vector3 {
-            let a = a.normalize();
-            binpick_core::nearest_axis(&a, 3f64.to_radians()).map_or(a, |e| e.abs())
-        };
-        let axes: Vec<Vector3> = (0..3).map(|k| snap(eig.eigenvectors.column(k).into_owned())).collect();
-        // A dense sample of the surface (about 40k points) to measure against.
-        let Ok(dense) = mesh.sample_surface(40_000, 7) else { return Symmetries::default() };
-        let pts: Vec<binpick_core::Point3> = dense.points().to_vec();
-        let spacing = (area / pts.len() as Real).sqrt();
-        let tree = crate::model::tree_of(&pts);
-        let tol = 0.005 * model.diameter + 1.5 * spacing;
-        let coarse: Vec<binpick_core::Point3> = pts.iter().step_by((pts.len() / 400).max(1)).copied().collect();
-        let every: Vec<binpick_core::Point3> = pts.iter().step_by(4).copied().collect();
-        // Random samples leave gaps: a true symmetry may put a few points a little farther
-        // than `tol` from the nearest sample, none beyond 3 `tol`; a false one moves many.
-        let fits_on = |set: &[binpick_core::Point3], pose: &Pose| {
-            let allowed = set.len() / 200 + 1;
-            let mut far = 0;
-            for p in set {
-                let q = pose * p;
-                let d = tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance.sqrt();
-                if d > 3.0 * tol {
-                    return false;
-                }
-                if d > tol {
-                    far += 1;
-                    if far > allowed {
-                        return false;
-                    }
-                }
-            }
-            true
-        };
-        let fits = |pose: &Pose| fits_on(&coarse, pose) && fits_on(&every, pose);
-        let turn = |axis: &Vector3, angle: Real| {
-            let r = UnitQuaternion::from_axis_angle(&UnitVector3::new_normalize(*axis), angle);
-            Pose::from_parts(Translation3::from(c - r * c), r)
-        };
+        let Some((c, axes, area)) = inertia_axes(mesh) else { return Symmetries::default() };
+        let Some(probe) = Probe::new(mesh, model, c, area) else { return Symmetries::default() };
         let mut out = Symmetries::default();
         // The first axis that is round (continuous) or turns onto itself at least 3 ways.
         let mut round: Option<(Vector3, Option<usize>)> = None;
         let mut half_turns = Vec::new();
         for a in &axes {
-            if round.is_none() && [0.41, 1.37, 2.83, 4.51].iter().all(|&t| fits(&turn(a, t))) {
+            if round.is_none() && [0.41, 1.37, 2.83, 4.51].iter().all(|&t| probe.fits(&probe.turn(a, t))) {
                 round = Some((*a, None));
                 continue;
             }
             // The finest k whose every multiple of 2π/k fits (a near miss at the first step
             // of a false k is caught a few steps on).
-            let k_fits = |k: usize| (1..=k / 2).all(|j| fits(&turn(a, j as Real * TAU / k as Real)));
+            let k_fits = |k: usize| (1..=k / 2).all(|j| probe.fits(&probe.turn(a, j as Real * TAU / k as Real)));
             match (3..=72usize).rev().find(|&k| k_fits(k)) {
                 Some(k) if round.is_none() => round = Some((*a, Some(k))),
                 _ => {
-                    if fits(&turn(a, PI)) {
-                        half_turns.push(turn(a, PI));
+                    if probe.fits(&probe.turn(a, PI)) {
+                        half_turns.push(probe.turn(a, PI));
                     }
                 }
             }
         }
         match round {
             Some((a, k)) => {
-                // A flip about an axis across the round one: search the angles of one period,
-                // and take the middle of the range that fits.
-                let o = axes.iter().map(|b| b - a * a.dot(b)).max_by(|x, y| x.norm().total_cmp(&y.norm()));
-                let u = o.unwrap_or(Vector3::x()).normalize();
-                let v = a.cross(&u);
-                let period = PI / k.unwrap_or(1) as Real;
-                let steps = 360;
-                let flip_at = |phi: Real| turn(&(u * phi.cos() + v * phi.sin()), PI);
-                let ok: Vec<usize> =
-                    (0..steps).filter(|&i| fits(&flip_at(i as Real * period / steps as Real))).collect();
-                let flip = if ok.is_empty() {
-                    None
-                } else {
-                    // The fitting angles form one run, possibly wrapping past the period's end.
-                    let wraps = ok[0] == 0 && *ok.last().unwrap_or(&0) == steps - 1 && ok.len() < steps;
-                    let mid = if wraps {
-                        let gap = ok.windows(2).find(|w| w[1] != w[0] + 1).map_or(0, |w| w[0]);
-                        let lo = ok.iter().copied().find(|&i| i > gap).unwrap_or(0) as Real;
-                        let hi = (gap + steps) as Real;
-                        ((lo + hi) / 2.0) % steps as Real
-                    } else {
-                        (ok[0] + ok[ok.len() - 1]) as Real / 2.0
-                    };
-                    Some(flip_at(mid * period / steps as Real))
-                };
+                let flip = probe.flip_across(&a, k, &axes);
                 match k {
                     None => {
                         out.continuous.push((a, c));
                         out.discrete.extend(flip);
                     }
                     Some(k) => {
-                        let turns: Vec<Pose> = (0..k).map(|j| turn(&a, j as Real * TAU / k as Real)).collect();
+                        let turns: Vec<Pose> = (0..k).map(|j| probe.turn(&a, j as Real * TAU / k as Real)).collect();
                         out.discrete.extend(turns.iter().skip(1).copied());
                         if let Some(f) = flip {
                             out.discrete.extend(turns.iter().map(|t| f * t));
@@ -311,6 +230,118 @@ pub fn mssd_thresholds(diameter: Real) -> Vec<Real> {
 pub fn mspd_thresholds(image_width: u32) -> Vec<Real> {
     let r = image_width as Real / 640.0;
     (1..=10).map(|k| 5.0 * k as Real * r).collect()
+}
+
+/// The area-weighted centroid of a mesh's surface and its principal axes (snapped to a
+/// frame axis within 3°), with the surface's area; `None` for a mesh without area.
+fn inertia_axes(mesh: &binpick_core::Mesh) -> Option<(Vector3, Vec<Vector3>, Real)> {
+    let (mut area, mut c) = (0.0, Vector3::zeros());
+    for f in 0..mesh.faces().len() {
+        let [a, b, d] = mesh.triangle(f);
+        let w = mesh.face_area(f);
+        area += w;
+        c += w * (a.coords + b.coords + d.coords) / 3.0;
+    }
+    if area <= 0.0 {
+        return None;
+    }
+    c /= area;
+    let mut cov = binpick_core::Matrix3::zeros();
+    for f in 0..mesh.faces().len() {
+        // The exact second moment of a triangle: A/12 (Σ dᵢdᵢᵀ + s sᵀ), s = Σ dᵢ.
+        let d = mesh.triangle(f).map(|p| p.coords - c);
+        let sum = d[0] + d[1] + d[2];
+        cov += mesh.face_area(f) / 12.0
+            * (d.iter().map(|x| x * x.transpose()).sum::<binpick_core::Matrix3>() + sum * sum.transpose());
+    }
+    let eig = cov.symmetric_eigen();
+    let snap = |a: Vector3| -> Vector3 {
+        let a = a.normalize();
+        binpick_core::nearest_axis(&a, 3f64.to_radians()).map_or(a, |e| e.abs())
+    };
+    Some((c, (0..3).map(|k| snap(eig.eigenvectors.column(k).into_owned())).collect(), area))
+}
+
+/// Tests whether a motion maps a part's surface onto itself: a dense sample of the surface
+/// (about 40k points), its tree, and the tolerance.
+struct Probe {
+    tree: kiddo::ImmutableKdTree<Real, 3>,
+    coarse: Vec<Point3>,
+    every: Vec<Point3>,
+    tol: Real,
+    centre: Vector3,
+}
+
+impl Probe {
+    fn new(mesh: &binpick_core::Mesh, model: &Model, centre: Vector3, area: Real) -> Option<Probe> {
+        let dense = mesh.sample_surface(40_000, 7).ok()?;
+        let pts: Vec<Point3> = dense.points().to_vec();
+        let spacing = (area / pts.len() as Real).sqrt();
+        Some(Probe {
+            tree: crate::model::tree_of(&pts),
+            coarse: pts.iter().step_by((pts.len() / 400).max(1)).copied().collect(),
+            every: pts.iter().step_by(4).copied().collect(),
+            tol: 0.005 * model.diameter + 1.5 * spacing,
+            centre,
+        })
+    }
+
+    /// Random samples leave gaps: a true symmetry may put a few points a little farther than
+    /// `tol` from the nearest sample, none beyond 3 `tol`; a false one moves many.
+    fn fits_on(&self, set: &[Point3], pose: &Pose) -> bool {
+        let allowed = set.len() / 200 + 1;
+        let mut far = 0;
+        for p in set {
+            let q = pose * p;
+            let d = self.tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance.sqrt();
+            if d > 3.0 * self.tol {
+                return false;
+            }
+            if d > self.tol {
+                far += 1;
+                if far > allowed {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    fn fits(&self, pose: &Pose) -> bool {
+        self.fits_on(&self.coarse, pose) && self.fits_on(&self.every, pose)
+    }
+
+    /// The turn by `angle` about `axis` through the centroid.
+    fn turn(&self, axis: &Vector3, angle: Real) -> Pose {
+        let r = UnitQuaternion::from_axis_angle(&UnitVector3::new_normalize(*axis), angle);
+        Pose::from_parts(Translation3::from(self.centre - r * self.centre), r)
+    }
+
+    /// A flip about an axis across the round axis `a` (of `k` turns, or continuous): the
+    /// angles of one period searched, and the middle of the range that fits taken.
+    fn flip_across(&self, a: &Vector3, k: Option<usize>, axes: &[Vector3]) -> Option<Pose> {
+        let o = axes.iter().map(|b| b - a * a.dot(b)).max_by(|x, y| x.norm().total_cmp(&y.norm()));
+        let u = o.unwrap_or(Vector3::x()).normalize();
+        let v = a.cross(&u);
+        let period = PI / k.unwrap_or(1) as Real;
+        let steps = 360;
+        let flip_at = |phi: Real| self.turn(&(u * phi.cos() + v * phi.sin()), PI);
+        let ok: Vec<usize> = (0..steps).filter(|&i| self.fits(&flip_at(i as Real * period / steps as Real))).collect();
+        if ok.is_empty() {
+            return None;
+        }
+        // The fitting angles form one run, possibly wrapping past the period's end.
+        let wraps = ok[0] == 0 && *ok.last().unwrap_or(&0) == steps - 1 && ok.len() < steps;
+        let mid = if wraps {
+            let gap = ok.windows(2).find(|w| w[1] != w[0] + 1).map_or(0, |w| w[0]);
+            let lo = ok.iter().copied().find(|&i| i > gap).unwrap_or(0) as Real;
+            let hi = (gap + steps) as Real;
+            ((lo + hi) / 2.0) % steps as Real
+        } else {
+            (ok[0] + ok[ok.len() - 1]) as Real / 2.0
+        };
+        Some(flip_at(mid * period / steps as Real))
+    }
 }
 
 #[cfg(test)]

@@ -32,7 +32,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::render::{camera_side_light, render, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::render::{camera_side_light, render, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::scene::camera_above;
 use crate::shapes::{piston, plane, PistonParams};
 
@@ -319,10 +319,45 @@ fn render_placed(
         items.push(RenderItem { mesh, pose: t_cam_world * pose, id: OCCLUDER_INSTANCE - k as u32 });
     }
     let buf = render(&o.camera, &items, &RenderOptions::default());
-    let cam = &o.camera;
+    let clean = shade(o, placed, &t_cam_world, &buf, bars.len(), &mut rng);
+    let mut img = clean.clone();
+    if o.blur_sigma > 0.0 {
+        img = image::imageops::blur(&img, o.blur_sigma as f32);
+    }
+    if o.noise_sigma > 0.0 {
+        for px in img.as_mut().iter_mut() {
+            let g: Real = StandardNormal.sample(&mut rng);
+            *px = (*px as Real + g * o.noise_sigma).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    if let Some(q) = o.jpeg_quality {
+        img = jpeg_round_trip(&img, q)?;
+    }
+    let pistons = placed
+        .iter()
+        .enumerate()
+        .map(|(i, (pose, forward))| piston_truth(o, i, pose, *forward, &(t_cam_world * pose), &buf, &clean))
+        .collect();
+    let truth =
+        ConveyorTruth { seed: o.seed, t_world_cam: binpick_core::pose_to_rows(&t_world_cam), piston: *p, pistons };
+    Ok(ConveyorScene { camera: o.camera, image: img, truth })
+}
+
+/// The noise-free shading of a rendered belt: a woven belt, dull grey bars, Lambertian
+/// pistons lit from the camera's side, their pin holes dark and the insides of standing
+/// pistons' cavities shaded by their walls; a random gain and gradient across the image.
+fn shade(
+    o: &ConveyorOptions,
+    placed: &[(Pose, bool)],
+    t_cam_world: &Pose,
+    buf: &RenderBuffers,
+    bars: usize,
+    rng: &mut impl rand::Rng,
+) -> GrayImage {
+    let (p, cam) = (&o.piston, &o.camera);
     let (w, h) = (cam.width as usize, cam.height as usize);
     // Cut the pin holes of lying pistons (pixels whose surface point is inside a bore), and
-    // find the inside of standing pistons' cavities, which their walls shade from the light.
+    // find the inside of standing pistons' cavities.
     let mut in_bore = vec![false; w * h];
     let mut in_cavity = vec![false; w * h];
     let t_part_cam: Vec<Pose> = placed.iter().map(|(pose, _)| (t_cam_world * pose).inverse()).collect();
@@ -337,7 +372,6 @@ fn render_placed(
             in_cavity[k] = q.z > 2e-4 && q.x.hypot(q.y) < p.shape.cavity_radius + 1e-5;
         }
     }
-    // Shade.
     let to_light = camera_side_light();
     let gain = 0.85 + 0.3 * rng.random::<Real>();
     let tilt = (rng.random::<Real>() - 0.5) * 0.4;
@@ -351,7 +385,7 @@ fn render_placed(
         } else if id == BELT_INSTANCE {
             // A woven belt: two crossed sinusoids plus a slow variation.
             55.0 + 6.0 * ((u * 0.9 + belt_phase).sin() * (v * 0.7).cos()) + 5.0 * ((u + v) * 0.013 + belt_phase).sin()
-        } else if id <= OCCLUDER_INSTANCE && id > OCCLUDER_INSTANCE - bars.len() as u32 {
+        } else if id <= OCCLUDER_INSTANCE && id > OCCLUDER_INSTANCE - bars as u32 {
             // A dull grey bar.
             130.0 * (0.4 + 0.6 * buf.lambert(k, &to_light))
         } else if in_bore[k] {
@@ -364,85 +398,76 @@ fn render_placed(
         let gradient = 1.0 + tilt * (u / w as Real - 0.5) - 0.1 * (v / h as Real - 0.5);
         *px = (base * gain * gradient).round().clamp(0.0, 255.0) as u8;
     }
-    // The noise-free shading, for the contrast of each edge.
-    let clean = img.clone();
-    if o.blur_sigma > 0.0 {
-        img = image::imageops::blur(&img, o.blur_sigma as f32);
+    img
+}
+
+/// Piston `id`'s truth: its pose, and every circular edge it shows with the fractions hidden
+/// (by the depth test) and faint (in the noise-free shading `clean`).
+fn piston_truth(
+    o: &ConveyorOptions,
+    id: usize,
+    pose: &Pose,
+    forward: bool,
+    t_cam_part: &Pose,
+    buf: &RenderBuffers,
+    clean: &GrayImage,
+) -> PistonTruth {
+    let (p, cam) = (&o.piston, &o.camera);
+    // Every circular edge of the piston; those on faces turned away from the camera come out
+    // (mostly) occluded by the depth test.
+    let mut circles: Vec<(&'static str, Point3, Vector3, Real)> = vec![
+        ("outer_rim", Point3::origin(), -Vector3::z(), p.shape.radius),
+        ("cavity_rim", Point3::origin(), -Vector3::z(), p.shape.cavity_radius),
+        ("crown_rim", Point3::new(0.0, 0.0, p.shape.height), Vector3::z(), p.shape.radius - p.shape.crown_step),
+    ];
+    if p.shape.crown_step > 0.0 {
+        circles.push((
+            "shoulder",
+            Point3::new(0.0, 0.0, p.shape.height - p.shape.crown_height),
+            Vector3::z(),
+            p.shape.radius,
+        ));
     }
-    if o.noise_sigma > 0.0 {
-        for px in img.as_mut().iter_mut() {
-            let g: Real = StandardNormal.sample(&mut rng);
-            *px = (*px as Real + g * o.noise_sigma).round().clamp(0.0, 255.0) as u8;
-        }
+    if forward {
+        // The bore's circle in the plane tangent to the skirt's top (part x = radius).
+        circles.push((
+            "pin_hole",
+            Point3::new(p.shape.radius, 0.0, p.shape.pin_hole_height),
+            Vector3::x(),
+            p.shape.pin_hole_radius,
+        ));
     }
-    if let Some(q) = o.jpeg_quality {
-        img = jpeg_round_trip(&img, q)?;
-    }
-    // Ground truth.
-    let mut pistons = Vec::with_capacity(placed.len());
-    for (i, (pose, forward)) in placed.iter().enumerate() {
-        let t_cam_part = t_cam_world * pose;
-        // Every circular edge of the piston; those on faces turned away from the camera come out
-        // (mostly) occluded by the depth test.
-        let mut circles: Vec<(&'static str, Point3, Vector3, Real)> = vec![
-            ("outer_rim", Point3::origin(), -Vector3::z(), p.shape.radius),
-            ("cavity_rim", Point3::origin(), -Vector3::z(), p.shape.cavity_radius),
-            ("crown_rim", Point3::new(0.0, 0.0, p.shape.height), Vector3::z(), p.shape.radius - p.shape.crown_step),
-        ];
-        if p.shape.crown_step > 0.0 {
-            circles.push((
-                "shoulder",
-                Point3::new(0.0, 0.0, p.shape.height - p.shape.crown_height),
-                Vector3::z(),
-                p.shape.radius,
-            ));
+    let mut ellipses = Vec::new();
+    for (kind, c, n, r) in circles {
+        let centre = t_cam_part * c;
+        let normal = t_cam_part.rotation * n;
+        // A circle seen edge-on images to a segment, not an ellipse: it has no edge to find.
+        let Ok(e) = circle_image(cam, &centre, &normal, r) else { continue };
+        if !(e.b >= 0.5) {
+            continue;
         }
-        if *forward {
-            // The bore's circle in the plane tangent to the skirt's top (part x = radius).
-            circles.push((
-                "pin_hole",
-                Point3::new(p.shape.radius, 0.0, p.shape.pin_hole_height),
-                Vector3::x(),
-                p.shape.pin_hole_radius,
-            ));
-        }
-        let mut ellipses = Vec::new();
-        for (kind, c, n, r) in circles {
-            let centre = t_cam_part * c;
-            let normal = t_cam_part.rotation * n;
-            // A circle seen edge-on images to a segment, not an ellipse: it has no edge to find.
-            let Ok(e) = circle_image(cam, &centre, &normal, r) else { continue };
-            if !(e.b >= 0.5) {
-                continue;
-            }
-            let occluded = occluded_fraction(cam, &buf.depth, &t_cam_part, &c, &n, r);
-            let faint = faint_fraction(&clean, &e);
-            ellipses.push(EllipseTruth {
-                kind,
-                cx: e.cx,
-                cy: e.cy,
-                a: e.a,
-                b: e.b,
-                angle: e.angle,
-                occluded_fraction: occluded,
-                faint_fraction: faint,
-            });
-        }
-        let centre_world =
-            if *forward { pose * Point3::new(0.0, 0.0, p.shape.height / 2.0) } else { pose * Point3::origin() };
-        let axis = pose.rotation * Vector3::z();
-        pistons.push(PistonTruth {
-            id: i as u32,
-            facing: if *forward { "forward" } else { "up" },
-            pose: binpick_core::pose_to_rows(&t_cam_part),
-            belt_position: [centre_world.x, centre_world.y],
-            axis_angle: forward.then(|| axis.y.atan2(axis.x)),
-            ellipses,
+        ellipses.push(EllipseTruth {
+            kind,
+            cx: e.cx,
+            cy: e.cy,
+            a: e.a,
+            b: e.b,
+            angle: e.angle,
+            occluded_fraction: occluded_fraction(cam, &buf.depth, t_cam_part, &c, &n, r),
+            faint_fraction: faint_fraction(clean, &e),
         });
     }
-    let truth =
-        ConveyorTruth { seed: o.seed, t_world_cam: binpick_core::pose_to_rows(&t_world_cam), piston: *p, pistons };
-    Ok(ConveyorScene { camera: *cam, image: img, truth })
+    let centre_world =
+        if forward { pose * Point3::new(0.0, 0.0, p.shape.height / 2.0) } else { pose * Point3::origin() };
+    let axis = pose.rotation * Vector3::z();
+    PistonTruth {
+        id: id as u32,
+        facing: if forward { "forward" } else { "up" },
+        pose: binpick_core::pose_to_rows(t_cam_part),
+        belt_position: [centre_world.x, centre_world.y],
+        axis_angle: forward.then(|| axis.y.atan2(axis.x)),
+        ellipses,
+    }
 }
 
 /// Share of 360 points of an image ellipse across which the noise-free image `clean`

@@ -235,18 +235,51 @@ pub fn play_pick(
     opening: Real,
     o: &PickPhysics,
 ) -> Result<PhysicalPick> {
-    let positive = |name: &'static str, v: Real| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(SimError::param(name, v, "must be finite and > 0"))
+    check_pick(gripper, o)?;
+    let mut scene = PickScene::new(part, collider, bin, poses, o)?;
+    let hand = insert_hand(&mut scene.world, gripper, t_world_tcp, opening, o);
+    // 1. Closing.
+    let closed_at = scene.close(&hand, o);
+    if scene.between(&hand).is_empty() {
+        return Ok(scene.outcome(closed_at, None, Some(PickStage::Closing), 0, None, 0.0));
+    }
+    // 2. Lift, 3. hold.
+    scene.lift(&hand, t_world_tcp, o);
+    let lifted = scene.risen(poses, o.lift);
+    if lifted.is_empty() {
+        return Ok(scene.outcome(closed_at, None, Some(PickStage::Lift), 0, None, 0.0));
+    }
+    let in_hand_after_lift: Vec<Pose> = lifted.iter().map(|&k| scene.in_hand(&hand, k)).collect();
+    for _ in 0..(o.hold_time / o.dt).ceil() as usize {
+        scene.step(&hand, o);
+    }
+    let touching = scene.between(&hand);
+    let held: Vec<usize> = scene.risen(poses, o.lift).into_iter().filter(|k| touching.contains(k)).collect();
+    match held.as_slice() {
+        [] => Ok(scene.outcome(closed_at, None, Some(PickStage::Hold), 0, None, 0.0)),
+        [k] => {
+            let t_tcp_part = scene.in_hand(&hand, *k);
+            let before = lifted.iter().position(|j| j == k).map(|i| in_hand_after_lift[i]);
+            let slip = before.map_or(0.0, |b| (b.translation.vector - t_tcp_part.translation.vector).norm());
+            Ok(scene.outcome(closed_at, Some(*k), None, 1, Some(t_tcp_part), slip))
         }
-    };
-    positive("close_speed", o.close_speed)?;
-    positive("close_time", o.close_time)?;
-    positive("lift", o.lift)?;
-    positive("lift_time", o.lift_time)?;
-    positive("dt", o.dt)?;
+        several => Ok(scene.outcome(closed_at, None, Some(PickStage::Lift), several.len(), None, 0.0)),
+    }
+}
+
+/// The physics options' ranges and a gripper with two sides.
+fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
+    for (name, v) in [
+        ("close_speed", o.close_speed),
+        ("close_time", o.close_time),
+        ("lift", o.lift),
+        ("lift_time", o.lift_time),
+        ("dt", o.dt),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(SimError::param(name, v, "must be finite and > 0"));
+        }
+    }
     if !(o.hold_time.is_finite() && o.hold_time >= 0.0) {
         return Err(SimError::param("hold_time", o.hold_time, "must be finite and >= 0"));
     }
@@ -254,117 +287,130 @@ pub fn play_pick(
     if !(sides(Finger::Left) && sides(Finger::Right)) {
         return Err(SimError::param("gripper", 0.0, "needs a left and a right finger for a pick"));
     }
-    let size = part.diameter();
-    let mut world = bin_physics(size, o.dt);
-    // Stiff contacts: rapier's are springs whose stiffness scales with the bodies' masses (30
-    // Hz by default), so a 60 g part squeezed with 40 N would let the fingers sink 15 mm into
-    // it; at CONTACT_HZ the squeeze costs a fraction of a millimetre.
-    world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
-    // More inner iterations: with the default one, a squeezed part creeps down the pads by
-    // a millimetre a second (static friction not reached); with four, 0.05 mm.
-    world.integration_parameters.num_internal_pgs_iterations = 4;
-    insert_bin(&mut world, bin, size, o.friction);
-    let hull = part_collider(part, collider)?;
-    let mut bodies = Vec::with_capacity(poses.len());
-    let mut part_colliders = Vec::with_capacity(poses.len());
-    for pose in poses {
-        if !pose.translation.vector.iter().all(|v| v.is_finite()) {
-            return Err(SimError::param("part pose", Real::NAN, "must be finite"));
-        }
-        // Awake throughout: a sleeping part that a finger starts to squeeze must move.
-        let (b, c) =
-            world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction).density(PART_DENSITY));
-        bodies.push(b);
-        part_colliders.push(c);
-    }
-    let hand = insert_hand(&mut world, gripper, t_world_tcp, opening, o);
-    let mut time = 0.0;
+    Ok(())
+}
 
-    // 1. Closing: until the fingers have not moved 0.05 mm in 20 ms.
-    let window = (0.02 / o.dt).ceil() as usize;
-    let mut last = hand.offsets(&world);
-    let steps = (o.close_time / o.dt).ceil() as usize;
-    for step in 1..=steps {
-        hand.drive(&mut world, o.close_speed);
-        world.step();
-        time += o.dt;
-        if step % window == 0 {
-            let now = hand.offsets(&world);
-            let moved = now.iter().zip(&last).any(|(a, b)| (a - b).abs() > 5e-5);
-            last = now;
-            if !moved {
-                break;
+/// The bin and its parts in rapier, with the time played so far.
+struct PickScene {
+    world: PhysicsWorld,
+    bodies: Vec<RigidBodyHandle>,
+    colliders: Vec<ColliderHandle>,
+    time: Real,
+}
+
+impl PickScene {
+    fn new(part: &Mesh, collider: &PartCollider, bin: &BinParams, poses: &[Pose], o: &PickPhysics) -> Result<Self> {
+        let size = part.diameter();
+        let mut world = bin_physics(size, o.dt);
+        // Stiff contacts: rapier's are springs whose stiffness scales with the bodies' masses
+        // (30 Hz by default), so a 60 g part squeezed with 40 N would let the fingers sink 15 mm
+        // into it; at CONTACT_HZ the squeeze costs a fraction of a millimetre.
+        world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
+        // More inner iterations: with the default one, a squeezed part creeps down the pads by
+        // a millimetre a second (static friction not reached); with four, 0.05 mm.
+        world.integration_parameters.num_internal_pgs_iterations = 4;
+        insert_bin(&mut world, bin, size, o.friction);
+        let hull = part_collider(part, collider)?;
+        let (mut bodies, mut colliders) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
+        for pose in poses {
+            if !pose.translation.vector.iter().all(|v| v.is_finite()) {
+                return Err(SimError::param("part pose", Real::NAN, "must be finite"));
+            }
+            // Awake throughout: a sleeping part that a finger starts to squeeze must move.
+            let (b, c) =
+                world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction).density(PART_DENSITY));
+            bodies.push(b);
+            colliders.push(c);
+        }
+        Ok(PickScene { world, bodies, colliders, time: 0.0 })
+    }
+
+    /// One step with the fingers driven closed.
+    fn step(&mut self, hand: &Hand, o: &PickPhysics) {
+        hand.drive(&mut self.world, o.close_speed);
+        self.world.step();
+        self.time += o.dt;
+    }
+
+    /// Closes the fingers until they have not moved 0.05 mm in 20 ms; the opening they
+    /// stopped at.
+    fn close(&mut self, hand: &Hand, o: &PickPhysics) -> Real {
+        let window = (0.02 / o.dt).ceil() as usize;
+        let mut last = hand.offsets(&self.world);
+        for step in 1..=(o.close_time / o.dt).ceil() as usize {
+            self.step(hand, o);
+            if step % window == 0 {
+                let now = hand.offsets(&self.world);
+                let moved = now.iter().zip(&last).any(|(a, b)| (a - b).abs() > 5e-5);
+                last = now;
+                if !moved {
+                    break;
+                }
             }
         }
+        let offsets = hand.offsets(&self.world);
+        (offsets[1] - offsets[0]).max(0.0)
     }
-    let offsets = hand.offsets(&world);
-    let closed_at = (offsets[1] - offsets[0]).max(0.0);
-    let between = |w: &PhysicsWorld| -> Vec<usize> {
-        (0..bodies.len())
+
+    /// Lifts the palm by `o.lift` from `t_world_tcp` with a robot's smooth start and stop
+    /// (smoothstep), not a jump to full speed, the fingers squeezing.
+    fn lift(&mut self, hand: &Hand, t_world_tcp: &Pose, o: &PickPhysics) {
+        let lift_steps = (o.lift_time / o.dt).ceil() as usize;
+        for step in 1..=lift_steps {
+            let f = step as Real / lift_steps as Real;
+            let up = o.lift * f * f * (3.0 - 2.0 * f);
+            let target = Pose::translation(0.0, 0.0, up) * t_world_tcp;
+            self.world.bodies[hand.palm].set_next_kinematic_position(to_rapier(&target));
+            self.step(hand, o);
+        }
+    }
+
+    /// The parts both fingers touch.
+    fn between(&self, hand: &Hand) -> Vec<usize> {
+        (0..self.bodies.len())
             .filter(|&k| {
                 hand.fingers.iter().all(|(_, cs)| {
-                    cs.iter().any(|c| w.contact_pair(*c, part_colliders[k]).is_some_and(|p| p.has_any_active_contact()))
+                    cs.iter().any(|c| {
+                        self.world.contact_pair(*c, self.colliders[k]).is_some_and(|p| p.has_any_active_contact())
+                    })
                 })
             })
             .collect()
-    };
-    let outcome = |world: &PhysicsWorld, held, failed_at, in_hand, t_tcp_part, slip, time| PhysicalPick {
-        held,
-        failed_at,
-        in_hand,
-        closed_at,
-        t_tcp_part,
-        slip,
-        poses: bodies.iter().map(|b| from_rapier(world.bodies[*b].position())).collect(),
-        time,
-    };
-    if between(&world).is_empty() {
-        return Ok(outcome(&world, None, Some(PickStage::Closing), 0, None, 0.0, time));
     }
 
-    // 2. Lift, 3. hold.
-    let lift_steps = (o.lift_time / o.dt).ceil() as usize;
-    for step in 1..=lift_steps {
-        // A robot's smooth start and stop (smoothstep), not a jump to full speed.
-        let f = step as Real / lift_steps as Real;
-        let up = o.lift * f * f * (3.0 - 2.0 * f);
-        let target = Pose::translation(0.0, 0.0, up) * t_world_tcp;
-        world.bodies[hand.palm].set_next_kinematic_position(to_rapier(&target));
-        hand.drive(&mut world, o.close_speed);
-        world.step();
-        time += o.dt;
+    /// The parts risen by more than 80 % of `lift` from their `poses`.
+    fn risen(&self, poses: &[Pose], lift: Real) -> Vec<usize> {
+        (0..self.bodies.len()).filter(|&k| self.pose(k).translation.z - poses[k].translation.z > 0.8 * lift).collect()
     }
-    let risen = |w: &PhysicsWorld| -> Vec<usize> {
-        (0..bodies.len())
-            .filter(|&k| {
-                from_rapier(w.bodies[bodies[k]].position()).translation.z - poses[k].translation.z > 0.8 * o.lift
-            })
-            .collect()
-    };
-    let palm_pose = |w: &PhysicsWorld| from_rapier(w.bodies[hand.palm].position());
-    let lifted = risen(&world);
-    let in_hand_after_lift: Vec<Pose> =
-        lifted.iter().map(|&k| palm_pose(&world).inverse() * from_rapier(world.bodies[bodies[k]].position())).collect();
-    if lifted.is_empty() {
-        return Ok(outcome(&world, None, Some(PickStage::Lift), 0, None, 0.0, time));
+
+    fn pose(&self, k: usize) -> Pose {
+        from_rapier(self.world.bodies[self.bodies[k]].position())
     }
-    let hold_steps = (o.hold_time / o.dt).ceil() as usize;
-    for _ in 0..hold_steps {
-        hand.drive(&mut world, o.close_speed);
-        world.step();
-        time += o.dt;
+
+    /// Part `k`'s pose in the palm's (TCP) frame.
+    fn in_hand(&self, hand: &Hand, k: usize) -> Pose {
+        from_rapier(self.world.bodies[hand.palm].position()).inverse() * self.pose(k)
     }
-    let touching = between(&world);
-    let held: Vec<usize> = risen(&world).into_iter().filter(|k| touching.contains(k)).collect();
-    match held.as_slice() {
-        [] => Ok(outcome(&world, None, Some(PickStage::Hold), 0, None, 0.0, time)),
-        [k] => {
-            let t_tcp_part = palm_pose(&world).inverse() * from_rapier(world.bodies[bodies[*k]].position());
-            let before = lifted.iter().position(|j| j == k).map(|i| in_hand_after_lift[i]);
-            let slip = before.map_or(0.0, |b| (b.translation.vector - t_tcp_part.translation.vector).norm());
-            Ok(outcome(&world, Some(*k), None, 1, Some(t_tcp_part), slip, time))
+
+    fn outcome(
+        &self,
+        closed_at: Real,
+        held: Option<usize>,
+        failed_at: Option<PickStage>,
+        in_hand: usize,
+        t_tcp_part: Option<Pose>,
+        slip: Real,
+    ) -> PhysicalPick {
+        PhysicalPick {
+            held,
+            failed_at,
+            in_hand,
+            closed_at,
+            t_tcp_part,
+            slip,
+            poses: (0..self.bodies.len()).map(|k| self.pose(k)).collect(),
+            time: self.time,
         }
-        several => Ok(outcome(&world, None, Some(PickStage::Lift), several.len(), None, 0.0, time)),
     }
 }
 

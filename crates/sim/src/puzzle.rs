@@ -18,7 +18,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::render::{camera_side_light, render, RenderItem, RenderOptions, NO_INSTANCE};
+use crate::render::{camera_side_light, render, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::scene::camera_above;
 use crate::shapes::plane;
 
@@ -279,37 +279,11 @@ const TABLE_ID: u32 = u32::MAX - 5;
 /// # Errors
 /// [`SimError::InvalidParameter`] for zero or too many pieces, or bad sizes.
 pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
-    if o.pieces == 0 || o.pieces > 12 {
-        return Err(SimError::param("pieces", o.pieces as Real, "must be in 1..=12"));
-    }
-    if !(o.side > 0.005 && o.side < 0.5 && o.thickness > 0.0 && o.thickness < o.side) {
-        return Err(SimError::param("side", o.side, "side must be in (5 mm, 50 cm), thickness in (0, side)"));
-    }
-    o.camera.validate()?;
-    if !(o.camera_tilt.is_finite() && o.camera_tilt.abs() <= 0.6) {
-        return Err(SimError::param("camera_tilt", o.camera_tilt, "must be within ±0.6 rad"));
-    }
-    if !(o.brightness.is_finite() && (0.2..=3.0).contains(&o.brightness)) {
-        return Err(SimError::param("brightness", o.brightness, "must be in [0.2, 3]"));
-    }
+    check_puzzle(o)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(o.seed);
     let kinds = [EdgeKind::Flat, EdgeKind::Tab, EdgeKind::Blank];
     let shapes: Vec<PieceShape> =
         (0..o.pieces).map(|_| PieceShape { edges: [0, 1, 2, 3].map(|_| kinds[rng.random_range(0..3)]) }).collect();
-    let palette: [[u8; 3]; 12] = [
-        [220, 40, 40],
-        [40, 170, 60],
-        [40, 80, 220],
-        [230, 200, 40],
-        [200, 60, 200],
-        [40, 200, 200],
-        [240, 130, 30],
-        [120, 60, 20],
-        [150, 150, 150],
-        [100, 200, 120],
-        [250, 150, 180],
-        [90, 40, 160],
-    ];
     let t_world_cam =
         Pose::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), o.camera_tilt))
             * camera_above(o.camera_height);
@@ -332,29 +306,10 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
         ));
     }
-    // Pieces scattered above the board, apart from each other.
+    // Pieces scattered above the board, apart from each other: clear of the board's far edge
+    // by a piece's reach.
     let meshes: Vec<Mesh> = shapes.iter().map(|s| extrude(&s.outline(o.side), o.thickness)).collect();
-    let mut piece_poses: Vec<Pose> = Vec::new();
-    // Half the diagonal plus a tab: no piece point is farther from the centre.
-    let reach = o.side * 0.85;
-    for _ in 0..o.pieces {
-        let mut found = None;
-        for _ in 0..2000 {
-            // Clear of the board (its far edge plus a piece's reach), inside the view.
-            let y0 = board_centre.y + board_half.y + reach + 0.005;
-            let p = Point2::new(rng.random_range(-0.3..0.3), rng.random_range(y0..y0.max(0.22) + 0.01));
-            if piece_poses.iter().all(|q| (Point2::new(q.translation.x, q.translation.y) - p).norm() > 2.0 * reach) {
-                found = Some(p);
-                break;
-            }
-        }
-        let p = found.ok_or_else(|| SimError::param("pieces", o.pieces as Real, "do not fit on the table"))?;
-        let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        piece_poses.push(Pose::from_parts(
-            Translation3::new(p.x, p.y, 0.0),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-        ));
-    }
+    let piece_poses = scatter_pieces(o, board_centre.y + board_half.y, &mut rng)?;
     let table = plane(3.0);
     let mut items: Vec<RenderItem> = meshes
         .iter()
@@ -365,42 +320,20 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
     items.push(RenderItem { mesh: &board, pose: t_cam_world * t_world_board, id: BOARD_ID });
     items.push(RenderItem { mesh: &table, pose: t_cam_world, id: TABLE_ID });
     let buf = render(&o.camera, &items, &RenderOptions::default());
-    let cam = &o.camera;
     let outlines: Vec<Vec<Point2>> = shapes.iter().map(|s| s.outline(o.side)).collect();
-    let to_light = camera_side_light();
-    let mut img = RgbImage::new(cam.width, cam.height);
-    for (k, px) in img.pixels_mut().enumerate() {
-        let id = buf.instance[k];
-        let shade = o.brightness * (0.35 + 0.65 * buf.lambert(k, &to_light));
-        let mut color = match id {
-            NO_INSTANCE => [20.0, 20.0, 20.0],
-            TABLE_ID => [180.0, 170.0, 150.0],
-            BOARD_ID => {
-                // Inside a slot: the slot floor, dark.
-                let pw = t_world_cam * buf.point(cam, k).unwrap_or_else(Point3::origin);
-                let in_slot = slot_poses.iter().zip(&outlines).any(|(sp, ol)| {
-                    let q = sp.inverse() * pw;
-                    point_in_polygon(&Point2::new(q.x, q.y), ol)
-                });
-                if in_slot {
-                    [35.0, 35.0, 45.0]
-                } else {
-                    [235.0, 235.0, 235.0]
-                }
-            }
-            i => palette[i as usize % palette.len()].map(|c| c as Real),
-        };
-        for c in color.iter_mut() {
-            let g: Real = StandardNormal.sample(&mut rng);
-            *c = (*c * shade + g * o.noise_sigma).round().clamp(0.0, 255.0);
-        }
-        *px = image::Rgb(color.map(|c| c as u8));
-    }
+    let in_slot = |k: usize| {
+        let pw = t_world_cam * buf.point(&o.camera, k).unwrap_or_else(Point3::origin);
+        slot_poses.iter().zip(&outlines).any(|(sp, ol)| {
+            let q = sp.inverse() * pw;
+            point_in_polygon(&Point2::new(q.x, q.y), ol)
+        })
+    };
+    let img = paint(o, &buf, in_slot, &mut rng);
     let pieces = (0..o.pieces)
         .map(|i| PieceTruth {
             id: i as u32,
             shape: shapes[i],
-            color: palette[i % palette.len()],
+            color: PALETTE[i % PALETTE.len()],
             pose: binpick_core::pose_to_rows(&(t_cam_world * piece_poses[i])),
         })
         .collect();
@@ -413,7 +346,96 @@ pub fn make_puzzle_scene(o: &PuzzleOptions) -> Result<PuzzleScene> {
         })
         .collect();
     let truth = PuzzleTruth { seed: o.seed, t_world_cam: binpick_core::pose_to_rows(&t_world_cam), pieces, slots };
-    Ok(PuzzleScene { camera: *cam, image: img, truth })
+    Ok(PuzzleScene { camera: o.camera, image: img, truth })
+}
+
+/// The pieces' colours, by id.
+const PALETTE: [[u8; 3]; 12] = [
+    [220, 40, 40],
+    [40, 170, 60],
+    [40, 80, 220],
+    [230, 200, 40],
+    [200, 60, 200],
+    [40, 200, 200],
+    [240, 130, 30],
+    [120, 60, 20],
+    [150, 150, 150],
+    [100, 200, 120],
+    [250, 150, 180],
+    [90, 40, 160],
+];
+
+/// The options' ranges.
+fn check_puzzle(o: &PuzzleOptions) -> Result<()> {
+    if o.pieces == 0 || o.pieces > 12 {
+        return Err(SimError::param("pieces", o.pieces as Real, "must be in 1..=12"));
+    }
+    if !(o.side > 0.005 && o.side < 0.5 && o.thickness > 0.0 && o.thickness < o.side) {
+        return Err(SimError::param("side", o.side, "side must be in (5 mm, 50 cm), thickness in (0, side)"));
+    }
+    o.camera.validate()?;
+    if !(o.camera_tilt.is_finite() && o.camera_tilt.abs() <= 0.6) {
+        return Err(SimError::param("camera_tilt", o.camera_tilt, "must be within ±0.6 rad"));
+    }
+    if !(o.brightness.is_finite() && (0.2..=3.0).contains(&o.brightness)) {
+        return Err(SimError::param("brightness", o.brightness, "must be in [0.2, 3]"));
+    }
+    Ok(())
+}
+
+/// The pieces' poses on the table beyond `board_edge` (y, metres), inside the view and apart
+/// from each other.
+fn scatter_pieces(o: &PuzzleOptions, board_edge: Real, rng: &mut impl rand::Rng) -> Result<Vec<Pose>> {
+    let mut poses: Vec<Pose> = Vec::new();
+    // Half the diagonal plus a tab: no piece point is farther from the centre.
+    let reach = o.side * 0.85;
+    let y0 = board_edge + reach + 0.005;
+    for _ in 0..o.pieces {
+        let mut found = None;
+        for _ in 0..2000 {
+            let p = Point2::new(rng.random_range(-0.3..0.3), rng.random_range(y0..y0.max(0.22) + 0.01));
+            if poses.iter().all(|q| (Point2::new(q.translation.x, q.translation.y) - p).norm() > 2.0 * reach) {
+                found = Some(p);
+                break;
+            }
+        }
+        let p = found.ok_or_else(|| SimError::param("pieces", o.pieces as Real, "do not fit on the table"))?;
+        let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        poses.push(Pose::from_parts(
+            Translation3::new(p.x, p.y, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        ));
+    }
+    Ok(poses)
+}
+
+/// The colour image: pieces in their palette colour, a light board with dark slot floors
+/// (`in_slot` of a pixel index), the table, all Lambertian-shaded, with sensor noise.
+fn paint(
+    o: &PuzzleOptions,
+    buf: &RenderBuffers,
+    in_slot: impl Fn(usize) -> bool,
+    rng: &mut impl rand::Rng,
+) -> RgbImage {
+    let to_light = camera_side_light();
+    let mut img = RgbImage::new(o.camera.width, o.camera.height);
+    for (k, px) in img.pixels_mut().enumerate() {
+        let id = buf.instance[k];
+        let shade = o.brightness * (0.35 + 0.65 * buf.lambert(k, &to_light));
+        let mut color = match id {
+            NO_INSTANCE => [20.0, 20.0, 20.0],
+            TABLE_ID => [180.0, 170.0, 150.0],
+            BOARD_ID if in_slot(k) => [35.0, 35.0, 45.0],
+            BOARD_ID => [235.0, 235.0, 235.0],
+            i => PALETTE[i as usize % PALETTE.len()].map(|c| c as Real),
+        };
+        for c in color.iter_mut() {
+            let g: Real = StandardNormal.sample(rng);
+            *c = (*c * shade + g * o.noise_sigma).round().clamp(0.0, 255.0);
+        }
+        *px = image::Rgb(color.map(|c| c as u8));
+    }
+    img
 }
 
 /// Writes a puzzle table folder: `image.png` (RGB), `camera.json`, `truth.json`.

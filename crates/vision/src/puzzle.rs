@@ -142,38 +142,18 @@ pub fn recognise(img: &RgbImage, o: &PuzzleOptions) -> Recognition {
 fn shapes_of(mask: &[bool], w: usize, h: usize, o: &PuzzleOptions) -> Vec<Shape> {
     let mut label = vec![u32::MAX; w * h];
     let mut out = Vec::new();
-    let mut stack = Vec::new();
-    for start in 0..w * h {
-        if !mask[start] || label[start] != u32::MAX {
-            continue;
-        }
-        // Flood fill (8-connected), collecting the pixels.
+    for blob in crate::blob::components(mask, w, h) {
+        // The blob's first pixel in raster order (where its boundary's trace starts) tags it.
+        let start = blob[0];
         let tag = start as u32;
-        label[start] = tag;
-        stack.push(start);
-        let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
+        let (n, mut sx, mut sy) = (blob.len(), 0.0, 0.0);
         let mut touches_border = false;
-        while let Some(i) = stack.pop() {
+        for &i in &blob {
+            label[i] = tag;
             let (x, y) = (i % w, i / w);
-            n += 1;
             sx += x as Real;
             sy += y as Real;
-            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                touches_border = true;
-            }
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let j = ny as usize * w + nx as usize;
-                    if mask[j] && label[j] == u32::MAX {
-                        label[j] = tag;
-                        stack.push(j);
-                    }
-                }
-            }
+            touches_border |= x == 0 || y == 0 || x + 1 == w || y + 1 == h;
         }
         if n < o.min_area || touches_border {
             continue;
