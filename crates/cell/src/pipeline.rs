@@ -4,11 +4,10 @@
 use std::path::Path;
 use std::time::Instant;
 
-use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Pose, RayTable, Real, Vector3};
+use binpick_core::{CalibratedBin, CameraIntrinsics, DepthImage, Mesh, Pose, RayTable, Real};
 use binpick_grasp::piston::PistonSpec;
 use binpick_grasp::{plan_grasps, Grasp, GraspScene, GraspsFile, Gripper, GripperFile, Kgf, PlanOptions};
 use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
-use binpick_sim::shapes::BinParams;
 use serde::Serialize;
 
 use crate::config::{CellConfig, GripperConfig, PartConfig, PartKind};
@@ -68,49 +67,6 @@ pub struct LoadedGripper {
     pub name: String,
     /// The gripper.
     pub gripper: Gripper,
-}
-
-/// The calibrated bin: for the scan (points on the bin dropped) and for grasp planning (its
-/// walls fill the depth the sensor loses on them).
-#[derive(Debug, Clone)]
-pub struct CalibratedBin {
-    /// The bin for the scan.
-    pub model: BinModel,
-    /// Its slabs in the camera frame (half extents, pose).
-    pub slabs: Vec<(Vector3, Pose)>,
-}
-
-impl CalibratedBin {
-    /// A bin of these sizes at `T_cam_bin`.
-    pub fn new(bin: &BinParams, t_cam_bin: Pose, margin: Real) -> CalibratedBin {
-        CalibratedBin {
-            model: BinModel {
-                length: bin.length,
-                width: bin.width,
-                height: bin.height,
-                wall_slope: bin.wall_slope,
-                margin,
-                t_cam_bin,
-            },
-            slabs: bin.slabs().into_iter().map(|(h, p)| (h, t_cam_bin * p)).collect(),
-        }
-    }
-
-    /// A `bin.toml` (as `binpick sim bin` writes it).
-    ///
-    /// # Errors
-    /// binpick-io's, naming the file and the field, for a missing or bad file.
-    pub fn read(path: &Path) -> binpick_io::Result<CalibratedBin> {
-        let (b, t_cam_bin) = binpick_io::config::read_bin(path)?;
-        let params = BinParams {
-            length: b.length,
-            width: b.width,
-            height: b.height,
-            wall_thickness: b.wall_thickness,
-            wall_slope: b.wall_slope,
-        };
-        Ok(CalibratedBin::new(&params, t_cam_bin, b.margin))
-    }
 }
 
 /// One depth scan to perceive.
@@ -232,7 +188,7 @@ pub fn perceive(
     let prepared = Scan::from_depth(
         &scan.depth,
         &scan.camera,
-        scan.bin.as_ref().map(|b| b.model.for_part(&part.model)).as_ref(),
+        scan.bin.as_ref().map(|b| BinModel::from(b).for_part(&part.model)).as_ref(),
         part.model.spacing(),
     )
     .map_err(|e| fail_locate("scan", e))?;
@@ -255,7 +211,7 @@ pub fn perceive(
         .map_err(|e| fail_locate("cloud", binpick_locate::LocateError::from(e)))?;
     let mut gs = GraspScene::new(cloud.points().to_vec(), Some((scan.depth.clone(), scan.camera)));
     if let Some(bin) = &scan.bin {
-        gs.fill_with_boxes(&bin.slabs);
+        gs.fill_with_boxes(&bin.slabs());
     }
     // The located parts' own models: space they fill is known, not unseen.
     gs.add_known(&part.mesh, &poses).map_err(|e| fail_grasp("grasp", e))?;

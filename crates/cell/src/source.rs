@@ -11,7 +11,7 @@ use binpick_sim::bin_world::BinWorld;
 use binpick_sim::scene::BinSceneOptions;
 
 use crate::error::{CellError, Result};
-use crate::pipeline::{CalibratedBin, DepthScan};
+use crate::pipeline::DepthScan;
 
 /// A source of depth scans (bin cells) or belt images (piston cells).
 #[derive(Debug, Clone)]
@@ -57,7 +57,7 @@ impl Source {
                     name: format!("sim look (seed {})", scene.truth.seed),
                     depth: scene.frame.depth,
                     camera: scene.camera,
-                    bin: Some(CalibratedBin::new(&scene.truth.bin, t_cam_bin, BIN_MARGIN)),
+                    bin: Some(scene.truth.bin.calibrated(t_cam_bin, BIN_MARGIN)),
                 })
             }
         }
@@ -194,7 +194,10 @@ impl FolderSource {
         let unit = cam.require_depth_unit(&self.camera).map_err(|e| CellError::source_from("the folder's scan", e))?;
         let camera: CameraIntrinsics = cam.intrinsics;
         let bin = match &self.bin {
-            Some(b) => Some(CalibratedBin::read(b).map_err(|e| CellError::source_from("the folder's scan", e))?),
+            Some(b) => Some(
+                binpick_io::config::read_calibrated_bin(b)
+                    .map_err(|e| CellError::source_from("the folder's scan", e))?,
+            ),
             None => None,
         };
         let is_pcd = path.extension().and_then(|x| x.to_str()).is_some_and(|x| x.eq_ignore_ascii_case("pcd"));

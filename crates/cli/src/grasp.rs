@@ -72,8 +72,8 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     let overlay_depth = if a.overlay.is_some() { depth.clone() } else { None };
     let mut scene = GraspScene::new(points, depth);
     if let Some(p) = &a.bin {
-        let bin = binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?;
-        scene.fill_with_boxes(&bin.slabs);
+        let bin = binpick_io::config::read_calibrated_bin(p).map_err(bad_input)?;
+        scene.fill_with_boxes(&bin.slabs());
     }
     let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
     if let Some(path) = &a.part {

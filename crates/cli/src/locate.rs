@@ -200,7 +200,10 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
     let model = load_model(&inp.model, inp.mesh_unit)?;
     let t_model = t0.elapsed();
     let bin = match &a.bin {
-        Some(p) => Some(binpick_cell::pipeline::CalibratedBin::read(p).map_err(bad_input)?.model.for_part(&model)),
+        Some(p) => {
+            let bin = binpick_io::config::read_calibrated_bin(p).map_err(bad_input)?;
+            Some(binpick_locate::BinModel::from(&bin).for_part(&model))
+        }
         None => None,
     };
     let t1 = Instant::now();

@@ -48,7 +48,9 @@ pub fn run_plan(a: &PistonPlanArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
     let camera = binpick_io::json::read_camera(&a.camera).map_err(bad_input)?.intrinsics;
     let spec = read_spec(a.belt.piston.as_deref())?;
-    if !(a.belt.belt_distance.is_finite() && a.belt.belt_distance > 2.0 * spec.shape.radius.max(spec.shape.height / 2.0)) {
+    if !(a.belt.belt_distance.is_finite()
+        && a.belt.belt_distance > 2.0 * spec.shape.radius.max(spec.shape.height / 2.0))
+    {
         return Err(bad_input(anyhow::anyhow!(
             "--belt-distance {}: must be finite and farther than the pistons are tall",
             a.belt.belt_distance

@@ -16,6 +16,7 @@
 //!   which cannot exist without one normal per point.
 #![deny(missing_docs)]
 
+pub mod bin;
 pub mod bvh;
 pub mod camera;
 pub mod cloud;
@@ -28,6 +29,7 @@ pub mod mesh;
 pub mod piston;
 pub mod rigid;
 
+pub use bin::CalibratedBin;
 pub use bvh::MeshBvh;
 pub use camera::{BrownConrady, CameraIntrinsics};
 pub use cloud::{Aabb, OrientedCloud, PointCloud};

@@ -106,6 +106,23 @@ pub fn read_bin(path: &Path) -> Result<(BinFile, binpick_core::Pose)> {
     Ok((b, pose))
 }
 
+/// Reads `bin.toml` as the calibrated bin.
+///
+/// # Errors
+/// As [`read_bin`].
+pub fn read_calibrated_bin(path: &Path) -> Result<binpick_core::CalibratedBin> {
+    let (b, t_cam_bin) = read_bin(path)?;
+    Ok(binpick_core::CalibratedBin {
+        length: b.length,
+        width: b.width,
+        height: b.height,
+        wall_thickness: b.wall_thickness,
+        wall_slope: b.wall_slope,
+        margin: b.margin,
+        t_cam_bin,
+    })
+}
+
 /// Writes `bin.toml` (with the pose as four rows of four, one row per line), atomically.
 ///
 /// # Errors

@@ -43,6 +43,19 @@ pub struct BinModel {
     pub t_cam_bin: Pose,
 }
 
+impl From<&binpick_core::CalibratedBin> for BinModel {
+    fn from(b: &binpick_core::CalibratedBin) -> BinModel {
+        BinModel {
+            length: b.length,
+            width: b.width,
+            height: b.height,
+            wall_slope: b.wall_slope,
+            margin: b.margin,
+            t_cam_bin: b.t_cam_bin,
+        }
+    }
+}
+
 /// How close to the floor or a wall a point counts as bin by default, metres.
 pub const BIN_MARGIN: Real = 0.004;
 

@@ -16,7 +16,7 @@
 //!   bin frame has its origin at the centre of the floor's top face and +z up. The same cuboids
 //!   serve as the physics colliders.
 
-use binpick_core::{Mesh, PistonShape, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+use binpick_core::{Mesh, PistonShape, Point3, Pose, Real, Vector3};
 
 use crate::error::{Result, SimError};
 
@@ -373,30 +373,20 @@ impl BinParams {
     /// The slabs with another thickness, grown outwards (the inner faces stay where they are):
     /// physics uses thick colliders so that fast parts cannot tunnel through a thin wall.
     pub fn slabs_of_thickness(&self, t: Real) -> Vec<(Vector3, Pose)> {
-        let (l, w, h) = (self.length / 2.0, self.width / 2.0, self.height);
-        let s = self.wall_slope;
-        // The wall's slanted length, so that it reaches height h.
-        let wall_len = h / s.cos();
-        let mut out = vec![(
-            Vector3::new(l + t * 2.0 + h * s.tan(), w + t * 2.0 + h * s.tan(), t / 2.0),
-            Pose::from_parts(Translation3::new(0.0, 0.0, -t / 2.0), UnitQuaternion::identity()),
-        )];
-        // Each wall in its own frame: x along the wall, y outwards through its thickness, z up
-        // the slope; its inner face starts at the floor's edge and leans out by the slope.
-        let lean = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -s);
-        let walls = [
-            (Vector3::new(0.0, w, 0.0), 0.0, l),
-            (Vector3::new(0.0, -w, 0.0), std::f64::consts::PI, l),
-            (Vector3::new(l, 0.0, 0.0), -std::f64::consts::FRAC_PI_2, w),
-            (Vector3::new(-l, 0.0, 0.0), std::f64::consts::FRAC_PI_2, w),
-        ];
-        for (edge, yaw, half_inner) in walls {
-            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * lean;
-            let he = Vector3::new(half_inner + 2.0 * t + wall_len * s.sin(), t / 2.0, wall_len / 2.0);
-            let centre = edge + rot * Vector3::new(0.0, t / 2.0, wall_len / 2.0);
-            out.push((he, Pose::from_parts(Translation3::from(centre), rot)));
+        binpick_core::bin::bin_slabs(self.length, self.width, self.height, self.wall_slope, t)
+    }
+
+    /// This bin calibrated at `T_cam_bin`, its points within `margin` of it counted as bin.
+    pub fn calibrated(&self, t_cam_bin: Pose, margin: Real) -> binpick_core::CalibratedBin {
+        binpick_core::CalibratedBin {
+            length: self.length,
+            width: self.width,
+            height: self.height,
+            wall_thickness: self.wall_thickness,
+            wall_slope: self.wall_slope,
+            margin,
+            t_cam_bin,
         }
-        out
     }
 
     /// The bin as one mesh (its slabs' cuboids together), in the bin frame.
