@@ -10,6 +10,10 @@
 //! median plus that many robust standard deviations (from the median absolute deviation), as
 //! the table fills most of such a view. A view of the bare, textured table yields no part
 //! rather than a patch of its texture.
+//!
+//! The part is the largest blob that lies whole inside the image; only when none does, the
+//! largest cut by the border (the part half out of view). A bright band of the table running
+//! off the image's edge can be larger than the part, but it is never whole.
 
 use binpick_core::Real;
 use image::GrayImage;
@@ -168,10 +172,20 @@ pub fn bright_blob(image: &GrayImage, o: &BlobOptions) -> Option<BlobFeatures> {
     }
     let level = threshold(image, o)?;
     let mask: Vec<bool> = image.as_raw().iter().map(|&p| p > level).collect();
-    let blob = components(&mask, w, h).into_iter().max_by_key(Vec::len)?;
-    if blob.len() < o.min_area.max(1) {
-        return None;
-    }
+    // The largest whole blob; the largest cut by the border only when none is whole: a
+    // bright band of the table's texture running off the image is larger than the part
+    // but never whole.
+    let whole = |b: &Vec<usize>| {
+        b.iter().all(|&i| {
+            let (x, y) = (i % w, i / w);
+            x >= 2 && y >= 2 && x + 2 < w && y + 2 < h
+        })
+    };
+    let blobs: Vec<Vec<usize>> = components(&mask, w, h).into_iter().filter(|b| b.len() >= o.min_area.max(1)).collect();
+    let blob = match blobs.iter().filter(|b| whole(b)).max_by_key(|b| b.len()) {
+        Some(b) => b,
+        None => blobs.iter().max_by_key(|b| b.len())?,
+    };
     let pixels: Vec<(Real, Real)> = blob.iter().map(|&i| ((i % w) as Real, (i / w) as Real)).collect();
     Some(features(&pixels, w as Real, h as Real, o))
 }
@@ -276,6 +290,21 @@ mod tests {
         let cut = rectangle(320, 240, (10.0, 120.0), (80.0, 40.0), 0.0, 10.0);
         let f = bright_blob(&cut, &BlobOptions::default()).unwrap();
         assert!(f.touches_border && f.corners.is_none());
+    }
+
+    #[test]
+    fn a_bright_band_off_the_edge_does_not_hide_the_part() {
+        // A band of the table's texture along the right edge, brighter than the threshold and
+        // five times the part's size (the first frame of servo seed 1027).
+        let mut img = rectangle(320, 240, (60.0, 90.0), (40.0, 20.0), 0.5, 4.0);
+        for (x, _, p) in img.enumerate_pixels_mut() {
+            if x >= 290 {
+                p.0[0] = 150;
+            }
+        }
+        let f = bright_blob(&img, &BlobOptions::default()).unwrap();
+        assert!((f.centroid.0 - 60.0).abs() < 1.0 && (f.centroid.1 - 90.0).abs() < 1.0, "{f:?}");
+        assert!(!f.touches_border && f.corners.is_some());
     }
 
     #[test]
