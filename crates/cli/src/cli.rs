@@ -800,12 +800,24 @@ pub struct SimServoArgs {
     /// Lens blur of the camera image, pixels (σ).
     #[arg(long, default_value_t = 0.8)]
     pub blur: f64,
+    /// The control scheme: binpick's four-point IBVS, or the paper's laws (eqs. 6-9).
+    #[arg(long, value_enum, default_value_t = ServoSchemeArg::FourPoint)]
+    pub scheme: ServoSchemeArg,
     /// Print the trials as JSON.
     #[arg(long)]
     pub json: bool,
     /// Also write the trials (JSON) and a text summary into this folder.
     #[arg(long, value_name = "DIR")]
     pub report: Option<std::path::PathBuf>,
+}
+
+/// `--scheme` of `binpick sim servo`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ServoSchemeArg {
+    /// Four-point IBVS approach, the paper's centroid law as its fallback.
+    FourPoint,
+    /// The paper's laws throughout: centroid approach, joint-space pre-grasp while in view.
+    Paper,
 }
 
 /// Arguments of `binpick sim puzzle`.

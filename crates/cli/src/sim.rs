@@ -229,6 +229,10 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
         noise: a.noise,
         frame_rate: a.frame_rate,
         blur: a.blur,
+        scheme: match a.scheme {
+            crate::cli::ServoSchemeArg::FourPoint => binpick_sim::servo::ServoScheme::FourPoint,
+            crate::cli::ServoSchemeArg::Paper => binpick_sim::servo::ServoScheme::Paper,
+        },
         ..Default::default()
     };
     let bar = progress(a.trials as usize, "sim servo");
@@ -262,7 +266,11 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
             })
         })
         .collect();
-    let report = serde_json::json!({ "trials": list, "succeeded": ok });
+    let scheme = match a.scheme {
+        crate::cli::ServoSchemeArg::FourPoint => "four-point",
+        crate::cli::ServoSchemeArg::Paper => "paper",
+    };
+    let report = serde_json::json!({ "scheme": scheme, "trials": list, "succeeded": ok });
     let mut summary = String::new();
     for t in &trials {
         summary.push_str(&format!(
@@ -285,9 +293,17 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     hz.sort_by(|x, y| x.total_cmp(y));
     let worst = |f: fn(&binpick_sim::servo::ServoTrial) -> f64| trials.iter().map(f).fold(0.0, f64::max);
     let reached = trials.iter().filter(|t| t.reached).count();
-    let fallbacks: usize = trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == "approach_centroid").count()).sum();
+    let switches = |to: &str| -> usize { trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == to).count()).sum() };
+    let scheme_note = match a.scheme {
+        crate::cli::ServoSchemeArg::FourPoint => {
+            format!("four-point IBVS, {} fallbacks from four points to the centroid", switches("approach_centroid"))
+        }
+        crate::cli::ServoSchemeArg::Paper => {
+            format!("the paper's laws, {} pauses of the orientation to re-centre", switches("recenter"))
+        }
+    };
     summary.push_str(&format!(
-        "{ok}/{} parts held (servoed to the grasp, jaws closed, lifted and held in rapier; {reached} reached the grasp); worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {fallbacks} fallbacks from four points to the centroid\n",
+        "{ok}/{} parts held (servoed to the grasp, jaws closed, lifted and held in rapier; {reached} reached the grasp); worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {scheme_note}\n",
         trials.len(),
         worst(|t| t.position_error) * 1e3,
         worst(|t| t.tilt_error).to_degrees(),

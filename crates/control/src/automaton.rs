@@ -463,10 +463,12 @@ impl Parser<'_> {
 }
 
 /// The laws of [`servoing_task`], as its runner implements them.
-pub const SERVOING_LAWS: [&str; 7] = [
+pub const SERVOING_LAWS: [&str; 9] = [
     "ibvs_four_points",
     "center_pitch_yaw_advance_z",
     "perpendicular_and_recenter",
+    "perpendicular_joint_space",
+    "recenter_xy",
     "move_gripper_to_camera",
     "descend_until_contact",
     "close_along_major_axis",
@@ -487,6 +489,27 @@ fn transition(from: &str, to: &str, kind: TransitionKind, guard: &str) -> Transi
     TransitionSpec { from: from.into(), to: to.into(), kind, guard: guard.into(), resets: BTreeMap::new() }
 }
 
+/// The servoing tasks' last stages: move the gripper to the camera's place, descend until
+/// contact, close.
+fn grasp_modes() -> [ModeSpec; 4] {
+    [
+        mode("shift", "move_gripper_to_camera"),
+        mode("descend", "descend_until_contact"),
+        mode("grasp", "close_along_major_axis"),
+        mode("done", "hold"),
+    ]
+}
+
+/// The transitions between [`grasp_modes`].
+fn grasp_transitions() -> [TransitionSpec; 3] {
+    use TransitionKind::Task;
+    [
+        transition("shift", "descend", Task, "arrived > 0"),
+        transition("descend", "grasp", Task, "force >= contact_force"),
+        transition("grasp", "done", Task, "closed > 0"),
+    ]
+}
+
 /// The servoing task of the paper as an automaton: approach with 4-point IBVS (falling back
 /// to centroid-only servoing while fewer than four points are seen), pre-grasp (tool
 /// perpendicular to the table, object re-centred), move the gripper to the camera's place,
@@ -504,21 +527,53 @@ pub fn servoing_task() -> AutomatonSpec {
             m("approach", "ibvs_four_points"),
             m("approach_centroid", "center_pitch_yaw_advance_z"),
             m("pregrasp", "perpendicular_and_recenter"),
-            m("shift", "move_gripper_to_camera"),
-            m("descend", "descend_until_contact"),
-            m("grasp", "close_along_major_axis"),
-            m("done", "hold"),
-        ],
+        ]
+        .into_iter()
+        .chain(grasp_modes())
+        .collect(),
         transitions: vec![
             t("approach", "approach_centroid", Data, "points < 4"),
             t("approach_centroid", "approach", Data, "points >= 4"),
             t("approach", "pregrasp", Task, "area >= area_grasp"),
             t("approach_centroid", "pregrasp", Task, "area >= area_grasp"),
             t("pregrasp", "shift", Task, "tilt < 0.005 && offset < 4"),
-            t("shift", "descend", Task, "arrived > 0"),
-            t("descend", "grasp", Task, "force >= contact_force"),
-            t("grasp", "done", Task, "closed > 0"),
-        ],
+        ]
+        .into_iter()
+        .chain(grasp_transitions())
+        .collect(),
+    }
+}
+
+/// The servoing task with the paper's own laws throughout (its section 4): the approach
+/// centres the part by pitch and yaw and advances by its image area (eqs. 6–7) with no
+/// feature points; the pre-grasp turns the tool perpendicular to the table in joint space
+/// (eq. 9) only while the part's whole face stays in view, and re-centres it by translation
+/// alone (eq. 8) when it does not, alternating until the tool is perpendicular and the part
+/// centred; then shift, descend and close as in [`servoing_task`].
+///
+/// Signals as [`servoing_task`]'s.
+pub fn paper_servoing_task() -> AutomatonSpec {
+    let (m, t) = (mode, transition);
+    use TransitionKind::{Data, Task};
+    AutomatonSpec {
+        initial: "approach".into(),
+        modes: vec![
+            m("approach", "center_pitch_yaw_advance_z"),
+            m("orient", "perpendicular_joint_space"),
+            m("recenter", "recenter_xy"),
+        ]
+        .into_iter()
+        .chain(grasp_modes())
+        .collect(),
+        transitions: vec![
+            t("approach", "orient", Task, "area >= area_grasp"),
+            t("orient", "recenter", Data, "points < 4 || tilt < 0.005"),
+            t("recenter", "shift", Task, "tilt < 0.005 && offset < 4"),
+            t("recenter", "orient", Task, "tilt >= 0.005 && offset < 4 && points >= 4"),
+        ]
+        .into_iter()
+        .chain(grasp_transitions())
+        .collect(),
     }
 }
 
@@ -750,6 +805,7 @@ mod tests {
         assert!(run(&mut a, 0.0, &[("points", 4.0), ("area", 3000.0)]).is_none());
         assert_eq!(a.law(), "ibvs_four_points");
         assert!(Automaton::with_laws(&servoing_task(), &SERVOING_LAWS).is_ok());
+        assert!(Automaton::with_laws(&paper_servoing_task(), &SERVOING_LAWS).is_ok());
         assert!(Automaton::with_laws(&piston_cycle_task(), &PISTON_CYCLE_LAWS).is_ok());
         let mut typo = servoing_task();
         typo.modes[2].law = "perpendicular_and_recentre".into();

@@ -7,6 +7,10 @@
 //! - **The paper's centroid law** (eqs. 6–7): pitch and yaw to centre the part, advance along
 //!   the optical axis until its image area reaches the pre-grasp area; then the tool is turned
 //!   perpendicular to the table while re-centring by translation (eqs. 8–9).
+//! - **The paper's pre-grasp** as it wrote it ([`crate::automaton::paper_servoing_task`]):
+//!   the wrist's joints 4 and 5 driven in joint space to the tool perpendicular to the table
+//!   (eq. 9: θ₄ → 0, θ₅ → −π − θ₂ − θ₃ in binpick's Puma 560 model), the part re-centred by
+//!   translation alone (eq. 8) in a mode of its own.
 //! - Shift the gripper to where the camera saw the part, descend until contact, close along
 //!   the part's major axis.
 //!
@@ -130,6 +134,8 @@ pub struct ServoInputs<'a> {
     pub tcp: Point3,
     /// Where the gripper is to go and the jaws' yaw there (set on entering `shift`).
     pub shift_target: Option<(Point3, Real)>,
+    /// The arm's joint values (the joint-space law reads θ₂ to θ₅ of a Puma 560).
+    pub q: &'a [Real],
 }
 
 /// Which point a command's linear velocity is for.
@@ -141,9 +147,12 @@ pub enum TwistPoint {
     Tool,
 }
 
-/// A law's output: a world-frame twist of `at`, and whether to close the gripper.
+/// A law's output: a world-frame twist of `at` (or joint rates), and whether to close the
+/// gripper.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServoCommand {
+    /// Joint rates, rad/s, for a law that works in joint space; the twist is then zero.
+    pub joint_rates: Option<Vector6>,
     /// Linear velocity of `at`, m/s.
     pub v: Vector3,
     /// Angular velocity, rad/s.
@@ -187,6 +196,27 @@ pub fn servo_command(law: &str, i: &ServoInputs) -> Result<ServoCommand> {
             let advance = 0.12 * (1.0 - i.area / i.area_goal).clamp(0.0, 1.0);
             v = r_wc * Vector3::new(0.0, 0.0, advance);
         }
+        "perpendicular_joint_space" => {
+            // Eq. 9: θ̇₄₅ = K [θ₅* − θ₅, −θ₄], θ₅* = −π − θ₂ − θ₃ (the tool along −z when
+            // θ₄ = 0), on a 6-joint arm.
+            let [_, q2, q3, q4, q5, _] = i.q[..] else {
+                return Err(ControlError::JointCount {
+                    what: "perpendicular_joint_space",
+                    expected: 6,
+                    got: i.q.len(),
+                });
+            };
+            let wrap = |a: Real| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            let e5 = wrap(-std::f64::consts::PI - q2 - q3 - q5);
+            let mut rates = Vector6::zeros();
+            rates[3] = (-2.0 * wrap(q4)).clamp(-1.0, 1.0);
+            rates[4] = (2.0 * e5).clamp(-1.0, 1.0);
+            return Ok(ServoCommand { joint_rates: Some(rates), v, w, at, close });
+        }
+        "recenter_xy" => {
+            // Eq. 8: re-centre by translation across the optical axis, orientation held.
+            v = r_wc * (Vector3::new((cu - c.cx) / c.fx * i.depth, (cv - c.cy) / c.fy * i.depth, 0.0) * 3.0);
+        }
         "perpendicular_and_recenter" => {
             // Turn the tool towards vertical (eq. 9's goal) and re-centre by translation
             // across the optical axis (eq. 8).
@@ -217,7 +247,7 @@ pub fn servo_command(law: &str, i: &ServoInputs) -> Result<ServoCommand> {
             })
         }
     }
-    Ok(ServoCommand { v, w, at, close })
+    Ok(ServoCommand { joint_rates: None, v, w, at, close })
 }
 
 /// Where the camera's optical axis meets the part (at `depth`, through the centroid) and the
@@ -267,6 +297,50 @@ mod tests {
 
     fn project(c: &CameraIntrinsics, p: &Point3) -> (Real, Real) {
         (c.fx * p.x / p.z + c.cx, c.fy * p.y / p.z + c.cy)
+    }
+
+    /// Eq. 9 in joint space drives θ₄ to 0 and θ₅ to −π − θ₂ − θ₃: there, whatever θ₁, θ₂,
+    /// θ₃ and θ₆, the Puma's tool looks straight down; followed from a tilted wrist, the law
+    /// gets there.
+    #[test]
+    fn the_joint_space_pregrasp_makes_the_tool_perpendicular() {
+        let chain = Chain::puma560();
+        let down = |q: &[Real]| (chain.fk(q).unwrap().rotation * Vector3::z()).angle(&-Vector3::z());
+        for (q1, q2, q3, q6) in [(0.33, 0.98, -3.58, 0.33), (-0.4, 0.7, -3.2, 1.5), (1.0, 1.2, -3.9, -2.0)] {
+            assert!(down(&[q1, q2, q3, 0.0, -std::f64::consts::PI - q2 - q3, q6]) < 1e-9);
+        }
+        let mut q = vec![0.33, 0.98, -3.58, 0.15, -0.35, 0.33];
+        let before = down(&q);
+        let (cam, goal) = (camera(), FourPointGoal { corners: [(0.0, 0.0); 4], depth: 0.3 });
+        for _ in 0..400 {
+            let cmd =
+                servo_command("perpendicular_joint_space", &inputs(&cam, &goal, &q, chain.fk(&q).unwrap())).unwrap();
+            let rates = cmd.joint_rates.unwrap();
+            assert_eq!((cmd.v, cmd.w), (Vector3::zeros(), Vector3::zeros()));
+            for (k, qk) in q.iter_mut().enumerate() {
+                *qk += rates[k] * 0.01;
+            }
+        }
+        assert!(before > 0.1 && down(&q) < 1e-3, "{before} -> {}", down(&q));
+        // A 5-joint arm has no such wrist.
+        assert!(servo_command("perpendicular_joint_space", &inputs(&cam, &goal, &q[..5], Pose::identity())).is_err());
+    }
+
+    fn inputs<'a>(camera: &'a CameraIntrinsics, goal: &'a FourPointGoal, q: &'a [Real], t: Pose) -> ServoInputs<'a> {
+        ServoInputs {
+            camera,
+            area: 1000.0,
+            centroid: (camera.cx, camera.cy),
+            corners: None,
+            depth: 0.3,
+            goal,
+            area_goal: 9000.0,
+            t_world_flange: t,
+            t_world_cam: t,
+            tcp: Point3::origin(),
+            shift_target: None,
+            q,
+        }
     }
 
     /// For a small displacement of the camera from the goal, the four-point law asks for the
@@ -329,6 +403,7 @@ mod tests {
             t_world_cam: Pose::identity(),
             tcp: Point3::origin(),
             shift_target: Some((Point3::new(0.01, 0.0, 0.0), 0.0)),
+            q: &[],
         };
         let m = servo_command("center_pitch_yaw_advance_z", &i).unwrap();
         // A part right of centre: yaw about the camera's y towards it, and advance along z.
@@ -340,7 +415,13 @@ mod tests {
         assert!(servo_command("close_along_major_axis", &i).unwrap().close);
         assert!(matches!(servo_command("ibvs", &i), Err(ControlError::UnknownLaw { .. })));
         // The flange's twist of a pure rotation about the tool point moves the flange.
-        let rot = ServoCommand { v: Vector3::zeros(), w: Vector3::z(), at: TwistPoint::Tool, close: false };
+        let rot = ServoCommand {
+            joint_rates: None,
+            v: Vector3::zeros(),
+            w: Vector3::z(),
+            at: TwistPoint::Tool,
+            close: false,
+        };
         let tw = flange_twist(&rot, &Pose::identity(), &Pose::identity(), &Point3::new(0.0, 0.0, 0.1));
         assert!((tw[1] - 0.0).abs() < 1e-12 && (tw[5] - 1.0).abs() < 1e-12);
         let tw = flange_twist(&rot, &Pose::identity(), &Pose::identity(), &Point3::new(0.1, 0.0, 0.0));

@@ -14,7 +14,10 @@
 //! errors, interaction matrices with the depth from the known face's image area); when a
 //! corner is lost (the part runs off the image edge) the automaton's data transition falls
 //! back to the paper's centroid law (pitch/yaw centring, advance by area) and returns when
-//! the four points are back. Camera twists become joint rates through the damped
+//! the four points are back. With [`ServoScheme::Paper`] the trial runs the paper's laws
+//! instead (`paper_servoing_task`): the centroid approach throughout, then the wrist turned
+//! perpendicular in joint space (eq. 9) only while the whole face is in view, and re-centred
+//! by translation (eq. 8) when it is not. Camera twists become joint rates through the damped
 //! pseudo-inverse of the robot Jacobian, with joints locked at a margin from their limits. The
 //! laws and the damped least squares are `binpick_control::servo`'s; this module renders,
 //! senses and steps.
@@ -31,8 +34,10 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use binpick_control::automaton::{servoing_task, Automaton, SERVOING_LAWS};
-use binpick_control::servo::{dls_joint_rates, flange_twist, servo_command, shift_target, FourPointGoal, ServoInputs};
+use binpick_control::automaton::{paper_servoing_task, servoing_task, Automaton, SERVOING_LAWS};
+use binpick_control::servo::{
+    dls_joint_rates, flange_twist, servo_command, shift_target, FourPointGoal, ServoInputs, Vector6,
+};
 use binpick_control::Chain;
 use binpick_core::{
     CameraIntrinsics, Matrix3, Mesh, Point3, Pose, Real, Rotation3, Translation3, UnitQuaternion, Vector3,
@@ -68,12 +73,28 @@ pub struct ServoOptions {
     pub frame_rate: Real,
     /// Lens blur, pixels (σ of a Gaussian).
     pub blur: Real,
+    /// The control scheme.
+    pub scheme: ServoScheme,
 }
 
 impl Default for ServoOptions {
     fn default() -> Self {
-        Self { dt: 0.01, timeout: 20.0, noise: 6.0, frame_rate: 30.0, blur: 0.8 }
+        Self { dt: 0.01, timeout: 20.0, noise: 6.0, frame_rate: 30.0, blur: 0.8, scheme: ServoScheme::FourPoint }
     }
+}
+
+/// Which laws the trial's automaton runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ServoScheme {
+    /// binpick's: four-point IBVS for the approach (the paper's centroid law while a corner
+    /// is lost), the pre-grasp's orientation and re-centring together
+    /// ([`binpick_control::automaton::servoing_task`]).
+    #[default]
+    FourPoint,
+    /// The paper's laws throughout (eqs. 6–9: centroid approach, joint-space orientation only
+    /// while the part is in view, re-centring by translation;
+    /// [`binpick_control::automaton::paper_servoing_task`]).
+    Paper,
 }
 
 /// The outcome of one trial.
@@ -492,6 +513,26 @@ impl Sensed {
     }
 }
 
+/// A joint-space law's rates, each joint that would pass within 0.02 rad of a limit in the
+/// next `dt` stopped (as [`dls_joint_rates`] locks them); whether any was.
+fn joint_space_rates(chain: &Chain, q: &[Real], rates: &Vector6, dt: Real) -> (Vec<Real>, bool) {
+    let mut limited = false;
+    let dq = (0..q.len())
+        .map(|k| {
+            let r = rates.get(k).copied().unwrap_or(0.0);
+            let next = q[k] + r * dt;
+            let [lo, hi] = chain.joints[k].limits;
+            if (r < 0.0 && next < lo + 0.02) || (r > 0.0 && next > hi - 0.02) {
+                limited = true;
+                0.0
+            } else {
+                r
+            }
+        })
+        .collect();
+    (dq, limited)
+}
+
 /// Runs one trial (see the module docs).
 ///
 /// # Errors
@@ -502,7 +543,11 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut s = Setup::new(&mut rng);
     let camera = s.camera;
-    let mut automaton = Automaton::with_laws(&servoing_task(), &SERVOING_LAWS).expect("the built-in task is valid");
+    let task = match o.scheme {
+        ServoScheme::FourPoint => servoing_task(),
+        ServoScheme::Paper => paper_servoing_task(),
+    };
+    let mut automaton = Automaton::with_laws(&task, &SERVOING_LAWS).expect("the built-in tasks are valid");
     let mut shift: Option<(Point3, Real)> = None;
     let (mut t, mut steps, wall) = (0.0, 0usize, Instant::now());
     let (mut closed, mut last_axis, mut limited_steps) = (false, 0.0, 0usize);
@@ -552,11 +597,14 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
             t_world_cam,
             tcp,
             shift_target: shift,
+            q: &s.q,
         };
         let cmd = servo_command(automaton.law(), &inputs).expect("the task's laws are the servo module's");
         closed |= cmd.close;
-        let twist = flange_twist(&cmd, &t_world_flange, &t_world_cam, &tcp);
-        let (dq, limited) = dls_joint_rates(&s.chain, &s.q, &twist, o.dt);
+        let (dq, limited) = match cmd.joint_rates {
+            Some(rates) => joint_space_rates(&s.chain, &s.q, &rates, o.dt),
+            None => dls_joint_rates(&s.chain, &s.q, &flange_twist(&cmd, &t_world_flange, &t_world_cam, &tcp), o.dt),
+        };
         limited_steps += limited as usize;
         for (qi, d) in s.q.iter_mut().zip(dq) {
             *qi += d * o.dt;
@@ -730,5 +778,15 @@ mod tests {
                 assert_eq!(&modes[..2], ["approach_centroid", "approach"], "{modes:?}");
             }
         }
+    }
+
+    #[test]
+    fn the_papers_laws_grasp_too_through_their_own_modes() {
+        let o = ServoOptions { scheme: ServoScheme::Paper, ..Default::default() };
+        let r = run_trial(1003, &o).unwrap();
+        assert!(r.success && r.position_error < 0.002 && r.tilt_error < 0.5f64.to_radians(), "{r:?}");
+        let modes: Vec<&str> = r.trace.iter().map(|t| t.2.as_str()).collect();
+        // No four-point law anywhere: centroid approach, then orientation and re-centring.
+        assert_eq!(modes, ["orient", "recenter", "shift", "descend", "grasp", "done"], "{modes:?}");
     }
 }
