@@ -225,14 +225,25 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     if !(a.blur.is_finite() && (0.0..=5.0).contains(&a.blur)) {
         return Err(bad_input(anyhow::anyhow!("--blur {}: must be in [0, 5] pixels", a.blur)));
     }
+    use binpick_sim::servo::ServoScheme;
+    // The scheme, its name in the report, and the switches its summary counts.
+    let (scheme, name, label, switch_to, switches_are) = match a.scheme {
+        crate::cli::ServoSchemeArg::FourPoint => (
+            ServoScheme::FourPoint,
+            "four-point",
+            "four-point IBVS",
+            "approach_centroid",
+            "fallbacks from four points to the centroid",
+        ),
+        crate::cli::ServoSchemeArg::Paper => {
+            (ServoScheme::Paper, "paper", "the paper's laws", "recenter", "pauses of the orientation to re-centre")
+        }
+    };
     let o = binpick_sim::servo::ServoOptions {
         noise: a.noise,
         frame_rate: a.frame_rate,
         blur: a.blur,
-        scheme: match a.scheme {
-            crate::cli::ServoSchemeArg::FourPoint => binpick_sim::servo::ServoScheme::FourPoint,
-            crate::cli::ServoSchemeArg::Paper => binpick_sim::servo::ServoScheme::Paper,
-        },
+        scheme,
         ..Default::default()
     };
     let bar = progress(a.trials as usize, "sim servo");
@@ -266,11 +277,7 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
             })
         })
         .collect();
-    let scheme = match a.scheme {
-        crate::cli::ServoSchemeArg::FourPoint => "four-point",
-        crate::cli::ServoSchemeArg::Paper => "paper",
-    };
-    let report = serde_json::json!({ "scheme": scheme, "trials": list, "succeeded": ok });
+    let report = serde_json::json!({ "scheme": name, "trials": list, "succeeded": ok });
     let mut summary = String::new();
     for t in &trials {
         summary.push_str(&format!(
@@ -293,15 +300,8 @@ pub fn run_servo(a: &SimServoArgs) -> anyhow::Result<()> {
     hz.sort_by(|x, y| x.total_cmp(y));
     let worst = |f: fn(&binpick_sim::servo::ServoTrial) -> f64| trials.iter().map(f).fold(0.0, f64::max);
     let reached = trials.iter().filter(|t| t.reached).count();
-    let switches = |to: &str| -> usize { trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == to).count()).sum() };
-    let scheme_note = match a.scheme {
-        crate::cli::ServoSchemeArg::FourPoint => {
-            format!("four-point IBVS, {} fallbacks from four points to the centroid", switches("approach_centroid"))
-        }
-        crate::cli::ServoSchemeArg::Paper => {
-            format!("the paper's laws, {} pauses of the orientation to re-centre", switches("recenter"))
-        }
-    };
+    let switches: usize = trials.iter().map(|t| t.trace.iter().filter(|s| s.2 == switch_to).count()).sum();
+    let scheme_note = format!("{label}, {switches} {switches_are}");
     summary.push_str(&format!(
         "{ok}/{} parts held (servoed to the grasp, jaws closed, lifted and held in rapier; {reached} reached the grasp); worst position error {:.2} mm, tilt {:.3}°, roll {:.2}°; loop {:.0} Hz (median, rendering and vision included); {scheme_note}\n",
         trials.len(),

@@ -18,7 +18,7 @@
 //! [`dls_joint_rates`] solves the Jacobian with joints locked at a margin from their limits.
 //! The simulator (`binpick_sim::servo`) only renders, senses and steps.
 
-use binpick_core::{CameraIntrinsics, Point3, Pose, Real, UnitQuaternion, Vector3};
+use binpick_core::{wrap_angle, CameraIntrinsics, Point3, Pose, Real, UnitQuaternion, Vector3};
 
 use crate::error::{ControlError, Result};
 use crate::kinematics::Chain;
@@ -27,13 +27,53 @@ type Matrix6 = binpick_core::nalgebra::Matrix6<Real>;
 /// A twist (v, ω) or a 6-vector of joint-space quantities.
 pub type Vector6 = binpick_core::nalgebra::Vector6<Real>;
 
+/// How close to a limit a joint may come in one control step, radians (metres for a prismatic
+/// joint).
+const LIMIT_MARGIN: Real = 0.02;
+
+/// Whether joint `k` moving at `rate` from `q` would pass within [`LIMIT_MARGIN`] of one of its
+/// limits, towards it, in the next `dt`.
+fn heads_past_limit(chain: &Chain, q: &[Real], k: usize, rate: Real, dt: Real) -> bool {
+    let next = q[k] + rate * dt;
+    let [lo, hi] = chain.joints[k].limits;
+    (rate < 0.0 && next < lo + LIMIT_MARGIN) || (rate > 0.0 && next > hi - LIMIT_MARGIN)
+}
+
+/// The joint rates of a law's command: a joint-space law's own rates, each joint that would
+/// pass within 0.02 rad of a limit in the next `dt` stopped; else the twist at the flange
+/// ([`flange_twist`]) through [`dls_joint_rates`]. With whether any joint was held.
+pub fn command_joint_rates(
+    cmd: &ServoCommand,
+    chain: &Chain,
+    q: &[Real],
+    (t_world_flange, t_world_cam, tcp): (&Pose, &Pose, &Point3),
+    dt: Real,
+) -> (Vec<Real>, bool) {
+    let Some(rates) = cmd.joint_rates else {
+        return dls_joint_rates(chain, q, &flange_twist(cmd, t_world_flange, t_world_cam, tcp), dt);
+    };
+    let mut limited = false;
+    let dq = (0..q.len())
+        .map(|k| {
+            let r = rates.get(k).copied().unwrap_or(0.0);
+            let stop = heads_past_limit(chain, q, k, r, dt);
+            limited |= stop;
+            if stop {
+                0.0
+            } else {
+                r
+            }
+        })
+        .collect();
+    (dq, limited)
+}
+
 /// Joint rates that realise the flange twist `twist` (base frame; v then ω) by the damped
 /// pseudo-inverse of the Jacobian (damping 10⁻⁴), within the joint limits: a joint that would
 /// pass within 0.02 rad of a limit in the next `dt` while moving towards it is locked (its
 /// column removed) and the rest solved again. Returns the rates and whether any joint was
 /// locked; zero rates where the Jacobian cannot be computed.
 pub fn dls_joint_rates(chain: &Chain, q: &[Real], twist: &Vector6, dt: Real) -> (Vec<Real>, bool) {
-    const LIMIT_MARGIN: Real = 0.02;
     let Ok(j) = chain.jacobian(q) else { return (vec![0.0; q.len()], false) };
     let mut locked = vec![false; q.len()];
     let mut any = false;
@@ -48,10 +88,8 @@ pub fn dls_joint_rates(chain: &Chain, q: &[Real], twist: &Vector6, dt: Real) -> 
         let Some(ch) = a.cholesky() else { return (vec![0.0; q.len()], any) };
         let dq: Vec<Real> = (jl.transpose() * ch.solve(twist)).iter().copied().collect();
         let mut new_lock = false;
-        for (k, joint) in chain.joints.iter().enumerate() {
-            let next = q[k] + dq[k] * dt;
-            let [lo, hi] = joint.limits;
-            if !locked[k] && ((dq[k] < 0.0 && next < lo + LIMIT_MARGIN) || (dq[k] > 0.0 && next > hi - LIMIT_MARGIN)) {
+        for k in 0..chain.joints.len() {
+            if !locked[k] && heads_past_limit(chain, q, k, dq[k], dt) {
                 locked[k] = true;
                 new_lock = true;
             }
@@ -206,10 +244,9 @@ pub fn servo_command(law: &str, i: &ServoInputs) -> Result<ServoCommand> {
                     got: i.q.len(),
                 });
             };
-            let wrap = |a: Real| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-            let e5 = wrap(-std::f64::consts::PI - q2 - q3 - q5);
+            let e5 = wrap_angle(-std::f64::consts::PI - q2 - q3 - q5);
             let mut rates = Vector6::zeros();
-            rates[3] = (-2.0 * wrap(q4)).clamp(-1.0, 1.0);
+            rates[3] = (-2.0 * wrap_angle(q4)).clamp(-1.0, 1.0);
             rates[4] = (2.0 * e5).clamp(-1.0, 1.0);
             return Ok(ServoCommand { joint_rates: Some(rates), v, w, at, close });
         }

@@ -35,6 +35,11 @@ pub type Isometry3 = nalgebra::Isometry3<Real>;
 /// `a`, so `t_a_c = t_a_b * t_b_c` and `p_a = t_a_b * p_b`. A detected part is `t_cam_part`.
 pub type Pose = Isometry3;
 
+/// The angle `a` wrapped into [−π, π), radians.
+pub fn wrap_angle(a: Real) -> Real {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// The coordinate axis nearest the unit vector `a`, with `a`'s sign, when `a` lies within
 /// `max_angle` (radians, under 45°) of it: CAD parts are drawn square to their axes, and an
 /// axis estimated from samples or moments lands a fraction of a degree off them.

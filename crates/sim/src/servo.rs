@@ -35,9 +35,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use binpick_control::automaton::{paper_servoing_task, servoing_task, Automaton, SERVOING_LAWS};
-use binpick_control::servo::{
-    dls_joint_rates, flange_twist, servo_command, shift_target, FourPointGoal, ServoInputs, Vector6,
-};
+use binpick_control::servo::{command_joint_rates, servo_command, shift_target, FourPointGoal, ServoInputs};
 use binpick_control::Chain;
 use binpick_core::{
     CameraIntrinsics, Matrix3, Mesh, Point3, Pose, Real, Rotation3, Translation3, UnitQuaternion, Vector3,
@@ -56,7 +54,7 @@ use rapier3d_f64::prelude::{
 
 use crate::error::Result;
 use crate::physics::{bin_physics, from_rapier, insert_bin, part_body, to_rapier, PartCollider, PART_DENSITY};
-use crate::pick::{play_pick, PickPhysics, PickStage};
+use crate::pick::{play_pick, PhysicalPick, PickPhysics, PickStage};
 use crate::render::{render_into, RenderBuffers, RenderItem, RenderOptions, NO_INSTANCE};
 use crate::shapes::BinParams;
 
@@ -513,26 +511,6 @@ impl Sensed {
     }
 }
 
-/// A joint-space law's rates, each joint that would pass within 0.02 rad of a limit in the
-/// next `dt` stopped (as [`dls_joint_rates`] locks them); whether any was.
-fn joint_space_rates(chain: &Chain, q: &[Real], rates: &Vector6, dt: Real) -> (Vec<Real>, bool) {
-    let mut limited = false;
-    let dq = (0..q.len())
-        .map(|k| {
-            let r = rates.get(k).copied().unwrap_or(0.0);
-            let next = q[k] + r * dt;
-            let [lo, hi] = chain.joints[k].limits;
-            if (r < 0.0 && next < lo + 0.02) || (r > 0.0 && next > hi - 0.02) {
-                limited = true;
-                0.0
-            } else {
-                r
-            }
-        })
-        .collect();
-    (dq, limited)
-}
-
 /// Runs one trial (see the module docs).
 ///
 /// # Errors
@@ -601,10 +579,7 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
         };
         let cmd = servo_command(automaton.law(), &inputs).expect("the task's laws are the servo module's");
         closed |= cmd.close;
-        let (dq, limited) = match cmd.joint_rates {
-            Some(rates) => joint_space_rates(&s.chain, &s.q, &rates, o.dt),
-            None => dls_joint_rates(&s.chain, &s.q, &flange_twist(&cmd, &t_world_flange, &t_world_cam, &tcp), o.dt),
-        };
+        let (dq, limited) = command_joint_rates(&cmd, &s.chain, &s.q, (&t_world_flange, &t_world_cam, &tcp), o.dt);
         limited_steps += limited as usize;
         for (qi, d) in s.q.iter_mut().zip(dq) {
             *qi += d * o.dt;
@@ -612,22 +587,42 @@ pub fn run_trial(seed: u64, o: &ServoOptions) -> Result<ServoTrial> {
         t += o.dt;
         steps += 1;
     }
-    let done = automaton.mode() == "done";
-    let mut trial = score_trial(&s, &touch, &gripper, done)?;
-    trial.seed = seed;
-    trial.contact_force = contact.0;
-    trial.contact_torque = contact.1;
-    trial.limited_steps = limited_steps;
-    trial.loop_hz = steps as Real / wall.elapsed().as_secs_f64().max(1e-9);
-    trial.time = t;
-    trial.trace = automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect();
-    Ok(trial)
+    let end = score_trial(&s, &touch, &gripper, automaton.mode() == "done")?;
+    let held = end.pick.as_ref().is_some_and(|p| p.held.is_some());
+    Ok(ServoTrial {
+        seed,
+        position_error: end.position_error,
+        tilt_error: end.tilt_error,
+        roll_error: end.roll_error,
+        reached: end.reached,
+        held,
+        failed_at: end.pick.as_ref().and_then(|p| p.failed_at),
+        slip: end.pick.as_ref().map_or(0.0, |p| p.slip),
+        contact_force: contact.0,
+        contact_torque: contact.1,
+        success: end.reached && held,
+        limited_steps,
+        within_limits: s.chain.within_limits(&s.q),
+        loop_hz: steps as Real / wall.elapsed().as_secs_f64().max(1e-9),
+        time: t,
+        trace: automaton.trace().iter().map(|s| (s.time, s.from.clone(), s.to.clone())).collect(),
+    })
+}
+
+/// Where a trial's servoing ended, and its grasp.
+struct Ending {
+    position_error: Real,
+    tilt_error: Real,
+    roll_error: Real,
+    reached: bool,
+    /// The grasp in rapier, when the servoing reached `done`.
+    pick: Option<PhysicalPick>,
 }
 
 /// Where the servoing left the gripper against the part, and the grasp from there: the jaws
 /// close on the part (backed off 1 mm from the contact), lift it 10 cm and hold it a second,
-/// in rapier. The loop's own figures (seed, contact, rates, trace) are left at zero.
-fn score_trial(s: &Setup, touch: &Touch, gripper: &Gripper, done: bool) -> Result<ServoTrial> {
+/// in rapier.
+fn score_trial(s: &Setup, touch: &Touch, gripper: &Gripper, done: bool) -> Result<Ending> {
     let flange = s.chain.fk(&s.q).unwrap_or_else(|_| Pose::identity());
     let tcp = flange * s.t_flange_tcp;
     // Where the part is now (a finger may have pushed it on the way down).
@@ -654,25 +649,7 @@ fn score_trial(s: &Setup, touch: &Touch, gripper: &Gripper, done: bool) -> Resul
     } else {
         None
     };
-    let held = pick.as_ref().is_some_and(|p| p.held.is_some());
-    Ok(ServoTrial {
-        seed: 0,
-        position_error,
-        tilt_error,
-        roll_error,
-        reached,
-        held,
-        failed_at: pick.as_ref().and_then(|p| p.failed_at),
-        slip: pick.as_ref().map_or(0.0, |p| p.slip),
-        contact_force: 0.0,
-        contact_torque: 0.0,
-        success: reached && held,
-        limited_steps: 0,
-        within_limits: s.chain.within_limits(&s.q),
-        loop_hz: 0.0,
-        time: 0.0,
-        trace: Vec::new(),
-    })
+    Ok(Ending { position_error, tilt_error, roll_error, reached, pick })
 }
 
 #[cfg(test)]

@@ -175,12 +175,8 @@ pub fn bright_blob(image: &GrayImage, o: &BlobOptions) -> Option<BlobFeatures> {
     // The largest whole blob; the largest cut by the border only when none is whole: a
     // bright band of the table's texture running off the image is larger than the part
     // but never whole.
-    let whole = |b: &Vec<usize>| {
-        b.iter().all(|&i| {
-            let (x, y) = (i % w, i / w);
-            x >= 2 && y >= 2 && x + 2 < w && y + 2 < h
-        })
-    };
+    let whole =
+        |b: &Vec<usize>| !b.iter().any(|&i| near_border((i % w) as Real, (i / w) as Real, w as Real, h as Real));
     let blobs: Vec<Vec<usize>> = components(&mask, w, h).into_iter().filter(|b| b.len() >= o.min_area.max(1)).collect();
     let blob = match blobs.iter().filter(|b| whole(b)).max_by_key(|b| b.len()) {
         Some(b) => b,
@@ -188,6 +184,11 @@ pub fn bright_blob(image: &GrayImage, o: &BlobOptions) -> Option<BlobFeatures> {
     };
     let pixels: Vec<(Real, Real)> = blob.iter().map(|&i| ((i % w) as Real, (i / w) as Real)).collect();
     Some(features(&pixels, w as Real, h as Real, o))
+}
+
+/// Whether pixel (`u`, `v`) lies within 2 pixels of the border of a `w` × `h` image.
+fn near_border(u: Real, v: Real, w: Real, h: Real) -> bool {
+    u < 2.0 || v < 2.0 || u > w - 3.0 || v > h - 3.0
 }
 
 /// Moments and corners of a blob's pixels in a `w` × `h` image.
@@ -202,7 +203,7 @@ pub fn features(pixels: &[(Real, Real)], w: Real, h: Real, o: &BlobOptions) -> B
         mxx += du * du;
         myy += dv * dv;
         mxy += du * dv;
-        touches_border |= u < 2.0 || v < 2.0 || u > w - 3.0 || v > h - 3.0;
+        touches_border |= near_border(u, v, w, h);
     }
     let (mxx, myy, mxy) = (mxx / n, myy / n, mxy / n);
     let axis = 0.5 * (2.0 * mxy).atan2(mxx - myy);
@@ -295,7 +296,7 @@ mod tests {
     #[test]
     fn a_bright_band_off_the_edge_does_not_hide_the_part() {
         // A band of the table's texture along the right edge, brighter than the threshold and
-        // five times the part's size (the first frame of servo seed 1027).
+        // nine times the part's size (as in the first frame of servo seed 1027).
         let mut img = rectangle(320, 240, (60.0, 90.0), (40.0, 20.0), 0.5, 4.0);
         for (x, _, p) in img.enumerate_pixels_mut() {
             if x >= 290 {

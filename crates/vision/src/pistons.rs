@@ -333,7 +333,7 @@ pub fn crown_direction(
         }
         _ => return None,
     };
-    Some((toward + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI)
+    Some(binpick_core::wrap_angle(toward))
 }
 
 /// Largest change of the box-smoothed image over four pixels that counts as shading.
