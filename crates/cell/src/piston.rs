@@ -8,7 +8,6 @@ use std::time::Instant;
 use binpick_core::{CameraIntrinsics, Point3, Pose, Real};
 use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec, PushOptions};
 use binpick_io::draw::{draw_number, put};
-use binpick_sim::push::tilt_from_upright;
 use binpick_vision::pistons::{
     classify_pistons, on_belt, Facing, PistonDetection, PistonModel, PistonOnBelt, PistonOptions,
 };
@@ -172,22 +171,20 @@ pub fn draw_plans(image: &GrayImage, p: &PistonPerception, camera: &CameraIntrin
     rgb
 }
 
-/// The piston (index into the belt's poses) that a stretch grasp with the pins closed at `at`
-/// (belt frame) and spreading with `force` newtons picks, if any: the pins, closed, go into the
-/// true cavity of a piston standing on its crown (within 5°) with their clearance, and the force
-/// is within the gripper's (a kinematic check: the spreading and lifting are not simulated).
-pub fn stretch_grasp_hits(spec: &PistonSpec, at: [Real; 3], force: Real, poses: &[Option<Pose>]) -> Option<usize> {
-    let pins = spec.gripper.spread_min / 2.0 + spec.gripper.pin_diameter / 2.0;
-    poses.iter().enumerate().find_map(|(i, p)| {
-        let p = p.as_ref()?;
-        if tilt_from_upright(p) > 5f64.to_radians() {
-            return None;
-        }
-        // The open end's centre, on top.
-        let top = p * Point3::origin();
-        let off = (top.x - at[0]).hypot(top.y - at[1]);
-        (off + pins <= spec.shape.cavity_radius - 0.0005 && force <= spec.gripper.max_force).then_some(i)
-    })
+/// The tool's pose at `at` (belt frame) pointing straight down, its x along the horizontal
+/// `x`: a push's pins or a stretch grasp's, whose pins spread along x.
+pub fn tool_pose(at: [Real; 3], x: binpick_core::Vector3) -> Pose {
+    use binpick_core::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+    let x = Vector3::new(x.x, x.y, 0.0).try_normalize(1e-12).unwrap_or_else(Vector3::x);
+    let z = Vector3::new(0.0, 0.0, -1.0);
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
+    Pose::from_parts(Translation3::new(at[0], at[1], at[2]), UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// The tool's pose where a stretch plan's pins go into the cavity.
+pub fn stretch_tool(grasp: &binpick_grasp::piston::StretchPlan) -> Pose {
+    let w = &grasp.waypoints[1];
+    tool_pose(w.position, binpick_core::Vector3::new(w.yaw.cos(), w.yaw.sin(), 0.0))
 }
 
 /// The piston whose footprint centre lies nearest `position`, within half a height.
@@ -318,12 +315,19 @@ impl BeltWorld {
         self.belt.push(&self.pins, &cmd, 1.0).map_err(|e| CellError::Pipeline(format!("the simulated push: {e}")))
     }
 
-    /// A stretch grasp with the pins closed at `at` (belt frame) spreading with `force`: the
-    /// piston it picks leaves the belt ([`stretch_grasp_hits`]); its index.
-    pub fn stretch_grasp(&mut self, at: [Real; 3], force: Real) -> Option<usize> {
-        let hit = stretch_grasp_hits(&self.spec, at, force, &self.belt.poses())?;
-        self.belt.remove(hit);
-        Some(hit)
+    /// A stretch grasp played in rapier ([`binpick_sim::push::Belt::stretch_grasp`]): the pins,
+    /// closed, go down to `t_belt_tool` (the tips' midpoint; z down, the pins spreading along
+    /// x), spread with `force` newtons each, lift and hold; the piston held leaves the belt.
+    /// A force above the gripper's is not given: the pins spread with at most its own.
+    ///
+    /// # Errors
+    /// [`CellError::Pipeline`] for a grasp the simulator refuses (non-finite pose, absurd force).
+    pub fn stretch_grasp(&mut self, t_belt_tool: &Pose, force: Real) -> Result<binpick_sim::push::StretchGrasp> {
+        let o = binpick_sim::push::StretchPhysics::default();
+        let force = force.min(self.spec.gripper.max_force);
+        self.belt
+            .stretch_grasp(&self.spec.gripper, t_belt_tool, force, &o)
+            .map_err(|e| CellError::Pipeline(format!("the simulated stretch grasp: {e}")))
     }
 }
 
@@ -332,14 +336,8 @@ impl BeltWorld {
 /// says would touch a neighbour. A lying piston carries its push; its grasp is where it will
 /// stand. Pistons without a plan are not handed out.
 pub fn piston_records(pistons: &[PlannedPiston], t_base_belt: &Pose) -> Vec<crate::state::ObjectRecord> {
-    use binpick_core::{pose_to_rows, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-    // Tool z down, x along `x` (horizontal), in the belt frame, at `at`.
-    let tool = |at: [Real; 3], x: Vector3| {
-        let x = Vector3::new(x.x, x.y, 0.0).try_normalize(1e-12).unwrap_or_else(Vector3::x);
-        let z = Vector3::new(0.0, 0.0, -1.0);
-        let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, z.cross(&x), z]));
-        t_base_belt * Pose::from_parts(Translation3::new(at[0], at[1], at[2]), UnitQuaternion::from_rotation_matrix(&r))
-    };
+    use binpick_core::{pose_to_rows, Vector3};
+    let tool = |at: [Real; 3], x: Vector3| t_base_belt * tool_pose(at, x);
     let mut ranked: Vec<(u8, crate::state::ObjectRecord)> = Vec::new();
     for p in pistons {
         let Some(action) = &p.action else { continue };
@@ -358,7 +356,6 @@ pub fn piston_records(pistons: &[PlannedPiston], t_base_belt: &Pose) -> Vec<crat
             }
         };
         let (above, at) = (grasp.waypoints[0].position, grasp.waypoints[1].position);
-        let w = grasp.waypoints[1].yaw;
         ranked.push((
             rank,
             crate::state::ObjectRecord {
@@ -366,7 +363,7 @@ pub fn piston_records(pistons: &[PlannedPiston], t_base_belt: &Pose) -> Vec<crat
                 capture: 0,
                 pose: pose_to_rows(&pose),
                 score: 1.0,
-                grasp: Some(pose_to_rows(&tool(at, Vector3::new(w.cos(), w.sin(), 0.0)))),
+                grasp: Some(pose_to_rows(&(t_base_belt * stretch_tool(grasp)))),
                 opening: grasp.spread,
                 force: grasp.force,
                 approach: Some((above[2] - at[2]).abs()),

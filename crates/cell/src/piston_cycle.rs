@@ -13,7 +13,7 @@ use std::time::Instant;
 use binpick_control::automaton::{piston_cycle_task, PistonCycleSignals, Switch, PISTON_CYCLE_LAWS};
 use binpick_control::Automaton;
 use binpick_core::{Point3, Real, Vector3};
-use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PushOptions};
+use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PushOptions, StretchPlan};
 use binpick_sim::push::tilt_from_upright;
 use binpick_vision::EllipseDetector;
 use image::RgbImage;
@@ -182,8 +182,23 @@ pub struct PushRecord {
     pub upright: bool,
 }
 
-/// The piston cell in one process: the perception on a [`BeltWorld`]'s images, the pushes in
-/// its rapier belt, the grasps checked against its true poses.
+/// One stretch grasp of a [`BeltStation`], played in rapier.
+#[derive(Debug, Clone, Serialize)]
+pub struct GraspRecord {
+    /// The round it was in.
+    pub round: usize,
+    /// A piston stayed on the pins through the lift and the hold.
+    pub held: bool,
+    /// Where it failed (approach, closing: the pins spread on nothing, lift, hold).
+    pub failed_at: Option<binpick_sim::pick::PickStage>,
+    /// The distance between the pins' centres when they stopped spreading, metres.
+    pub spread: Real,
+    /// How far the piston moved on the pins during the hold, metres.
+    pub slip: Real,
+}
+
+/// The piston cell in one process: the perception on a [`BeltWorld`]'s images, the pushes and
+/// the stretch grasps in its rapier belt.
 pub struct BeltStation<'a> {
     world: BeltWorld,
     detector: &'a mut EllipseDetector,
@@ -196,6 +211,8 @@ pub struct BeltStation<'a> {
     pub picked: usize,
     /// The pushes.
     pub pushes: Vec<PushRecord>,
+    /// The stretch grasps.
+    pub grasps: Vec<GraspRecord>,
     /// Detection per image, milliseconds.
     pub detect_ms: Vec<Real>,
     /// Planning per image, milliseconds.
@@ -217,6 +234,7 @@ impl<'a> BeltStation<'a> {
             present: Vec::new(),
             picked: 0,
             pushes: Vec::new(),
+            grasps: Vec::new(),
             detect_ms: Vec::new(),
             plan_ms: Vec::new(),
             first_overlay: None,
@@ -231,6 +249,15 @@ impl<'a> BeltStation<'a> {
     fn action(&self, piston: Handed) -> Option<&PistonAction> {
         let p = self.perceived.as_ref()?;
         p.pistons.get(usize::try_from(piston.object).ok()?)?.action.as_ref()
+    }
+
+    /// Plays `grasp` on the belt and records it; whether a piston was held.
+    fn grasp(&mut self, round: usize, grasp: &StretchPlan) -> Result<bool> {
+        let r = self.world.stretch_grasp(&crate::piston::stretch_tool(grasp), grasp.force)?;
+        let held = r.held.is_some();
+        self.picked += usize::from(held);
+        self.grasps.push(GraspRecord { round, held, failed_at: r.failed_at, spread: r.spread_at, slip: r.slip });
+        Ok(held)
     }
 
     fn others(&self, i: usize) -> Vec<BeltPiston> {
@@ -257,14 +284,13 @@ impl PistonStation for BeltStation<'_> {
         Ok(Perceived { planned: handed.len(), handed })
     }
 
-    async fn grasp_standing(&mut self, _round: usize, piston: Handed) -> Result<Option<bool>> {
+    async fn grasp_standing(&mut self, round: usize, piston: Handed) -> Result<Option<bool>> {
         let grasp = match self.action(piston) {
             Some(PistonAction::StretchGrasp { grasp }) => grasp.clone(),
             _ => return Ok(None),
         };
-        let held = self.world.stretch_grasp(grasp.waypoints[1].position, grasp.force).is_some();
+        let held = self.grasp(round, &grasp)?;
         if held {
-            self.picked += 1;
             if let Some(p) = usize::try_from(piston.object).ok().and_then(|i| self.present.get_mut(i)) {
                 *p = None;
             }
@@ -309,9 +335,8 @@ impl PistonStation for BeltStation<'_> {
         });
         // The pins stand where the piston's axis should now be: the grasp.
         self.present[i] = Some(BeltPiston { position: push.standing_position, facing_up: true, axis_angle: None });
-        let held = self.world.stretch_grasp(grasp.waypoints[1].position, grasp.force).is_some();
+        let held = self.grasp(round, &grasp)?;
         if held {
-            self.picked += 1;
             self.present[i] = None;
         }
         Ok(held)

@@ -402,9 +402,8 @@ impl TcpStation<'_> {
             Ok(other) => return Err(CellError::Pipeline(format!("grasp answered {other:?}"))),
             Err(e) => return Err(lost(e)),
         };
-        let at =
-            (self.t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?).translation;
-        let success = self.belt()?.stretch_grasp([at.x, at.y, at.z], force).is_some();
+        let tool = self.t_world_base * pose_from_rows(&pose).map_err(|e| CellError::Pipeline(e.to_string()))?;
+        let success = self.belt()?.stretch_grasp(&tool, force)?.held.is_some();
         let t = Instant::now();
         self.client.call(Request::Report { object, success }).await.map_err(lost)?;
         rt.report_ms = ms(t);

@@ -20,9 +20,10 @@ use std::path::Path;
 
 use anyhow::Context;
 use binpick_cell::piston::{belt_camera_above, draw_plans, perceive_pistons, BeltWorld, MAX_ROUNDS};
-use binpick_cell::piston_cycle::{drive_piston_cycle, BeltStation, PushRecord};
+use binpick_cell::piston_cycle::{drive_piston_cycle, BeltStation, GraspRecord, PushRecord};
 use binpick_core::{Point3, Real};
 use binpick_grasp::piston::{PistonAction, PistonSpec, PushOptions};
+use binpick_sim::pick::PickStage;
 use binpick_sim::push::tilt_from_upright;
 use binpick_vision::{DetectOptions, EllipseDetector};
 use serde::Serialize;
@@ -119,6 +120,8 @@ struct SceneReport {
     picked: usize,
     rounds: usize,
     pushes: Vec<PushRecord>,
+    /// The stretch grasps, played in rapier.
+    grasps: Vec<GraspRecord>,
     /// Detection and planning per image, milliseconds.
     detect_ms: Vec<Real>,
     plan_ms: Vec<Real>,
@@ -179,6 +182,7 @@ fn run_scene(
         picked: station.picked,
         rounds: run.rounds,
         pushes: std::mem::take(&mut station.pushes),
+        grasps: std::mem::take(&mut station.grasps),
         detect_ms: std::mem::take(&mut station.detect_ms),
         plan_ms: std::mem::take(&mut station.plan_ms),
         deferred: run.deferred,
@@ -218,6 +222,17 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     let picked: usize = reports.iter().map(|r| r.picked).sum();
     let pushes: Vec<&PushRecord> = reports.iter().flat_map(|r| &r.pushes).collect();
     let upright = pushes.iter().filter(|p| p.upright).count();
+    let grasps: Vec<&GraspRecord> = reports.iter().flat_map(|r| &r.grasps).collect();
+    let held = grasps.iter().filter(|g| g.held).count();
+    let failed = |stage: PickStage| grasps.iter().filter(|g| g.failed_at == Some(stage)).count();
+    let failures = serde_json::json!({
+        "approach": failed(PickStage::Approach),
+        "closing": failed(PickStage::Closing),
+        "lift": failed(PickStage::Lift),
+        "hold": failed(PickStage::Hold),
+    });
+    let mut slips: Vec<Real> = grasps.iter().filter(|g| g.held).map(|g| g.slip).collect();
+    slips.sort_by(Real::total_cmp);
     let mut plan_ms: Vec<Real> = reports.iter().flat_map(|r| r.plan_ms.iter().copied()).collect();
     let mut detect_ms: Vec<Real> = reports.iter().flat_map(|r| r.detect_ms.iter().copied()).collect();
     plan_ms.sort_by(Real::total_cmp);
@@ -247,12 +262,26 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         median(&plan_ms),
         plan_ms.last().copied().unwrap_or(0.0)
     );
+    let _ = writeln!(
+        summary,
+        "stretch grasps (rapier): {held}/{} held; failed at approach {}, spreading {}, lift {}, hold {}; slip while held median {:.2} mm, max {:.2} mm",
+        grasps.len(),
+        failures["approach"],
+        failures["closing"],
+        failures["lift"],
+        failures["hold"],
+        median(&slips) * 1e3,
+        slips.last().copied().unwrap_or(0.0) * 1e3
+    );
     let json = serde_json::json!({
         "scenes": reports,
         "pistons": total,
         "picked": picked,
         "pushes": pushes.len(),
         "pushes_upright": upright,
+        "grasps": grasps.len(),
+        "grasps_held": held,
+        "grasp_failures": failures,
         "detect_ms_median": median(&detect_ms),
         "plan_ms_median": median(&plan_ms),
     });

@@ -186,6 +186,36 @@ impl Default for PinGripper {
     }
 }
 
+impl PinGripper {
+    /// How far the pins reach above the piston's rim when they are in the cavity, metres.
+    const PIN_ABOVE_RIM: Real = 0.02;
+
+    /// The pins as a gripper of two cylinders along the tool's z, their tips at the TCP, each
+    /// reaching [`PinGripper::insert_depth`] and 2 cm more back towards the flange: an internal
+    /// grasp (the pins spread) whose opening is the distance between the pins' centres, from
+    /// `spread_min` to `spread_max`, each pin pressing with `force` newtons. The simulator's
+    /// physical stretch grasps use it.
+    pub fn jaws(&self, force: Real) -> crate::Gripper {
+        use crate::gripper::{Finger, GraspKind, GripperPart, Shape};
+        let half = (self.insert_depth + Self::PIN_ABOVE_RIM) / 2.0;
+        let pin = |name: &str, finger| GripperPart {
+            name: name.into(),
+            shape: Shape::Cylinder { radius: self.pin_diameter / 2.0, half_height: half },
+            pose: binpick_core::Pose::translation(0.0, 0.0, -half),
+            finger,
+        };
+        crate::Gripper {
+            parts: vec![pin("left pin", Finger::Left), pin("right pin", Finger::Right)],
+            opening: [self.spread_min, self.spread_max],
+            kind: GraspKind::Internal,
+            tolerance: 0.0,
+            threat_weight: 0.0,
+            margin: 0.0,
+            force,
+        }
+    }
+}
+
 impl Default for PistonSpec {
     /// binpick's default piston ([`PistonShape::default`]), 0.45 kg, μ 0.6.
     fn default() -> Self {

@@ -21,7 +21,7 @@
 //! during the hold is the slip. Neighbours that the fingers pushed stay where they went.
 
 use binpick_core::{Mesh, Pose, Real};
-use binpick_grasp::{Finger, Gripper, Shape};
+use binpick_grasp::{Finger, GraspKind, Gripper, Shape};
 use rapier3d_f64::prelude::{
     ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis,
     MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
@@ -111,10 +111,12 @@ pub struct PhysicalPick {
 }
 
 /// The gripper's bodies.
-struct Hand {
+pub(crate) struct Hand {
     palm: RigidBodyHandle,
     fingers: Vec<(RigidBodyHandle, Vec<ColliderHandle>)>,
     joints: Vec<ImpulseJointHandle>,
+    /// +1 when gripping closes the fingers (an external grasp), −1 when it spreads them.
+    grip: Real,
 }
 
 /// Gain of the fingers' coupling, 1/s: a parallel gripper's fingers move together (rack and
@@ -131,8 +133,10 @@ impl Hand {
             .collect()
     }
 
-    /// Sets the motors for this step: closing at `speed`, coupled (module docs).
+    /// Sets the motors for this step: gripping (closing, or spreading for an internal grasp)
+    /// at `speed`, coupled (module docs).
     fn drive(&self, w: &mut PhysicsWorld, speed: Real) {
+        let speed = self.grip * speed;
         let x = self.offsets(w);
         // Left at -a, right at +b: symmetric when a = b, i.e. x[0] + x[1] = 0.
         let asym = x[0] + x[1];
@@ -142,6 +146,24 @@ impl Hand {
                 joint.data.set_motor_velocity(JointAxis::LinX, v, MOTOR_GAIN);
             }
         }
+    }
+
+    /// Whether a finger touches anything.
+    fn touches(&self, w: &PhysicsWorld) -> bool {
+        self.fingers.iter().flat_map(|(_, cs)| cs).any(|c| w.contact_pairs_with(*c).any(|p| p.has_any_active_contact()))
+    }
+
+    /// The fingers' colliders.
+    pub(crate) fn pads(&self) -> Vec<ColliderHandle> {
+        self.fingers.iter().flat_map(|(_, cs)| cs.iter().copied()).collect()
+    }
+
+    /// Takes the gripper out of the world.
+    pub(crate) fn remove(self, w: &mut PhysicsWorld) {
+        for (b, _) in self.fingers {
+            w.remove_body_with_colliders(b, true);
+        }
+        w.remove_body_with_colliders(self.palm, true);
     }
 }
 
@@ -159,7 +181,7 @@ fn collider_at(shape: &Shape, pose: &Pose) -> ColliderBuilder {
     ColliderBuilder::new(solid).position(to_rapier(&at))
 }
 
-fn insert_hand(
+pub(crate) fn insert_hand(
     world: &mut PhysicsWorld,
     gripper: &Gripper,
     t_world_tcp: &Pose,
@@ -169,6 +191,7 @@ fn insert_hand(
     let palm = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(t_world_tcp)));
     let mut fingers = Vec::new();
     let mut joints = Vec::new();
+    let grip = if gripper.kind == GraspKind::Internal { -1.0 } else { 1.0 };
     for side in [Finger::Left, Finger::Right] {
         let parts: Vec<_> = gripper.parts.iter().filter(|p| p.finger == side).collect();
         if parts.is_empty() {
@@ -192,9 +215,9 @@ fn insert_hand(
             .collect();
         // Joint coordinate: the finger's offset along x from its closed place.
         let (limits, speed) = if side == Finger::Left {
-            ([-gripper.opening[1] / 2.0 - 1e-4, 0.0], o.close_speed)
+            ([-gripper.opening[1] / 2.0 - 1e-4, 0.0], grip * o.close_speed)
         } else {
-            ([0.0, gripper.opening[1] / 2.0 + 1e-4], -o.close_speed)
+            ([0.0, gripper.opening[1] / 2.0 + 1e-4], -grip * o.close_speed)
         };
         let joint = PrismaticJointBuilder::new(RVector::X)
             .local_anchor1(RVector::ZERO)
@@ -214,7 +237,7 @@ fn insert_hand(
             Some(palm),
         );
     }
-    Hand { palm, fingers, joints }
+    Hand { palm, fingers, joints, grip }
 }
 
 /// Plays a pick of the parts at `poses` (`T_world_part`, the bin's frame: z up) with `gripper`
@@ -238,37 +261,11 @@ pub fn play_pick(
     check_pick(gripper, o)?;
     let mut scene = PickScene::new(part, collider, bin, poses, o)?;
     let hand = insert_hand(&mut scene.world, gripper, t_world_tcp, opening, o);
-    // 1. Closing.
-    let closed_at = scene.close(&hand, o);
-    if scene.between(&hand).is_empty() {
-        return Ok(scene.outcome(closed_at, None, Some(PickStage::Closing), 0, None, 0.0));
-    }
-    // 2. Lift, 3. hold.
-    scene.lift(&hand, t_world_tcp, o);
-    let lifted = scene.risen(poses, o.lift);
-    if lifted.is_empty() {
-        return Ok(scene.outcome(closed_at, None, Some(PickStage::Lift), 0, None, 0.0));
-    }
-    let in_hand_after_lift: Vec<Pose> = lifted.iter().map(|&k| scene.in_hand(&hand, k)).collect();
-    for _ in 0..(o.hold_time / o.dt).ceil() as usize {
-        scene.step(&hand, o);
-    }
-    let touching = scene.between(&hand);
-    let held: Vec<usize> = scene.risen(poses, o.lift).into_iter().filter(|k| touching.contains(k)).collect();
-    match held.as_slice() {
-        [] => Ok(scene.outcome(closed_at, None, Some(PickStage::Hold), 0, None, 0.0)),
-        [k] => {
-            let t_tcp_part = scene.in_hand(&hand, *k);
-            let before = lifted.iter().position(|j| j == k).map(|i| in_hand_after_lift[i]);
-            let slip = before.map_or(0.0, |b| (b.translation.vector - t_tcp_part.translation.vector).norm());
-            Ok(scene.outcome(closed_at, Some(*k), None, 1, Some(t_tcp_part), slip))
-        }
-        several => Ok(scene.outcome(closed_at, None, Some(PickStage::Lift), several.len(), None, 0.0)),
-    }
+    Ok(scene.grip(&hand, t_world_tcp, poses, o))
 }
 
 /// The physics options' ranges and a gripper with two sides.
-fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
+pub(crate) fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
     for (name, v) in [
         ("close_speed", o.close_speed),
         ("close_time", o.close_time),
@@ -290,25 +287,40 @@ fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
     Ok(())
 }
 
-/// The bin and its parts in rapier, with the time played so far.
-struct PickScene {
-    world: PhysicsWorld,
+/// The parts in rapier (each a body and its colliders), with the time played so far.
+pub(crate) struct PickScene {
+    pub(crate) world: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
-    colliders: Vec<ColliderHandle>,
-    time: Real,
+    colliders: Vec<Vec<ColliderHandle>>,
+    pub(crate) time: Real,
+}
+
+/// Makes `world`'s contacts stiff enough for a squeeze; what they were, to put back.
+///
+/// Rapier's contacts are springs whose stiffness scales with the bodies' masses (30 Hz by
+/// default), so a 60 g part squeezed with 40 N would let the fingers sink 15 mm into it; at
+/// [`CONTACT_HZ`] the squeeze costs a fraction of a millimetre. More inner iterations: with the
+/// default one, a squeezed part creeps down the pads by a millimetre a second (static friction
+/// not reached); with four, 0.05 mm.
+pub(crate) fn stiffen(world: &mut PhysicsWorld) -> (Real, usize) {
+    let p = &mut world.integration_parameters;
+    let was = (p.contact_softness.natural_frequency, p.num_internal_pgs_iterations);
+    p.contact_softness.natural_frequency = CONTACT_HZ;
+    p.num_internal_pgs_iterations = 4;
+    was
 }
 
 impl PickScene {
+    /// The parts `bodies` of `world`: a pick among them.
+    pub(crate) fn around(world: PhysicsWorld, bodies: Vec<RigidBodyHandle>) -> PickScene {
+        let colliders = bodies.iter().map(|b| world.bodies[*b].colliders().to_vec()).collect();
+        PickScene { world, bodies, colliders, time: 0.0 }
+    }
+
     fn new(part: &Mesh, collider: &PartCollider, bin: &BinParams, poses: &[Pose], o: &PickPhysics) -> Result<Self> {
         let size = part.diameter();
         let mut world = bin_physics(size, o.dt);
-        // Stiff contacts: rapier's are springs whose stiffness scales with the bodies' masses
-        // (30 Hz by default), so a 60 g part squeezed with 40 N would let the fingers sink 15 mm
-        // into it; at CONTACT_HZ the squeeze costs a fraction of a millimetre.
-        world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
-        // More inner iterations: with the default one, a squeezed part creeps down the pads by
-        // a millimetre a second (static friction not reached); with four, 0.05 mm.
-        world.integration_parameters.num_internal_pgs_iterations = 4;
+        stiffen(&mut world);
         insert_bin(&mut world, bin, size, o.friction);
         let hull = part_collider(part, collider)?;
         let (mut bodies, mut colliders) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
@@ -320,9 +332,66 @@ impl PickScene {
             let (b, c) =
                 world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction).density(PART_DENSITY));
             bodies.push(b);
-            colliders.push(c);
+            colliders.push(vec![c]);
         }
         Ok(PickScene { world, bodies, colliders, time: 0.0 })
+    }
+
+    /// Grips with `hand` at `t_world_tcp`, lifts and holds (module docs: the three stages and
+    /// what counts as held); `poses` are the parts' poses before.
+    pub(crate) fn grip(&mut self, hand: &Hand, t_world_tcp: &Pose, poses: &[Pose], o: &PickPhysics) -> PhysicalPick {
+        // 1. Closing.
+        let closed_at = self.close(hand, o);
+        if self.between(hand).is_empty() {
+            return self.outcome(closed_at, None, Some(PickStage::Closing), 0, None, 0.0);
+        }
+        // 2. Lift, 3. hold.
+        self.lift(hand, t_world_tcp, o);
+        let lifted = self.risen(poses, o.lift);
+        if lifted.is_empty() {
+            return self.outcome(closed_at, None, Some(PickStage::Lift), 0, None, 0.0);
+        }
+        let in_hand_after_lift: Vec<Pose> = lifted.iter().map(|&k| self.in_hand(hand, k)).collect();
+        for _ in 0..(o.hold_time / o.dt).ceil() as usize {
+            self.step(hand, o);
+        }
+        let touching = self.between(hand);
+        let held: Vec<usize> = self.risen(poses, o.lift).into_iter().filter(|k| touching.contains(k)).collect();
+        match held.as_slice() {
+            [] => self.outcome(closed_at, None, Some(PickStage::Hold), 0, None, 0.0),
+            [k] => {
+                let t_tcp_part = self.in_hand(hand, *k);
+                let before = lifted.iter().position(|j| j == k).map(|i| in_hand_after_lift[i]);
+                let slip = before.map_or(0.0, |b| (b.translation.vector - t_tcp_part.translation.vector).norm());
+                self.outcome(closed_at, Some(*k), None, 1, Some(t_tcp_part), slip)
+            }
+            several => self.outcome(closed_at, None, Some(PickStage::Lift), several.len(), None, 0.0),
+        }
+    }
+
+    /// Moves the palm from `from` straight to `to` at `speed` (smooth start and stop), the
+    /// fingers held where they are; `false`, the palm stopped where it was, as soon as a
+    /// finger touches anything (a robot's force guard).
+    pub(crate) fn approach(&mut self, hand: &Hand, from: &Pose, to: &Pose, speed: Real, o: &PickPhysics) -> bool {
+        let d = to.translation.vector - from.translation.vector;
+        let steps = ((d.norm() / speed) / o.dt).ceil().max(1.0) as usize;
+        for step in 1..=steps {
+            let f = step as Real / steps as Real;
+            let at = Pose::from_parts((from.translation.vector + d * (f * f * (3.0 - 2.0 * f))).into(), to.rotation);
+            self.world.bodies[hand.palm].set_next_kinematic_position(to_rapier(&at));
+            hand.drive(&mut self.world, 0.0);
+            self.world.step();
+            self.time += o.dt;
+            if hand.touches(&self.world) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The world, given back.
+    pub(crate) fn into_world(self) -> PhysicsWorld {
+        self.world
     }
 
     /// One step with the fingers driven closed.
@@ -371,7 +440,9 @@ impl PickScene {
             .filter(|&k| {
                 hand.fingers.iter().all(|(_, cs)| {
                     cs.iter().any(|c| {
-                        self.world.contact_pair(*c, self.colliders[k]).is_some_and(|p| p.has_any_active_contact())
+                        self.colliders[k]
+                            .iter()
+                            .any(|pc| self.world.contact_pair(*c, *pc).is_some_and(|p| p.has_any_active_contact()))
                     })
                 })
             })

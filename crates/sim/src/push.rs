@@ -26,6 +26,7 @@ use rapier3d_f64::prelude::{
 
 use crate::error::{Result, SimError};
 use crate::physics::{from_rapier, to_rapier};
+use crate::pick::{check_pick, insert_hand, stiffen, PhysicalPick, PickPhysics, PickScene, PickStage};
 use crate::shapes::PistonParams;
 
 /// A piston as a rigid body.
@@ -480,4 +481,194 @@ pub fn push_outcome(p: &PistonParams, before: [Real; 2], standing: [Real; 2], af
         0.0
     };
     PushOutcome { tilt, upright, lying, slip }
+}
+
+/// How a physical stretch grasp is played ([`Belt::stretch_grasp`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StretchPhysics {
+    /// How high above the rim the pins' tips start, metres.
+    pub above: Real,
+    /// The pins' speed on the way down, m/s.
+    pub approach_speed: Real,
+    /// Spreading (`close_speed`, `close_time`), lift and hold as a pick's; the pins' friction
+    /// is the gripper's `pin_friction`, not `friction`.
+    pub grip: PickPhysics,
+}
+
+impl Default for StretchPhysics {
+    fn default() -> Self {
+        Self { above: 0.02, approach_speed: 0.1, grip: PickPhysics { close_time: 1.5, ..PickPhysics::default() } }
+    }
+}
+
+/// What a physical stretch grasp did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StretchGrasp {
+    /// The piston (index into [`Belt::poses`]) held at the end; it has left the belt.
+    pub held: Option<usize>,
+    /// Where it failed: [`PickStage::Approach`] when a pin met something on the way down
+    /// (the rim of a piston not where the plan thought), then spreading
+    /// ([`PickStage::Closing`]: the pins spread without a piston between them), lift or hold.
+    pub failed_at: Option<PickStage>,
+    /// The distance between the pins' centres when they stopped spreading, metres.
+    pub spread_at: Real,
+    /// `T_tool_piston` of the held piston at the end.
+    pub t_tool_piston: Option<Pose>,
+    /// How far the held piston moved on the pins during the hold, metres.
+    pub slip: Real,
+    /// Simulated time, seconds.
+    pub time: Real,
+}
+
+impl Belt {
+    /// Plays a stretch grasp in rapier: the pins of `gripper`, closed, go straight down from
+    /// `o.above` over the rim to `t_belt_tool` (belt frame; the tool's origin is the pins' tips'
+    /// midpoint, its z points down, its x is the way the pins spread), spread until they press
+    /// the cavity's wall with `force` newtons each, lift the piston 10 cm and hold it
+    /// ([`crate::pick`]'s stages). A pin that meets anything on the way down stops the grasp
+    /// there, as a robot's force guard would. The held piston leaves the belt; the pins are
+    /// taken away and the rest settles for half a second.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] for a non-finite pose, a force outside (0, 1e4) N, or bad
+    /// options.
+    pub fn stretch_grasp(
+        &mut self,
+        gripper: &binpick_grasp::PinGripper,
+        t_belt_tool: &Pose,
+        force: Real,
+        o: &StretchPhysics,
+    ) -> Result<StretchGrasp> {
+        if !(force.is_finite() && force > 0.0 && force < 1e4) {
+            return Err(SimError::param("force", force, "must be in (0, 1e4) N"));
+        }
+        if !t_belt_tool.translation.vector.iter().all(|v| v.is_finite()) {
+            return Err(SimError::param("grasp pose", Real::NAN, "must be finite"));
+        }
+        for (name, v) in [("above", o.above), ("approach_speed", o.approach_speed)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(name, v, "must be finite and > 0"));
+            }
+        }
+        let jaws = gripper.jaws(force);
+        let g = PickPhysics { dt: self.dt, friction: gripper.pin_friction, ..o.grip };
+        check_pick(&jaws, &g)?;
+        let t_world_tool = self.t_belt_world.inverse() * t_belt_tool;
+        let start = Pose::translation(0.0, 0.0, gripper.insert_depth + o.above) * t_world_tool;
+        let present: Vec<usize> = (0..self.pistons.len()).filter(|&i| self.pistons[i].is_some()).collect();
+        let bodies: Vec<RigidBodyHandle> = present.iter().filter_map(|&i| self.pistons[i]).collect();
+        let before: Vec<Pose> = bodies.iter().map(|b| from_rapier(self.world.bodies[*b].position())).collect();
+
+        let mut world = std::mem::replace(&mut self.world, PhysicsWorld::new());
+        let was = stiffen(&mut world);
+        let hand = insert_hand(&mut world, &jaws, &start, gripper.spread_min, &g);
+        // The pins' friction with the wall is the gripper's, whatever the piston's own.
+        for c in hand.pads() {
+            world.colliders[c].set_friction_combine_rule(CoefficientCombineRule::Min);
+        }
+        let mut scene = PickScene::around(world, bodies.clone());
+        let pick = if scene.approach(&hand, &start, &t_world_tool, o.approach_speed, &g) {
+            scene.grip(&hand, &t_world_tool, &before, &g)
+        } else {
+            PhysicalPick {
+                held: None,
+                failed_at: Some(PickStage::Approach),
+                in_hand: 0,
+                closed_at: gripper.spread_min,
+                t_tcp_part: None,
+                slip: 0.0,
+                poses: before,
+                time: scene.time,
+            }
+        };
+        let mut world = scene.into_world();
+        hand.remove(&mut world);
+        let p = &mut world.integration_parameters;
+        (p.contact_softness.natural_frequency, p.num_internal_pgs_iterations) = was;
+        self.world = world;
+        let held = pick.held.map(|k| present[k]);
+        if let Some(i) = held {
+            self.remove(i);
+        }
+        self.settle(0.5);
+        Ok(StretchGrasp {
+            held,
+            failed_at: pick.failed_at,
+            spread_at: pick.closed_at,
+            t_tool_piston: pick.t_tcp_part,
+            slip: pick.slip,
+            time: pick.time + 0.5,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use binpick_grasp::PistonSpec;
+
+    /// A piston standing on its crown at `centre`, the cavity open upwards.
+    fn standing(spec: &PistonSpec, centre: [Real; 2]) -> Pose {
+        Pose::from_parts(
+            Translation3::new(centre[0], centre[1], spec.shape.height),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    /// The tool at the plan's grasp depth over `at`, the pins spreading along belt x.
+    fn tool(spec: &PistonSpec, at: [Real; 2]) -> Pose {
+        standing(spec, at) * Pose::translation(0.0, 0.0, spec.gripper.insert_depth)
+    }
+
+    fn grasp(spec: &PistonSpec, at: [Real; 2], force: Real) -> (StretchGrasp, Belt) {
+        let mut belt = Belt::new(&PistonBody::from_spec(spec), &[standing(spec, [0.0, 0.0])]).unwrap();
+        belt.settle(0.2);
+        let r = belt.stretch_grasp(&spec.gripper, &tool(spec, at), force, &StretchPhysics::default()).unwrap();
+        (r, belt)
+    }
+
+    #[test]
+    fn pins_spread_in_the_cavity_lift_the_piston_with_the_planned_force() {
+        let spec = PistonSpec::default();
+        let plan = spec.plan_stretch([0.0, 0.0], 0.0, &binpick_grasp::PushOptions::default()).unwrap();
+        let (r, belt) = grasp(&spec, [0.0, 0.0], plan.force);
+        assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
+        assert_eq!(belt.poses(), vec![None]);
+        // The pins stopped on the wall: 2 (cavity radius - pin radius) apart.
+        assert!((r.spread_at - plan.spread).abs() < 1e-3, "{} against {}", r.spread_at, plan.spread);
+        let t = r.t_tool_piston.unwrap();
+        // The piston hangs on the pins where the plan put it: its open end insert_depth above
+        // the tips (tool z points down), its axis along the tool's.
+        assert!(t.translation.vector.xy().norm() < 1e-3, "{t:?}");
+        assert!((t.translation.z + spec.gripper.insert_depth).abs() < 2e-3, "{t:?}");
+        assert!(r.slip < 5e-4, "slip {}", r.slip);
+        // Off the axis by 12 mm the pins still enter: the piston slides under them until
+        // both press the wall.
+        let (r, _) = grasp(&spec, [0.012, 0.0], plan.force);
+        assert_eq!(r.held, Some(0), "{r:?}");
+    }
+
+    #[test]
+    fn stretch_grasps_fail_where_they_should() {
+        let spec = PistonSpec::default();
+        let force = spec.plan_stretch([0.0, 0.0], 0.0, &binpick_grasp::PushOptions::default()).unwrap().force;
+        // 30 mm off the axis a pin comes down on the rim.
+        let (r, belt) = grasp(&spec, [0.030, 0.0], force);
+        assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Approach)), "{r:?}");
+        assert!(belt.poses()[0].is_some());
+        // Beside the piston the pins spread in the air.
+        let (r, _) = grasp(&spec, [0.08, 0.0], force);
+        assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
+        // A tenth of the force cannot hold the weight: the piston slips off as it is lifted.
+        let (r, belt) = grasp(&spec, [0.0, 0.0], force / 10.0);
+        assert_eq!(r.held, None, "{r:?}");
+        assert!(matches!(r.failed_at, Some(PickStage::Lift | PickStage::Hold)), "{r:?}");
+        // It fell back onto the belt.
+        assert!(belt.poses()[0].is_some_and(|p| p.translation.z < spec.shape.height + 0.01));
+        // Absurd input is refused.
+        let mut belt = Belt::new(&PistonBody::from_spec(&spec), &[standing(&spec, [0.0, 0.0])]).unwrap();
+        let o = StretchPhysics::default();
+        assert!(belt.stretch_grasp(&spec.gripper, &tool(&spec, [0.0, 0.0]), Real::NAN, &o).is_err());
+        assert!(belt.stretch_grasp(&spec.gripper, &tool(&spec, [Real::NAN, 0.0]), force, &o).is_err());
+    }
 }
