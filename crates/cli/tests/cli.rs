@@ -840,6 +840,11 @@ fn sim_piston_cycle_picks_the_pistons_and_reports() {
     assert_eq!(v["pistons"], 12);
     assert!(v["picked"].as_u64().unwrap() >= 11, "{v}");
     assert!(v["pushes_upright"].as_u64().unwrap() >= 5, "{v}");
+    // Every pick is a stretch grasp played in rapier, and the report says how the others failed.
+    assert_eq!(v["grasps_held"], v["picked"], "{v}");
+    let failed: u64 =
+        ["approach", "closing", "lift", "hold"].iter().map(|k| v["grasp_failures"][k].as_u64().unwrap()).sum();
+    assert_eq!(failed + v["picked"].as_u64().unwrap(), v["grasps"].as_u64().unwrap(), "{v}");
     for f in ["report.json", "summary.txt", "scene-1000.png"] {
         assert!(dir.path().join(f).exists(), "{f}");
     }
