@@ -195,6 +195,10 @@ pub struct GraspRecord {
     pub spread: Real,
     /// How far the piston moved on the pins during the hold, metres.
     pub slip: Real,
+    /// Simulated time of the grasp and the belt's settling after it, seconds.
+    pub simulated_s: Real,
+    /// Wall-clock time the simulation took, milliseconds.
+    pub wall_ms: Real,
 }
 
 /// The piston cell in one process: the perception on a [`BeltWorld`]'s images, the pushes and
@@ -253,10 +257,20 @@ impl<'a> BeltStation<'a> {
 
     /// Plays `grasp` on the belt and records it; whether a piston was held.
     fn grasp(&mut self, round: usize, grasp: &StretchPlan) -> Result<bool> {
+        let t = Instant::now();
         let r = self.world.stretch_grasp(&crate::piston::stretch_tool(grasp), grasp.force)?;
+        let wall_ms = t.elapsed().as_secs_f64() * 1e3;
         let held = r.held.is_some();
         self.picked += usize::from(held);
-        self.grasps.push(GraspRecord { round, held, failed_at: r.failed_at, spread: r.spread_at, slip: r.slip });
+        self.grasps.push(GraspRecord {
+            round,
+            held,
+            failed_at: r.failed_at,
+            spread: r.spread_at,
+            slip: r.slip,
+            simulated_s: r.time,
+            wall_ms,
+        });
         Ok(held)
     }
 

@@ -233,6 +233,10 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     });
     let mut slips: Vec<Real> = grasps.iter().filter(|g| g.held).map(|g| g.slip).collect();
     slips.sort_by(Real::total_cmp);
+    let mut grasp_ms: Vec<Real> = grasps.iter().map(|g| g.wall_ms).collect();
+    grasp_ms.sort_by(Real::total_cmp);
+    let mut grasp_s: Vec<Real> = grasps.iter().map(|g| g.simulated_s).collect();
+    grasp_s.sort_by(Real::total_cmp);
     let mut plan_ms: Vec<Real> = reports.iter().flat_map(|r| r.plan_ms.iter().copied()).collect();
     let mut detect_ms: Vec<Real> = reports.iter().flat_map(|r| r.detect_ms.iter().copied()).collect();
     plan_ms.sort_by(Real::total_cmp);
@@ -264,14 +268,17 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     );
     let _ = writeln!(
         summary,
-        "stretch grasps (rapier): {held}/{} held; failed at approach {}, spreading {}, lift {}, hold {}; slip while held median {:.2} mm, max {:.2} mm",
+        "stretch grasps (rapier): {held}/{} held; failed at approach {}, spreading {}, lift {}, hold {}; slip while held median {:.2} mm, max {:.2} mm; {:.1} s simulated in {:.0} ms wall per grasp (medians; max {:.0} ms)",
         grasps.len(),
         failures["approach"],
         failures["closing"],
         failures["lift"],
         failures["hold"],
         median(&slips) * 1e3,
-        slips.last().copied().unwrap_or(0.0) * 1e3
+        slips.last().copied().unwrap_or(0.0) * 1e3,
+        median(&grasp_s),
+        median(&grasp_ms),
+        grasp_ms.last().copied().unwrap_or(0.0)
     );
     let json = serde_json::json!({
         "scenes": reports,
@@ -282,6 +289,7 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         "grasps": grasps.len(),
         "grasps_held": held,
         "grasp_failures": failures,
+        "grasp_wall_ms_median": median(&grasp_ms),
         "detect_ms_median": median(&detect_ms),
         "plan_ms_median": median(&plan_ms),
     });

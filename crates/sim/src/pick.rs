@@ -4,7 +4,9 @@
 //! The world is the bin's (its slabs, every part as the rigid body the settling made of it, at
 //! its pose). The gripper's palm and other parts are one kinematic body at the tool pose; each
 //! finger is a dynamic body on a prismatic joint along the tool's x axis whose motor closes it
-//! at [`PickPhysics::close_speed`] with at most the gripper's force. Stages:
+//! at [`PickPhysics::close_speed`] with at most the gripper's force; an internal grasp
+//! ([`GraspKind::Internal`]: the piston's pins, [`crate::push::Belt::stretch_grasp`]) spreads
+//! them instead, and "closing" below means spreading. Stages:
 //!
 //! 1. **closing** — until both fingers have stopped (on a part, or closed), at most
 //!    [`PickPhysics::close_time`];

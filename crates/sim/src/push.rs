@@ -1,5 +1,5 @@
-//! Pushing pistons on a belt with a two-pin gripper, in rapier: the physics check of the
-//! push-reorientation plans (`binpick_grasp::piston`).
+//! Pushing and picking pistons on a belt with a two-pin gripper, in rapier: the physics check of
+//! the push-reorientation and stretch-grasp plans (`binpick_grasp::piston`).
 //!
 //! Each piston is one rigid body with the mass, centre of mass and inertia it is given (those
 //! of the real hollow body), and a compound collider that has its shape: the crown band and
@@ -16,6 +16,13 @@
 //! Rapier only locks translations along world axes, so the world is rebuilt for each push in
 //! a frame turned about the belt's normal so that the push runs along +x; poses go in and come
 //! out in the belt frame.
+//!
+//! The stretch grasp that picks a standing piston ([`Belt::stretch_grasp`]) is played in the
+//! same world: the pins, each a cylinder on a prismatic joint whose motor pushes with at most the
+//! planned force, go down into the cavity (stopping, as a robot's force guard would, when one
+//! meets anything), spread to the wall, lift the piston 10 cm and hold it 1 s, on the stages of
+//! the bin's parallel-jaw picks ([`crate::pick`]). The friction between a pin and the wall is the
+//! gripper's `pin_friction`, the number the plan's force was chosen for.
 
 use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::glamx::DVec3;
