@@ -291,7 +291,7 @@ pub(crate) fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
 
 /// The parts in rapier (each a body and its colliders), with the time played so far.
 pub(crate) struct PickScene {
-    pub(crate) world: PhysicsWorld,
+    world: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
     colliders: Vec<Vec<ColliderHandle>>,
     pub(crate) time: Real,
@@ -310,6 +310,12 @@ pub(crate) fn stiffen(world: &mut PhysicsWorld) -> (Real, usize) {
     p.contact_softness.natural_frequency = CONTACT_HZ;
     p.num_internal_pgs_iterations = 4;
     was
+}
+
+/// Puts back the contact settings that [`stiffen`] returned.
+pub(crate) fn unstiffen(world: &mut PhysicsWorld, was: (Real, usize)) {
+    let p = &mut world.integration_parameters;
+    (p.contact_softness.natural_frequency, p.num_internal_pgs_iterations) = was;
 }
 
 impl PickScene {
@@ -465,7 +471,7 @@ impl PickScene {
         from_rapier(self.world.bodies[hand.palm].position()).inverse() * self.pose(k)
     }
 
-    fn outcome(
+    pub(crate) fn outcome(
         &self,
         closed_at: Real,
         held: Option<usize>,

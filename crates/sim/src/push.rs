@@ -33,7 +33,7 @@ use rapier3d_f64::prelude::{
 
 use crate::error::{Result, SimError};
 use crate::physics::{from_rapier, to_rapier};
-use crate::pick::{check_pick, insert_hand, stiffen, PhysicalPick, PickPhysics, PickScene, PickStage};
+use crate::pick::{check_pick, insert_hand, stiffen, unstiffen, PickPhysics, PickScene, PickStage};
 use crate::shapes::PistonParams;
 
 /// A piston as a rigid body.
@@ -577,21 +577,11 @@ impl Belt {
         let pick = if scene.approach(&hand, &start, &t_world_tool, o.approach_speed, &g) {
             scene.grip(&hand, &t_world_tool, &before, &g)
         } else {
-            PhysicalPick {
-                held: None,
-                failed_at: Some(PickStage::Approach),
-                in_hand: 0,
-                closed_at: gripper.spread_min,
-                t_tcp_part: None,
-                slip: 0.0,
-                poses: before,
-                time: scene.time,
-            }
+            scene.outcome(gripper.spread_min, None, Some(PickStage::Approach), 0, None, 0.0)
         };
         let mut world = scene.into_world();
         hand.remove(&mut world);
-        let p = &mut world.integration_parameters;
-        (p.contact_softness.natural_frequency, p.num_internal_pgs_iterations) = was;
+        unstiffen(&mut world, was);
         self.world = world;
         let held = pick.held.map(|k| present[k]);
         if let Some(i) = held {
@@ -641,14 +631,15 @@ mod tests {
         let (r, belt) = grasp(&spec, [0.0, 0.0], plan.force);
         assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
         assert_eq!(belt.poses(), vec![None]);
-        // The pins stopped on the wall: 2 (cavity radius - pin radius) apart.
-        assert!((r.spread_at - plan.spread).abs() < 1e-3, "{} against {}", r.spread_at, plan.spread);
+        // The pins stopped on the wall: 2 (cavity radius - pin radius) apart. Measured: 0.02 mm
+        // off the spread, 0.02 mm off the axis, 0.04 mm off the depth, 0.01 mm of slip.
+        assert!((r.spread_at - plan.spread).abs() < 2e-4, "{} against {}", r.spread_at, plan.spread);
         let t = r.t_tool_piston.unwrap();
         // The piston hangs on the pins where the plan put it: its open end insert_depth above
         // the tips (tool z points down), its axis along the tool's.
-        assert!(t.translation.vector.xy().norm() < 1e-3, "{t:?}");
-        assert!((t.translation.z + spec.gripper.insert_depth).abs() < 2e-3, "{t:?}");
-        assert!(r.slip < 5e-4, "slip {}", r.slip);
+        assert!(t.translation.vector.xy().norm() < 2e-4, "{t:?}");
+        assert!((t.translation.z + spec.gripper.insert_depth).abs() < 3e-4, "{t:?}");
+        assert!(r.slip < 1e-4, "slip {}", r.slip);
         // Off the axis by 12 mm the pins still enter: the piston slides under them until
         // both press the wall.
         let (r, _) = grasp(&spec, [0.012, 0.0], plan.force);
