@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use binpick_cell::client::{Client, Encoding};
 use binpick_cell::demo::write_demo_config;
-use binpick_cell::server::{Cell, Server};
+use binpick_cell::server::{Cell, Server, Watcher};
 use binpick_cell::source::{sim_t_base_cam, sim_world, Source};
 use binpick_cell::web::{WebConfig, WebHub, WebServer};
 use binpick_cell::{Reply, Request};
@@ -68,7 +68,7 @@ async fn main() {
     }
 
     let hub = Arc::new(WebHub::new());
-    cell.attach_hub(Some(Arc::clone(&hub)));
+    cell.watch(Arc::clone(&hub) as Arc<dyn Watcher>);
     let web = WebServer::bind(Arc::clone(&hub), &WebConfig::on("127.0.0.1:0")).await.expect("web");
     let web_addr = web.local_addr().expect("addr").to_string();
     tokio::spawn(web.run(std::future::pending()));
@@ -100,7 +100,7 @@ async fn main() {
     let mut handoff = Vec::new();
     for _ in 0..200 {
         let t = Instant::now();
-        hub.capture_done(Arc::clone(&cell), Arc::clone(&record));
+        Watcher::capture_done(Arc::clone(&hub), Arc::clone(&cell), Arc::clone(&record));
         handoff.push(t.elapsed().as_secs_f64() * 1e6);
         for (s, pending) in &mut streams {
             wait_capture(s, pending, record.capture).await;

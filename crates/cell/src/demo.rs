@@ -21,7 +21,7 @@ use crate::error::{CellError, Result};
 use crate::pipeline::StageTimes;
 use crate::piston::BeltWorld;
 use crate::robot::{run_pick_cycles, run_piston_cycles, PistonRobotReport, RobotOptions, RobotReport};
-use crate::server::{CaptureRecord, Cell, Server};
+use crate::server::{CaptureRecord, Cell, Server, Watcher};
 use crate::source::{sim_bin, sim_t_base_cam, sim_t_world_base, Source};
 
 /// binpick's sample parallel-jaw gripper.
@@ -72,6 +72,8 @@ pub struct DemoOptions {
     pub web: Option<crate::web::WebConfig>,
     /// Seconds the web view stays up after the last pick (for a look at the final state).
     pub web_linger_s: Real,
+    /// A recording of every capture for the rerun viewer (`.rrd`; needs the `rerun` feature).
+    pub rerun: Option<PathBuf>,
 }
 
 /// A part of the user's for the demo's bin cell.
@@ -101,6 +103,7 @@ impl Default for DemoOptions {
             pile: false,
             web: None,
             web_linger_s: 0.0,
+            rerun: None,
         }
     }
 }
@@ -141,6 +144,8 @@ pub struct DemoReport {
     pub pistons: (usize, usize),
     /// Every belt's robot run.
     pub belt_runs: Vec<PistonRobotReport>,
+    /// The rerun recording, when one was written.
+    pub recording: Option<crate::recording::RecordingSummary>,
 }
 
 impl DemoReport {
@@ -177,6 +182,17 @@ impl DemoReport {
         }
         self.write_belts(&mut s);
         self.write_round_trips(&mut s);
+        if let Some(r) = &self.recording {
+            let _ = writeln!(
+                s,
+                "recording: {} ({} captures, {:.1} MB{}; `rerun {}` shows it)",
+                r.path.display(),
+                r.captures,
+                r.bytes as Real / 1e6,
+                if r.dropped > 0 { format!(", {} left out: the writer fell behind", r.dropped) } else { String::new() },
+                r.path.display()
+            );
+        }
         s
     }
 
@@ -512,6 +528,8 @@ fn record_captures(
 /// [`CellError`] when the report folder cannot be written or the cell fails.
 pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoReport> {
     let mesh = check_demo(o)?;
+    // Before anything is written: a recording that cannot be made stops the demo here.
+    let recording = o.rerun.as_deref().map(crate::recording::Recording::create).transpose()?.map(Arc::new);
     let overlays = Overlays { dir: o.out.join("overlays"), limit: o.overlays, written: 0 };
     if o.overlays > 0 {
         binpick_io::write::create_dir_all(&overlays.dir).map_err(|e| CellError::output("the overlays' folder", e))?;
@@ -530,17 +548,25 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         }
         None => None,
     };
-    let hub = web.as_ref().map(|(h, _, _)| Arc::clone(h));
+    let mut watchers: Vec<Arc<dyn Watcher>> = Vec::new();
+    if let Some((hub, _, _)) = &web {
+        watchers.push(Arc::clone(hub) as Arc<dyn Watcher>);
+    }
+    if let (Some(r), Some(path)) = (&recording, &o.rerun) {
+        progress(&format!("recording every capture for the rerun viewer into {}", path.display()));
+        watchers.push(Arc::clone(r) as Arc<dyn Watcher>);
+    }
     let mut captures = Vec::new();
     // Each cell writes up to `o.overlays` of its own.
     let runs = match o.bins {
         0 => Vec::new(),
-        _ => run_bins(o, &mesh, hub.clone(), &mut captures, &mut overlays.clone(), &progress).await?,
+        _ => run_bins(o, &mesh, &watchers, &mut captures, &mut overlays.clone(), &progress).await?,
     };
     let belt_runs = match o.belts {
         0 => Vec::new(),
-        _ => run_belts(o, hub, &mut captures, &mut overlays.clone(), &progress).await?,
+        _ => run_belts(o, &watchers, &mut captures, &mut overlays.clone(), &progress).await?,
     };
+    let recording = recording.map(|r| r.finish()).transpose()?;
     if let Some((_, stop, serving)) = web {
         if o.web_linger_s > 0.0 {
             tokio::time::sleep(std::time::Duration::from_secs_f64(o.web_linger_s.min(3600.0))).await;
@@ -560,6 +586,7 @@ pub async fn run_demo(o: &DemoOptions, progress: impl Fn(&str)) -> Result<DemoRe
         runs,
         pistons: (o.pistons, o.facing_forward),
         belt_runs,
+        recording,
     };
     let json = serde_json::to_string_pretty(&report).map_err(|e| CellError::Pipeline(e.to_string()))?;
     let fail = |e: binpick_io::IoError| CellError::output("the demo's report", e);
@@ -609,7 +636,7 @@ fn check_demo(o: &DemoOptions) -> Result<binpick_core::Mesh> {
 async fn run_bins(
     o: &DemoOptions,
     mesh: &binpick_core::Mesh,
-    hub: Option<Arc<crate::web::WebHub>>,
+    watchers: &[Arc<dyn Watcher>],
     captures: &mut Vec<CaptureSummary>,
     overlays: &mut Overlays,
     progress: &impl Fn(&str),
@@ -625,7 +652,9 @@ async fn run_bins(
     )?;
     let world = Arc::new(Mutex::new(first));
     let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
-    cell.attach_hub(hub);
+    for w in watchers {
+        cell.watch(Arc::clone(w));
+    }
     let gripper = cell.grippers()[0].gripper.clone();
     let (addr, stop, serving) = start_server(&cell).await?;
     let mut client = Client::connect(&addr, o.encoding).await?;
@@ -658,7 +687,7 @@ async fn run_bins(
 /// belt after another.
 async fn run_belts(
     o: &DemoOptions,
-    hub: Option<Arc<crate::web::WebHub>>,
+    watchers: &[Arc<dyn Watcher>],
     captures: &mut Vec<CaptureSummary>,
     overlays: &mut Overlays,
     progress: &impl Fn(&str),
@@ -677,7 +706,9 @@ async fn run_belts(
     )?;
     let world = Arc::new(Mutex::new(first));
     let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
-    cell.attach_hub(hub);
+    for w in watchers {
+        cell.watch(Arc::clone(w));
+    }
     let (addr, stop, serving) = start_server(&cell).await?;
     let mut client = Client::connect(&addr, o.encoding).await?;
     let mut belt_runs = Vec::new();

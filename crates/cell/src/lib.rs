@@ -16,6 +16,7 @@ pub mod pipeline;
 pub mod piston;
 pub mod piston_cycle;
 pub mod protocol;
+pub mod recording;
 pub mod robot;
 pub mod server;
 pub mod source;

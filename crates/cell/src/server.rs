@@ -104,6 +104,32 @@ pub type CaptureObserver = Box<dyn Fn(&CaptureRecord) + Send + Sync>;
 
 struct Observer(Option<CaptureObserver>);
 
+/// Something that follows the cell's work as it happens: the operator's web view
+/// ([`crate::web::WebHub`]), a recording for a 3-D viewer. The cell tells each watcher about
+/// every capture, every capture that failed and every request it answered; a watcher keeps
+/// the robot waiting only as long as its method takes, so heavy work (drawing, encoding,
+/// writing) goes to a thread of its own.
+pub trait Watcher: Send + Sync {
+    /// Capture `record` was committed; its answer goes out next.
+    fn capture_done(self: Arc<Self>, cell: Arc<Cell>, record: Arc<CaptureRecord>);
+
+    /// A capture failed (`why`).
+    fn capture_failed(&self, _why: &str) {}
+
+    /// The cell answered `request` with `reply` (captures come through
+    /// [`Watcher::capture_done`]).
+    fn request_done(&self, _request: &Request, _reply: &Reply) {}
+}
+
+#[derive(Default)]
+struct Watchers(Vec<Arc<dyn Watcher>>);
+
+impl std::fmt::Debug for Watchers {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Watchers({})", self.0.len())
+    }
+}
+
 impl std::fmt::Debug for Observer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(if self.0.is_some() { "Observer(set)" } else { "Observer(none)" })
@@ -127,8 +153,8 @@ pub struct Cell {
     looks: AtomicU64,
     last: Mutex<Option<Arc<CaptureRecord>>>,
     observer: Mutex<Observer>,
-    /// The web view's hub, when one watches.
-    hub: Mutex<Option<Arc<crate::web::WebHub>>>,
+    /// Who follows its work (a web view, a recording).
+    watchers: Mutex<Watchers>,
     /// The piston cell's ellipse detector, kept between captures with its buffers.
     detector: Mutex<EllipseDetector>,
     request_timeout: Duration,
@@ -177,7 +203,7 @@ impl Cell {
             looks: AtomicU64::new(0),
             last: Mutex::new(None),
             observer: Mutex::new(Observer(None)),
-            hub: Mutex::new(None),
+            watchers: Mutex::new(Watchers::default()),
             detector: Mutex::new(
                 EllipseDetector::new(config.detect)
                     .map_err(|e| CellError::config(format!("the ellipse detector: {e}")))?,
@@ -216,16 +242,23 @@ impl Cell {
         }
     }
 
-    /// Lets a web view's hub hear about every capture and answer from now on (`None`: no
-    /// more). Without one the cell does no work for a web view.
-    pub fn attach_hub(&self, hub: Option<Arc<crate::web::WebHub>>) {
-        if let Ok(mut h) = self.hub.lock() {
-            *h = hub;
+    /// Lets `watcher` hear about every capture and answer from now on. Without one the cell
+    /// does no work for watchers.
+    pub fn watch(&self, watcher: Arc<dyn Watcher>) {
+        if let Ok(mut w) = self.watchers.lock() {
+            w.0.push(watcher);
         }
     }
 
-    fn hub(&self) -> Option<Arc<crate::web::WebHub>> {
-        self.hub.lock().ok().and_then(|h| h.clone())
+    /// Tells no watcher anything more.
+    pub fn unwatch_all(&self) {
+        if let Ok(mut w) = self.watchers.lock() {
+            w.0.clear();
+        }
+    }
+
+    fn watchers(&self) -> Vec<Arc<dyn Watcher>> {
+        self.watchers.lock().map(|w| w.0.clone()).unwrap_or_default()
     }
 
     fn state(&self) -> std::result::Result<std::sync::MutexGuard<'_, CellState>, Refusal> {
@@ -238,8 +271,10 @@ impl Cell {
     /// The status to answer with and why.
     pub async fn handle(self: &Arc<Self>, request: Request) -> std::result::Result<Reply, Refusal> {
         let reply = self.answer_request(request).await;
-        if let (Some(hub), Ok(reply)) = (self.hub(), &reply) {
-            hub.request_done(&request, reply);
+        if let Ok(reply) = &reply {
+            for w in self.watchers() {
+                w.request_done(&request, reply);
+            }
         }
         reply
     }
@@ -313,8 +348,8 @@ impl Cell {
             Ok(Ok(r)) => r,
             Ok(Err(e)) => {
                 let status = if matches!(e, CellError::Source { .. }) { Status::NoObject } else { Status::Internal };
-                if let Some(hub) = self.hub() {
-                    hub.capture_failed(&e.message());
+                for w in self.watchers() {
+                    w.capture_failed(&e.message());
                 }
                 return Err((status, e.message()));
             }
@@ -369,8 +404,8 @@ impl Cell {
             }
         }
         let record = Arc::new(record);
-        if let Some(hub) = self.hub() {
-            hub.capture_done(Arc::clone(self), Arc::clone(&record));
+        for w in self.watchers() {
+            w.capture_done(Arc::clone(self), Arc::clone(&record));
         }
         if let Ok(mut last) = self.last.lock() {
             *last = Some(record);

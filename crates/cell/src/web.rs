@@ -1,6 +1,6 @@
 //! The operator's view of a cell: a read-only web page and its JSON endpoints.
 //!
-//! A [`WebHub`] is attached to a [`Cell`] ([`Cell::attach_hub`]); the cell tells it about each
+//! A [`WebHub`] watches a [`Cell`] ([`Cell::watch`]); the cell tells it about each
 //! capture, each request it answers and each capture that failed. The hub keeps what the page
 //! shows — the latest capture (its overlay PNG, the located parts with their scores and pixels,
 //! the grasp handed out), pick statistics, the stage times of the last captures, the robot's
@@ -41,7 +41,7 @@ use tracing::{debug, info};
 use crate::error::{CellError, Result};
 use crate::pipeline::StageTimes;
 use crate::protocol::{Reply, Request};
-use crate::server::{CaptureRecord, CaptureView, Cell};
+use crate::server::{CaptureRecord, CaptureView, Cell, Watcher};
 
 /// The longest request head accepted, bytes (a longer one is answered 431).
 pub const MAX_HEAD_BYTES: usize = 8 * 1024;
@@ -315,13 +315,6 @@ impl WebHub {
         *s.stats.failures_by_cause.entry(cause).or_default() += 1;
     }
 
-    /// A capture was answered: draws its overlay and tells the watchers, on a blocking thread
-    /// (the robot has its answer already).
-    pub fn capture_done(self: &Arc<Self>, cell: Arc<Cell>, record: Arc<CaptureRecord>) {
-        let hub = Arc::clone(self);
-        tokio::task::spawn_blocking(move || hub.publish_capture(&cell, &record));
-    }
-
     fn publish_capture(&self, cell: &Cell, record: &CaptureRecord) {
         let t0 = Instant::now();
         let png = crate::overlay::capture_overlay(record, cell).and_then(|img| {
@@ -367,9 +360,16 @@ impl WebHub {
         self.send(stats_event);
         self.send(journal_event);
     }
+}
 
-    /// A capture failed (`why`).
-    pub fn capture_failed(&self, why: &str) {
+/// The cell tells the hub what it did.
+impl Watcher for WebHub {
+    /// Draws the capture's overlay and tells the browsers, on a blocking thread.
+    fn capture_done(self: Arc<Self>, cell: Arc<Cell>, record: Arc<CaptureRecord>) {
+        tokio::task::spawn_blocking(move || self.publish_capture(&cell, &record));
+    }
+
+    fn capture_failed(&self, why: &str) {
         let (stats, line) = {
             let mut s = self.lock();
             s.stats.capture_errors += 1;
@@ -381,9 +381,7 @@ impl WebHub {
         self.send(line);
     }
 
-    /// The cell answered `request` with `reply` (captures come through
-    /// [`WebHub::capture_done`]).
-    pub fn request_done(&self, request: &Request, reply: &Reply) {
+    fn request_done(&self, request: &Request, reply: &Reply) {
         let (stage, text) = match (request, reply) {
             (Request::NextObject, Reply::Object { object, score, .. }) => {
                 ("next_object", Some(format!("object {object} handed out (score {score:.2})")))

@@ -15,7 +15,7 @@ use tokio::net::TcpStream;
 /// A web view of `cell` on a free loopback port.
 async fn web_view(cell: &binpick_cell::server::Cell) -> (String, Arc<WebHub>, tokio::sync::oneshot::Sender<()>) {
     let hub = Arc::new(WebHub::new());
-    cell.attach_hub(Some(Arc::clone(&hub)));
+    cell.watch(Arc::clone(&hub) as Arc<dyn binpick_cell::server::Watcher>);
     let server = WebServer::bind(Arc::clone(&hub), &WebConfig::on("127.0.0.1:0")).await.unwrap();
     let addr = server.local_addr().unwrap().to_string();
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();

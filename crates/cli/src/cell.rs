@@ -6,8 +6,9 @@ use anyhow::Context;
 use binpick_cell::client::{Client, Encoding};
 use binpick_cell::config::CellConfig;
 use binpick_cell::demo::{run_demo as demo, sample_gripper, DemoOptions, DemoPart};
+use binpick_cell::recording::Recording;
 use binpick_cell::robot::{run_pick_cycles, RobotOptions};
-use binpick_cell::server::{Cell, Server};
+use binpick_cell::server::{Cell, Server, Watcher};
 use binpick_cell::source::{sim_t_base_cam, sim_t_world_base, sim_world, write_sim_calibration};
 use binpick_cell::web::{WebConfig, WebHub, WebServer};
 use binpick_cell::CellError;
@@ -64,6 +65,7 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         pile: a.pile,
         web: (!a.no_web).then(|| binpick_cell::web::WebConfig::on(&a.web)),
         web_linger_s: a.web_linger,
+        rerun: a.rerun.clone(),
     };
     if let Some(w) = &o.web {
         w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {}", e.message())))?;
@@ -111,13 +113,18 @@ pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
     if let Some(w) = &web {
         w.check().map_err(|e| bad_input(anyhow::anyhow!("--web: {}", e.message())))?;
     }
+    let recording = a.rerun.as_deref().map(Recording::create).transpose().map_err(cell_error)?.map(Arc::new);
     rt.block_on(async {
         let cell = Arc::new(Cell::new(&config, None).map_err(cell_error)?);
+        if let (Some(r), Some(path)) = (&recording, &a.rerun) {
+            cell.watch(Arc::clone(r) as Arc<dyn Watcher>);
+            eprintln!("binpick serve: recording every capture for the rerun viewer into {}", path.display());
+        }
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let web_task = match &web {
             Some(w) => {
                 let hub = Arc::new(WebHub::new());
-                cell.attach_hub(Some(Arc::clone(&hub)));
+                cell.watch(Arc::clone(&hub) as Arc<dyn Watcher>);
                 let server = WebServer::bind(hub, w).await.map_err(cell_error)?;
                 eprintln!("binpick serve: web view on http://{}/", server.local_addr().map_err(cell_error)?);
                 let mut stop = stop_rx.clone();
@@ -138,6 +145,15 @@ pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
         let _ = stop_tx.send(true);
         if let Some(t) = web_task {
             let _ = t.await;
+        }
+        if let Some(r) = &recording {
+            let r = r.finish().map_err(cell_error)?;
+            eprintln!(
+                "binpick serve: recording {} ({} captures, {:.1} MB)",
+                r.path.display(),
+                r.captures,
+                r.bytes as f64 / 1e6
+            );
         }
         served
     })

@@ -114,6 +114,10 @@ pub struct DemoArgs {
     /// Keep the web view up this many seconds after the last pick.
     #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
     pub web_linger: f64,
+    /// Record every capture for the rerun viewer (scan, located parts, grasp) into this
+    /// `.rrd` file; needs binpick built with `--features rerun`.
+    #[arg(long, value_name = "FILE")]
+    pub rerun: Option<PathBuf>,
 }
 
 /// Arguments of `binpick serve`.
@@ -128,6 +132,10 @@ pub struct ServeArgs {
     /// Serve the operator's web view here (instead of the configuration's `web.listen`).
     #[arg(long, value_name = "ADDR:PORT")]
     pub web: Option<String>,
+    /// Record every capture for the rerun viewer into this `.rrd` file (finished on Ctrl-C);
+    /// needs binpick built with `--features rerun`.
+    #[arg(long, value_name = "FILE")]
+    pub rerun: Option<PathBuf>,
 }
 
 /// Arguments of `binpick robot-sim`.

@@ -960,10 +960,37 @@ fn cell_commands_refuse_bad_input_with_exit_two() {
         vec!["serve".into(), "--config".into(), bad.to_string_lossy().into()],
         vec!["serve".into(), "--config".into(), wrong.to_string_lossy().into()],
         vec!["robot-sim".into(), "--connect".into(), "127.0.0.1:1".into(), "--scans".into(), "/nonexistent".into()],
+        vec!["demo".into(), "--rerun".into(), "/nonexistent/demo.rrd".into()],
+        vec!["demo".into(), "--rerun".into(), dir.path().join("demo.txt").to_string_lossy().into()],
+        vec!["demo".into(), "--rerun".into(), dir.path().to_string_lossy().into()],
+        vec![
+            "serve".into(),
+            "--config".into(),
+            samples().join("cell.toml").to_string_lossy().into(),
+            "--rerun".into(),
+            "/nonexistent/serve.rrd".into(),
+        ],
     ] {
         let out = binpick().args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(!out.stderr.is_empty());
+    }
+    let out = binpick().args(["demo", "--rerun", "/nonexistent/demo.rrd"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent"), "the folder is named");
+    // Without the rerun feature a recording is refused with how to get one, before anything
+    // is written.
+    if !cfg!(feature = "rerun") {
+        let report = dir.path().join("report");
+        let out = binpick()
+            .args(["demo", "--rerun"])
+            .arg(dir.path().join("demo.rrd"))
+            .arg("--out")
+            .arg(&report)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--features rerun"), "{out:?}");
+        assert!(!report.exists() && !dir.path().join("demo.rrd").exists());
     }
     let out = binpick().args(["serve", "--config"]).arg(&wrong).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("request_timeout_s"));
