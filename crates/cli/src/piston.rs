@@ -218,6 +218,17 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let (summary, json) = cycle_summary(&reports);
+    if let Some(dir) = &a.report {
+        binpick_io::json::write_json(&dir.join("report.json"), &json).map_err(anyhow::Error::new)?;
+        binpick_io::write::write_bytes(&dir.join("summary.txt"), summary.as_bytes()).map_err(anyhow::Error::new)?;
+    }
+    let text = if a.json { format!("{}\n", serde_json::to_string_pretty(&json)?) } else { summary };
+    emit(&text)
+}
+
+/// The cycle's text summary (a line per scene, then the totals) and its JSON report.
+fn cycle_summary(reports: &[SceneReport]) -> (String, serde_json::Value) {
     let total: usize = reports.iter().map(|r| r.pistons).sum();
     let picked: usize = reports.iter().map(|r| r.picked).sum();
     let pushes: Vec<&PushRecord> = reports.iter().flat_map(|r| &r.pushes).collect();
@@ -243,7 +254,7 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
     detect_ms.sort_by(Real::total_cmp);
     let median = |v: &[Real]| v.get(v.len() / 2).copied().unwrap_or(0.0);
     let mut summary = String::new();
-    for r in &reports {
+    for r in reports {
         let _ = writeln!(
             summary,
             "scene {:4}: {}/{} picked in {} rounds, {} pushes ({} upright){}",
@@ -293,10 +304,5 @@ pub fn run_cycle(a: &SimPistonCycleArgs) -> anyhow::Result<()> {
         "detect_ms_median": median(&detect_ms),
         "plan_ms_median": median(&plan_ms),
     });
-    if let Some(dir) = &a.report {
-        binpick_io::json::write_json(&dir.join("report.json"), &json).map_err(anyhow::Error::new)?;
-        binpick_io::write::write_bytes(&dir.join("summary.txt"), summary.as_bytes()).map_err(anyhow::Error::new)?;
-    }
-    let text = if a.json { format!("{}\n", serde_json::to_string_pretty(&json)?) } else { summary };
-    emit(&text)
+    (summary, json)
 }

@@ -279,21 +279,7 @@ pub struct EdgeBuffers {
 /// # Errors
 /// As [`edge_map`].
 pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuffers) -> Result<(), VisionError> {
-    let what = "edge map";
-    if image.width() < 3 || image.height() < 3 {
-        return Err(VisionError::Degenerate {
-            what,
-            why: format!("the image is {}x{}; edges need at least 3x3", image.width(), image.height()),
-        });
-    }
-    if let Some((low, high)) = options.thresholds {
-        if !(low.is_finite() && high.is_finite() && low >= 0.0 && low <= high) {
-            return Err(VisionError::Degenerate {
-                what,
-                why: format!("thresholds ({low}, {high}) need 0 <= low <= high"),
-            });
-        }
-    }
+    check_edge_input(image, options)?;
     buf.gradients.compute(image, &mut buf.tmp, &mut buf.blurred, &mut buf.mag);
     let g = &buf.gradients;
     let mag = &buf.mag;
@@ -394,6 +380,26 @@ pub fn edge_map_into(image: &GrayImage, options: &EdgeOptions, buf: &mut EdgeBuf
         }
     }
     crate::sort_indices(&mut buf.pixels, &mut buf.sort_tmp, w * h);
+    Ok(())
+}
+
+/// An image of at least 3x3 pixels and thresholds, when given, with 0 <= low <= high.
+fn check_edge_input(image: &GrayImage, options: &EdgeOptions) -> Result<(), VisionError> {
+    let what = "edge map";
+    if image.width() < 3 || image.height() < 3 {
+        return Err(VisionError::Degenerate {
+            what,
+            why: format!("the image is {}x{}; edges need at least 3x3", image.width(), image.height()),
+        });
+    }
+    if let Some((low, high)) = options.thresholds {
+        if !(low.is_finite() && high.is_finite() && low >= 0.0 && low <= high) {
+            return Err(VisionError::Degenerate {
+                what,
+                why: format!("thresholds ({low}, {high}) need 0 <= low <= high"),
+            });
+        }
+    }
     Ok(())
 }
 
