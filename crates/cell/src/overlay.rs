@@ -48,3 +48,18 @@ pub fn capture_overlay(c: &CaptureRecord, cell: &Cell) -> Option<RgbImage> {
         }
     })
 }
+
+/// `img` as PNG, compressed fast: a viewer on the plant's network gains nothing from a smaller
+/// file that took longer to make. `None` if encoding failed.
+pub fn fast_png(img: &RgbImage) -> Option<Vec<u8>> {
+    use image::ImageEncoder as _;
+    let mut buf = Vec::new();
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut buf,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    )
+    .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+    .ok()?;
+    Some(buf)
+}

@@ -372,7 +372,7 @@ mod imp {
             )
             .with_principal_point([camera.cx as f32 + 0.5, camera.cy as f32 + 0.5]),
         )?;
-        if let Some(png) = crate::overlay::capture_overlay(c, cell).and_then(|img| encode_png(&img)) {
+        if let Some(png) = crate::overlay::capture_overlay(c, cell).and_then(|img| crate::overlay::fast_png(&img)) {
             rec.log("world/camera/image", &rerun::EncodedImage::from_file_contents(png))?;
         }
         match &c.view {
@@ -397,19 +397,6 @@ mod imp {
                 t.total_ms
             )),
         )
-    }
-
-    fn encode_png(img: &image::RgbImage) -> Option<Vec<u8>> {
-        use image::ImageEncoder as _;
-        let mut buf = Vec::new();
-        image::codecs::png::PngEncoder::new_with_quality(
-            &mut buf,
-            image::codecs::png::CompressionType::Fast,
-            image::codecs::png::FilterType::Sub,
-        )
-        .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
-        .ok()?;
-        Some(buf)
     }
 
     /// The scan's valid pixels in the camera frame, every `step`-th row and column so that

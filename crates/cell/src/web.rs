@@ -317,20 +317,8 @@ impl WebHub {
 
     fn publish_capture(&self, cell: &Cell, record: &CaptureRecord) {
         let t0 = Instant::now();
-        let png = crate::overlay::capture_overlay(record, cell).and_then(|img| {
-            use image::ImageEncoder as _;
-            let mut buf = Vec::new();
-            // Fast compression: a browser on the plant's network gains nothing from a smaller
-            // file that took longer to make.
-            image::codecs::png::PngEncoder::new_with_quality(
-                &mut buf,
-                image::codecs::png::CompressionType::Fast,
-                image::codecs::png::FilterType::Sub,
-            )
-            .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
-            .ok()
-            .map(|()| Arc::new(buf))
-        });
+        let png =
+            crate::overlay::capture_overlay(record, cell).and_then(|img| crate::overlay::fast_png(&img)).map(Arc::new);
         let view = capture_view(record, cell);
         debug!(capture = record.capture, ms = t0.elapsed().as_secs_f64() * 1e3, "web view drawn");
         let (capture_event, stats_event, journal_event) = {
