@@ -479,31 +479,38 @@ async fn start_server(
     Ok((addr, stop_tx, serving))
 }
 
-/// Collects the captures a cell makes while set.
-fn observe(cell: &Cell) -> Arc<Mutex<Vec<CaptureRecord>>> {
-    let observed = Arc::new(Mutex::new(Vec::<CaptureRecord>::new()));
-    cell.set_observer(Some(Box::new({
-        let observed = Arc::clone(&observed);
-        move |c: &CaptureRecord| {
-            if let Ok(mut v) = observed.lock() {
-                v.push(c.clone());
-            }
+/// The captures a cell made since they were last taken (for the report and its overlays).
+#[derive(Default)]
+struct Collected(Mutex<Vec<Arc<CaptureRecord>>>);
+
+impl Watcher for Collected {
+    fn capture_done(self: Arc<Self>, _cell: Arc<Cell>, record: Arc<CaptureRecord>) {
+        if let Ok(mut v) = self.0.lock() {
+            v.push(record);
         }
-    })));
-    observed
+    }
 }
 
-/// Stops collecting a cell's captures and adds them to the report (`kind`, the bin's or belt's
+/// Watches `cell` for the report, and for `watchers`.
+fn watched(cell: &Cell, watchers: &[Arc<dyn Watcher>]) -> Arc<Collected> {
+    let collected = Arc::new(Collected::default());
+    cell.watch(Arc::clone(&collected) as Arc<dyn Watcher>);
+    for w in watchers {
+        cell.watch(Arc::clone(w));
+    }
+    collected
+}
+
+/// Takes the captures a cell made and adds them to the report (`kind`, the bin's or belt's
 /// index), writing overlays while fewer than the limit have been written for this cell.
 fn record_captures(
     cell: &Cell,
-    observed: &Mutex<Vec<CaptureRecord>>,
+    collected: &Collected,
     (kind, index): (&'static str, usize),
     captures: &mut Vec<CaptureSummary>,
     overlays: &mut Overlays,
 ) -> Result<()> {
-    cell.set_observer(None);
-    let records = std::mem::take(&mut *observed.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
+    let records = std::mem::take(&mut *collected.0.lock().map_err(|_| CellError::Pipeline("poisoned".into()))?);
     for c in &records {
         let (found, pickable) = c.view.counts();
         captures.push(CaptureSummary {
@@ -652,9 +659,7 @@ async fn run_bins(
     )?;
     let world = Arc::new(Mutex::new(first));
     let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::clone(&world))))?);
-    for w in watchers {
-        cell.watch(Arc::clone(w));
-    }
+    let collected = watched(&cell, watchers);
     let gripper = cell.grippers()[0].gripper.clone();
     let (addr, stop, serving) = start_server(&cell).await?;
     let mut client = Client::connect(&addr, o.encoding).await?;
@@ -664,10 +669,9 @@ async fn run_bins(
             let w = sim_bin(mesh, o.count, o.seed + bin as u64, o.pile)?;
             *world.lock().map_err(|_| CellError::Pipeline("the simulated bin was poisoned".into()))? = w;
         }
-        let observed = observe(&cell);
         let report =
             run_pick_cycles(&mut client, &world, &gripper, &sim_t_world_base(), &RobotOptions::default()).await?;
-        record_captures(&cell, &observed, ("bin", bin), captures, overlays)?;
+        record_captures(&cell, &collected, ("bin", bin), captures, overlays)?;
         progress(&format!(
             "bin {bin}: {}/{} picked in {} attempts ({:.1} s)",
             report.picked(),
@@ -706,9 +710,7 @@ async fn run_belts(
     )?;
     let world = Arc::new(Mutex::new(first));
     let cell = Arc::new(Cell::new(&config, Some(Source::Belt(Arc::clone(&world))))?);
-    for w in watchers {
-        cell.watch(Arc::clone(w));
-    }
+    let collected = watched(&cell, watchers);
     let (addr, stop, serving) = start_server(&cell).await?;
     let mut client = Client::connect(&addr, o.encoding).await?;
     let mut belt_runs = Vec::new();
@@ -717,9 +719,8 @@ async fn run_belts(
             let w = BeltWorld::new(&spec, o.pistons, o.facing_forward, o.seed + belt as u64)?;
             *world.lock().map_err(|_| CellError::Pipeline("the simulated belt was poisoned".into()))? = w;
         }
-        let observed = observe(&cell);
         let report = run_piston_cycles(&mut client, &world, &sim_t_world_base(), crate::piston::MAX_ROUNDS).await?;
-        record_captures(&cell, &observed, ("belt", belt), captures, overlays)?;
+        record_captures(&cell, &collected, ("belt", belt), captures, overlays)?;
         progress(&format!(
             "belt {belt}: {}/{} pistons picked in {} rounds ({:.1} s)",
             report.picked(),

@@ -4,6 +4,19 @@ use image::{Rgb, RgbImage};
 
 use crate::server::{CaptureRecord, CaptureView, Cell};
 
+/// The colour of the located part ranked `rank`: the one handed out next in green, others with
+/// a grasp in blue, without one in red (the overlays and the recordings alike).
+pub fn rank_colour(rank: usize, has_grasp: bool) -> [u8; 3] {
+    match (rank, has_grasp) {
+        (0, true) => [40, 230, 40],
+        (_, true) => [60, 140, 255],
+        _ => [240, 60, 40],
+    }
+}
+
+/// The colour of the gripper at the grasp handed out.
+pub const GRIPPER_COLOUR: [u8; 3] = [255, 220, 0];
+
 /// A bin capture: the depth image in grey, each located part's visible model points in a colour
 /// (the first, the one handed out next, in green; others with a grasp in blue, without one in
 /// red) with its rank, and the gripper of the first grasp in yellow. A belt capture: the image
@@ -20,11 +33,7 @@ pub fn capture_overlay(c: &CaptureRecord, cell: &Cell) -> Option<RgbImage> {
             let gripper = &cell.grippers().get(c.selected.1)?.gripper;
             let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
             for (k, o) in perception.objects.iter().enumerate() {
-                let colour = match (k, o.grasp.is_some()) {
-                    (0, true) => Rgb([40, 230, 40]),
-                    (_, true) => Rgb([60, 140, 255]),
-                    _ => Rgb([240, 60, 40]),
-                };
+                let colour = Rgb(rank_colour(k, o.grasp.is_some()));
                 for (p, n) in part.model.points().iter().zip(part.model.normals()) {
                     let q = o.t_cam_part * p;
                     if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
@@ -40,7 +49,7 @@ pub fn capture_overlay(c: &CaptureRecord, cell: &Cell) -> Option<RgbImage> {
             if let Some(g) = perception.objects.first().and_then(|o| o.grasp) {
                 for (a, b) in gripper.outline(&g.pose, g.opening) {
                     if let (Some(p), Some(q)) = (project(&a), project(&b)) {
-                        binpick_io::draw::line(&mut img, p, q, Rgb([255, 220, 0]));
+                        binpick_io::draw::line(&mut img, p, q, Rgb(GRIPPER_COLOUR));
                     }
                 }
             }

@@ -138,8 +138,8 @@ impl Watcher for Recording {
 
     fn request_done(&self, request: &Request, reply: &Reply) {
         #[cfg(feature = "rerun")]
-        if let Some((text, warn)) = journal_line(request, reply) {
-            self.inner.line(text, warn);
+        if let Some((_, Some(text))) = crate::server::request_event(request, reply) {
+            self.inner.line(text, matches!(request, Request::Report { success: false, .. }));
         }
         #[cfg(not(feature = "rerun"))]
         {
@@ -147,24 +147,6 @@ impl Watcher for Recording {
             match self.never {}
         }
     }
-}
-
-/// What the journal says of an answered request, and whether it is a warning.
-#[cfg(feature = "rerun")]
-fn journal_line(request: &Request, reply: &Reply) -> Option<(String, bool)> {
-    Some(match (request, reply) {
-        (Request::NextObject, Reply::Object { object, score, .. }) => {
-            (format!("object {object} handed out (score {score:.2})"), false)
-        }
-        (Request::Grasp { object }, Reply::Grasp { opening, .. }) => {
-            (format!("grasp of object {object} handed out (opening {:.1} mm)", opening * 1e3), false)
-        }
-        (Request::Push { object }, _) => (format!("push of object {object} handed out"), false),
-        (Request::Report { object, success }, _) => {
-            (format!("object {object}: {}", if *success { "picked" } else { "pick failed" }), !success)
-        }
-        _ => return None,
-    })
 }
 
 #[cfg(feature = "rerun")]
@@ -182,6 +164,7 @@ mod imp {
 
     use super::RecordingSummary;
     use crate::error::{CellError, Result};
+    use crate::overlay::{rank_colour, GRIPPER_COLOUR};
     use crate::server::{CaptureRecord, CaptureView, Cell};
 
     /// Captures waiting for the writer before the next one is left out.
@@ -347,14 +330,17 @@ mod imp {
         [p.x as f32, p.y as f32, p.z as f32]
     }
 
+    fn v3(v: &binpick_core::Vector3) -> [f32; 3] {
+        [v.x as f32, v.y as f32, v.z as f32]
+    }
+
     fn quat(p: &Pose) -> rerun::Quaternion {
         let q = p.rotation.quaternion();
         rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32])
     }
 
     fn transform(p: &Pose) -> rerun::Transform3D {
-        let t = p.translation.vector;
-        rerun::Transform3D::from_translation_rotation([t.x as f32, t.y as f32, t.z as f32], quat(p))
+        rerun::Transform3D::from_translation_rotation(v3(&p.translation.vector), quat(p))
     }
 
     fn log_capture(rec: &RecordingStream, cell: &Cell, c: &CaptureRecord) -> Logged {
@@ -372,8 +358,8 @@ mod imp {
             )
             .with_principal_point([camera.cx as f32 + 0.5, camera.cy as f32 + 0.5]),
         )?;
-        if let Some(png) = crate::overlay::capture_overlay(c, cell).and_then(|img| crate::overlay::fast_png(&img)) {
-            rec.log("world/camera/image", &rerun::EncodedImage::from_file_contents(png))?;
+        if let Some(png) = c.overlay_png(cell) {
+            rec.log("world/camera/image", &rerun::EncodedImage::from_file_contents(png.to_vec()))?;
         }
         match &c.view {
             CaptureView::Bin { scan, perception } => log_bin(rec, cell, c, scan, perception)?,
@@ -388,20 +374,12 @@ mod imp {
         let (found, planned) = c.view.counts();
         rec.log("counts/found", &rerun::Scalars::single(found as f64))?;
         rec.log("counts/planned", &rerun::Scalars::single(planned as f64))?;
-        rec.log(
-            "journal",
-            &rerun::TextLog::new(format!(
-                "capture {} ({}): {found} found, {planned} planned, {:.0} ms",
-                c.capture,
-                c.view.name(),
-                t.total_ms
-            )),
-        )
+        rec.log("journal", &rerun::TextLog::new(c.journal_line()))
     }
 
     /// The scan's valid pixels in the camera frame, every `step`-th row and column so that
     /// at most [`MAX_CLOUD`] remain.
-    pub(super) fn scan_cloud(scan: &crate::pipeline::DepthScan) -> Vec<[f32; 3]> {
+    fn scan_cloud(scan: &crate::pipeline::DepthScan) -> Vec<[f32; 3]> {
         let (w, h) = (scan.depth.width(), scan.depth.height());
         let valid = scan.depth.data().iter().filter(|d| d.is_finite() && **d > 0.0).count();
         let step = ((valid as Real / MAX_CLOUD as Real).sqrt().ceil() as u32).max(1);
@@ -417,10 +395,11 @@ mod imp {
         out
     }
 
-    const GREEN: [u8; 3] = [40, 230, 40];
-    const BLUE: [u8; 3] = [60, 140, 255];
-    const RED: [u8; 3] = [240, 60, 40];
-    const YELLOW: [u8; 3] = [255, 220, 0];
+    /// A belt's pistons: standing up, lying.
+    const UP: [u8; 3] = [40, 230, 40];
+    const LYING: [u8; 3] = [60, 140, 255];
+    /// A belt's ellipses.
+    const ELLIPSE: [u8; 3] = [255, 220, 0];
 
     fn log_bin(
         rec: &RecordingStream,
@@ -432,22 +411,17 @@ mod imp {
         rec.log("world/camera/scan", &rerun::Points3D::new(scan_cloud(scan)).with_colors([[170u8, 170, 170]]))?;
         let part = cell.parts().get(c.selected.0).and_then(|p| p.bin());
         let objects = &perception.objects;
-        // Ranked as the overlay: the one handed out next, others with a grasp, without one.
-        let groups: [(&str, [u8; 3], Vec<&Pose>); 3] = [
-            ("first", GREEN, objects.iter().take(1).filter(|o| o.grasp.is_some()).map(|o| &o.t_cam_part).collect()),
-            (
-                "with_grasp",
-                BLUE,
-                objects
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, o)| *k > 0 && o.grasp.is_some())
-                    .map(|(_, o)| &o.t_cam_part)
-                    .collect(),
-            ),
-            ("without_grasp", RED, objects.iter().filter(|o| o.grasp.is_none()).map(|o| &o.t_cam_part).collect()),
-        ];
-        for (name, colour, poses) in groups {
+        // Grouped as the overlay colours them: the one handed out next, others with a grasp,
+        // without one (each group by a rank and grasp of its colour).
+        let groups = [("first", 0, true), ("with_grasp", 1, true), ("without_grasp", 0, false)];
+        for (name, rank, grasp) in groups {
+            let colour = rank_colour(rank, grasp);
+            let poses: Vec<&Pose> = objects
+                .iter()
+                .enumerate()
+                .filter(|(k, o)| rank_colour(*k, o.grasp.is_some()) == colour)
+                .map(|(_, o)| &o.t_cam_part)
+                .collect();
             let path = format!("world/camera/located/{name}");
             match part.filter(|_| !poses.is_empty()) {
                 Some(part) => {
@@ -461,10 +435,7 @@ mod imp {
                     rec.log(
                         path.as_str(),
                         &rerun::InstancePoses3D::new()
-                            .with_translations(poses.iter().map(|p| {
-                                let t = p.translation.vector;
-                                [t.x as f32, t.y as f32, t.z as f32]
-                            }))
+                            .with_translations(poses.iter().map(|p| v3(&p.translation.vector)))
                             .with_quaternions(poses.iter().map(|p| quat(p))),
                     )?;
                 }
@@ -480,11 +451,7 @@ mod imp {
             "world/camera/labels",
             &rerun::Points3D::new(objects.iter().map(|o| f3(&(o.t_cam_part * centre))))
                 .with_labels(objects.iter().enumerate().map(|(k, o)| format!("{k}: {:.2}", o.score)))
-                .with_colors(objects.iter().enumerate().map(|(k, o)| match (k, o.grasp.is_some()) {
-                    (0, true) => GREEN,
-                    (_, true) => BLUE,
-                    _ => RED,
-                })),
+                .with_colors(objects.iter().enumerate().map(|(k, o)| rank_colour(k, o.grasp.is_some()))),
         )?;
         let gripper = cell.grippers().get(c.selected.1).map(|g| &g.gripper);
         log_gripper(rec, gripper, objects.first().and_then(|o| o.grasp.as_ref()))?;
@@ -492,15 +459,11 @@ mod imp {
         // Each other grasp's tool z (its approach), 3 cm, ending at the TCP.
         rec.log(
             "world/camera/grasps",
-            &rerun::Arrows3D::from_vectors(others.iter().map(|p| {
-                let z = p.rotation * binpick_core::Vector3::z() * 0.03;
-                [z.x as f32, z.y as f32, z.z as f32]
-            }))
-            .with_origins(others.iter().map(|p| {
-                let o = *p * binpick_core::Point3::new(0.0, 0.0, -0.03);
-                f3(&o)
-            }))
-            .with_colors([BLUE]),
+            &rerun::Arrows3D::from_vectors(
+                others.iter().map(|p| v3(&(p.rotation * binpick_core::Vector3::z() * 0.03))),
+            )
+            .with_origins(others.iter().map(|p| f3(&(*p * binpick_core::Point3::new(0.0, 0.0, -0.03)))))
+            .with_colors([rank_colour(1, true)]),
         )
     }
 
@@ -516,17 +479,14 @@ mod imp {
             for part in &g.parts {
                 let pose = part.pose_at(grasp.opening);
                 match part.shape {
-                    Shape::Cuboid { half } => boxes.push((pose, [half.x as f32, half.y as f32, half.z as f32])),
+                    Shape::Cuboid { half } => boxes.push((pose, v3(&half))),
                     Shape::Cylinder { radius, half_height } => {
                         cylinders.push((pose, [radius as f32, 2.0 * half_height as f32]))
                     }
                 }
             }
         }
-        let centre = |p: &Pose| {
-            let t = p.translation.vector;
-            [t.x as f32, t.y as f32, t.z as f32]
-        };
+        let centre = |p: &Pose| v3(&p.translation.vector);
         rec.log(
             "world/camera/gripper/boxes",
             &rerun::Boxes3D::from_centers_and_half_sizes(
@@ -534,7 +494,7 @@ mod imp {
                 boxes.iter().map(|(_, h)| *h),
             )
             .with_quaternions(boxes.iter().map(|(p, _)| quat(p)))
-            .with_colors([YELLOW])
+            .with_colors([GRIPPER_COLOUR])
             .with_fill_mode(rerun::FillMode::Solid),
         )?;
         rec.log(
@@ -545,7 +505,7 @@ mod imp {
             )
             .with_centers(cylinders.iter().map(|(p, _)| centre(p)))
             .with_quaternions(cylinders.iter().map(|(p, _)| quat(p)))
-            .with_colors([YELLOW])
+            .with_colors([GRIPPER_COLOUR])
             .with_fill_mode(rerun::FillMode::Solid),
         )
     }
@@ -569,7 +529,7 @@ mod imp {
     ) -> Logged {
         rec.log(
             "world/camera/image/ellipses",
-            &rerun::LineStrips2D::new(perception.ellipses.iter().map(ellipse_strip)).with_colors([YELLOW]),
+            &rerun::LineStrips2D::new(perception.ellipses.iter().map(ellipse_strip)).with_colors([ELLIPSE]),
         )?;
         let pistons = &perception.pistons;
         let label = |p: &crate::piston::PlannedPiston| {
@@ -583,7 +543,7 @@ mod imp {
             };
             format!("{}: {plan}", p.facing)
         };
-        let colour = |p: &crate::piston::PlannedPiston| if p.facing == "up" { GREEN } else { BLUE };
+        let colour = |p: &crate::piston::PlannedPiston| if p.facing == "up" { UP } else { LYING };
         rec.log(
             "world/camera/image/pistons",
             &rerun::Points2D::new(pistons.iter().map(|p| [p.pixel[0] as f32 + 0.5, p.pixel[1] as f32 + 0.5]))

@@ -43,6 +43,62 @@ pub struct CaptureRecord {
     pub view: CaptureView,
     /// The part and gripper it was planned for.
     pub selected: (usize, usize),
+    /// Its overlay as PNG, drawn for the first watcher that asks.
+    overlay: OverlayPng,
+}
+
+#[derive(Clone, Default)]
+struct OverlayPng(std::sync::OnceLock<Option<Arc<Vec<u8>>>>);
+
+impl std::fmt::Debug for OverlayPng {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() { "OverlayPng(drawn)" } else { "OverlayPng(not yet)" })
+    }
+}
+
+impl CaptureRecord {
+    /// The capture's overlay ([`crate::overlay::capture_overlay`]) as PNG
+    /// ([`crate::overlay::fast_png`]): drawn once, however many watchers ask for it.
+    pub fn overlay_png(&self, cell: &Cell) -> Option<Arc<Vec<u8>>> {
+        self.overlay
+            .0
+            .get_or_init(|| {
+                crate::overlay::capture_overlay(self, cell).and_then(|img| crate::overlay::fast_png(&img)).map(Arc::new)
+            })
+            .clone()
+    }
+
+    /// The journal's line for it: `capture 3 (sim look 3): 8 found, 7 planned, 412 ms`.
+    pub fn journal_line(&self) -> String {
+        let (found, planned) = self.view.counts();
+        format!(
+            "capture {} ({}): {found} found, {planned} planned, {:.0} ms",
+            self.capture,
+            self.view.name(),
+            self.view.times().total_ms
+        )
+    }
+}
+
+/// What an answered request tells whoever follows the cell: the robot's stage in the pick
+/// cycle (`perceive`, `next_object`, `execute`, `verify`) and the journal's line for it (none
+/// for a capture, whose line is [`CaptureRecord::journal_line`]). `None` for the requests that
+/// tell nothing (ping, status, select, a grasp or object refused).
+pub fn request_event(request: &Request, reply: &Reply) -> Option<(&'static str, Option<String>)> {
+    Some(match (request, reply) {
+        (Request::NextObject, Reply::Object { object, score, .. }) => {
+            ("next_object", Some(format!("object {object} handed out (score {score:.2})")))
+        }
+        (Request::Grasp { object }, Reply::Grasp { opening, .. }) => {
+            ("execute", Some(format!("grasp of object {object} handed out (opening {:.1} mm)", opening * 1e3)))
+        }
+        (Request::Push { object }, _) => ("execute", Some(format!("push of object {object} handed out"))),
+        (Request::Report { object, success }, _) => {
+            ("verify", Some(format!("object {object}: {}", if *success { "picked" } else { "pick failed" })))
+        }
+        (Request::Capture, _) => ("perceive", None),
+        _ => return None,
+    })
 }
 
 /// What a capture saw and planned.
@@ -99,11 +155,6 @@ impl CaptureView {
     }
 }
 
-/// A function that hears about every capture.
-pub type CaptureObserver = Box<dyn Fn(&CaptureRecord) + Send + Sync>;
-
-struct Observer(Option<CaptureObserver>);
-
 /// Something that follows the cell's work as it happens: the operator's web view
 /// ([`crate::web::WebHub`]), a recording for a 3-D viewer. The cell tells each watcher about
 /// every capture, every capture that failed and every request it answered; a watcher keeps
@@ -130,12 +181,6 @@ impl std::fmt::Debug for Watchers {
     }
 }
 
-impl std::fmt::Debug for Observer {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(if self.0.is_some() { "Observer(set)" } else { "Observer(none)" })
-    }
-}
-
 /// The cell: parts, grippers, the source, the calibration and the state.
 #[derive(Debug)]
 pub struct Cell {
@@ -152,7 +197,6 @@ pub struct Cell {
     capture_lock: tokio::sync::Mutex<()>,
     looks: AtomicU64,
     last: Mutex<Option<Arc<CaptureRecord>>>,
-    observer: Mutex<Observer>,
     /// Who follows its work (a web view, a recording).
     watchers: Mutex<Watchers>,
     /// The piston cell's ellipse detector, kept between captures with its buffers.
@@ -202,7 +246,6 @@ impl Cell {
             capture_lock: tokio::sync::Mutex::new(()),
             looks: AtomicU64::new(0),
             last: Mutex::new(None),
-            observer: Mutex::new(Observer(None)),
             watchers: Mutex::new(Watchers::default()),
             detector: Mutex::new(
                 EllipseDetector::new(config.detect)
@@ -234,26 +277,11 @@ impl Cell {
         self.last.lock().ok().and_then(|l| l.as_deref().cloned())
     }
 
-    /// Sets (or clears) the function that hears about every capture (after it is committed,
-    /// before the answer goes out).
-    pub fn set_observer(&self, observer: Option<CaptureObserver>) {
-        if let Ok(mut o) = self.observer.lock() {
-            o.0 = observer;
-        }
-    }
-
     /// Lets `watcher` hear about every capture and answer from now on. Without one the cell
     /// does no work for watchers.
     pub fn watch(&self, watcher: Arc<dyn Watcher>) {
         if let Ok(mut w) = self.watchers.lock() {
             w.0.push(watcher);
-        }
-    }
-
-    /// Tells no watcher anything more.
-    pub fn unwatch_all(&self) {
-        if let Ok(mut w) = self.watchers.lock() {
-            w.0.clear();
         }
     }
 
@@ -397,13 +425,7 @@ impl Cell {
             plan_ms = format!("{:.1}", t.plan_ms),
             "captured"
         );
-        let record = CaptureRecord { capture, view, selected };
-        if let Ok(o) = self.observer.lock() {
-            if let Some(f) = &o.0 {
-                f(&record);
-            }
-        }
-        let record = Arc::new(record);
+        let record = Arc::new(CaptureRecord { capture, view, selected, overlay: OverlayPng::default() });
         for w in self.watchers() {
             w.capture_done(Arc::clone(self), Arc::clone(&record));
         }

@@ -317,8 +317,7 @@ impl WebHub {
 
     fn publish_capture(&self, cell: &Cell, record: &CaptureRecord) {
         let t0 = Instant::now();
-        let png =
-            crate::overlay::capture_overlay(record, cell).and_then(|img| crate::overlay::fast_png(&img)).map(Arc::new);
+        let png = record.overlay_png(cell);
         let view = capture_view(record, cell);
         debug!(capture = record.capture, ms = t0.elapsed().as_secs_f64() * 1e3, "web view drawn");
         let (capture_event, stats_event, journal_event) = {
@@ -331,13 +330,7 @@ impl WebHub {
                 s.times.pop_front();
             }
             s.times.push_back(TimesPoint { capture: view.capture, times: view.times });
-            let line = Self::journal(
-                &mut s,
-                format!(
-                    "capture {} ({}): {} found, {} planned, {:.0} ms",
-                    view.capture, view.source, view.found, view.pickable, view.times.total_ms
-                ),
-            );
+            let line = Self::journal(&mut s, record.journal_line());
             if let Some(png) = png {
                 s.overlay = Some((view.capture, png));
             }
@@ -370,20 +363,7 @@ impl Watcher for WebHub {
     }
 
     fn request_done(&self, request: &Request, reply: &Reply) {
-        let (stage, text) = match (request, reply) {
-            (Request::NextObject, Reply::Object { object, score, .. }) => {
-                ("next_object", Some(format!("object {object} handed out (score {score:.2})")))
-            }
-            (Request::Grasp { object }, Reply::Grasp { opening, .. }) => {
-                ("execute", Some(format!("grasp of object {object} handed out (opening {:.1} mm)", opening * 1e3)))
-            }
-            (Request::Push { object }, _) => ("execute", Some(format!("push of object {object} handed out"))),
-            (Request::Report { object, success }, _) => {
-                ("verify", Some(format!("object {object}: {}", if *success { "picked" } else { "pick failed" })))
-            }
-            (Request::Capture, _) => ("perceive", None),
-            _ => return,
-        };
+        let Some((stage, text)) = crate::server::request_event(request, reply) else { return };
         let (stats, line) = {
             let mut s = self.lock();
             if s.stats.stage != stage {
