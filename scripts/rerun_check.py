@@ -8,7 +8,8 @@ checks it against the demo's report.json, capture by capture:
   report found parts, each on the scan (a scan point within the part's radius of its origin),
   the part's mesh, a label per part, and the gripper's boxes at the grasp handed out (none
   when nothing had a grasp), the gripper next to the first part;
-- a belt capture has its ellipses, a point per piston found and the pistons on the belt;
+- a belt capture has its ellipses, a point per piston found and the pistons on the belt, and
+  the first one after a bin clears the bin's scan, parts, labels, gripper and grasps;
 - every capture has the camera's pinhole and the overlay picture.
 
     cargo build --release -p binpick --features rerun
@@ -133,6 +134,11 @@ def main():
                 d = np.linalg.norm(np.array(first[0]) - np.array(tcp))
                 check(d < diameter, f"capture {k}: the gripper {d * 1e3:.0f} mm from the first part")
         else:
+            # The bin's entities go when the belt's captures begin.
+            if k > 1 and caps[k - 2]["cell"] == "bin":
+                for e in ("scan", "located", "labels", "gripper", "grasps"):
+                    cleared = at(rows, f"/world/camera/{e}", "Clear:is_recursive", k)
+                    check(cleared == [True], f"capture {k}: /world/camera/{e} cleared ({cleared})")
             strips = at(rows, "/world/camera/image/ellipses", "LineStrips2D:strips", k) or []
             pistons = at(rows, "/world/camera/image/pistons", "Points2D:positions", k) or []
             on_belt = at(rows, "/world/camera/belt/pistons", "Points3D:positions", k) or []
