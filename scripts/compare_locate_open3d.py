@@ -42,7 +42,7 @@ def load_truth(scene):
 
 
 def bin_mask(points, t_cam_bin, b, margin=0.004):
-    """True for points that are bin or outside it (binpick's BinModel.is_background)."""
+    """True for points that are bin or outside it (binpick's CalibratedBin::background)."""
     t_bin_cam = np.linalg.inv(t_cam_bin)
     q = points @ t_bin_cam[:3, :3].T + t_bin_cam[:3, 3]
     grow = np.maximum(q[:, 2], 0.0) * np.tan(b["wall_slope"])

@@ -7,7 +7,7 @@ use std::time::Instant;
 use binpick_core::{CalibratedBin, CameraIntrinsics, DepthImage, Mesh, Pose, RayTable, Real};
 use binpick_grasp::piston::PistonSpec;
 use binpick_grasp::{plan_grasps, Grasp, GraspScene, GraspsFile, Gripper, GripperFile, Kgf, PlanOptions};
-use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateOptions, Model, ModelOptions, Scan};
 use serde::Serialize;
 
 use crate::config::{CellConfig, GripperConfig, PartConfig, PartKind};
@@ -188,7 +188,7 @@ pub fn perceive(
     let prepared = Scan::from_depth(
         &scan.depth,
         &scan.camera,
-        scan.bin.as_ref().map(|b| BinModel::from(b).for_part(&part.model)).as_ref(),
+        scan.bin.as_ref().map(|b| part.model.bin_for_part(b)).as_ref(),
         part.model.spacing(),
     )
     .map_err(|e| fail_locate("scan", e))?;

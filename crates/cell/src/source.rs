@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
+use binpick_core::bin::BIN_MARGIN;
 use binpick_core::{CameraIntrinsics, Mesh, Pose, Real};
 use binpick_sim::bin_world::BinWorld;
 use binpick_sim::scene::BinSceneOptions;
@@ -80,9 +81,6 @@ impl Source {
         }
     }
 }
-
-/// Points this close to a calibrated bin's floor or walls are dropped from scans, metres.
-pub const BIN_MARGIN: Real = 0.004;
 
 /// A simulated bin of `count` copies of `part` (binpick's default bin, camera and sensor).
 ///

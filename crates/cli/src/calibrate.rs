@@ -17,8 +17,8 @@ pub fn run_bin(a: &CalibrateBinArgs) -> anyhow::Result<()> {
         width: c.size[1],
         height: c.size[2],
         wall_slope: c.wall_slope,
-        margin: binpick_locate::BIN_MARGIN,
-        wall_thickness: 0.01,
+        margin: binpick_core::bin::BIN_MARGIN,
+        wall_thickness: binpick_core::bin::WALL_THICKNESS,
         t_cam_bin: binpick_core::pose_to_rows(&c.t_cam_bin),
     };
     if let Some(out) = &a.out {

@@ -7,9 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use binpick_core::{CameraIntrinsics, DepthImage, Real};
 use binpick_io::json::PoseRecord;
-use binpick_locate::{
-    locate, mesh_fingerprint, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan, SearchMode,
-};
+use binpick_locate::{locate, mesh_fingerprint, LocateError, LocateOptions, Model, ModelOptions, Scan, SearchMode};
 use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
@@ -123,7 +121,12 @@ pub(crate) fn bop_models_dir(split: &Path) -> PathBuf {
     split.parent().map_or_else(|| PathBuf::from("models"), |d| d.join("models"))
 }
 
-fn load_scan(a: &LocateArgs, inp: &Inputs, spacing: Real, bin: Option<&BinModel>) -> anyhow::Result<LoadedScan> {
+fn load_scan(
+    a: &LocateArgs,
+    inp: &Inputs,
+    spacing: Real,
+    bin: Option<&binpick_core::CalibratedBin>,
+) -> anyhow::Result<LoadedScan> {
     if let Some(img) = &inp.bop {
         let scan = Scan::from_depth(&img.depth, &img.camera, bin, spacing).map_err(user_error)?;
         return Ok(LoadedScan { scan, camera: Some(img.camera), depth: Some(img.depth.clone()) });
@@ -202,7 +205,7 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
     let bin = match &a.bin {
         Some(p) => {
             let bin = binpick_io::config::read_calibrated_bin(p).map_err(bad_input)?;
-            Some(binpick_locate::BinModel::from(&bin).for_part(&model))
+            Some(model.bin_for_part(&bin))
         }
         None => None,
     };

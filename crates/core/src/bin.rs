@@ -1,9 +1,16 @@
 //! A calibrated bin: its inner sizes, walls and pose in the camera frame, as `bin.toml` holds
 //! them and as `binpick calibrate bin` finds them. Localisation drops the points on it
-//! (`binpick_locate::BinModel::from`) and grasp planning fills the depth the sensor loses on
+//! ([`CalibratedBin::background`]) and grasp planning fills the depth the sensor loses on
 //! its walls with its slabs ([`CalibratedBin::slabs`]).
 
-use crate::{Pose, Real, Translation3, UnitQuaternion, Vector3};
+use crate::error::{CoreError, Result};
+use crate::{Matrix3, Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
+
+/// How close to the floor or a wall a point counts as bin by default, metres.
+pub const BIN_MARGIN: Real = 0.004;
+
+/// The walls' and floor's thickness when a calibration does not give it, metres.
+pub const WALL_THICKNESS: Real = 0.01;
 
 /// A bin (a tray with walls) at its calibrated pose. The bin frame has its origin at the
 /// centre of the floor's top face, x along the length, z up.
@@ -26,12 +33,76 @@ pub struct CalibratedBin {
 }
 
 impl CalibratedBin {
+    /// Checks the fields.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] naming the first size that is not a positive finite
+    /// number, a margin that is negative or over half the width, a slope outside [0, 1.2) rad
+    /// or a wall thickness outside (0, 0.5) m; [`CoreError::NonFinite`] for `t_cam_bin`.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, value, reason| Err(CoreError::InvalidParameter { name, value, reason });
+        for (name, v) in [("length", self.length), ("width", self.width), ("height", self.height)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, v, "must be a finite number > 0 (metres)");
+            }
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0 && self.margin < self.width / 2.0) {
+            return bad("margin", self.margin, "must be >= 0 and below half the width (metres)");
+        }
+        if !(self.wall_slope.is_finite() && (0.0..1.2).contains(&self.wall_slope)) {
+            return bad("wall_slope", self.wall_slope, "must be in [0, 1.2) radians");
+        }
+        if !(self.wall_thickness.is_finite() && self.wall_thickness > 0.0 && self.wall_thickness < 0.5) {
+            return bad("wall_thickness", self.wall_thickness, "must be in (0, 0.5) metres");
+        }
+        if !self.t_cam_bin.to_homogeneous().iter().all(|v| v.is_finite()) {
+            return Err(CoreError::NonFinite { what: "t_cam_bin" });
+        }
+        Ok(())
+    }
+
+    /// The test that tells the bin's points (floor, walls, and everything outside the walls)
+    /// from what lies in it, with the inverse pose computed once.
+    pub fn background(&self) -> BinBackground {
+        let inv = self.t_cam_bin.inverse();
+        BinBackground {
+            r: inv.rotation.to_rotation_matrix().into_inner(),
+            t: inv.translation.vector,
+            slope: self.wall_slope.tan(),
+            half_length: self.length / 2.0 - self.margin,
+            half_width: self.width / 2.0 - self.margin,
+            margin: self.margin,
+        }
+    }
+
     /// The floor and the four walls as boxes (half extents, pose) in the camera frame.
     pub fn slabs(&self) -> Vec<(Vector3, Pose)> {
         bin_slabs(self.length, self.width, self.height, self.wall_slope, self.wall_thickness)
             .into_iter()
             .map(|(h, p)| (h, self.t_cam_bin * p))
             .collect()
+    }
+}
+
+/// [`CalibratedBin::background`]: which camera-frame points belong to the bin.
+#[derive(Debug, Clone, Copy)]
+pub struct BinBackground {
+    r: Matrix3,
+    t: Vector3,
+    slope: Real,
+    half_length: Real,
+    half_width: Real,
+    margin: Real,
+}
+
+impl BinBackground {
+    /// Whether a camera-frame point lies within the margin of the floor or a wall, below the
+    /// floor, or outside the walls.
+    #[inline]
+    pub fn contains(&self, p: &Point3) -> bool {
+        let b = self.r * p.coords + self.t;
+        let grow = b.z.max(0.0) * self.slope;
+        b.z < self.margin || b.x.abs() > self.half_length + grow || b.y.abs() > self.half_width + grow
     }
 }
 
@@ -62,4 +133,52 @@ pub fn bin_slabs(length: Real, width: Real, height: Real, wall_slope: Real, thic
         out.push((he, Pose::from_parts(Translation3::from(centre), rot)));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bin() -> CalibratedBin {
+        CalibratedBin {
+            length: 0.6,
+            width: 0.4,
+            height: 0.25,
+            wall_thickness: WALL_THICKNESS,
+            wall_slope: 0.0,
+            margin: BIN_MARGIN,
+            t_cam_bin: Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), UnitQuaternion::identity()),
+        }
+    }
+
+    #[test]
+    fn bin_points_are_background() {
+        let t = bin().background();
+        assert!(t.contains(&Point3::new(0.0, 0.0, 1.001)));
+        assert!(!t.contains(&Point3::new(0.0, 0.0, 1.02)));
+        assert!(t.contains(&Point3::new(0.299, 0.0, 1.1)));
+        assert!(!t.contains(&Point3::new(0.29, 0.0, 1.1)));
+        assert!(t.contains(&Point3::new(0.0, 0.5, 1.1)));
+        // A sloped wall leans out: the same point is inside once the walls open up.
+        let sloped = CalibratedBin { wall_slope: 0.3, ..bin() }.background();
+        assert!(!sloped.contains(&Point3::new(0.299, 0.0, 1.1)));
+        assert!(sloped.contains(&Point3::new(0.299 + 0.1 * 0.3_f64.tan() + 0.01, 0.0, 1.1)));
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        assert!(bin().validate().is_ok());
+        let name = |b: CalibratedBin| match b.validate() {
+            Err(CoreError::InvalidParameter { name, .. }) => name,
+            Err(CoreError::NonFinite { what }) => what,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(name(CalibratedBin { width: -0.1, ..bin() }), "width");
+        assert_eq!(name(CalibratedBin { margin: 0.3, ..bin() }), "margin");
+        assert_eq!(name(CalibratedBin { wall_slope: Real::NAN, ..bin() }), "wall_slope");
+        assert_eq!(name(CalibratedBin { wall_thickness: 0.0, ..bin() }), "wall_thickness");
+        let mut far = bin();
+        far.t_cam_bin.translation.vector.x = Real::INFINITY;
+        assert_eq!(name(far), "t_cam_bin");
+    }
 }

@@ -29,7 +29,7 @@ pub mod mesh;
 pub mod piston;
 pub mod rigid;
 
-pub use bin::CalibratedBin;
+pub use bin::{BinBackground, CalibratedBin};
 pub use bvh::MeshBvh;
 pub use camera::{BrownConrady, CameraIntrinsics};
 pub use cloud::{Aabb, OrientedCloud, PointCloud};

@@ -19,9 +19,10 @@
 
 use std::path::{Path, PathBuf};
 
+use binpick_core::bin::BIN_MARGIN;
 use binpick_core::{pose_from_rows, Pose, RayTable, Real};
 use binpick_grasp::{plan_grasps, GraspScene, GraspsFile, GripperFile, PlanOptions, Shape};
-use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::physics::to_rapier;
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
@@ -96,10 +97,8 @@ fn main() {
                 .map(|(_, p)| *p)
                 .collect()
         } else {
-            let bin = BinModel::new([bp.length, bp.width, bp.height], bp.wall_slope, t_cam_bin);
-            let scan =
-                Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
-                    .expect("scan");
+            let bin = model.bin_for_part(&bp.calibrated(t_cam_bin, BIN_MARGIN));
+            let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
             let found = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).expect("locate");
             found.poses.iter().map(|l| l.pose).collect()
         };

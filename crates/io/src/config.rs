@@ -72,11 +72,11 @@ pub struct BinFile {
 }
 
 fn default_bin_margin() -> f64 {
-    0.004
+    binpick_core::bin::BIN_MARGIN
 }
 
 fn default_wall_thickness() -> f64 {
-    0.01
+    binpick_core::bin::WALL_THICKNESS
 }
 
 /// Reads `bin.toml` and its pose.
@@ -84,25 +84,16 @@ fn default_wall_thickness() -> f64 {
 /// # Errors
 /// As [`read_toml`], and [`IoError::Field`] naming a size that is not a positive finite
 /// number, a margin that is negative or over half the width, a slope outside [0, 1.2) rad,
-/// or a `t_cam_bin` that is not a rigid transform.
+/// a wall thickness outside (0, 0.5) m, or a `t_cam_bin` that is not a rigid transform
+/// ([`binpick_core::CalibratedBin::validate`]).
 pub fn read_bin(path: &Path) -> Result<(BinFile, binpick_core::Pose)> {
     let b: BinFile = read_toml(path)?;
-    for (name, v) in [("length", b.length), ("width", b.width), ("height", b.height)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(IoError::field(path, name, v, "must be a finite number > 0 (metres)"));
-        }
-    }
-    if !(b.margin.is_finite() && b.margin >= 0.0 && b.margin < b.width / 2.0) {
-        return Err(IoError::field(path, "margin", b.margin, "must be >= 0 and below half the width (metres)"));
-    }
-    if !(b.wall_slope.is_finite() && (0.0..1.2).contains(&b.wall_slope)) {
-        return Err(IoError::field(path, "wall_slope", b.wall_slope, "must be in [0, 1.2) radians"));
-    }
-    if !(b.wall_thickness.is_finite() && b.wall_thickness > 0.0 && b.wall_thickness < 0.5) {
-        return Err(IoError::field(path, "wall_thickness", b.wall_thickness, "must be in (0, 0.5) metres"));
-    }
     let pose = binpick_core::pose_from_rows(&b.t_cam_bin)
         .map_err(|e| IoError::field(path, "t_cam_bin", format!("{:?}", b.t_cam_bin), e.to_string()))?;
+    calibrated(&b, pose).validate().map_err(|e| match e {
+        binpick_core::CoreError::InvalidParameter { name, value, reason } => IoError::field(path, name, value, reason),
+        other => IoError::field(path, "t_cam_bin", format!("{:?}", b.t_cam_bin), other.to_string()),
+    })?;
     Ok((b, pose))
 }
 
@@ -112,7 +103,11 @@ pub fn read_bin(path: &Path) -> Result<(BinFile, binpick_core::Pose)> {
 /// As [`read_bin`].
 pub fn read_calibrated_bin(path: &Path) -> Result<binpick_core::CalibratedBin> {
     let (b, t_cam_bin) = read_bin(path)?;
-    Ok(binpick_core::CalibratedBin {
+    Ok(calibrated(&b, t_cam_bin))
+}
+
+fn calibrated(b: &BinFile, t_cam_bin: binpick_core::Pose) -> binpick_core::CalibratedBin {
+    binpick_core::CalibratedBin {
         length: b.length,
         width: b.width,
         height: b.height,
@@ -120,7 +115,7 @@ pub fn read_calibrated_bin(path: &Path) -> Result<binpick_core::CalibratedBin> {
         wall_slope: b.wall_slope,
         margin: b.margin,
         t_cam_bin,
-    })
+    }
 }
 
 /// Writes `bin.toml` (with the pose as four rows of four, one row per line), atomically.

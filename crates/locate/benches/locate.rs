@@ -1,8 +1,8 @@
 //! Localisation benches: model build, scan preparation and the search on a simulated bin of
 //! 13 gears (1032x772 depth, the default sensor).
 
-use binpick_core::pose_from_rows;
-use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_core::{bin::BIN_MARGIN, pose_from_rows};
+use binpick_locate::{locate, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -25,8 +25,7 @@ fn benches(c: &mut Criterion) {
     let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
     let scene = make_bin_scene(&BinSceneOptions::new(mesh.clone(), 13, 100)).unwrap();
     let bp = scene.truth.bin;
-    let bin =
-        BinModel::new([bp.length, bp.width, bp.height], bp.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap());
+    let bin = bp.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN);
     let mut g = c.benchmark_group("locate 13 gears");
     g.sample_size(10);
     g.bench_function("scan from depth", |b| {

@@ -11,9 +11,9 @@
 
 use std::time::Instant;
 
-use binpick_core::{pose_from_rows, Pose, Real};
+use binpick_core::{bin::BIN_MARGIN, pose_from_rows, Pose, Real};
 use binpick_locate::eval::match_poses;
-use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 
@@ -96,14 +96,9 @@ fn main() {
         let scene = make_bin_scene(&so).expect("scene");
         let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
         let bp = scene.truth.bin;
-        let bin = BinModel::new(
-            [bp.length, bp.width, bp.height],
-            bp.wall_slope,
-            pose_from_rows(&scene.truth.t_cam_bin).unwrap(),
-        );
+        let bin = model.bin_for_part(&bp.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN));
         let t0 = Instant::now();
-        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(&model)), model.spacing())
-            .expect("scan");
+        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
         let prep = t0.elapsed();
         o.seed = seed;
         let r = locate(&model, &scan, &o).expect("locate");

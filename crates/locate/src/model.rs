@@ -19,7 +19,7 @@
 //!   single-view scan never sees both (opposite faces of a plate);
 //! - the table is dense (cell → range of pairs), so a lookup is two array reads.
 
-use binpick_core::{Mesh, Point3, Real, Vector3};
+use binpick_core::{CalibratedBin, Mesh, Point3, Real, Vector3};
 use kiddo::ImmutableKdTree;
 use rayon::prelude::*;
 
@@ -360,6 +360,13 @@ impl Model {
     /// along the inward normal (a plate's thickness, a tube's wall), metres.
     pub fn wall(&self) -> Real {
         self.wall
+    }
+
+    /// `bin` for locating this part: its margin at most half the part's wall thickness, so
+    /// that a thin part lying flat (a washer, a snap ring, a sheet-metal bracket) is not
+    /// taken for the floor.
+    pub fn bin_for_part(&self, bin: &CalibratedBin) -> CalibratedBin {
+        CalibratedBin { margin: bin.margin.min(self.wall / 2.0), ..*bin }
     }
 
     /// Number of crease samples (edge alignment and check).

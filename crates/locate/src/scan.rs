@@ -18,93 +18,14 @@
 //! sensor at the origin.
 
 use binpick_core::{
-    CameraIntrinsics, DepthImage, GridNormalOptions, Matrix3, Point3, PointCloud, Pose, RayTable, Real, Vector3,
+    CalibratedBin, CameraIntrinsics, DepthImage, GridNormalOptions, Matrix3, Point3, PointCloud, RayTable, Real,
+    Vector3,
 };
 use kiddo::SquaredEuclidean;
 
 use crate::error::{LocateError, Result};
 use crate::model::tree_of;
 use crate::voxel::thin_mean;
-
-/// A bin (tray with walls) and its calibrated pose: its points leave the matching set.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BinModel {
-    /// Inner length of the floor along the bin's x, metres.
-    pub length: Real,
-    /// Inner width of the floor along the bin's y, metres.
-    pub width: Real,
-    /// Wall height, metres.
-    pub height: Real,
-    /// Outward slope of the walls from vertical, radians.
-    pub wall_slope: Real,
-    /// Points this close to the floor or a wall count as bin, metres.
-    pub margin: Real,
-    /// `T_cam_bin`: the bin frame has its origin at the centre of the floor's top face, +z up.
-    pub t_cam_bin: Pose,
-}
-
-impl From<&binpick_core::CalibratedBin> for BinModel {
-    fn from(b: &binpick_core::CalibratedBin) -> BinModel {
-        BinModel {
-            length: b.length,
-            width: b.width,
-            height: b.height,
-            wall_slope: b.wall_slope,
-            margin: b.margin,
-            t_cam_bin: b.t_cam_bin,
-        }
-    }
-}
-
-/// How close to the floor or a wall a point counts as bin by default, metres.
-pub const BIN_MARGIN: Real = 0.004;
-
-impl BinModel {
-    /// A bin of inner `[length, width, wall height]` (metres) with walls sloping outwards by
-    /// `wall_slope` (radians) at `t_cam_bin`, with the default margin ([`BIN_MARGIN`]).
-    pub fn new(size: [Real; 3], wall_slope: Real, t_cam_bin: Pose) -> BinModel {
-        BinModel { length: size[0], width: size[1], height: size[2], wall_slope, margin: BIN_MARGIN, t_cam_bin }
-    }
-
-    /// Checks the sizes.
-    ///
-    /// # Errors
-    /// [`LocateError::InvalidParameter`] naming the first bad one.
-    pub fn validate(&self) -> Result<()> {
-        for (name, v) in [("length", self.length), ("width", self.width), ("height", self.height)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(LocateError::param(name, v, "must be finite and > 0"));
-            }
-        }
-        if !(self.margin.is_finite() && self.margin >= 0.0 && self.margin < self.width / 2.0) {
-            return Err(LocateError::param("margin", self.margin, "must be >= 0 and below half the width"));
-        }
-        if !(self.wall_slope.is_finite() && (0.0..1.2).contains(&self.wall_slope)) {
-            return Err(LocateError::param("wall_slope", self.wall_slope, "must be in [0, 1.2) radians"));
-        }
-        if !self.t_cam_bin.to_homogeneous().iter().all(|v| v.is_finite()) {
-            return Err(LocateError::NonFinite { what: "t_cam_bin" });
-        }
-        Ok(())
-    }
-
-    /// The bin for locating `model`: the margin at most half the part's wall thickness, so
-    /// that a thin part lying flat (a washer, a snap ring, a sheet-metal bracket) is not
-    /// taken for the floor.
-    pub fn for_part(&self, model: &crate::Model) -> BinModel {
-        BinModel { margin: self.margin.min(model.wall() / 2.0), ..*self }
-    }
-
-    /// Whether a camera-frame point belongs to the bin (floor, walls) or lies outside it.
-    #[inline]
-    pub fn is_background(&self, t_bin_cam: &Pose, p: &Point3) -> bool {
-        let b = t_bin_cam * p;
-        let grow = b.z.max(0.0) * self.wall_slope.tan();
-        b.z < self.margin
-            || b.x.abs() > self.length / 2.0 + grow - self.margin
-            || b.y.abs() > self.width / 2.0 + grow - self.margin
-    }
-}
 
 /// A plane found in a scan.
 #[derive(Debug, Clone, Copy)]
@@ -183,7 +104,7 @@ impl Scan {
     pub fn from_depth(
         depth: &DepthImage,
         camera: &CameraIntrinsics,
-        bin: Option<&BinModel>,
+        bin: Option<&CalibratedBin>,
         spacing: Real,
     ) -> Result<Scan> {
         check_spacing(spacing)?;
@@ -195,9 +116,9 @@ impl Scan {
         // One pass: background or matching point; matching points feed the voxel means.
         let (mut dense, mut background) = (Vec::with_capacity(cloud.len()), Vec::new());
         let mut thin = crate::voxel::MeanThinning::new(spacing);
-        let test = bin.map(BackgroundTest::new);
+        let test = bin.map(CalibratedBin::background);
         for (p, n) in cloud.points().iter().zip(cloud.normals()) {
-            if test.as_ref().is_some_and(|t| t.is_background(p)) {
+            if test.as_ref().is_some_and(|t| t.contains(p)) {
                 background.push(*p);
             } else {
                 dense.push(*p);
@@ -228,7 +149,7 @@ impl Scan {
     ///
     /// # Errors
     /// A bad spacing or `knn`, non-finite points.
-    pub fn from_cloud(cloud: &PointCloud, bin: Option<&BinModel>, spacing: Real, knn: usize) -> Result<Scan> {
+    pub fn from_cloud(cloud: &PointCloud, bin: Option<&CalibratedBin>, spacing: Real, knn: usize) -> Result<Scan> {
         check_spacing(spacing)?;
         if !(3..=200).contains(&knn) {
             return Err(LocateError::param("knn", knn as f64, "must be in 3..=200"));
@@ -453,37 +374,6 @@ impl Scan {
     }
 }
 
-/// [`BinModel::is_background`] with the inverse pose and constants computed once.
-struct BackgroundTest {
-    r: binpick_core::Matrix3,
-    t: Vector3,
-    slope: Real,
-    half_length: Real,
-    half_width: Real,
-    margin: Real,
-}
-
-impl BackgroundTest {
-    fn new(bin: &BinModel) -> Self {
-        let inv = bin.t_cam_bin.inverse();
-        Self {
-            r: inv.rotation.to_rotation_matrix().into_inner(),
-            t: inv.translation.vector,
-            slope: bin.wall_slope.tan(),
-            half_length: bin.length / 2.0 - bin.margin,
-            half_width: bin.width / 2.0 - bin.margin,
-            margin: bin.margin,
-        }
-    }
-
-    #[inline]
-    fn is_background(&self, p: &Point3) -> bool {
-        let b = self.r * p.coords + self.t;
-        let grow = b.z.max(0.0) * self.slope;
-        b.z < self.margin || b.x.abs() > self.half_length + grow || b.y.abs() > self.half_width + grow
-    }
-}
-
 fn median_depth(points: &[Point3]) -> Option<Real> {
     if points.is_empty() {
         return None;
@@ -522,11 +412,11 @@ fn edge_points_of(
     depth: &DepthImage,
     camera: &CameraIntrinsics,
     edges: Option<&crate::edges::EdgeDistance>,
-    bin: Option<&BinModel>,
+    bin: Option<&CalibratedBin>,
     spacing: Real,
 ) -> Vec<Point3> {
     let Some(e) = edges else { return Vec::new() };
-    let test = bin.map(BackgroundTest::new);
+    let test = bin.map(CalibratedBin::background);
     let mut pts = Vec::new();
     for v in 0..depth.height() {
         for u in 0..depth.width() {
@@ -535,7 +425,7 @@ fn edge_points_of(
             }
             let Some(z) = depth.get(u, v) else { continue };
             let Some(p) = camera.unproject(&binpick_core::Point2::new(u as Real, v as Real), z) else { continue };
-            if !test.as_ref().is_some_and(|t| t.is_background(&p)) {
+            if !test.as_ref().is_some_and(|t| t.contains(&p)) {
                 pts.push(p);
             }
         }
@@ -592,15 +482,15 @@ fn virtual_depth(points: &[Point3], spacing: Real) -> Option<(DepthImage, Camera
 fn split_background(
     points: &[Point3],
     normals: Option<&[Vector3]>,
-    bin: Option<&BinModel>,
+    bin: Option<&CalibratedBin>,
     keep: &mut Vec<Point3>,
     keep_n: &mut Vec<Vector3>,
     background: &mut Vec<Point3>,
 ) {
-    let test = bin.map(BackgroundTest::new);
+    let test = bin.map(CalibratedBin::background);
     keep.reserve(points.len());
     for (i, p) in points.iter().enumerate() {
-        if test.as_ref().is_some_and(|t| t.is_background(p)) {
+        if test.as_ref().is_some_and(|t| t.contains(p)) {
             background.push(*p);
         } else {
             keep.push(*p);
@@ -657,22 +547,5 @@ mod tests {
             (0..400).map(|i| Point3::new((i % 20) as Real * 0.002, (i / 20) as Real * 0.002, 0.8)).collect();
         let n = pca_normals(&pts, 10);
         assert!(n.iter().all(|n| n.is_some_and(|n| (n - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9)));
-    }
-
-    #[test]
-    fn bin_points_go_to_the_background() {
-        let bin = BinModel {
-            length: 0.6,
-            width: 0.4,
-            height: 0.25,
-            wall_slope: 0.0,
-            margin: 0.004,
-            t_cam_bin: Pose::translation(0.0, 0.0, 1.0),
-        };
-        let t = bin.t_cam_bin.inverse();
-        assert!(bin.is_background(&t, &Point3::new(0.0, 0.0, 1.001)));
-        assert!(!bin.is_background(&t, &Point3::new(0.0, 0.0, 1.02)));
-        assert!(bin.is_background(&t, &Point3::new(0.299, 0.0, 1.1)));
-        assert!(bin.is_background(&t, &Point3::new(0.0, 0.5, 1.1)));
     }
 }

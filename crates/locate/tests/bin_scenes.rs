@@ -1,8 +1,8 @@
 //! Localisation against ground truth on simulated bins of gears (binpick-sim).
 
-use binpick_core::{pose_from_rows, DepthImage, Mesh, Point3, PointCloud, Pose, Real};
+use binpick_core::{bin::BIN_MARGIN, pose_from_rows, CalibratedBin, DepthImage, Mesh, Point3, PointCloud, Pose, Real};
 use binpick_locate::eval::match_poses;
-use binpick_locate::{locate, BinModel, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::scene::{make_bin_scene, BinScene, BinSceneOptions};
 use binpick_sim::sensor::DepthSensorModel;
 use binpick_sim::shapes::{gear, GearParams};
@@ -15,9 +15,8 @@ fn model() -> Model {
     Model::build(&gear_mesh(), &ModelOptions::default()).unwrap()
 }
 
-fn bin_of(scene: &BinScene) -> BinModel {
-    let b = scene.truth.bin;
-    BinModel::new([b.length, b.width, b.height], b.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap())
+fn bin_of(scene: &BinScene) -> CalibratedBin {
+    scene.truth.bin.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN)
 }
 
 fn truth(scene: &BinScene) -> Vec<Pose> {

@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use binpick_core::{pose_from_rows, Mesh, Point3, Pose, Real, Vector3};
+use binpick_core::{bin::BIN_MARGIN, pose_from_rows, Mesh, Point3, Pose, Real, Vector3};
 use binpick_locate::eval::match_poses;
 use binpick_locate::model::{MAX_SAMPLES, MIN_SAMPLES};
-use binpick_locate::{locate, BinModel, LocateError, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateError, LocateOptions, Model, ModelOptions, Scan};
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 
@@ -45,10 +45,8 @@ fn scaled(m: &Mesh, s: Real) -> Mesh {
 fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
     let scene = make_bin_scene(&BinSceneOptions::pile_for(mesh.clone(), count, seed)).unwrap();
     let b = scene.truth.bin;
-    let bin =
-        BinModel::new([b.length, b.width, b.height], b.wall_slope, pose_from_rows(&scene.truth.t_cam_bin).unwrap());
-    let scan =
-        Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin.for_part(model)), model.spacing()).unwrap();
+    let bin = model.bin_for_part(&b.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN));
+    let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap();
     let r = locate(model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
     let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
     let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
