@@ -34,17 +34,17 @@ pub fn capture_overlay(c: &CaptureRecord, cell: &Cell) -> Option<RgbImage> {
             let project = |p: &binpick_core::Point3| cam.project(p).map(|q| (q.x, q.y));
             for (k, o) in perception.objects.iter().enumerate() {
                 let colour = Rgb(rank_colour(k, o.grasp.is_some()));
-                for (p, n) in part.model.points().iter().zip(part.model.normals()) {
-                    let q = o.t_cam_part * p;
-                    if (o.t_cam_part.rotation * n).dot(&q.coords) < 0.0 {
-                        if let Some((u, v)) = project(&q) {
-                            binpick_io::draw::put(&mut img, u, v, colour);
-                        }
-                    }
-                }
-                if let Some((u, v)) = project(&(o.t_cam_part * part.model.centre())) {
-                    binpick_io::draw::draw_number(&mut img, u + 4.0, v + 4.0, k, Rgb([255, 255, 255]));
-                }
+                let m = &part.model;
+                binpick_io::draw::located_part(
+                    &mut img,
+                    cam,
+                    &o.t_cam_part,
+                    m.points(),
+                    m.normals(),
+                    &m.centre(),
+                    k,
+                    colour,
+                );
             }
             if let Some(g) = perception.objects.first().and_then(|o| o.grasp) {
                 for (a, b) in gripper.outline(&g.pose, g.opening) {

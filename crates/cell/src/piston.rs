@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use binpick_core::{CameraIntrinsics, Point3, Pose, Real};
 use binpick_grasp::piston::{push_blocked, BeltPiston, PistonAction, PistonSpec, PushOptions};
-use binpick_io::draw::{draw_number, put};
+use binpick_io::draw;
 use binpick_vision::pistons::{
     classify_pistons, on_belt, Facing, PistonDetection, PistonModel, PistonOnBelt, PistonOptions,
 };
@@ -137,11 +137,7 @@ pub fn draw_plans(image: &GrayImage, p: &PistonPerception, camera: &CameraIntrin
     let t_cam_belt = t_belt_cam.inverse();
     let to_px = |q: [Real; 3]| camera.project(&(t_cam_belt * Point3::new(q[0], q[1], q[2])));
     for e in &p.ellipses {
-        let n = (e.perimeter() * 2.0).ceil().max(32.0) as usize;
-        for k in 0..n {
-            let q = e.point_at(std::f64::consts::TAU * k as Real / n as Real);
-            put(&mut rgb, q.x, q.y, Rgb([60, 140, 255]));
-        }
+        draw::ellipse(&mut rgb, e, Rgb([60, 140, 255]), false);
     }
     for (i, piston) in p.pistons.iter().enumerate() {
         let (colour, grasp) = match &piston.action {
@@ -149,11 +145,8 @@ pub fn draw_plans(image: &GrayImage, p: &PistonPerception, camera: &CameraIntrin
             Some(PistonAction::PushThenStretchGrasp { push, grasp }) => {
                 let c = Rgb([255, 170, 0]);
                 if let (Some(a), Some(b)) = (to_px(push.contact), to_px(push.waypoints[2].position)) {
-                    let steps = (a - b).norm().ceil().max(1.0) as usize;
-                    for k in 0..=steps {
-                        let q = a + (b - a) * (k as Real / steps as Real);
-                        put(&mut rgb, q.x, q.y, c);
-                        put(&mut rgb, q.x + 0.5, q.y + 0.5, c);
+                    for d in [0.0, 0.5] {
+                        draw::line(&mut rgb, (a.x + d, a.y + d), (b.x + d, b.y + d), c);
                     }
                 }
                 (c, Some(grasp))
@@ -161,12 +154,9 @@ pub fn draw_plans(image: &GrayImage, p: &PistonPerception, camera: &CameraIntrin
             None => (Rgb([255, 40, 40]), None),
         };
         if let Some(px) = grasp.and_then(|g| to_px(g.waypoints[1].position)) {
-            for d in -5..=5 {
-                put(&mut rgb, px.x + d as Real, px.y, colour);
-                put(&mut rgb, px.x, px.y + d as Real, colour);
-            }
+            draw::cross(&mut rgb, px.x, px.y, 5, colour);
         }
-        draw_number(&mut rgb, piston.pixel[0] + 6.0, piston.pixel[1] + 6.0, i, colour);
+        draw::draw_number(&mut rgb, piston.pixel[0] + 6.0, piston.pixel[1] + 6.0, i, colour);
     }
     rgb
 }

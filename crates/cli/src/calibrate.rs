@@ -227,8 +227,7 @@ fn overlay(
     use binpick_io::draw;
     let (green, red) = (Rgb([0, 230, 0]), Rgb([255, 40, 40]));
     for p in points {
-        draw::line(&mut img, (p.x - 3.0, p.y), (p.x + 3.0, p.y), green);
-        draw::line(&mut img, (p.x, p.y - 3.0), (p.x, p.y + 3.0), green);
+        draw::cross(&mut img, p.x, p.y, 3, green);
     }
     for o in board.object_points() {
         if let Some(q) = cam.project(&(pose * o)) {

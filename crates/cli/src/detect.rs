@@ -1,6 +1,6 @@
 //! `binpick detect ellipses` and `binpick detect pistons`.
 
-use binpick_io::draw::{draw_number, put};
+use binpick_io::draw::{self, draw_number};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -9,7 +9,7 @@ use binpick_core::{Ellipse, Real};
 use binpick_io::json::EllipseJson;
 use binpick_vision::pistons::{classify_pistons, PistonDetection, PistonModel, PistonOptions};
 use binpick_vision::{DetectOptions, Detections, EllipseDetector, VisionError};
-use image::{GrayImage, Rgb, RgbImage};
+use image::{GrayImage, RgbImage};
 use serde::Serialize;
 
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
@@ -185,21 +185,11 @@ pub fn run_pistons(a: &DetectPistonsArgs) -> anyhow::Result<()> {
 /// The image in gray with each ellipse drawn in colour and its index beside its centre.
 fn write_overlay(path: &Path, image: &GrayImage, ellipses: &[Ellipse]) -> anyhow::Result<()> {
     let mut rgb: RgbImage = image::DynamicImage::ImageLuma8(image.clone()).into_rgb8();
-    let palette = [Rgb([255, 40, 40]), Rgb([40, 220, 40]), Rgb([60, 140, 255]), Rgb([255, 200, 0]), Rgb([255, 0, 255])];
     for (i, e) in ellipses.iter().enumerate() {
-        let colour = palette[i % palette.len()];
-        let n = (e.perimeter() * 2.0).ceil().max(32.0) as usize;
-        for k in 0..n {
-            let p = e.point_at(std::f64::consts::TAU * k as Real / n as Real);
-            for (dx, dy) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5)] {
-                put(&mut rgb, p.x + dx, p.y + dy, colour);
-            }
-        }
+        let colour = draw::palette(i);
+        draw::ellipse(&mut rgb, e, colour, true);
         // A cross at the centre and the index.
-        for d in -3..=3 {
-            put(&mut rgb, e.cx + d as Real, e.cy, colour);
-            put(&mut rgb, e.cx, e.cy + d as Real, colour);
-        }
+        draw::cross(&mut rgb, e.cx, e.cy, 3, colour);
         draw_number(&mut rgb, e.cx + 5.0, e.cy + 4.0, i, colour);
     }
     binpick_io::image::write_rgb8(path, &rgb).with_context(|| format!("writing the overlay {}", path.display()))

@@ -12,7 +12,7 @@ use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
 use crate::{bad_input, emit};
-use binpick_io::draw::{depth_grey, depth_picture, put};
+use binpick_io::draw::{depth_grey, depth_picture, palette, put};
 
 fn user_error(e: LocateError) -> anyhow::Error {
     match e {
@@ -314,20 +314,9 @@ fn write_overlay(
             }
         }
     }
-    let palette = [Rgb([255, 40, 40]), Rgb([40, 220, 40]), Rgb([60, 140, 255]), Rgb([255, 200, 0]), Rgb([255, 0, 255])];
     for (i, l) in poses.iter().enumerate() {
-        let colour = palette[i % palette.len()];
-        for (p, n) in model.points().iter().zip(model.normals()) {
-            let q = l.pose * p;
-            if (l.pose.rotation * n).dot(&q.coords) < 0.0 {
-                if let Some(px) = camera.project(&q) {
-                    put(&mut img, px.x, px.y, colour);
-                }
-            }
-        }
-        if let Some(px) = camera.project(&(l.pose * model.centre())) {
-            binpick_io::draw::draw_number(&mut img, px.x + 4.0, px.y + 4.0, i, Rgb([255, 255, 255]));
-        }
+        let (points, normals) = (model.points(), model.normals());
+        binpick_io::draw::located_part(&mut img, &camera, &l.pose, points, normals, &model.centre(), i, palette(i));
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
 }

@@ -3,7 +3,6 @@
 use std::fmt::Write as _;
 
 use anyhow::Context;
-use binpick_core::Real;
 use binpick_vision::puzzle::{recognise, PuzzleOptions, Segmentation};
 use image::Rgb;
 
@@ -41,11 +40,7 @@ pub fn run(a: &MatchPiecesArgs) -> anyhow::Result<()> {
             if let Some(p) = m.piece {
                 let (a, b) = (r.slots[m.slot].centroid, r.pieces[p].centroid);
                 let colour = if m.ambiguous { Rgb([255, 140, 0]) } else { Rgb([0, 255, 0]) };
-                let n = (b - a).norm().ceil() as usize;
-                for t in 0..=n {
-                    let q = a + (b - a) * (t as Real / n.max(1) as Real);
-                    put(&mut canvas, q.x, q.y, colour);
-                }
+                binpick_io::draw::line(&mut canvas, (a.x, a.y), (b.x, b.y), colour);
             }
         }
         binpick_io::image::write_rgb8(out, &canvas)
