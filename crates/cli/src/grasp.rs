@@ -164,7 +164,7 @@ fn write_overlay(
             }
         }
         if let Some(p) = project(&Point3::from(g.pose.translation.vector)) {
-            binpick_io::draw::draw_number(&mut img, p.0 + 4.0, p.1 + 4.0, i, Rgb([255, 255, 255]));
+            binpick_io::draw::draw_number(&mut img, p.0 + 4.0, p.1 + 4.0, i, binpick_io::draw::WHITE);
         }
     }
     binpick_io::image::write_rgb8(path, &img).with_context(|| format!("writing the overlay {}", path.display()))
