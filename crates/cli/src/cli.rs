@@ -690,8 +690,9 @@ pub struct DetectEllipsesArgs {
     /// (0.9-0.95 for parts on a plain background; 0: off).
     #[arg(long, value_name = "FRACTION", default_value_t = DetectOptions::default().min_polarity)]
     pub min_polarity: f64,
-    /// Smallest semi-minor axis of an ellipse, pixels (down to 3 for small dots and holes,
-    /// which must then pass stricter tests: support 0.9, one contrast all round).
+    /// Smallest semi-minor axis of an ellipse, pixels (ellipses under 6 px must pass
+    /// stricter tests: support 0.9, one contrast all round; raise it to 6 where nothing that
+    /// small matters, such as highlights on glossy parts).
     #[arg(long, value_name = "PX", default_value_t = DetectOptions::default().min_axis)]
     pub min_axis: f64,
 }

@@ -21,6 +21,10 @@ use binpick_core::{Ellipse, Point2, Real};
 use crate::error::VisionError;
 use crate::fit::fit_ellipse_direct;
 
+/// Farthest apart, pixels, two successive points of a curve that are neighbours along one
+/// chain (8-neighbours lie within √2; a joint group's curves meet end to start farther off).
+const NEIGHBOUR_GAP: Real = 2.0;
+
 /// A fitted curve with its orientation with respect to the ellipse centre.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurveDescriptor {
@@ -83,12 +87,30 @@ impl CurveDescriptor {
         let (ia, ib) = (1.0 / ellipse.a, 1.0 / ellipse.b);
         let mut directions = [false; 8];
         let mut bins = 0u64;
+        let mut previous: Option<(Point2, Real)> = None;
         for p in curve {
             // The point's parameter t (as Ellipse::parameter_of), as a fraction of a turn.
             let (dx, dy) = (p.x - c.x, p.y - c.y);
             let turn = turn_fraction((-sin * dx + cos * dy) * ib, (cos * dx + sin * dy) * ia);
             directions[((turn * 8.0) as usize).min(7)] = true;
             bins |= 1 << ((turn * 64.0) as usize).min(63);
+            // The stretch between two neighbouring pixels of a chain is covered too: a small
+            // ellipse's rim has fewer pixels than there are bins (a dot of 3 px radius has about
+            // 20), and counting only the pixels' own bins would cap its integrity at 20/64.
+            if let Some((_, last)) = previous.filter(|(q, _)| (p - q).norm() <= NEIGHBOUR_GAP) {
+                let step = (turn - last + 0.5).rem_euclid(1.0) - 0.5;
+                if step.abs() < 0.25 {
+                    let (from, to) = if step >= 0.0 { (last, last + step) } else { (turn, turn - step) };
+                    let mut k = (from * 64.0).floor() as i64;
+                    while (k as Real) < to * 64.0 {
+                        let bin = k.rem_euclid(64) as usize;
+                        bins |= 1 << bin;
+                        directions[bin / 8] = true;
+                        k += 1;
+                    }
+                }
+            }
+            previous = Some((*p, turn));
         }
         let (first, last) = (curve.first().copied().unwrap_or(c), curve.last().copied().unwrap_or(c));
         Self {
@@ -160,6 +182,25 @@ mod tests {
         // θ1 and θ2 are the directions of the ends from the centre.
         let p0 = e.point_at(0.1);
         assert!((top.theta1 - (p0.y - 200.0).atan2(p0.x - 300.0).rem_euclid(2.0 * pi)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_small_rims_integrity_counts_the_stretches_between_its_pixels() {
+        // The rim of a dot of 3.2 px radius, as an 8-connected chain of 20 pixels: fewer pixels
+        // than the 64 bins, yet it closes on itself.
+        let e = Ellipse::new(50.0, 40.0, 3.2, 3.2, 0.0).unwrap();
+        let pi = std::f64::consts::PI;
+        let rim: Vec<Point2> =
+            arc(&e, 0.0, 2.0 * pi * 0.95, 20).iter().map(|p| Point2::new(p.x.round(), p.y.round())).collect();
+        let d = CurveDescriptor::of(&e, &rim);
+        assert!(d.integrity > 0.9, "{}", d.integrity);
+        assert_eq!(d.effective_directions(), 8);
+        // Half of it covers half, and two arcs far apart do not fill the gap between them.
+        let half = CurveDescriptor::of(&e, &rim[..10]);
+        assert!((half.integrity - 0.5).abs() < 0.08, "{}", half.integrity);
+        let ends: Vec<Point2> = [&rim[..3], &rim[10..13]].concat();
+        let two = CurveDescriptor::of(&e, &ends);
+        assert!(two.integrity < 0.3, "{}", two.integrity);
     }
 
     #[test]

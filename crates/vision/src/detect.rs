@@ -65,10 +65,11 @@ pub struct DetectOptions {
     pub edges: EdgeOptions,
     /// Neat curves (stages 2–3; `[detect.curves]`).
     pub curves: CurveOptions,
-    /// Smallest semi-minor axis of an ellipse, pixels (default 6: below that, chance
-    /// alignments of texture edges — the relief of a coin, a scratch — fit ellipses as well as
-    /// real rims do). Lower it (to 3) for small dots and holes: ellipses under
-    /// [`DetectOptions::small_axis`] then pass the stricter small tests.
+    /// Smallest semi-minor axis of an ellipse, pixels (default 3: calibration dots and holes
+    /// far from the camera). Ellipses under [`DetectOptions::small_axis`] must pass the
+    /// stricter small tests, since chance alignments of texture edges — the relief of a coin,
+    /// a scratch — fit small ellipses as well as real rims do. Raise it (to 6) where nothing
+    /// that small matters: specular highlights on glossy parts are small ellipses too.
     pub min_axis: Real,
     /// Largest semi-major axis, as a fraction of the image diagonal (default 0.5).
     pub max_axis_fraction: Real,
@@ -134,7 +135,7 @@ impl Default for DetectOptions {
         Self {
             edges: EdgeOptions::default(),
             curves: CurveOptions::default(),
-            min_axis: 6.0,
+            min_axis: 3.0,
             small_axis: 6.0,
             small_support: 0.9,
             small_polarity: 0.95,
@@ -423,9 +424,15 @@ impl EllipseDetector {
         let t = Instant::now();
         let diag = (image.width() as Real).hypot(image.height() as Real);
         let max_axis = options.max_axis_fraction * diag;
-        let plausible = |e: &Ellipse| {
-            e.a.is_finite() && e.b >= options.min_axis && e.a <= max_axis && e.b >= options.min_aspect * e.a
+        // Until a target is kept the size test allows half a pixel: curves run through edge
+        // pixels' centres, which sit up to half a pixel inside or outside a small dot's rim (a
+        // dot of 3.2 px semi-minor axis fits 2.8 on its curve's pixels). The target's refit on
+        // the edge pixels near it must then meet `min_axis` itself.
+        let sized = |e: &Ellipse, slack: Real| {
+            e.a.is_finite() && e.b >= options.min_axis - slack && e.a <= max_axis && e.b >= options.min_aspect * e.a
         };
+        let plausible = |e: &Ellipse| sized(e, PIXEL_SLACK);
+        let strict = |e: &Ellipse| sized(e, 0.0);
         let mut fitted: Vec<FittedCurve> = Vec::new();
         let min_piece = options.curves.min_length.max(8);
         for points in curves {
@@ -446,7 +453,7 @@ impl EllipseDetector {
         let mut targets: Vec<Detection> = Vec::new();
         for (ellipse, n_curves) in &candidates {
             let d = refine_target(ellipse, *n_curves, &lookup, options, &plausible);
-            targets.extend(d);
+            targets.extend(d.filter(|d| strict(&d.ellipse)));
         }
         targets.sort_by(|a, b| b.score.total_cmp(&a.score));
         let mut kept: Vec<Detection> = Vec::new();
@@ -497,6 +504,10 @@ fn elliptic_pieces(
         elliptic_pieces(second, min_len, max_residual, plausible, out);
     }
 }
+
+/// How far, pixels, a curve's or a candidate's fit may fall short of the smallest semi-minor
+/// axis before the target's refit decides.
+const PIXEL_SLACK: Real = 0.5;
 
 /// How much worse (RMS, pixels) a joint fit may follow the pixels than the separate fits.
 const JOINT_SLACK: Real = 0.5;

@@ -52,9 +52,10 @@ fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
         all.false_negatives,
         all.f_score()
     );
-    // Measured: F 0.974 (111 of 112 found, 5 false); the floor leaves room for two more
-    // false ellipses.
-    assert!(all.f_score() >= 0.96, "F {:.3}", all.f_score());
+    // Measured: F 0.937 (111 of 112 found, 14 false: since the least semi-minor axis went
+    // from 6 to 3 px, five are the highlights on the sweets and three small spots on the cup
+    // and the patterns' cardboard); the floor leaves room for three more false ellipses.
+    assert!(all.f_score() >= 0.92, "F {:.3}", all.f_score());
 }
 
 #[test]
@@ -75,10 +76,10 @@ fn coins_on_a_plain_tray() {
 }
 
 #[test]
-fn dots_of_the_calibration_photo_shrunk_to_half_are_found_with_a_lower_least_axis() {
+fn dots_of_the_calibration_photo_shrunk_to_half_are_found_by_default() {
     // The calibration photo shrunk to half by 2 x 2 averaging (dots of about 3.3 px radius) and
     // its truth mapped exactly (pixel centres x -> (x + 0.5) / 2 - 0.5): the default least axis
-    // (6 px) finds none of the dots; `min_axis` 3 finds them, each through the small tests.
+    // (3 px) finds them, each through the small tests; the old default of 6 px found none.
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/real");
     let full = binpick_io::image::read_gray8(&dir.join("dualCircles.png")).unwrap();
     let (w, h) = (full.width() / 2, full.height() / 2);
@@ -104,11 +105,11 @@ fn dots_of_the_calibration_photo_shrunk_to_half_are_found_with_a_lower_least_axi
         match_ellipses(&truth, &detected, 0.8)
     };
     let default = run(&DetectOptions::default());
-    let small = run(&DetectOptions { min_axis: 3.0, ..DetectOptions::default() });
-    eprintln!("default {default:?}; min_axis 3 {small:?}");
-    assert_eq!(default.true_positives, 0, "{default:?}");
-    // Measured here: 12 of 70 dots, 2 false ellipses (the two the default finds too); with
-    // OpenCV's area resize (scripts/derived_photos.py) 17 of 70.
-    assert!(small.true_positives >= 9, "{small:?}");
-    assert!(small.false_positives <= 4, "{small:?}");
+    let large = run(&DetectOptions { min_axis: 6.0, ..DetectOptions::default() });
+    eprintln!("default {default:?}; min_axis 6 {large:?}");
+    assert_eq!(large.true_positives, 0, "{large:?}");
+    // Measured here: 24 of 70 dots, 3 false ellipses (12 of 70 before a small rim's integrity
+    // counted the stretches between its pixels).
+    assert!(default.true_positives >= 18, "{default:?}");
+    assert!(default.false_positives <= 5, "{default:?}");
 }
