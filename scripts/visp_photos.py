@@ -22,7 +22,7 @@ spread under a quarter of the contrast: a dot of the pattern, not a blob of the 
 contrast is at least 40 grey levels, and it lies wholly inside the image; other seeds are
 "don't care". In the mire-2 frames the toy alien at the bottom right (its head and eyes are
 ellipses too, but no dots of the pattern) is not scored: detections there are neither right
-nor wrong. The truth is written to crates/vision/tests/fixtures/visp/ (the JSON files only)
+nor wrong. The truth is written to scripts/visp_truth/ (the JSON files only)
 with a review overlay per photograph (counting ellipses red, don't care blue), which was
 checked by eye: `--review DIR`.
 
@@ -31,6 +31,13 @@ checked by eye: `--review DIR`.
     python3 scripts/visp_photos.py --visp /tmp/visp --truth     # (re)make the truth
     cargo build --release -p binpick
     python3 scripts/visp_photos.py --visp /tmp/visp             # score binpick and EdgeDrawing
+
+With `--bars N`, N bars are painted over each photograph (a seeded random grey, 0.2-0.5 of a
+dot's semi-minor axis wide, antialiased, each laid through the centre of a random counting dot
+at a random angle): every such rim is cut into two arcs of under half its perimeter, which no
+single curve passes, so grouping decides. A dot counts then only while at most 30 % of its
+rim is hidden; `BINPICK_ARGS=--no-grouping` makes every binpick candidate a single curve.
+Real photographs with painted occluders, not photographs of occluded dots.
 
 Scoring as in scripts/compare_detectors.py (greedy matching at IoU >= 0.8); recall per band
 of the semi-minor axis b (px) and of b/a; time: median of 15 runs per photograph, one thread.
@@ -50,7 +57,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import compare_detectors as cd  # noqa: E402
 
-TRUTH = os.path.join(cd.ROOT, "crates", "vision", "tests", "fixtures", "visp")
+TRUTH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "visp_truth")
 IMAGES = (
     [f"calibration/grid36-0{k}.pgm" for k in range(1, 5)]
     + [f"cube/image.{k:04d}.pgm" for k in range(0, 80, 10)]
@@ -190,6 +197,40 @@ def load(visp, rel):
     return image
 
 
+def paint_bars(image, truth, count, seed):
+    """`count` bars through the centres of random counting dots -> (image, truth with dots
+    more than 30 % hidden made don't care)."""
+    rng = np.random.default_rng(seed)
+    counting = [e for e, c in truth if c]
+    if not counting:
+        return image, truth
+    out = image.copy()
+    hidden = np.zeros(image.shape, np.uint8)
+    s = 4  # the bars are drawn at 1/4 px (cv2's shift) and antialiased
+    for k in rng.choice(len(counting), size=min(count, len(counting)), replace=False):
+        cx, cy, a, b, _ = counting[k]
+        t = rng.uniform(0, math.pi)
+        half = 2.5 * a
+        p0 = (cx - half * math.cos(t), cy - half * math.sin(t))
+        p1 = (cx + half * math.cos(t), cy + half * math.sin(t))
+        width = max(1, int(round(rng.uniform(0.2, 0.5) * b)))
+        grey = int(rng.integers(0, 256))
+        pts = [tuple(int(round(v * (1 << s))) for v in p) for p in (p0, p1)]
+        cv2.line(out, pts[0], pts[1], grey, width, cv2.LINE_AA, s)
+        cv2.line(hidden, pts[0], pts[1], 1, width, cv2.LINE_8, s)
+    kept = []
+    for e, c in truth:
+        if c:
+            n = max(int(2 * math.pi * e[2]), 16)
+            tt = np.linspace(0, 2 * math.pi, n, endpoint=False)
+            co, si = math.cos(e[4]), math.sin(e[4])
+            x = np.clip(np.rint(e[0] + e[2] * np.cos(tt) * co - e[3] * np.sin(tt) * si).astype(int), 0, image.shape[1] - 1)
+            y = np.clip(np.rint(e[1] + e[2] * np.cos(tt) * si + e[3] * np.sin(tt) * co).astype(int), 0, image.shape[0] - 1)
+            c = hidden[y, x].mean() <= 0.3
+        kept.append((e, c))
+    return out, kept
+
+
 def band(v, bands):
     for k, (lo, hi) in enumerate(bands):
         if lo <= v < hi:
@@ -203,6 +244,7 @@ def main():
     ap.add_argument("--truth", action="store_true", help="(re)make the truth files")
     ap.add_argument("--review", help="with --truth: write review overlays here")
     ap.add_argument("--per-image", action="store_true")
+    ap.add_argument("--bars", type=int, default=0, help="paint this many bars through dots' centres on each photograph")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if args.truth:
@@ -229,10 +271,12 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for rel in IMAGES:
             image = load(args.visp, rel)
-            path = os.path.join(tmp, name_of(rel) + ".png")
-            cv2.imwrite(path, image)
             with open(os.path.join(TRUTH, name_of(rel) + ".json")) as f:
                 truth = [((e["cx"], e["cy"], e["a"], e["b"], e["angle"]), e["score"] > 0) for e in json.load(f)]
+            if args.bars:
+                image, truth = paint_bars(image, truth, args.bars, seed=IMAGES.index(rel))
+            path = os.path.join(tmp, name_of(rel) + ".png")
+            cv2.imwrite(path, image)
             found = {"binpick": cd.binpick(path, EXTRA), "EdgeDrawing": cd.edge_drawing(image)}
             if rel in IGNORE:
                 x0, y0, x1, y1 = IGNORE[rel]

@@ -695,6 +695,10 @@ pub struct DetectEllipsesArgs {
     /// small matters, such as highlights on glossy parts).
     #[arg(long, value_name = "PX", default_value_t = DetectOptions::default().min_axis)]
     pub min_axis: f64,
+    /// Make every candidate a single curve (stage 5 off), to measure what grouping the arcs
+    /// of broken rims buys.
+    #[arg(long)]
+    pub no_grouping: bool,
 }
 
 /// Arguments of `binpick detect pistons`.

@@ -15,8 +15,15 @@ use serde::Serialize;
 use crate::cli::{DetectEllipsesArgs, DetectPistonsArgs};
 use crate::{bad_input, emit};
 
-fn options(min_support: f64, max_residual: f64, min_polarity: f64, min_axis: f64) -> DetectOptions {
-    DetectOptions { min_support, max_residual, min_polarity, min_axis, ..DetectOptions::default() }
+fn options(a: &DetectEllipsesArgs) -> DetectOptions {
+    DetectOptions {
+        min_support: a.min_support,
+        max_residual: a.max_residual,
+        min_polarity: a.min_polarity,
+        min_axis: a.min_axis,
+        grouping: !a.no_grouping,
+        ..DetectOptions::default()
+    }
 }
 
 fn user_error(e: VisionError) -> anyhow::Error {
@@ -60,7 +67,7 @@ fn print_timings(d: &Detections, image: &GrayImage) {
 /// `binpick detect ellipses`.
 pub fn run_ellipses(a: &DetectEllipsesArgs) -> anyhow::Result<()> {
     let image = binpick_io::image::read_gray8(&a.image).map_err(bad_input)?;
-    let found = detect(&image, &options(a.min_support, a.max_residual, a.min_polarity, a.min_axis), a.repeat)?;
+    let found = detect(&image, &options(a), a.repeat)?;
     if a.timings {
         if a.repeat > 1 {
             eprintln!("median of {} runs with the detector's buffers kept:", a.repeat);

@@ -113,3 +113,63 @@ fn dots_of_the_calibration_photo_shrunk_to_half_are_found_by_default() {
     assert!(default.true_positives >= 18, "{default:?}");
     assert!(default.false_positives <= 5, "{default:?}");
 }
+
+#[test]
+fn coins_crossed_by_bars_are_whole_again_through_grouping() {
+    // Each coin of the photograph crossed by a painted bar through its centre (3 px wide, a
+    // grey of its own, a turn of 37° from the last): its rim is left as two arcs of under half
+    // its perimeter each, which no single curve passes. A coin counts while at most 30 % of its
+    // rim is hidden (all of them here).
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/real");
+    let mut image = binpick_io::image::read_gray8(&dir.join("coins.png")).unwrap();
+    let truth0: Vec<(Ellipse, bool)> = binpick_io::json::read_ellipses(&dir.join("coins.json"))
+        .unwrap()
+        .into_iter()
+        .map(|(e, score)| (e, score > 0.0))
+        .collect();
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let mut hidden = vec![false; (w * h) as usize];
+    for (k, (e, _)) in truth0.iter().enumerate() {
+        let t = (37.0 * k as f64).to_radians();
+        let (dx, dy) = (t.cos(), t.sin());
+        let (half_len, half_width) = (1.4 * e.a, 1.5);
+        let grey = ((k * 97 + 40) % 256) as u8;
+        for y in 0..h {
+            for x in 0..w {
+                let (px, py) = (x as f64 - e.cx, y as f64 - e.cy);
+                let (along, across) = (px * dx + py * dy, -px * dy + py * dx);
+                if along.abs() <= half_len && across.abs() <= half_width {
+                    image.put_pixel(x as u32, y as u32, image::Luma([grey]));
+                    hidden[(y * w + x) as usize] = true;
+                }
+            }
+        }
+    }
+    let truth: Vec<(Ellipse, bool)> = truth0
+        .iter()
+        .map(|(e, counts)| {
+            let n = 360;
+            let covered = (0..n)
+                .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
+                .filter(|p| {
+                    let (x, y) = (p.x.round() as i64, p.y.round() as i64);
+                    x >= 0 && y >= 0 && x < w && y < h && hidden[(y * w + x) as usize]
+                })
+                .count();
+            (*e, *counts && covered as f64 / n as f64 <= 0.3)
+        })
+        .collect();
+    let run = |o: &DetectOptions| {
+        let found = detect_ellipses(&image, o).unwrap();
+        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+        match_ellipses(&truth, &detected, 0.8)
+    };
+    let grouped = run(&DetectOptions::default());
+    let single = run(&DetectOptions { grouping: false, ..DetectOptions::default() });
+    eprintln!("grouped {grouped:?} F {:.3}; single curves {single:?} F {:.3}", grouped.f_score(), single.f_score());
+    assert!(truth.iter().filter(|t| t.1).count() >= 20);
+    // Measured: grouped 21 of 24 coins, 3 false (F 0.875); single curves 17 and 14 false
+    // (F 0.618), most of them half coins.
+    assert!(grouped.f_score() >= 0.8, "{grouped:?}");
+    assert!(grouped.f_score() >= single.f_score() + 0.15, "{grouped:?} against {single:?}");
+}
