@@ -6,7 +6,9 @@
 //! - **directions**: which of the eight 45° sectors around the centre the curve's points fall in
 //!   (sector k spans [k·45°, (k+1)·45°) from +x towards +y, in the fitted ellipse's own frame so
 //!   that the sectors do not depend on its tilt);
-//! - **integrity**: the fraction of the ellipse's parameter range the curve covers (64 bins).
+//! - **integrity**: the fraction of the ellipse's parameter range the curve covers (64 bins;
+//!   the stretch between two neighbouring pixels of a chain counts as covered, so that a small
+//!   rim, with fewer pixels than bins, covers what it spans).
 //!
 //! Where the paper is unclear: its complementarity measure (eq. 3) is read as the overlap of two
 //! curves' direction sets, |Dᵢ ∩ Dⱼ| / |Dᵢ ∪ Dⱼ| — 0 for curves on disjoint sides of the ellipse,
