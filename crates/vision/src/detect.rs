@@ -52,7 +52,7 @@ use image::GrayImage;
 
 use crate::curves::{CurveBuffers, CurveOptions};
 use crate::descriptor::{similar_size, CurveDescriptor};
-use crate::edges::{edge_map_into, EdgeBuffers, EdgeOptions, Gradients};
+use crate::edges::{edge_map_into, EdgeBuffers, EdgeOptions, Gradients, SMOOTHING_SIGMA};
 use crate::error::VisionError;
 use crate::fit::{fit_conic_direct, fit_ellipse_direct, rms_residual};
 
@@ -688,6 +688,11 @@ fn refine_target(
     {
         return None;
     }
+    // The smoothing moves a curved rim's edge inwards: the steepest point of a disc of radius
+    // R blurred by a Gaussian of σ lies about σ²/(2R) inside it (0.35 px for a dot of 2.8 px,
+    // 0.05 px at 20 px). The ellipse found is grown by that, as for a disc of its area.
+    let grow = 1.0 + SMOOTHING_SIGMA * SMOOTHING_SIGMA / (2.0 * ellipse.a * ellipse.b);
+    let ellipse = Ellipse { a: ellipse.a * grow, b: ellipse.b * grow, ..ellipse };
     Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves })
 }
 

@@ -38,6 +38,10 @@ impl Default for EdgeOptions {
     }
 }
 
+/// σ of the Gaussian that smooths the image before its gradient is taken, pixels (the 9 taps
+/// of [`Gradients::of`] approximate it).
+pub const SMOOTHING_SIGMA: f64 = 1.4;
+
 /// The smoothed image's Sobel gradient, row-major, in Sobel units (8 × grey levels per pixel).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Gradients {

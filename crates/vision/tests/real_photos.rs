@@ -52,9 +52,9 @@ fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
         all.false_negatives,
         all.f_score()
     );
-    // Measured: F 0.937 (111 of 112 found, 14 false: since the least semi-minor axis went
-    // from 6 to 3 px, five are the highlights on the sweets and three small spots on the cup
-    // and the patterns' cardboard); the floor leaves room for three more false ellipses.
+    // Measured: F 0.933 (111 of 112 found, 15 false: since the least semi-minor axis went
+    // from 6 to 3 px, six are the highlights on the sweets and three small spots on the cup
+    // and the patterns' cardboard); the floor leaves room for two more false ellipses.
     assert!(all.f_score() >= 0.92, "F {:.3}", all.f_score());
 }
 
@@ -108,10 +108,12 @@ fn dots_of_the_calibration_photo_shrunk_to_half_are_found_by_default() {
     let large = run(&DetectOptions { min_axis: 6.0, ..DetectOptions::default() });
     eprintln!("default {default:?}; min_axis 6 {large:?}");
     assert_eq!(large.true_positives, 0, "{large:?}");
-    // Measured here: 24 of 70 dots, 3 false ellipses (12 of 70 before a small rim's integrity
-    // counted the stretches between its pixels).
-    assert!(default.true_positives >= 18, "{default:?}");
-    assert!(default.false_positives <= 5, "{default:?}");
+    // Measured here: 61 of 70 dots, 5 false ellipses. Before the found ellipses were grown by
+    // the smoothing's inward shift of a curved edge: 24 of 70 (their fits fell short of the
+    // truth's IoU 0.8); before a small rim's integrity counted the stretches between its
+    // pixels, with `min_axis` 3: 12 of 70.
+    assert!(default.true_positives >= 52, "{default:?}");
+    assert!(default.false_positives <= 8, "{default:?}");
 }
 
 #[test]
@@ -168,8 +170,8 @@ fn coins_crossed_by_bars_are_whole_again_through_grouping() {
     let single = run(&DetectOptions { grouping: false, ..DetectOptions::default() });
     eprintln!("grouped {grouped:?} F {:.3}; single curves {single:?} F {:.3}", grouped.f_score(), single.f_score());
     assert!(truth.iter().filter(|t| t.1).count() >= 20);
-    // Measured: grouped 21 of 24 coins, 3 false (F 0.875); single curves 17 and 14 false
-    // (F 0.618), most of them half coins.
+    // Measured: grouped 21 of 24 coins, 3 false (F 0.875); single curves 17 and 15 false
+    // (F 0.607), most of them half coins.
     assert!(grouped.f_score() >= 0.8, "{grouped:?}");
     assert!(grouped.f_score() >= single.f_score() + 0.15, "{grouped:?} against {single:?}");
 }
