@@ -39,7 +39,11 @@
 //! distance of those pixels. Targets with support of at least [`DetectOptions::min_support`]
 //! and a residual within [`DetectOptions::max_residual`] (and, if asked, a contrast of one
 //! sign along at least [`DetectOptions::min_polarity`] of the support) are kept, scored
-//! `support / (1 + residual²)`, and duplicates removed: a target whose centre lies within the
+//! `support / (1 + residual²)`, grown by the smoothing's inward shift of a curved edge (about
+//! σ²/(2R) for a disc of radius R and the gradient's σ 1.4: 0.35 px at 2.8 px, 0.05 px at
+//! 20 px; without it a small dot's fit falls short of its rim) and checked against
+//! [`DetectOptions::min_axis`] (until then the size test allows half a pixel), and
+//! duplicates removed: a target whose centre lies within the
 //! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
 //! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse.
 //! (The paper's field merges all concentric ellipses, which are one piston; the ellipse
