@@ -88,6 +88,56 @@ def match(truth, found):
     return tp, fp, fn
 
 
+# Bands of the semi-minor axis b (px) and of b/a, for recall by size and shape.
+B_BANDS = [(0, 3), (3, 5), (5, 8), (8, 1e9)]
+Q_BANDS = [(0, 0.3), (0.3, 0.5), (0.5, 0.7), (0.7, 1.01)]
+
+
+def band(v, bands):
+    for k, (lo, hi) in enumerate(bands):
+        if lo <= v < hi:
+            return k
+    return len(bands) - 1
+
+
+class BandScore:
+    """One detector's matches over a set of images, with recall per band of b and of b/a."""
+
+    def __init__(self):
+        self.tp = self.fp = self.fn = 0
+        self.ms = []
+        self.b = [[0, 0] for _ in B_BANDS]
+        self.q = [[0, 0] for _ in Q_BANDS]
+
+    def add(self, truth, found, ms=None):
+        """truth: [(ellipse, counts)], found: [ellipse] -> (tp, fp, fn) of this image."""
+        tp, fp, fn = match(truth, found)
+        self.tp, self.fp, self.fn = self.tp + tp, self.fp + fp, self.fn + fn
+        if ms is not None:
+            self.ms.append(ms)
+        for e, c in truth:
+            if not c:
+                continue
+            hit = any(iou(e, x) >= 0.8 for x in found)
+            for counts, v, bands in ((self.b, e[3], B_BANDS), (self.q, e[3] / e[2], Q_BANDS)):
+                k = band(v, bands)
+                counts[k][0] += 1
+                counts[k][1] += hit
+        return tp, fp, fn
+
+    def summary(self, name):
+        p = self.tp / max(1, self.tp + self.fp)
+        r = self.tp / max(1, self.tp + self.fn)
+        f = 2 * p * r / max(1e-9, p + r)
+        sizes = "; ".join(f"b {lo}-{hi if hi < 1e9 else ''}: {h}/{n}" for (lo, hi), (n, h) in zip(B_BANDS, self.b))
+        shapes = "; ".join(f"b/a {lo}-{hi:.1f}: {h}/{n}" for (lo, hi), (n, h) in zip(Q_BANDS, self.q))
+        head = f"{name}: P {p:.3f} R {r:.3f} F {f:.3f}"
+        if self.ms:
+            head += (f" (TP {self.tp} FP {self.fp} FN {self.fn}), median {statistics.median(self.ms):.2f} ms, "
+                     f"total {sum(self.ms):.1f} ms")
+        return f"{head}\n  {sizes}\n  {shapes}"
+
+
 def binpick(path, extra=()):
     """binpick's ellipses on an image (`extra`: more `detect ellipses` arguments) and its time."""
     out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", "--repeat", str(REPEAT), *extra, path],

@@ -34,8 +34,6 @@ import compare_detectors as cd  # noqa: E402
 cd.REPEAT = 1
 # Extra arguments for `binpick detect ellipses` (experiments): BINPICK_ARGS="--min-axis 3".
 EXTRA = os.environ.get("BINPICK_ARGS", "").split()
-B_BANDS = [(0, 3), (3, 5), (5, 8), (8, 1e9)]
-Q_BANDS = [(0, 0.3), (0.3, 0.5), (0.5, 0.7), (0.7, 1.01)]
 
 
 def transform(e, A, t):
@@ -73,21 +71,13 @@ def variants(image):
     return out
 
 
-def band(v, bands):
-    for k, (lo, hi) in enumerate(bands):
-        if lo <= v < hi:
-            return k
-    return len(bands) - 1
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--keep", help="write the derived images and truth here")
     args = ap.parse_args()
     tmp = args.keep or tempfile.mkdtemp()
     os.makedirs(tmp, exist_ok=True)
-    stats = {d: {"tp": 0, "fp": 0, "fn": 0, "b": [[0, 0] for _ in B_BANDS], "q": [[0, 0] for _ in Q_BANDS]}
-             for d in ("binpick", "EdgeDrawing")}
+    stats = {d: cd.BandScore() for d in ("binpick", "EdgeDrawing")}
     for name in cd.REAL_PHOTOS:
         image = cv2.imread(os.path.join(cd.REAL, f"{name}.png"), cv2.IMREAD_GRAYSCALE)
         with open(os.path.join(cd.REAL, f"{name}.json")) as f:
@@ -101,29 +91,11 @@ def main():
                 json.dump([dict(zip(("cx", "cy", "a", "b", "angle"), e), score=float(c)) for e, c in truth], f)
             found = {"binpick": cd.binpick(path, EXTRA)[0], "EdgeDrawing": cd.edge_drawing(img)[0]}
             for d, ells in found.items():
-                tp, fp, fn = cd.match(truth, ells)
-                s = stats[d]
-                s["tp"] += tp
-                s["fp"] += fp
-                s["fn"] += fn
-                for e, c in truth:
-                    if not c:
-                        continue
-                    hit = any(cd.iou(e, x) >= 0.8 for x in ells)
-                    for key, v, bands in (("b", e[3], B_BANDS), ("q", e[3] / e[2], Q_BANDS)):
-                        k = band(v, bands)
-                        s[key][k][0] += 1
-                        s[key][k][1] += hit
+                stats[d].add(truth, ells)
             print(f"{name} {vname}: {sum(c for _, c in truth)} true;", ", ".join(
                 f"{d} {len(v)} found" for d, v in found.items()), file=sys.stderr)
     for d, s in stats.items():
-        p = s["tp"] / max(1, s["tp"] + s["fp"])
-        r = s["tp"] / max(1, s["tp"] + s["fn"])
-        f = 2 * p * r / max(1e-9, p + r)
-        bands = "; ".join(f"b {lo}-{hi if hi < 1e9 else ''}: {h}/{n}" for (lo, hi), (n, h) in zip(B_BANDS, s["b"]))
-        shapes = "; ".join(f"b/a {lo}-{hi:.1f}: {h}/{n}" for (lo, hi), (n, h) in zip(Q_BANDS, s["q"]))
-        print(f"{d}: P {p:.3f} R {r:.3f} F {f:.3f}\n  {bands}\n  {shapes}")
-
+        print(s.summary(d))
 
 if __name__ == "__main__":
     main()

@@ -47,7 +47,6 @@ import argparse
 import json
 import math
 import os
-import statistics
 import sys
 import tempfile
 
@@ -77,8 +76,6 @@ PLATES = {
 # care): in the mire-2 frames, the toy alien at the bottom right, whose head and eyes are
 # ellipses themselves but not dots of the pattern.
 IGNORE = {rel: (295, 185, 384, 288) for rel in PLATES}
-B_BANDS = [(0, 3), (3, 5), (5, 8), (8, 1e9)]
-Q_BANDS = [(0, 0.3), (0.3, 0.5), (0.5, 0.7), (0.7, 1.01)]
 # Extra arguments for `binpick detect ellipses` (experiments): BINPICK_ARGS="--min-axis 3".
 EXTRA = os.environ.get("BINPICK_ARGS", "").split()
 
@@ -231,13 +228,6 @@ def paint_bars(image, truth, count, seed):
     return out, kept
 
 
-def band(v, bands):
-    for k, (lo, hi) in enumerate(bands):
-        if lo <= v < hi:
-            return k
-    return len(bands) - 1
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--visp", required=True, help="where visp-images-data_*.deb was extracted (dpkg -x)")
@@ -266,8 +256,7 @@ def main():
             counted = sum(1 for e in ellipses if e["score"] > 0)
             print(f"{rel}: {counted} ellipses, {len(ellipses) - counted} don't care")
         return
-    stats = {d: {"tp": 0, "fp": 0, "fn": 0, "ms": [], "b": [[0, 0] for _ in B_BANDS], "q": [[0, 0] for _ in Q_BANDS]}
-             for d in ("binpick", "EdgeDrawing")}
+    stats = {d: cd.BandScore() for d in ("binpick", "EdgeDrawing")}
     with tempfile.TemporaryDirectory() as tmp:
         for rel in IMAGES:
             image = load(args.visp, rel)
@@ -285,33 +274,14 @@ def main():
                 truth = [(e, c and keep(e)) for e, c in truth]
             line = []
             for d, (ells, ms) in found.items():
-                tp, fp, fn = cd.match(truth, ells)
-                s = stats[d]
-                s["tp"] += tp
-                s["fp"] += fp
-                s["fn"] += fn
-                s["ms"].append(ms)
+                tp, fp, fn = stats[d].add(truth, ells, ms)
                 line.append(f"{d} TP {tp} FP {fp} FN {fn} {ms:.2f} ms")
-                for e, c in truth:
-                    if not c:
-                        continue
-                    hit = any(cd.iou(e, x) >= 0.8 for x in ells)
-                    for key, v, bands in (("b", e[3], B_BANDS), ("q", e[3] / e[2], Q_BANDS)):
-                        k = band(v, bands)
-                        s[key][k][0] += 1
-                        s[key][k][1] += hit
             if args.per_image:
                 print(f"{rel}: {sum(c for _, c in truth)} true; " + "; ".join(line))
-    n_true = stats["binpick"]["tp"] + stats["binpick"]["fn"]
+    n_true = stats["binpick"].tp + stats["binpick"].fn
     print(f"{len(IMAGES)} photographs, {n_true} counting ellipses")
     for d, s in stats.items():
-        p = s["tp"] / max(1, s["tp"] + s["fp"])
-        r = s["tp"] / max(1, s["tp"] + s["fn"])
-        f = 2 * p * r / max(1e-9, p + r)
-        bands = "; ".join(f"b {lo}-{hi if hi < 1e9 else ''}: {h}/{n}" for (lo, hi), (n, h) in zip(B_BANDS, s["b"]))
-        shapes = "; ".join(f"b/a {lo}-{hi:.1f}: {h}/{n}" for (lo, hi), (n, h) in zip(Q_BANDS, s["q"]))
-        print(f"{d}: P {p:.3f} R {r:.3f} F {f:.3f} (TP {s['tp']} FP {s['fp']} FN {s['fn']}), "
-              f"median {statistics.median(s['ms']):.2f} ms, total {sum(s['ms']):.1f} ms\n  {bands}\n  {shapes}")
+        print(s.summary(d))
 
 
 if __name__ == "__main__":
