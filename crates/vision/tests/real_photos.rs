@@ -12,6 +12,13 @@ use binpick_core::Ellipse;
 use binpick_vision::eval::{match_ellipses, MatchCounts};
 use binpick_vision::{detect_ellipses, DetectOptions};
 
+/// The detector's ellipses on an image against its truth (IoU ≥ 0.8).
+fn matches(image: &image::GrayImage, truth: &[(Ellipse, bool)], options: &DetectOptions) -> MatchCounts {
+    let found = detect_ellipses(image, options).unwrap();
+    let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
+    match_ellipses(truth, &detected, 0.8)
+}
+
 fn score(name: &str, options: &DetectOptions) -> MatchCounts {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/real");
     let image = binpick_io::image::read_gray8(&dir.join(format!("{name}.png"))).unwrap();
@@ -20,13 +27,10 @@ fn score(name: &str, options: &DetectOptions) -> MatchCounts {
         .into_iter()
         .map(|(e, score)| (e, score > 0.0))
         .collect();
-    let found = detect_ellipses(&image, options).unwrap();
-    let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
-    let m = match_ellipses(&truth, &detected, 0.8);
+    let m = matches(&image, &truth, options);
     eprintln!(
-        "{name}: {} true, {} found: TP {} FP {} FN {}, F {:.3}",
+        "{name}: {} true: TP {} FP {} FN {}, F {:.3}",
         truth.iter().filter(|t| t.1).count(),
-        detected.len(),
         m.true_positives,
         m.false_positives,
         m.false_negatives,
@@ -99,11 +103,7 @@ fn dots_of_the_calibration_photo_shrunk_to_half_are_found_by_default() {
             (e, score > 0.0)
         })
         .collect();
-    let run = |o: &DetectOptions| {
-        let found = detect_ellipses(&half, o).unwrap();
-        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
-        match_ellipses(&truth, &detected, 0.8)
-    };
+    let run = |o: &DetectOptions| matches(&half, &truth, o);
     let default = run(&DetectOptions::default());
     let large = run(&DetectOptions { min_axis: 6.0, ..DetectOptions::default() });
     eprintln!("default {default:?}; min_axis 6 {large:?}");
@@ -161,11 +161,7 @@ fn coins_crossed_by_bars_are_whole_again_through_grouping() {
             (*e, *counts && covered as f64 / n as f64 <= 0.3)
         })
         .collect();
-    let run = |o: &DetectOptions| {
-        let found = detect_ellipses(&image, o).unwrap();
-        let detected: Vec<Ellipse> = found.ellipses.iter().map(|d| d.ellipse).collect();
-        match_ellipses(&truth, &detected, 0.8)
-    };
+    let run = |o: &DetectOptions| matches(&image, &truth, o);
     let grouped = run(&DetectOptions::default());
     let single = run(&DetectOptions { grouping: false, ..DetectOptions::default() });
     eprintln!("grouped {grouped:?} F {:.3}; single curves {single:?} F {:.3}", grouped.f_score(), single.f_score());
