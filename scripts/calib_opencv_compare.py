@@ -18,6 +18,7 @@
 2. Photographs (default: OpenCV's own left01–14 chessboards, 9x6, from Debian's opencv-doc,
    copied to crates/calib/tests/fixtures/opencv): binpick's intrinsics against OpenCV's
    calibrateCameraExtended, in units of OpenCV's reported standard deviations.
+3. With `--visp DIR`: the four photographs of ViSP's printed 6x6 dot grid, the same way.
 """
 import argparse
 import glob
@@ -222,13 +223,58 @@ def photos(folder, write_reference):
         print(f"wrote {path}")
 
 
+def visp_grid(visp):
+    """The four photographs of ViSP's printed 6x6 dot grid (Debian's visp-images-data, see
+    scripts/visp_photos.py): binpick's intrinsics against OpenCV's findCirclesGrid +
+    calibrateCameraExtended, both with k3 fixed at 0 (four views). The spacing only scales the
+    board's poses."""
+    folder = os.path.join(visp, "usr", "share", "visp-images-data", "ViSP-images", "calibration")
+    images = sorted(glob.glob(os.path.join(folder, "grid36-0[1-4].pgm")))
+    if len(images) != 4:
+        sys.exit(f"{folder}: the four grid36 photographs not found")
+    grid, spacing = (6, 6), 0.03
+    rep = json.loads(run(["calibrate", "camera", *images, *board_args("circles", grid, spacing, None),
+                          "--fix-k3", "--json"]))
+    c, d = rep["camera"], rep["camera"]["distortion"]
+    ours = [c["fx"], c["fy"], c["cx"], c["cy"], d["k1"], d["k2"], d["p1"], d["p2"], d["k3"]]
+    obj = board_points("circles", grid, spacing)
+    pts = []
+    for p in images:
+        ok, centres = cv2.findCirclesGrid(cv2.imread(p, cv2.IMREAD_GRAYSCALE), grid, flags=cv2.CALIB_CB_SYMMETRIC_GRID)
+        pts.append(centres if ok else None)
+    found = [q for q in pts if q is not None]
+    size = cv2.imread(images[0], 0).shape[::-1]
+    rms, K, dist, _, _, sdi, _, _ = cv2.calibrateCameraExtended([obj] * len(found), found, size, None, None,
+                                                                 flags=cv2.CALIB_FIX_K3)
+    cv = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *dist.ravel()[:5]]
+    sdi = sdi.ravel()[:9]
+    print(f"\n## ViSP's dot-grid photographs: binpick {sum(im['found'] for im in rep['images'])}/4 boards, "
+          f"RMS {rep['rms_px']:.3f} px; OpenCV {len(found)}/4, RMS {rms:.3f} px\n")
+    print("| parameter | OpenCV ± σ | binpick ± σ | Δ/σ (OpenCV's σ) |")
+    print("|---|---|---|---|")
+    for k, name in enumerate(NAMES[:8]):
+        print(f"| {name} | {cv[k]:.5g} ± {sdi[k]:.2g} | {ours[k]:.5g} ± {rep['std_dev'][name]:.2g} | "
+              f"{(ours[k] - cv[k]) / sdi[k]:+.2f} |")
+    dd = []
+    for im, q in zip(rep["images"], pts):
+        if im["found"] and q is not None:
+            a, b = np.array(im["points"]), q.reshape(-1, 2)
+            # The two detectors may number the grid from opposite corners.
+            dd.append(min((np.linalg.norm(a - b, axis=1) for b in (b, b[::-1])), key=np.median))
+    dd = np.concatenate(dd)
+    print(f"\ndot centres, binpick against OpenCV: median {np.median(dd):.3f} px, max {dd.max():.3f} px")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--photos", default=os.path.join(ROOT, "crates/calib/tests/fixtures/opencv"))
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--write-reference", action="store_true", help="store OpenCV's results on the photographs for the tests")
     ap.add_argument("--photos-only", action="store_true")
+    ap.add_argument("--visp", help="also ViSP's dot-grid photographs, from visp-images-data extracted here")
     a = ap.parse_args()
+    if a.visp:
+        visp_grid(a.visp)
     if not a.photos_only:
         simulated(a.seeds)
     photos(a.photos, a.write_reference)
