@@ -99,7 +99,7 @@ impl CurveDescriptor {
             // The stretch between two neighbouring pixels of a chain is covered too: a small
             // ellipse's rim has fewer pixels than there are bins (a dot of 3 px radius has about
             // 20), and counting only the pixels' own bins would cap its integrity at 20/64.
-            if let Some((_, last)) = previous.filter(|(q, _)| (p - q).norm() <= NEIGHBOUR_GAP) {
+            if let Some((_, last)) = previous.filter(|(q, _)| (p - q).norm_squared() <= NEIGHBOUR_GAP * NEIGHBOUR_GAP) {
                 let step = (turn - last + 0.5).rem_euclid(1.0) - 0.5;
                 if step.abs() < 0.25 {
                     let (from, to) = if step >= 0.0 { (last, last + step) } else { (turn, turn - step) };

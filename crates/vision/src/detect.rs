@@ -509,6 +509,9 @@ fn elliptic_pieces(
     }
 }
 
+/// The 3 x 3 neighbourhood of a pixel, nearest first.
+const NEAREST_FIRST: [(i64, i64); 9] = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1)];
+
 /// How far, pixels, a curve's or a candidate's fit may fall short of the smallest semi-minor
 /// axis before the target's refit decides.
 const PIXEL_SLACK: Real = 0.5;
@@ -667,11 +670,10 @@ fn refine_target(
     for p in ellipse_samples(&ellipse, n) {
         let (x, y) = (p.x.round() as i64, p.y.round() as i64);
         let normal = conic_normal(&conic, &p);
-        let sign = (-1..=1)
-            .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
-            .map(|(dx, dy)| edges.polarity(x + dx, y + dy, normal))
-            .find(|s| *s != 0)
-            .unwrap_or(0);
+        // The sample's own pixel first, then its 4- and its diagonal neighbours: a rim's edge
+        // pixel is most often the nearest, and the search stops at the first.
+        let sign =
+            NEAREST_FIRST.iter().map(|&(dx, dy)| edges.polarity(x + dx, y + dy, normal)).find(|s| *s != 0).unwrap_or(0);
         match sign {
             1 => brighter_out += 1,
             -1 => brighter_in += 1,
