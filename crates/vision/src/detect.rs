@@ -516,6 +516,10 @@ const NEAREST_FIRST: [(i64, i64); 9] = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)
 /// axis before the target's refit decides.
 const PIXEL_SLACK: Real = 0.5;
 
+/// How far two curves' ends may lie apart to be tried as one rim, as a fraction of the shorter
+/// curve's length (an occluder's gap in a rim is short beside the arcs it leaves).
+const END_REACH: Real = 0.15;
+
 /// How much worse (RMS, pixels) a joint fit may follow the pixels than the separate fits.
 const JOINT_SLACK: Real = 0.5;
 
@@ -536,15 +540,19 @@ fn group_candidates(
             })
         })
         .collect();
-    // Curves cut apart at a corner (the tips of a thin ellipse) or a junction end near each
-    // other: such a pair may be one ellipse even when neither fit alone says so.
-    let reach = (2.0 * o.closeness).max(3.0);
+    // Curves cut apart at a corner (the tips of a thin ellipse), at a junction, or by an
+    // occluder a few pixels wide end near each other: such a pair may be one ellipse even when
+    // neither fit alone says so (the direct fit of a quarter of a rim is far off). Near means
+    // within `max(2 closeness, 3)` px, or within END_REACH of the shorter curve's length.
+    let base_reach = (2.0 * o.closeness).max(3.0);
+    let reach = |a: usize, b: usize| base_reach.max(END_REACH * a.min(b) as Real);
     let ends_meet = |members: &[usize], j: usize| {
         let cj = &curves[j].points;
         let ends_j = [cj[0], cj[cj.len() - 1]];
         members.iter().any(|&m| {
             let cm = &curves[m].points;
-            [cm[0], cm[cm.len() - 1]].iter().any(|p| ends_j.iter().any(|q| (p - q).norm() <= reach))
+            let r = reach(cm.len(), cj.len());
+            [cm[0], cm[cm.len() - 1]].iter().any(|p| ends_j.iter().any(|q| (p - q).norm() <= r))
         })
     };
     for seed in 0..curves.len() {
@@ -558,7 +566,7 @@ fn group_candidates(
         let mut desc = curves[seed].desc.clone();
         let mut residual = curves[seed].residual;
         let mut extents = bounding_half_extents(&ellipse);
-        let m = o.closeness + 2.0;
+        let mut longest = curves[seed].points.len();
         for j in 0..curves.len() {
             if !o.grouping {
                 break;
@@ -566,7 +574,9 @@ fn group_candidates(
             if j == seed || used[j] {
                 continue;
             }
-            // The group ellipse's bounding box, with a margin, must meet the curve's.
+            // The group ellipse's bounding box, with a margin (as far as a curve's end may
+            // reach), must meet the curve's.
+            let m = (o.closeness + 2.0).max(reach(longest, usize::MAX));
             let (ex, ey) = extents;
             let b = &boxes[j];
             if b[2] < ellipse.cx - ex - m
@@ -604,6 +614,7 @@ fn group_candidates(
                 continue;
             }
             members.push(j);
+            longest = longest.max(cj.points.len());
             points = joined;
             ellipse = e2;
             conic = c2;

@@ -166,8 +166,9 @@ fn coins_crossed_by_bars_are_whole_again_through_grouping() {
     let single = run(&DetectOptions { grouping: false, ..DetectOptions::default() });
     eprintln!("grouped {grouped:?} F {:.3}; single curves {single:?} F {:.3}", grouped.f_score(), single.f_score());
     assert!(truth.iter().filter(|t| t.1).count() >= 20);
-    // Measured: grouped 21 of 24 coins, 3 false (F 0.875); single curves 17 and 15 false
-    // (F 0.607), most of them half coins.
+    // Measured: grouped 22 of 24 coins, 2 false (F 0.917; 21 and 3 before curves' ends may
+    // reach across a gap of 15 % of their length); single curves 17 and 15 false (F 0.607),
+    // most of them half coins.
     assert!(grouped.f_score() >= 0.8, "{grouped:?}");
     assert!(grouped.f_score() >= single.f_score() + 0.15, "{grouped:?} against {single:?}");
 }
