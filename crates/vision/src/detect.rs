@@ -11,8 +11,9 @@
 //!    [`DetectOptions::closeness`] px), or their fitted centres are within
 //!    [`DetectOptions::centre_closeness`] of the group's semi-major axis and their sizes are
 //!    similar (eqs. 1–2, [`DetectOptions::eta`]), or one of its ends lies within
-//!    `max(2 closeness, 3)` px of a group member's end (the two halves of a thin ellipse, cut
-//!    apart at its pointed tips);
+//!    `max(2 closeness, 3)` px, or 15 % of the shorter curve's length, of a group member's end
+//!    (the two halves of a thin ellipse, cut apart at its pointed tips; the arcs a bar leaves of
+//!    a rim, whose own fits are far off);
 //! 2. **consistent**: the joint direct fit of the group and the curve follows every pixel (RMS
 //!    residual within [`DetectOptions::curve_residual`], and within 0.5 px of the better of the
 //!    separate fits: arcs of two concentric rims fit one ellipse to a pixel or two, but much
