@@ -44,6 +44,9 @@ BINPICK = os.path.join(ROOT, "target", "release", "binpick")
 REAL = os.path.join(ROOT, "crates", "vision", "tests", "fixtures", "real")
 # The real photographs (scripts/real_truth.py).
 REAL_PHOTOS = ("coins", "coffee", "smarties", "stuff", "dualCircles")
+# Extra arguments for `binpick detect ellipses` in the derived and ViSP photographs' scripts
+# (experiments): BINPICK_ARGS="--min-axis 6" or "--no-grouping".
+EXTRA = os.environ.get("BINPICK_ARGS", "").split()
 # Each detector runs this many times per image; the median time is reported.
 REPEAT = 15
 

@@ -32,8 +32,6 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import compare_detectors as cd  # noqa: E402
 
 cd.REPEAT = 1
-# Extra arguments for `binpick detect ellipses` (experiments): BINPICK_ARGS="--min-axis 3".
-EXTRA = os.environ.get("BINPICK_ARGS", "").split()
 
 
 def transform(e, A, t):
@@ -89,7 +87,7 @@ def main():
             truth = [(transform(e, A, t), c) for e, c in truth0]
             with open(path[:-4] + ".json", "w") as f:
                 json.dump([dict(zip(("cx", "cy", "a", "b", "angle"), e), score=float(c)) for e, c in truth], f)
-            found = {"binpick": cd.binpick(path, EXTRA)[0], "EdgeDrawing": cd.edge_drawing(img)[0]}
+            found = {"binpick": cd.binpick(path, cd.EXTRA)[0], "EdgeDrawing": cd.edge_drawing(img)[0]}
             for d, ells in found.items():
                 stats[d].add(truth, ells)
             print(f"{name} {vname}: {sum(c for _, c in truth)} true;", ", ".join(

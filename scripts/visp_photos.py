@@ -76,8 +76,6 @@ PLATES = {
 # care): in the mire-2 frames, the toy alien at the bottom right, whose head and eyes are
 # ellipses themselves but not dots of the pattern.
 IGNORE = {rel: (295, 185, 384, 288) for rel in PLATES}
-# Extra arguments for `binpick detect ellipses` (experiments): BINPICK_ARGS="--min-axis 3".
-EXTRA = os.environ.get("BINPICK_ARGS", "").split()
 
 
 def name_of(rel):
@@ -266,7 +264,7 @@ def main():
                 image, truth = paint_bars(image, truth, args.bars, seed=IMAGES.index(rel))
             path = os.path.join(tmp, name_of(rel) + ".png")
             cv2.imwrite(path, image)
-            found = {"binpick": cd.binpick(path, EXTRA), "EdgeDrawing": cd.edge_drawing(image)}
+            found = {"binpick": cd.binpick(path, cd.EXTRA), "EdgeDrawing": cd.edge_drawing(image)}
             if rel in IGNORE:
                 x0, y0, x1, y1 = IGNORE[rel]
                 keep = lambda e: not (x0 <= e[0] <= x1 and y0 <= e[1] <= y1)  # noqa: E731

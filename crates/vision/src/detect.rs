@@ -567,7 +567,9 @@ fn group_candidates(
         let mut desc = curves[seed].desc.clone();
         let mut residual = curves[seed].residual;
         let mut extents = bounding_half_extents(&ellipse);
-        let mut longest = curves[seed].points.len();
+        // The bounding boxes' margin: as far as a member's end may reach.
+        let margin = |longest: usize| (o.closeness + 2.0).max(END_REACH * longest as Real);
+        let mut m = margin(curves[seed].points.len());
         for j in 0..curves.len() {
             if !o.grouping {
                 break;
@@ -575,9 +577,7 @@ fn group_candidates(
             if j == seed || used[j] {
                 continue;
             }
-            // The group ellipse's bounding box, with a margin (as far as a curve's end may
-            // reach), must meet the curve's.
-            let m = (o.closeness + 2.0).max(reach(longest, usize::MAX));
+            // The group ellipse's bounding box, with the margin, must meet the curve's.
             let (ex, ey) = extents;
             let b = &boxes[j];
             if b[2] < ellipse.cx - ex - m
@@ -615,7 +615,7 @@ fn group_candidates(
                 continue;
             }
             members.push(j);
-            longest = longest.max(cj.points.len());
+            m = m.max(margin(cj.points.len()));
             points = joined;
             ellipse = e2;
             conic = c2;
