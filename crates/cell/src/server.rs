@@ -43,6 +43,8 @@ pub struct CaptureRecord {
     pub view: CaptureView,
     /// The part and gripper it was planned for.
     pub selected: (usize, usize),
+    /// When the capture ended (its reply was ready), milliseconds since the Unix epoch.
+    pub ended_unix_ms: u64,
     /// Its overlay as PNG, drawn for the first watcher that asks.
     overlay: OverlayPng,
 }
@@ -425,7 +427,8 @@ impl Cell {
             plan_ms = format!("{:.1}", t.plan_ms),
             "captured"
         );
-        let record = Arc::new(CaptureRecord { capture, view, selected, overlay: OverlayPng::default() });
+        let ended_unix_ms = crate::web::unix_ms();
+        let record = Arc::new(CaptureRecord { capture, view, selected, ended_unix_ms, overlay: OverlayPng::default() });
         for w in self.watchers() {
             w.capture_done(Arc::clone(self), Arc::clone(&record));
         }

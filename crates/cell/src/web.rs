@@ -49,6 +49,9 @@ pub const MAX_HEAD_BYTES: usize = 8 * 1024;
 pub const HEAD_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long one write to a browser may take before the connection is dropped.
 pub const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Connections the web port takes per watching browser: its event stream, and the picture
+/// every browser asks for at once when a capture is announced.
+pub const CONNECTIONS_PER_BROWSER: usize = 2;
 /// Stage times kept.
 pub const TIMES_KEPT: usize = 120;
 /// Journal events kept.
@@ -68,7 +71,9 @@ pub struct WebConfig {
     /// plant's network rules). Default false.
     #[serde(default)]
     pub public: bool,
-    /// Most browsers connected at once (the robot's own limit is separate). Default 32.
+    /// Most browsers watching at once (the robot's own limit is separate). Default 32. A
+    /// watching browser holds its event stream and opens a second connection for each capture's
+    /// picture, so the port takes twice as many connections.
     #[serde(default = "default_web_clients")]
     pub max_clients: usize,
 }
@@ -135,7 +140,8 @@ pub struct CaptureSnapshot {
     pub part: String,
     /// The gripper.
     pub gripper: String,
-    /// When it ended, milliseconds since the Unix epoch.
+    /// When it ended (the robot's reply was ready), milliseconds since the Unix epoch: the page
+    /// measures how long it took to show it from this.
     pub unix_ms: u64,
     /// Stage times.
     pub times: StageTimes,
@@ -242,7 +248,8 @@ impl Default for WebHub {
     }
 }
 
-fn unix_ms() -> u64 {
+/// Now, milliseconds since the Unix epoch (0 on a clock before it).
+pub(crate) fn unix_ms() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
 }
 
@@ -456,7 +463,7 @@ fn capture_view(record: &CaptureRecord, cell: &Cell) -> CaptureSnapshot {
         source: record.view.name(),
         part,
         gripper,
-        unix_ms: unix_ms(),
+        unix_ms: record.ended_unix_ms,
         times: record.view.times(),
         found,
         pickable,
@@ -507,7 +514,7 @@ impl WebServer {
         let hub = Arc::clone(&self.hub);
         crate::server::accept_loop(
             &self.listener,
-            self.max_clients,
+            CONNECTIONS_PER_BROWSER * self.max_clients,
             shutdown,
             "web view",
             move |stream, peer, stop| {

@@ -25,6 +25,11 @@ async fn web_view(cell: &binpick_cell::server::Cell) -> (String, Arc<WebHub>, to
     (addr, hub, tx)
 }
 
+/// Now, milliseconds since the Unix epoch.
+fn unix_ms() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis() as u64
+}
+
 /// Sends `raw` and reads the answer to its end: status line, head, body.
 async fn raw(addr: &str, raw: &[u8]) -> (String, String, Vec<u8>) {
     let mut s = TcpStream::connect(addr).await.unwrap();
@@ -73,8 +78,13 @@ async fn the_page_and_its_endpoints_show_what_the_robot_was_told() {
     assert!(get(&web, "/capture.png").await.0.contains("404"));
 
     let mut robot = Client::connect(&running.addr, Encoding::Json).await.unwrap();
+    let asked = unix_ms();
     let Reply::Captured { found, pickable, capture } = robot.call(Request::Capture).await.unwrap() else { panic!() };
+    let answered = unix_ms();
     let c = until(&web, "/api/capture", |v| v["capture"] == capture).await;
+    // The time the page measures its delay from is the capture's end, not when the view drew it.
+    let ended = c["unix_ms"].as_u64().unwrap();
+    assert!(asked <= ended && ended <= answered, "{asked} {ended} {answered}");
     assert_eq!(c["found"], found);
     assert_eq!(c["pickable"], pickable);
     assert_eq!(c["cell"], "bin");
@@ -203,7 +213,7 @@ async fn next_event(s: &mut TcpStream, pending: &mut String, event: &str) -> ser
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn twenty_watchers_see_each_capture_and_the_robot_is_answered_as_before() {
+async fn twenty_watchers_see_each_capture_and_its_picture_and_the_robot_is_answered_as_before() {
     let dir = tempfile::tempdir().unwrap();
     let running = common::start(dir.path(), 6, 23, |_| {}).await;
     let (web, hub, stop) = web_view(&running.cell).await;
@@ -229,6 +239,17 @@ async fn twenty_watchers_see_each_capture_and_the_robot_is_answered_as_before() 
             "round {round}: every watcher had capture {capture} {:.0} ms after the robot's answer",
             answered.elapsed().as_secs_f64() * 1e3
         );
+        // Then each asks for the picture at once, as the page does, its event stream still open.
+        let pictures: Vec<_> = (0..watchers.len())
+            .map(|_| {
+                let web = web.clone();
+                tokio::spawn(async move { get(&web, "/capture.png").await })
+            })
+            .collect();
+        for p in pictures {
+            let (status, head, png) = p.await.unwrap();
+            assert!(status.contains("200") && head.contains("image/png") && !png.is_empty(), "{status}");
+        }
     }
     drop(watchers);
     let _ = stop.send(());
