@@ -3,9 +3,10 @@
 //! `cargo run --release -p binpick-cell --example web_view_bench -- [CAPTURES] [WATCHERS]`
 //! (defaults 20 and 20): a cell on a simulated bin of 13 gears (the demo's) answers CAPTURES
 //! captures without a web view, then as many again with the view attached and WATCHERS
-//! browsers on its event stream, each reading every event. Prints the capture's round trip
+//! browsers on its event stream, each reading every event and then, all at once, the
+//! capture's picture (`/capture.png`), as the page does. Prints the capture's round trip
 //! (median, max) both ways, and the time from the robot's answer until the last watcher has
-//! the capture's event and until `/capture.png` is the new one.
+//! the capture's event and until the last has its picture.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -29,6 +30,15 @@ async fn round_trip(robot: &mut Client) -> (i32, f64) {
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// Fetches `/capture.png` on a connection of its own; its size, bytes.
+async fn picture(addr: String) -> usize {
+    let mut s = TcpStream::connect(&addr).await.expect("picture");
+    s.write_all(b"GET /capture.png HTTP/1.1\r\n\r\n").await.expect("picture");
+    let mut body = Vec::new();
+    s.read_to_end(&mut body).await.expect("picture");
+    body.len()
 }
 
 /// Reads the event stream until a `capture` event for `capture` has arrived.
@@ -90,8 +100,10 @@ async fn main() {
             wait_capture(s, pending, capture).await;
         }
         seen.push(answered.elapsed().as_secs_f64() * 1e3);
-        while hub.overlay().map(|(c, _)| c) != Some(capture) {
-            tokio::time::sleep(Duration::from_micros(200)).await;
+        // Then every watcher asks for the picture at once, as the page does.
+        let fetches: Vec<_> = (0..watchers).map(|_| tokio::spawn(picture(web_addr.clone()))).collect();
+        for f in fetches {
+            assert!(f.await.expect("picture") > 1000, "a picture");
         }
         png.push(answered.elapsed().as_secs_f64() * 1e3);
     }
@@ -116,10 +128,11 @@ async fn main() {
         max(&with)
     );
     println!(
-        "from the robot's answer until every watcher had the capture: median {:.1} ms, max {:.1} ms; the overlay, stored before the event goes out, was ready by then (median {:.1} ms)",
+        "from the robot's answer until every watcher had the capture's event: median {:.1} ms, max {:.1} ms; and its picture: median {:.1} ms, max {:.1} ms",
         median(&mut seen.clone()),
         max(&seen),
-        median(&mut png.clone())
+        median(&mut png.clone()),
+        max(&png)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
