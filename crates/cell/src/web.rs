@@ -327,7 +327,7 @@ impl WebHub {
         let png = record.overlay_png(cell);
         let view = capture_view(record, cell);
         debug!(capture = record.capture, ms = t0.elapsed().as_secs_f64() * 1e3, "web view drawn");
-        let (capture_event, stats_event, journal_event) = {
+        let (capture_event, stats_event) = {
             let mut s = self.lock();
             s.stats.captures += 1;
             if view.pickable == 0 {
@@ -337,23 +337,28 @@ impl WebHub {
                 s.times.pop_front();
             }
             s.times.push_back(TimesPoint { capture: view.capture, times: view.times });
-            let line = Self::journal(&mut s, record.journal_line());
             if let Some(png) = png {
                 s.overlay = Some((view.capture, png));
             }
             s.capture = Some(view.clone());
-            (sse("capture", &view), sse("stats", &self.stats_of(&s)), sse("journal", &line))
+            (sse("capture", &view), sse("stats", &self.stats_of(&s)))
         };
         self.send(capture_event);
         self.send(stats_event);
-        self.send(journal_event);
     }
 }
 
 /// The cell tells the hub what it did.
 impl Watcher for WebHub {
-    /// Draws the capture's overlay and tells the browsers, on a blocking thread.
+    /// Journals the capture (now, so that the journal keeps the robot's order: the requests that
+    /// follow may be answered before the overlay is drawn), then draws the overlay and tells the
+    /// browsers, on a blocking thread.
     fn capture_done(self: Arc<Self>, cell: Arc<Cell>, record: Arc<CaptureRecord>) {
+        let line = {
+            let mut s = self.lock();
+            Self::journal(&mut s, record.journal_line())
+        };
+        self.send(sse("journal", &line));
         tokio::task::spawn_blocking(move || self.publish_capture(&cell, &record));
     }
 

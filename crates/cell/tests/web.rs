@@ -126,6 +126,18 @@ async fn the_page_and_its_endpoints_show_what_the_robot_was_told() {
     let state = get_json(&web, "/api/state").await;
     assert_eq!(state["capture"]["capture"], capture);
 
+    // The journal keeps the robot's order, though a capture's overlay is drawn after its answer.
+    let Reply::Captured { capture: second, .. } = robot.call(Request::Capture).await.unwrap() else { panic!() };
+    let Reply::Object { object: next, .. } = robot.call(Request::NextObject).await.unwrap() else { panic!() };
+    until(&web, "/api/capture", |v| v["capture"] == second).await;
+    let journal = get_json(&web, "/api/journal").await;
+    let texts: Vec<&str> = journal.as_array().unwrap().iter().map(|l| l["text"].as_str().unwrap()).collect();
+    assert!(
+        texts[texts.len() - 2].starts_with(&format!("capture {second}"))
+            && texts[texts.len() - 1].starts_with(&format!("object {next} handed out")),
+        "{texts:?}"
+    );
+
     let _ = stop.send(());
     running.stop().await;
 }
