@@ -207,29 +207,32 @@ fn detect_finds_the_simulated_pistons() {
 
 #[test]
 fn no_grouping_leaves_a_rim_cut_in_four_unfound() {
-    // A dark disc of 40 px radius crossed by two bright bars 5 px wide through its centre:
-    // four arcs of under a quarter of the rim each, whose ends the bars keep 5-10 px apart;
-    // grouping joins them, no single curve passes.
+    // A dark disc crossed by two bright bars 5 px wide through its centre: four arcs of under a
+    // quarter of the rim each, whose ends the bars and the rounded corners keep 8-10 px apart;
+    // grouping joins them, no single curve passes. At 25 px radius the gap is a quarter of an
+    // arc's length.
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("cross.png");
-    let image = image::GrayImage::from_fn(240, 200, |x, y| {
-        let (dx, dy) = (x as f64 - 120.3, y as f64 - 100.6);
-        let bar = dx.abs() < 2.5 || dy.abs() < 2.5;
-        image::Luma([if dx.hypot(dy) <= 40.0 && !bar { 40 } else { 210 }])
-    });
-    binpick_io::image::write_gray8(&path, &image).unwrap();
-    let found = |extra: &[&str]| {
-        let out = binpick().args(["detect", "ellipses", "--json"]).args(extra).arg(&path).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        let list: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        let near = |e: &serde_json::Value| {
-            let (cx, cy, a) = (e["cx"].as_f64().unwrap(), e["cy"].as_f64().unwrap(), e["a"].as_f64().unwrap());
-            (cx - 120.3).hypot(cy - 100.6) < 1.0 && (a - 40.0).abs() < 1.5
+    for radius in [25.0, 30.0, 40.0] {
+        let path = dir.path().join(format!("cross{radius}.png"));
+        let image = image::GrayImage::from_fn(240, 200, |x, y| {
+            let (dx, dy) = (x as f64 - 120.3, y as f64 - 100.6);
+            let bar = dx.abs() < 2.5 || dy.abs() < 2.5;
+            image::Luma([if dx.hypot(dy) <= radius && !bar { 40 } else { 210 }])
+        });
+        binpick_io::image::write_gray8(&path, &image).unwrap();
+        let found = |extra: &[&str]| {
+            let out = binpick().args(["detect", "ellipses", "--json"]).args(extra).arg(&path).output().unwrap();
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let list: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            let near = |e: &serde_json::Value| {
+                let (cx, cy, a) = (e["cx"].as_f64().unwrap(), e["cy"].as_f64().unwrap(), e["a"].as_f64().unwrap());
+                (cx - 120.3).hypot(cy - 100.6) < 1.0 && (a - radius).abs() < 1.5
+            };
+            list.as_array().unwrap().iter().filter(|e| near(e)).count()
         };
-        list.as_array().unwrap().iter().filter(|e| near(e)).count()
-    };
-    assert_eq!(found(&[]), 1);
-    assert_eq!(found(&["--no-grouping"]), 0);
+        assert_eq!(found(&[]), 1, "radius {radius}");
+        assert_eq!(found(&["--no-grouping"]), 0, "radius {radius}");
+    }
 }
 
 #[test]

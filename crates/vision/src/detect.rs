@@ -11,7 +11,7 @@
 //!    [`DetectOptions::closeness`] px), or their fitted centres are within
 //!    [`DetectOptions::centre_closeness`] of the group's semi-major axis and their sizes are
 //!    similar (eqs. 1–2, [`DetectOptions::eta`]), or one of its ends lies within
-//!    `max(2 closeness, 3)` px, or 15 % of the shorter curve's length, of a group member's end
+//!    `max(2 closeness, 3)` px, or 25 % of the shorter curve's length, of a group member's end
 //!    (the two halves of a thin ellipse, cut apart at its pointed tips; the arcs a bar leaves of
 //!    a rim, whose own fits are far off);
 //! 2. **consistent**: the joint direct fit of the group and the curve follows every pixel (RMS
@@ -519,7 +519,7 @@ const PIXEL_SLACK: Real = 0.5;
 
 /// How far two curves' ends may lie apart to be tried as one rim, as a fraction of the shorter
 /// curve's length (an occluder's gap in a rim is short beside the arcs it leaves).
-const END_REACH: Real = 0.15;
+const END_REACH: Real = 0.25;
 
 /// How much worse (RMS, pixels) a joint fit may follow the pixels than the separate fits.
 const JOINT_SLACK: Real = 0.5;
