@@ -1,10 +1,10 @@
 //! What the operator's web view costs the robot, and how soon the page hears of a capture.
 //!
 //! `cargo run --release -p binpick-cell --example web_view_bench -- [CAPTURES] [WATCHERS]`
-//! (defaults 20 and 20): a cell on a simulated bin of 13 gears (the demo's) answers CAPTURES
-//! captures without a web view, then as many again with the view attached and WATCHERS
-//! browsers on its event stream, each reading every event and then, all at once, the
-//! capture's picture (`/capture.png`), as the page does. Prints the capture's round trip
+//! (defaults 20 and 20): two cells on simulated bins of 13 gears (the demo's), one without a
+//! web view and one with it and WATCHERS browsers on its event stream, each reading every
+//! event and then, all at once, the capture's picture (`/capture.png`), as the page does,
+//! answer CAPTURES captures each, in turn. Prints the capture's round trip
 //! (median, max) both ways, and the time from the robot's answer until the last watcher has
 //! the capture's event and until the last has its picture.
 
@@ -60,22 +60,23 @@ async fn main() {
     let watchers: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(20);
     let dir = tempfile_dir();
     let mesh = binpick_sim::shapes::gear(&Default::default()).expect("gear");
-    let world = sim_world(&mesh, 13, 1).expect("bin");
-    let config =
-        write_demo_config(&dir, binpick_core::pose_to_rows(&sim_t_base_cam(&world)), 13, 1, None).expect("config");
-    let world = Arc::new(Mutex::new(world));
-    let cell = Arc::new(Cell::new(&config, Some(Source::Sim(world))).expect("cell"));
-    let server = Server::bind(Arc::clone(&cell), "127.0.0.1:0").await.expect("bind");
-    let addr = server.local_addr().expect("addr").to_string();
-    tokio::spawn(server.run(std::future::pending()));
-    let mut robot = Client::connect(&addr, Encoding::Frames).await.expect("connect");
-
-    // Warm up, then without a web view.
-    round_trip(&mut robot).await;
-    let mut without: Vec<f64> = Vec::new();
-    for _ in 0..captures {
-        without.push(round_trip(&mut robot).await.1);
+    // Two cells on the same bin, one with the web view and one without, their captures taken in
+    // turn: the machine's speed, which drifts by a third between runs here, is the same for both.
+    let mut cells = Vec::new();
+    for _ in 0..2 {
+        let world = sim_world(&mesh, 13, 1).expect("bin");
+        let config =
+            write_demo_config(&dir, binpick_core::pose_to_rows(&sim_t_base_cam(&world)), 13, 1, None).expect("config");
+        let cell = Arc::new(Cell::new(&config, Some(Source::Sim(Arc::new(Mutex::new(world))))).expect("cell"));
+        let server = Server::bind(Arc::clone(&cell), "127.0.0.1:0").await.expect("bind");
+        let addr = server.local_addr().expect("addr").to_string();
+        tokio::spawn(server.run(std::future::pending()));
+        let robot = Client::connect(&addr, Encoding::Frames).await.expect("connect");
+        cells.push((cell, robot));
     }
+    let (mut plain, mut viewed) = (cells.remove(0), cells.remove(0));
+    let cell = Arc::clone(&viewed.0);
+    let robot = &mut viewed.1;
 
     let hub = Arc::new(WebHub::new());
     cell.watch(Arc::clone(&hub) as Arc<dyn Watcher>);
@@ -91,9 +92,13 @@ async fn main() {
     while hub.watchers() < watchers {
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let (mut with, mut seen, mut png) = (Vec::new(), Vec::new(), Vec::new());
+    // Warm up both.
+    round_trip(&mut plain.1).await;
+    round_trip(robot).await;
+    let (mut without, mut with, mut seen, mut png) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..captures {
-        let (capture, ms) = round_trip(&mut robot).await;
+        without.push(round_trip(&mut plain.1).await.1);
+        let (capture, ms) = round_trip(robot).await;
         let answered = Instant::now();
         with.push(ms);
         for (s, pending) in &mut streams {
@@ -104,6 +109,10 @@ async fn main() {
         let fetches: Vec<_> = (0..watchers).map(|_| tokio::spawn(picture(web_addr.clone()))).collect();
         for f in fetches {
             assert!(f.await.expect("picture") > 1000, "a picture");
+        }
+        // The overlay is drawn after the answer; a robot moves before its next capture.
+        while hub.overlay().map(|(c, _)| c) != Some(capture) {
+            tokio::time::sleep(Duration::from_micros(200)).await;
         }
         png.push(answered.elapsed().as_secs_f64() * 1e3);
     }
