@@ -210,9 +210,10 @@ fn no_grouping_leaves_a_rim_cut_in_four_unfound() {
     // A dark disc crossed by two bright bars 5 px wide through its centre: four arcs of under a
     // quarter of the rim each, whose ends the bars and the rounded corners keep 8-10 px apart;
     // grouping joins them, no single curve passes. At 25 px radius the gap is a quarter of an
-    // arc's length.
+    // arc's length. Nothing else is found: at 35 px an arc closed by the bars' edges made a
+    // chance ellipse of 21 x 10 px on the rim's own pixels.
     let dir = tempfile::tempdir().unwrap();
-    for radius in [25.0, 30.0, 40.0] {
+    for radius in [25.0, 30.0, 35.0, 40.0] {
         let path = dir.path().join(format!("cross{radius}.png"));
         let image = image::GrayImage::from_fn(240, 200, |x, y| {
             let (dx, dy) = (x as f64 - 120.3, y as f64 - 100.6);
@@ -228,10 +229,11 @@ fn no_grouping_leaves_a_rim_cut_in_four_unfound() {
                 let (cx, cy, a) = (e["cx"].as_f64().unwrap(), e["cy"].as_f64().unwrap(), e["a"].as_f64().unwrap());
                 (cx - 120.3).hypot(cy - 100.6) < 1.0 && (a - radius).abs() < 1.5
             };
-            list.as_array().unwrap().iter().filter(|e| near(e)).count()
+            let all = list.as_array().unwrap();
+            (all.iter().filter(|e| near(e)).count(), all.len())
         };
-        assert_eq!(found(&[]), 1, "radius {radius}");
-        assert_eq!(found(&["--no-grouping"]), 0, "radius {radius}");
+        assert_eq!(found(&[]), (1, 1), "radius {radius}");
+        assert_eq!(found(&["--no-grouping"]).0, 0, "radius {radius}");
     }
 }
 

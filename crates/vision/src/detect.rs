@@ -46,8 +46,9 @@
 //! [`DetectOptions::min_axis`] (until then the size test allows half a pixel), and
 //! duplicates removed: a target whose centre lies within the
 //! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
-//! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse.
-//! (The paper's field merges all concentric ellipses, which are one piston; the ellipse
+//! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse, and
+//! one most of whose edge pixels (over half) better ones already claim is an arc of theirs
+//! closed into a chance ellipse by an occluder's or the clutter's edges. (The paper's field merges all concentric ellipses, which are one piston; the ellipse
 //! detector keeps concentric rims apart and the piston stage, [`crate::pistons`], joins them.)
 
 use std::time::{Duration, Instant};
@@ -455,19 +456,25 @@ impl EllipseDetector {
 
         // Stage 6: targets.
         let t = Instant::now();
-        let mut targets: Vec<Detection> = Vec::new();
+        let mut targets: Vec<(Detection, Vec<Point2>)> = Vec::new();
         for (ellipse, n_curves) in &candidates {
             let d = refine_target(ellipse, *n_curves, &lookup, options, &plausible);
-            targets.extend(d.filter(|d| strict(&d.ellipse)));
+            targets.extend(d.filter(|(d, _)| strict(&d.ellipse)));
         }
-        targets.sort_by(|a, b| b.score.total_cmp(&a.score));
+        targets.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
         let mut kept: Vec<Detection> = Vec::new();
-        for d in targets {
+        let mut claimed: std::collections::HashSet<(i64, i64)> = std::collections::HashSet::new();
+        for (d, pixels) in targets {
             let duplicate = kept.iter().any(|k| {
                 let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
                 field.contains(&d.ellipse.center()) && k.ellipse.iou(&d.ellipse) >= options.duplicate_iou
             });
-            if !duplicate {
+            // Most of its edge pixels already another's: an arc of a kept rim closed into a
+            // chance ellipse by the occluder's or the clutter's edges beside it.
+            let keys = pixels.iter().map(|p| (p.x as i64, p.y as i64));
+            let taken = keys.clone().filter(|k| claimed.contains(k)).count();
+            if !duplicate && (taken as Real) <= CLAIMED_SHARE * pixels.len() as Real {
+                claimed.extend(keys);
                 kept.push(d);
             }
         }
@@ -520,6 +527,10 @@ const PIXEL_SLACK: Real = 0.5;
 /// How far two curves' ends may lie apart to be tried as one rim, as a fraction of the shorter
 /// curve's length (an occluder's gap in a rim is short beside the arcs it leaves).
 const END_REACH: Real = 0.25;
+
+/// The largest share of a target's edge pixels that ellipses kept before it (better scored) may
+/// already support.
+const CLAIMED_SHARE: Real = 0.5;
 
 /// How much worse (RMS, pixels) a joint fit may follow the pixels than the separate fits.
 const JOINT_SLACK: Real = 0.5;
@@ -659,7 +670,7 @@ fn refine_target(
     edges: &EdgeLookup,
     o: &DetectOptions,
     plausible: &dyn Fn(&Ellipse) -> bool,
-) -> Option<Detection> {
+) -> Option<(Detection, Vec<Point2>)> {
     let mut ellipse = *candidate;
     // A wide band first lets a candidate fitted to part of its rim (the direct fit of an arc
     // shrinks towards its chord) reach the rest of it; the narrow one then drops strays.
@@ -711,7 +722,10 @@ fn refine_target(
     // 0.05 px at 20 px). The ellipse found is grown by that, as for a disc of its area.
     let grow = 1.0 + SMOOTHING_SIGMA * SMOOTHING_SIGMA / (2.0 * ellipse.a * ellipse.b);
     let ellipse = Ellipse { a: ellipse.a * grow, b: ellipse.b * grow, ..ellipse };
-    Some(Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves })
+    Some((
+        Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves },
+        pixels,
+    ))
 }
 
 /// Edge pixels within `tol` (Sampson distance) of an ellipse whose gradient runs across it,
