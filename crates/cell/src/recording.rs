@@ -184,7 +184,8 @@ mod imp {
 
     enum Msg {
         Capture(Arc<Cell>, Arc<CaptureRecord>),
-        Line(String, bool),
+        /// A journal line, whether it is a warning, and when it happened.
+        Line(String, bool, std::time::SystemTime),
     }
 
     /// The queue, the writing thread and the counts.
@@ -246,7 +247,7 @@ mod imp {
         }
 
         pub(super) fn line(&self, text: String, warn: bool) {
-            self.send(Msg::Line(text, warn));
+            self.send(Msg::Line(text, warn, std::time::SystemTime::now()));
         }
 
         pub(super) fn finish(&self) -> Result<RecordingSummary> {
@@ -296,9 +297,11 @@ mod imp {
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(e)?;
         let (mut captures, mut last_kind) = (0, None);
         while let Ok(msg) = rx.recv() {
-            rec.set_time("time", std::time::SystemTime::now());
+            // The time each happened, not when the writer got to it.
             match msg {
                 Msg::Capture(cell, record) => {
+                    let ended = std::time::Duration::from_millis(record.ended_unix_ms);
+                    rec.set_time("time", std::time::UNIX_EPOCH + ended);
                     // One timeline over every cell watched (each cell numbers its own
                     // captures from 1), and the cell's own number beside it.
                     captures += 1;
@@ -314,7 +317,8 @@ mod imp {
                     last_kind = Some(kind);
                     log_capture(rec, &cell, &record).map_err(e)?;
                 }
-                Msg::Line(text, warn) => {
+                Msg::Line(text, warn, at) => {
+                    rec.set_time("time", at);
                     let level = if warn { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
                     rec.log("journal", &rerun::TextLog::new(text).with_level(level)).map_err(e)?;
                 }
