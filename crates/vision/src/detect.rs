@@ -48,8 +48,9 @@
 //! neighbouring field (the kept ellipse scaled by [`DetectOptions::field`]) of a better one and
 //! overlaps it with IoU of at least [`DetectOptions::duplicate_iou`] is the same ellipse, and
 //! one most of whose edge pixels (over half) better ones already claim is an arc of theirs
-//! closed into a chance ellipse by an occluder's or the clutter's edges. (The paper's field merges all concentric ellipses, which are one piston; the ellipse
-//! detector keeps concentric rims apart and the piston stage, [`crate::pistons`], joins them.)
+//! closed into a chance ellipse by an occluder's or the clutter's edges. (The paper's field
+//! merges all concentric ellipses, which are one piston; the ellipse detector keeps concentric
+//! rims apart and the piston stage, [`crate::pistons`], joins them.)
 
 use std::time::{Duration, Instant};
 

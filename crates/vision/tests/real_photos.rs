@@ -166,9 +166,10 @@ fn coins_crossed_by_bars_are_whole_again_through_grouping() {
     let single = run(&DetectOptions { grouping: false, ..DetectOptions::default() });
     eprintln!("grouped {grouped:?} F {:.3}; single curves {single:?} F {:.3}", grouped.f_score(), single.f_score());
     assert!(truth.iter().filter(|t| t.1).count() >= 20);
-    // Measured: grouped 22 of 24 coins, 2 false (F 0.917; 21 and 3 before curves' ends may
-    // reach across a gap of 15 % of their length); single curves 17 and 15 false (F 0.607),
-    // most of them half coins.
+    // Measured: grouped 22 of 24 coins, 2 false (F 0.917; 21 and 3 before curves' ends could
+    // reach across a gap of a share of their length); single curves 17 and 10 false (F 0.667),
+    // most of them half coins (15 false, F 0.607, before a target on pixels already claimed by
+    // a better one was dropped).
     assert!(grouped.f_score() >= 0.8, "{grouped:?}");
     assert!(grouped.f_score() >= single.f_score() + 0.15, "{grouped:?} against {single:?}");
 }
