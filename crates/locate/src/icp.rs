@@ -6,8 +6,9 @@
 //! point-to-plane system `Σ w (nᵀ(R p + t − s))²`, solved for a small motion about their
 //! centroid with Huber weights `w`. The trim distance shrinks from `start_distance` to
 //! `end_distance` (both in sample spacings) over the first half of the iterations (at most
-//! six), so that a
-//! coarse hypothesis is pulled in before the fit tightens.
+//! six), so that a coarse hypothesis is pulled in before the fit tightens. Once it has, the
+//! iterations stop when a step turns the part by less than 10⁻⁴ rad and moves it by less than
+//! 0.5 % of the sample spacing: far below the sensor's noise.
 
 use binpick_core::{Point3, Pose, Real, Translation3, UnitQuaternion, Vector3};
 
@@ -156,7 +157,7 @@ pub fn icp(
         let step = Pose::from_parts(Translation3::from(c + tau - (dr * c)), dr);
         pose = step * pose;
         last.pose = pose;
-        if w.norm() < 1e-6 && tau.norm() < 1e-7 && f >= 1.0 {
+        if w.norm() < 1e-4 && tau.norm() < 0.005 * spacing && f >= 1.0 {
             break;
         }
     }

@@ -102,7 +102,9 @@ pub struct LocateOptions {
     /// Candidates at one place (other orientations) that are refined and compete (default 2).
     pub cluster: usize,
     /// A round ends after this many refined places in a row were rejected (the rest rank
-    /// lower still): bounds the time on scans with much clutter (default 40).
+    /// lower still): bounds the time on scans with much clutter (default 15). On heaps of
+    /// the corpus' parts, 1 in about 540 accepted poses came after more than 9 misses in a
+    /// row and none after 15; the next round searches what is left with fresh samples.
     pub max_misses: usize,
     /// Reach of the edge alignment along the image plane, in sample spacings (default 3).
     pub edge_reach: Real,
@@ -141,7 +143,7 @@ impl Default for LocateOptions {
             max_violation: 0.12,
             icp: IcpOptions::default(),
             cluster: 2,
-            max_misses: 40,
+            max_misses: 15,
             edge_reach: 3.0,
             edge_angle: 0.25,
             min_edge_support: 0.3,
