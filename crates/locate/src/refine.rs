@@ -15,8 +15,11 @@ use binpick_core::{CameraIntrinsics, Pose, Real, Translation3, UnitQuaternion, V
 
 use crate::model::Model;
 
-/// At most this many visible crease samples guide the grid search.
-const SEARCH_SAMPLES: usize = 1500;
+/// At most this many visible crease samples guide the grid search (every k-th of the rest).
+/// The final edge check counts them all. 400 rather than 1,500: on 10 heaps of every corpus
+/// part, the same parts found (4,126 → 4,129 of 4,754) and wrong poses (141 → 145), in 5–40 %
+/// less time per heap.
+const SEARCH_SAMPLES: usize = 400;
 
 /// Minimises the chamfer distance of the visible crease samples to the scan's depth edges
 /// ([`crate::edges`]) over shifts across the optical axis (±`reach`) and rotations about it
