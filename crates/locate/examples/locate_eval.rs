@@ -58,6 +58,9 @@ fn main() {
         Ok("dipole") => o.mode = binpick_locate::SearchMode::Dipole,
         _ => {}
     }
+    if let Some(v) = env("ICP_ITERATIONS") {
+        o.icp.iterations = v;
+    }
     if let Some(v) = env("MAX_MISSES") {
         o.max_misses = v;
     }

@@ -102,9 +102,11 @@ pub struct LocateOptions {
     /// Candidates at one place (other orientations) that are refined and compete (default 2).
     pub cluster: usize,
     /// A round ends after this many refined places in a row were rejected (the rest rank
-    /// lower still): bounds the time on scans with much clutter (default 15). On heaps of
-    /// the corpus' parts, 1 in about 540 accepted poses came after more than 9 misses in a
-    /// row and none after 15; the next round searches what is left with fresh samples.
+    /// lower still): bounds the time on scans with much clutter (default 15). Of 973 poses
+    /// accepted in 4 heaps of six corpus parts at the default and twice the sensor's noise,
+    /// 96 % came after fewer than 10 misses in a row and 2 % after 15 or more (most of those
+    /// the U-channel's at twice the noise); the next round searches what is left with fresh
+    /// samples.
     pub max_misses: usize,
     /// Reach of the edge alignment along the image plane, in sample spacings (default 3).
     pub edge_reach: Real,
