@@ -6,7 +6,8 @@
 //! (metres per file unit, 0.001 for the corpus in `samples/corpus`); `PILE` (parts dropped
 //! from a heap, in a bin sized to the part: 8 diameters long, at least 30 cm, seen from at
 //! least 0.7 m); `NOISE` (sensor noise factor); `DIPOLES`, `PER_CELL`, `MIN_INLIERS`,
-//! `MIN_QUALITY`, `RANK_TIE`, `RANK_LEVEL`, `VERBOSE`; `SEEDS=k` locates each scan again with k − 1 other seeds and
+//! `MIN_QUALITY`, `MAX_MISSES`, `ICP_ITERATIONS`, `RANK_TIE`, `RANK_LEVEL`, `VERBOSE`; `SEEDS=k`
+//! locates each scan again with k − 1 other seeds and
 //! reports how often the top pose and the found instances stay the same).
 
 use std::time::Instant;

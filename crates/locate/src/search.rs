@@ -8,10 +8,12 @@
 //! [`LocateOptions::per_cell`] of them, drawn at random, each give a pose hypothesis from the
 //! two dipole frames. A hypothesis is scored by the number of model points that face the
 //! sensor and land in a cell of the contact grid holding scan data, with the Monte-Carlo
-//! quality forecast: model points are visited in a fixed random order, and at 1/16, 1/8, 1/4
-//! and 1/2 of them the hypothesis is abandoned when even an optimistic extrapolation of its
-//! hits so far (binomial upper bound) cannot beat the best hypothesis found near the same
-//! place. Each place (a cell holding the hypothesis' centre, twice the place radius wide: a
+//! quality forecast: the model points that the hypothesis' view direction may see (those the
+//! part does not hide from it and whose normals do not turn away: a list per direction of the
+//! self-occlusion table, made once per search) are visited in a fixed random order, and at
+//! 1/16, 1/8, 1/4 and 1/2 of them the hypothesis is abandoned when even an optimistic
+//! extrapolation of its hits so far (binomial upper bound) cannot beat the best hypothesis
+//! found near the same place. Each place (a cell holding the hypothesis' centre, twice the place radius wide: a
 //! third of the diameter, but at most half the part's wall, so that slender parts side by
 //! side are different places) keeps its best.
 //!
@@ -364,8 +366,9 @@ struct Search<'a> {
     start: Instant,
     min_contacts: u32,
     occ: Occupancy,
-    /// The visiting order of the forecast.
-    order: Vec<u32>,
+    /// The visiting order of the forecast, per view direction: the samples that may face a
+    /// sensor in that direction and that the part does not hide from it.
+    order: Vec<Vec<u32>>,
     tree: kiddo::ImmutableKdTree<Real, 3>,
     /// Dense points bucketed by half-diameter cells, for the removal of explained points.
     bucket: Real,
@@ -397,7 +400,7 @@ impl<'a> Search<'a> {
             for i in (1..v.len()).rev() {
                 v.swap(i, rng.random_range(0..=i));
             }
-            v
+            views_of(model, &v)
         };
         let tree = tree_of(&scan.points);
         let bucket = model.diameter / 2.0;
@@ -857,7 +860,7 @@ impl RefineEnv<'_> {
 struct Ctx<'a> {
     model: &'a Model,
     occ: &'a Occupancy,
-    order: &'a [u32],
+    order: &'a [Vec<u32>],
     min_contacts: u32,
 }
 
@@ -1100,18 +1103,37 @@ fn place_key(pose: &Pose, model: &Model, inv: Real) -> u64 {
     (cell_key(&(pose * model.centre), inv) << 6) | oct(x) << 3 | oct(z)
 }
 
+/// For each view direction of the self-occlusion table, the samples of `order` (in that order)
+/// that it does not hide and whose normal does not turn away from it: only these can count
+/// for a hypothesis seen from there (a sample facing the sensor has its normal within 70° of
+/// the line of sight, which lies within a few degrees of the direction's).
+fn views_of(model: &Model, order: &[u32]) -> Vec<Vec<u32>> {
+    let dirs = &crate::visibility::directions().dirs;
+    dirs.iter()
+        .enumerate()
+        .map(|(k, d)| {
+            order
+                .iter()
+                .copied()
+                .filter(|&i| model.unhidden(i as usize, k) && model.normals[i as usize].dot(d) > 0.0)
+                .collect()
+        })
+        .collect()
+}
+
 /// Contacts of a hypothesis, or `None` when the forecast says it cannot reach `target`.
 #[inline]
 fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
     let model = ctx.model;
-    let n = ctx.order.len();
     let r = pose.rotation.to_rotation_matrix();
     let t = pose.translation.vector;
     // The sensor (camera origin) in the part frame.
     let (cam, view) = model.view_of(pose);
+    let order = &ctx.order[view];
+    let n = order.len();
     let mut hits = 0u32;
     let mut next_check = n / 16;
-    for (k, &i) in ctx.order.iter().enumerate() {
+    for (k, &i) in order.iter().enumerate() {
         if k == next_check && k > 0 {
             let h = hits as Real;
             let bound = (h + 2.0 * h.sqrt() + 2.0) * n as Real / k as Real;
@@ -1122,7 +1144,7 @@ fn forecast_score(ctx: &Ctx<'_>, pose: &Pose, target: u32) -> Option<u32> {
         }
         let i = i as usize;
         let p = model.points[i];
-        if !faces(&model.normals[i], &(cam - p.coords)) || !model.unhidden(i, view) {
+        if !faces(&model.normals[i], &(cam - p.coords)) {
             continue;
         }
         if ctx.occ.get(&Point3::from(r * p.coords + t)) {
@@ -1257,5 +1279,47 @@ fn remove_explained(
         if explained(&thinned[i]) {
             kill_thinned(i);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ModelOptions;
+    use binpick_core::Vector3;
+    use binpick_sim::shapes::{gear, GearParams};
+
+    /// The forecast visits only its view direction's list, so that list must hold every sample
+    /// a sensor there can see (facing it, not hidden by the part), wherever in the view the
+    /// part lies; and it must leave out enough to be worth it.
+    #[test]
+    fn a_views_list_holds_every_sample_a_sensor_there_sees() {
+        let model = Model::build(&gear(&GearParams::default()).unwrap(), &ModelOptions::default()).unwrap();
+        let n = model.points.len();
+        let lists = views_of(&model, &(0..n as u32).collect::<Vec<_>>());
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut seen_total, mut listed_total) = (0, 0);
+        for _ in 0..200 {
+            let axis =
+                Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let pose = Pose::from_parts(
+                Translation3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(0.4..1.0)),
+                UnitQuaternion::from_scaled_axis(axis * 3.0),
+            );
+            let (cam, view) = model.view_of(&pose);
+            let mut listed = vec![false; n];
+            for &i in &lists[view] {
+                listed[i as usize] = true;
+            }
+            for i in 0..n {
+                if faces(&model.normals[i], &(cam - model.points[i].coords)) && model.unhidden(i, view) {
+                    assert!(listed[i], "sample {i} is seen from view {view} but not on its list");
+                    seen_total += 1;
+                }
+            }
+            listed_total += lists[view].len();
+        }
+        assert!(seen_total > 0);
+        assert!((listed_total as Real) < 0.7 * (200 * n) as Real, "{listed_total} of {}", 200 * n);
     }
 }
