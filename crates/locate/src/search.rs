@@ -1311,9 +1311,9 @@ mod tests {
             for &i in &lists[view] {
                 listed[i as usize] = true;
             }
-            for i in 0..n {
+            for (i, &on_list) in listed.iter().enumerate() {
                 if faces(&model.normals[i], &(cam - model.points[i].coords)) && model.unhidden(i, view) {
-                    assert!(listed[i], "sample {i} is seen from view {view} but not on its list");
+                    assert!(on_list, "sample {i} is seen from view {view} but not on its list");
                     seen_total += 1;
                 }
             }
