@@ -13,9 +13,9 @@
 //! self-occlusion table, made once per search) are visited in a fixed random order, and at
 //! 1/16, 1/8, 1/4 and 1/2 of them the hypothesis is abandoned when even an optimistic
 //! extrapolation of its hits so far (binomial upper bound) cannot beat the best hypothesis
-//! found near the same place. Each place (a cell holding the hypothesis' centre, twice the place radius wide: a
-//! third of the diameter, but at most half the part's wall, so that slender parts side by
-//! side are different places) keeps its best.
+//! found near the same place. Each place (a cell holding the hypothesis' centre, twice the
+//! place radius wide: a third of the diameter, but at most half the part's wall, so that
+//! slender parts side by side are different places) keeps its best.
 //!
 //! The places' best hypotheses are then taken best first. The candidates near one place
 //! (up to [`LocateOptions::cluster`], other orientations there: a part turned over shows much
