@@ -543,13 +543,30 @@ fn build_tripoles(points: &[Point3], grid: &TripoleGrid, min_d: Real, seed: u64)
 // ---- the cache file ----
 
 const MAGIC: &[u8; 8] = b"BPMODEL\n";
-/// Version of the `.bpm` format; a file of another version is rejected (rebuild it).
-pub const FORMAT_VERSION: u32 = 2;
+/// Version of the `.bpm` format; a file of another version is rejected (rebuild it). Version
+/// 3 checksums words, not bytes.
+pub const FORMAT_VERSION: u32 = 3;
 
-fn fnv(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+/// The file's checksum: FNV-1a's step on little-endian 64-bit words in four interleaved lanes
+/// (then the remaining bytes, and the lanes folded together). A byte at a time, a 50 MB
+/// table (a bearing's 5.5 million dipoles) took most of a second's tenth to check on every
+/// load; the lanes' multiplications do not wait on one another.
+fn checksum(bytes: &[u8]) -> u64 {
+    const PRIME: u64 = 0x100_0000_01b3;
+    let mut lanes = [0xcbf2_9ce4_8422_2325u64; 4];
+    let mut blocks = bytes.chunks_exact(32);
+    for block in &mut blocks {
+        for (lane, w) in lanes.iter_mut().zip(block.chunks_exact(8)) {
+            let word = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+            *lane = (*lane ^ word).wrapping_mul(PRIME);
+        }
+    }
+    let mut h = lanes[0];
+    for &b in blocks.remainder() {
+        h = (h ^ b as u64).wrapping_mul(PRIME);
+    }
+    for &lane in &lanes[1..] {
+        h = (h ^ lane).wrapping_mul(PRIME);
     }
     h
 }
@@ -606,7 +623,7 @@ impl Model {
             }
         }
         b.extend_from_slice(&self.wall.to_le_bytes());
-        let sum = fnv(&b);
+        let sum = checksum(&b);
         b.extend_from_slice(&sum.to_le_bytes());
         b
     }
@@ -633,7 +650,7 @@ impl Model {
                 "format version {version}, this binpick reads version {FORMAT_VERSION}: rebuild it with `binpick model build`"
             )));
         }
-        if u64::from_le_bytes(tail.try_into().map_err(|_| bad("truncated"))?) != fnv(body) {
+        if u64::from_le_bytes(tail.try_into().map_err(|_| bad("truncated"))?) != checksum(body) {
             return Err(bad("checksum mismatch: the file is corrupt or truncated"));
         }
         let fingerprint = r.u64()?;
@@ -680,13 +697,14 @@ impl Model {
         if acc != total as u64 {
             return Err(bad("table counts do not add up to the pair count"));
         }
-        let mut pairs = Vec::with_capacity(total);
-        for _ in 0..total {
-            let (i, j) = (r.u32()?, r.u32()?);
-            if i as usize >= n || j as usize >= n {
-                return Err(bad("pair index beyond the samples"));
-            }
-            pairs.push([i, j]);
+        // The table is most of the file: read in one slice.
+        let raw = r.bytes(total.checked_mul(8).ok_or_else(|| bad("truncated"))?)?;
+        let pairs: Vec<[u32; 2]> = raw
+            .chunks_exact(8)
+            .map(|c| [u32::from_le_bytes([c[0], c[1], c[2], c[3]]), u32::from_le_bytes([c[4], c[5], c[6], c[7]])])
+            .collect();
+        if pairs.iter().any(|&[i, j]| i as usize >= n || j as usize >= n) {
+            return Err(bad("pair index beyond the samples"));
         }
         let ne = r.u32()? as usize;
         if ne > MAX_EDGE_SAMPLES {
@@ -746,6 +764,12 @@ impl Reader<'_> {
         self.at += N;
         Ok(s.try_into().unwrap_or([0; N]))
     }
+    fn bytes(&mut self, len: usize) -> Result<&[u8]> {
+        let end = self.at.checked_add(len).ok_or_else(|| LocateError::Cache("truncated".into()))?;
+        let s = self.b.get(self.at..end).ok_or_else(|| LocateError::Cache("truncated".into()))?;
+        self.at = end;
+        Ok(s)
+    }
     fn u32(&mut self) -> Result<u32> {
         Ok(u32::from_le_bytes(self.take()?))
     }
@@ -802,11 +826,16 @@ mod tests {
         let err = |b: &[u8], fp: Option<u64>| Model::from_bytes(b, fp).unwrap_err().to_string();
         assert!(err(b"solid cube\n", None).contains("not a binpick model"));
         assert!(err(&bytes[..bytes.len() / 2], None).contains("corrupt"));
-        let mut flipped = bytes.clone();
-        flipped[200] ^= 1;
-        assert!(err(&flipped, None).contains("corrupt"));
-        // A file of another version (the first, without self-occlusion masks, or a later one).
-        for v in [1u8, 3] {
+        // A bit flipped anywhere in the body: the header, the table, the last bytes before
+        // the checksum.
+        for at in [200, bytes.len() / 2, bytes.len() - 9] {
+            let mut flipped = bytes.clone();
+            flipped[at] ^= 1;
+            assert!(err(&flipped, None).contains("corrupt"), "{at}");
+        }
+        // A file of another version (the first, without self-occlusion masks; the second, with
+        // a checksum of bytes; or a later one).
+        for v in [1u8, 2, 4] {
             let mut other = bytes.clone();
             other[8] = v;
             assert!(err(&other, None).contains(&format!("version {v}")), "{v}");

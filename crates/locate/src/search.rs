@@ -1109,7 +1109,7 @@ fn place_key(pose: &Pose, model: &Model, inv: Real) -> u64 {
 /// the line of sight, which lies within a few degrees of the direction's).
 fn views_of(model: &Model, order: &[u32]) -> Vec<Vec<u32>> {
     let dirs = &crate::visibility::directions().dirs;
-    dirs.iter()
+    dirs.par_iter()
         .enumerate()
         .map(|(k, d)| {
             order

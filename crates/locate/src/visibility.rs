@@ -43,12 +43,45 @@ impl Directions {
         let mut grid = Vec::with_capacity(GRID_Z * GRID_PHI);
         for iz in 0..GRID_Z {
             for ip in 0..GRID_PHI {
-                let d = Self::cell_centre(iz, ip);
-                let best = (0..DIRECTIONS).max_by(|&a, &b| dirs[a].dot(&d).total_cmp(&dirs[b].dot(&d))).unwrap_or(0);
-                grid.push(best as u16);
+                grid.push(Self::nearest_of(&dirs, &Self::cell_centre(iz, ip)) as u16);
             }
         }
         Directions { dirs, grid }
+    }
+
+    /// The lattice direction of greatest dot product with `d` (the highest index among
+    /// equals). The lattice's z falls with its index, and a direction whose z differs from
+    /// `d`'s by more than the best angle so far cannot be nearer (the angle between two unit
+    /// vectors is at least the difference of their polar angles, and that at least the
+    /// difference of their z), so the search widens from the index of `d`'s z until both
+    /// sides are that far: a few dozen of the 256 instead of all (the grid's 32,768 cells took
+    /// 28 ms at every start of a process).
+    fn nearest_of(dirs: &[Vector3], d: &Vector3) -> usize {
+        let n = dirs.len();
+        let better = |a: usize, b: usize| {
+            let (da, db) = (dirs[a].dot(d), dirs[b].dot(d));
+            da > db || (da == db && a > b)
+        };
+        let start = (((1.0 - d.z) * n as Real / 2.0 - 0.5).round().max(0.0) as usize).min(n - 1);
+        let mut best = start;
+        let reach = |best: usize| dirs[best].dot(d).clamp(-1.0, 1.0).acos() + 1e-9;
+        let (mut lo, mut hi) = (start, start);
+        let mut r = reach(best);
+        loop {
+            let down = lo > 0 && (dirs[lo - 1].z - d.z).abs() <= r;
+            let up = hi + 1 < n && (dirs[hi + 1].z - d.z).abs() <= r;
+            if !down && !up {
+                return best;
+            }
+            for (go, k) in [(down, lo.wrapping_sub(1)), (up, hi + 1)] {
+                if go && better(k, best) {
+                    best = k;
+                    r = reach(best);
+                }
+            }
+            lo -= usize::from(down);
+            hi += usize::from(up);
+        }
     }
 
     fn cell_centre(iz: usize, ip: usize) -> Vector3 {
@@ -140,6 +173,18 @@ impl Bvh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_nearest_direction_grid_is_the_brute_force_one() {
+        let d = directions();
+        for iz in 0..GRID_Z {
+            for ip in 0..GRID_PHI {
+                let c = Directions::cell_centre(iz, ip);
+                let brute = (0..DIRECTIONS).max_by(|&a, &b| d.dirs[a].dot(&c).total_cmp(&d.dirs[b].dot(&c))).unwrap();
+                assert_eq!(d.grid[iz * GRID_PHI + ip] as usize, brute, "cell ({iz}, {ip})");
+            }
+        }
+    }
 
     #[test]
     fn wall_thickness_of_a_plate_and_a_block() {
