@@ -760,10 +760,9 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn take<const N: usize>(&mut self) -> Result<[u8; N]> {
-        let s = self.b.get(self.at..self.at + N).ok_or_else(|| LocateError::Cache("truncated".into()))?;
-        self.at += N;
-        Ok(s.try_into().unwrap_or([0; N]))
+        Ok(self.bytes(N)?.try_into().unwrap_or([0; N]))
     }
+    /// The next `len` bytes.
     fn bytes(&mut self, len: usize) -> Result<&[u8]> {
         let end = self.at.checked_add(len).ok_or_else(|| LocateError::Cache("truncated".into()))?;
         let s = self.b.get(self.at..end).ok_or_else(|| LocateError::Cache("truncated".into()))?;
