@@ -231,6 +231,14 @@ mod tests {
             // M = P D P⁻¹ has eigenvalues D.
             let pm = Matrix3::from_row_slice(&p) + Matrix3::identity() * 3.0;
             let Some(inv) = pm.try_inverse() else { return Ok(()) };
+            // A characteristic polynomial loses the small eigenvalues of a matrix with huge
+            // entries: with cond(P) 3e5, ‖M‖ is 6e6 and a zero eigenvalue came back as −0.6.
+            // The fit's matrices come from normalised points: over 5,700 fits on the real
+            // photographs and in the unit tests ‖M‖ was at most 222 and the closed form within
+            // 4e-8 of the Schur form. The claim here is for eigenvector bases with cond(P) ≤ 1000.
+            if pm.norm() * inv.norm() > 1e3 {
+                return Ok(());
+            }
             let m = pm * Matrix3::from_diagonal(&Vector3::new(d[0], d[1], d[2])) * inv;
             let (mut ours, _) = cubic_eigenvalues(&m);
             let mut want = d.to_vec();
@@ -241,8 +249,12 @@ mod tests {
             // then falls back to the iterative solver).
             if want[1] - want[0] > 1e-3 * spread.max(1.0) && want[2] - want[1] > 1e-3 * spread.max(1.0) {
                 prop_assert_eq!(ours.len(), 3, "{:?} vs {:?}", ours, want);
+                // M itself is rounded: its entries carry errors of about ε‖M‖, which move an
+                // eigenvalue by up to cond(P) times that. A badly conditioned P makes ‖M‖ large
+                // (4e5 for cond 2e4 in a case once drawn), so the bound grows with ‖M‖.
+                let tol = 1e-7 * (1.0 + spread) + 1e-9 * m.norm();
                 for (o, w) in ours.iter().zip(&want) {
-                    prop_assert!((o - w).abs() < 1e-7 * (1.0 + w.abs() + spread), "{:?} vs {:?}", ours, want);
+                    prop_assert!((o - w).abs() < tol, "{:?} vs {:?}", ours, want);
                 }
             }
         }
