@@ -538,7 +538,12 @@ mod tests {
                 let t = TAU * k as f64 / 16.0;
                 let p = center + r * (t.cos() * e1 + t.sin() * e2);
                 let px = cam.project(&p).unwrap();
-                prop_assert!(e.sampson_distance(&px) < 1e-9, "{}", e.sampson_distance(&px));
+                // Rounding of a conic evaluated at pixel coordinates near 1000, worse the
+                // thinner the ellipse: a 5 mm circle seen nearly edge-on at the image's corner
+                // (a 13.7 px by 0.002 px ellipse) gave 1.2e-6 px. The bound grows with the
+                // distance from the origin and with a / b; a wrong conic misses by far more.
+                let tol = 1e-10 * (1.0 + e.cx.abs() + e.cy.abs()) * (e.a / e.b).max(1.0);
+                prop_assert!(e.sampson_distance(&px) < tol, "{} vs {}", e.sampson_distance(&px), tol);
             }
         }
     }
