@@ -141,6 +141,22 @@ impl Mesh {
         (0..self.faces.len()).map(|i| self.face_area(i)).sum()
     }
 
+    /// The volume the surface encloses and its centroid (the centre of mass at uniform
+    /// density), from the signed tetrahedra of the faces with the origin; `None` when it
+    /// encloses none (an open or inside-out surface gives a wrong or no answer: the volume's
+    /// sign follows the winding, and its size is taken).
+    pub fn volume_and_centroid(&self) -> Option<(Real, Point3)> {
+        let (mut vol, mut first) = (0.0, Vector3::zeros());
+        for i in 0..self.faces.len() {
+            let [a, b, c] = self.triangle(i);
+            let d = a.coords.dot(&b.coords.cross(&c.coords)) / 6.0;
+            vol += d;
+            first += (a.coords + b.coords + c.coords) * (d / 4.0);
+        }
+        let scale = self.bounds().map_or(0.0, |b| b.extent().max());
+        (vol.is_finite() && vol.abs() > 1e-9 * scale.powi(3)).then(|| (vol.abs(), Point3::from(first / vol)))
+    }
+
     /// Area-weighted vertex normals computed from the faces (zero-area faces ignored).
     pub fn computed_vertex_normals(&self) -> Vec<Vector3> {
         let mut acc = vec![Vector3::zeros(); self.vertices.len()];
@@ -365,6 +381,18 @@ mod tests {
 
     fn cube(side: Real) -> Mesh {
         Mesh::cuboid(Vector3::repeat(side / 2.0))
+    }
+
+    #[test]
+    fn a_boxs_volume_and_centroid() {
+        let m = Mesh::cuboid(Vector3::new(0.01, 0.02, 0.03));
+        let shift = Vector3::new(1.0, -2.0, 0.5);
+        let moved = Mesh::new(m.vertices().iter().map(|p| p + shift).collect(), m.faces().to_vec()).unwrap();
+        let (v, c) = moved.volume_and_centroid().unwrap();
+        assert!((v - 4.8e-5).abs() < 1e-12 && (c - Point3::from(shift)).norm() < 1e-9, "{v} {c:?}");
+        // A single triangle encloses nothing.
+        let tri = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        assert!(Mesh::new(tri, vec![[0, 1, 2]]).unwrap().volume_and_centroid().is_none());
     }
 
     #[test]
