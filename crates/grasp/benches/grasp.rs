@@ -34,6 +34,7 @@ fn benches(c: &mut Criterion) {
         threat_weight: 0.5,
         margin: 0.002,
         force: 40.0,
+        seal: None,
     };
     // Over the gear's rim, tool z along the part's −z (into its face), turning about it.
     let kgf = Kgf {

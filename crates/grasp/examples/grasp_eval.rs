@@ -11,11 +11,21 @@
 //! Environment: `MESH` (any STL/OBJ/PLY; binpick's gear by default) with `MESH_UNIT`
 //! (metres per file unit), `GRASPS` (its KGFs; `samples/gear.grasps.toml` by default, `auto`
 //! for the frames `propose_kgfs` derives from the mesh),
-//! `GRIPPER` (`samples/gripper.toml`), `PILE` (a heap in a bin sized to the part),
+//! `GRIPPER` (`samples/gripper.toml`; several, comma-separated, for a cell that changes
+//! tools: a part counts as grasped by the first that has a feasible grasp for it, and with
+//! several `GRASPS` must be `auto`), `PILE` (a heap in a bin sized to the part),
 //! `METALLIC` (shiny parts: the sensor loses some of their returns), `INCIDENCE` (the steepest
 //! face that returns, degrees from the ray; 75 by default), `TRUTH` (plan for the parts at least half visible at their true poses instead of the
 //! located ones), `KNOWN=0` (leave out the located parts' own models: space they fill counts
 //! as unseen), `VERBOSE`.
+//!
+//! A suction gripper (`GRIPPER=samples/suction.toml`) touches the part it picks: its check is
+//! against every other part and the bin at the grasp pose, and against the picked part with
+//! the cup backed off by the seal's flatness (what the bellows take up); the seal on the true
+//! part is the lip's points cast along the approach onto the true parts (nearly all on the
+//! picked one, within the flatness of the lip's plane); the hold is the statics of the part
+//! (density 2700 kg/m³) on the lip: the holding force at least 1.5 × its weight × (1 + arm /
+//! lip radius), the arm from the cup's axis to the part's centre of mass across the vertical.
 
 use std::path::{Path, PathBuf};
 
@@ -27,7 +37,7 @@ use binpick_sim::physics::to_rapier;
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 use rapier3d_f64::glamx::DVec3;
-use rapier3d_f64::parry::query::{distance, intersection_test};
+use rapier3d_f64::parry::query::{distance, intersection_test, Ray};
 use rapier3d_f64::parry::shape::{Cuboid, Cylinder, SharedShape, TriMesh};
 
 fn env<T: std::str::FromStr>(name: &str) -> Option<T> {
@@ -42,6 +52,11 @@ fn percentile(v: &mut [Real], q: Real) -> Real {
     v[((v.len() - 1) as Real * q).round() as usize]
 }
 
+/// Whether a gripper that fits a part nowhere may be left out of several (a suction cup).
+fn setups_may_skip(gripper: &binpick_grasp::Gripper) -> bool {
+    gripper.seal.is_some()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let scenes: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(10);
@@ -52,21 +67,46 @@ fn main() {
     let use_known = std::env::var("KNOWN").map_or(true, |v| v != "0");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples");
     let path = |var: &str, default: &str| std::env::var(var).map_or_else(|_| root.join(default), PathBuf::from);
-    let gripper = binpick_io::config::read_toml::<GripperFile>(&path("GRIPPER", "gripper.toml"))
-        .expect("gripper")
-        .into_gripper()
-        .expect("gripper");
+    let gripper_paths: Vec<PathBuf> = std::env::var("GRIPPER")
+        .map_or_else(|_| vec![root.join("gripper.toml")], |v| v.split(',').map(PathBuf::from).collect());
+    let grippers: Vec<binpick_grasp::Gripper> = gripper_paths
+        .iter()
+        .map(|p| binpick_io::config::read_toml::<GripperFile>(p).expect("gripper").into_gripper().expect("gripper"))
+        .collect();
     let mesh = match std::env::var("MESH") {
         Ok(p) => binpick_io::mesh::read_mesh_scaled(Path::new(&p), env("MESH_UNIT").unwrap_or(1.0)).expect("mesh"),
         Err(_) => gear(&GearParams::default()).expect("gear"),
     };
-    let grasps_file = if std::env::var("GRASPS").is_ok_and(|v| v == "auto") {
-        binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()).expect("proposal")
-    } else {
-        binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml")).expect("grasps")
-    };
-    let kgfs = grasps_file.into_kgfs(&gripper).expect("grasps");
+    let auto = std::env::var("GRASPS").is_ok_and(|v| v == "auto");
+    assert!(auto || grippers.len() == 1, "several grippers need GRASPS=auto");
+    let setups: Vec<(binpick_grasp::Gripper, Vec<binpick_grasp::Kgf>)> = grippers
+        .into_iter()
+        .filter_map(|gripper| {
+            let file = if auto {
+                match binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()) {
+                    Ok(f) => f,
+                    // A gripper that fits the part nowhere (a cup too wide for every face).
+                    Err(e) if setups_may_skip(&gripper) => {
+                        println!("no frames for a gripper: {e}");
+                        return None;
+                    }
+                    Err(e) => panic!("proposal: {e}"),
+                }
+            } else {
+                binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml")).expect("grasps")
+            };
+            let kgfs = file.into_kgfs(&gripper).expect("grasps");
+            Some((gripper, kgfs))
+        })
+        .collect();
+    assert!(!setups.is_empty(), "no gripper has frames for the part");
     let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
+    // The part's volume and centre of mass (part frame), for the suction hold's statics.
+    let (volume, com) = mesh.volume_and_centroid().expect("a closed part mesh");
+    let weight = volume * binpick_sim::physics::PART_DENSITY * 9.81;
+    let (mut sealed_true, mut held) = (0usize, 0usize);
+    let mut by_gripper = vec![0usize; setups.len()];
+    let mut suction_grasped = 0usize;
     let tri = TriMesh::new(mesh.vertices().iter().map(|p| DVec3::new(p.x, p.y, p.z)).collect(), mesh.faces().to_vec())
         .expect("trimesh");
     let (mut planned, mut with_grasp, mut collisions) = (0, 0, 0);
@@ -115,8 +155,12 @@ fn main() {
         }
         known_ms.push(t.elapsed().as_secs_f64() * 1e3);
         let t = std::time::Instant::now();
-        let grasps = plan_grasps(&gs, &gripper, &parts, &kgfs, &PlanOptions::default()).expect("plan");
-        per_kgf_ms.push(t.elapsed().as_secs_f64() * 1e3 / (parts.len() * kgfs.len()).max(1) as Real);
+        let plans: Vec<Vec<binpick_grasp::Grasp>> = setups
+            .iter()
+            .map(|(gripper, kgfs)| plan_grasps(&gs, gripper, &parts, kgfs, &PlanOptions::default()).expect("plan"))
+            .collect();
+        let all_kgfs: usize = setups.iter().map(|(_, k)| k.len()).sum();
+        per_kgf_ms.push(t.elapsed().as_secs_f64() * 1e3 / (parts.len() * all_kgfs).max(1) as Real);
         // Obstacles in the camera frame: every part at its true pose, the bin's slabs.
         let mut obstacles: Vec<(Pose, SharedShape)> =
             truth.iter().map(|p| (*p, SharedShape::new(tri.clone()))).collect();
@@ -126,6 +170,9 @@ fn main() {
         let mut scene_hits = 0;
         let mut scene_grasped = 0;
         for (p, part_pose) in parts.iter().enumerate() {
+            // The first gripper with a feasible grasp for the part (the first's plans when none).
+            let chosen = plans.iter().position(|gs| gs.iter().any(|g| g.part == p && g.feasible)).unwrap_or(0);
+            let (gripper, kgfs, grasps) = (&setups[chosen].0, &setups[chosen].1, &plans[chosen]);
             let Some(g) = grasps.iter().find(|g| g.part == p && g.feasible) else {
                 if let (true, Some(b)) = (verbose, grasps.iter().find(|g| g.part == p)) {
                     let c = part_pose.translation.vector;
@@ -140,13 +187,20 @@ fn main() {
                         b.volumes.collision * 1e6,
                         b.volumes.threat * 1e6
                     );
+                    if let Some(sc) = b.seal {
+                        println!(
+                            "     seal: {:.0} % of the lip seen, {:.0} % of that on its plane",
+                            sc.seen * 1e2,
+                            sc.on_plane * 1e2
+                        );
+                    }
                     let grown = gripper.grown();
                     for part in &grown.parts {
                         let single = binpick_grasp::Gripper { parts: vec![part.clone()], ..grown.clone() };
                         let v = binpick_grasp::plan::volumes_camera(
                             &single,
                             b.opening,
-                            &b.pose,
+                            &(b.pose * gripper.standoff()),
                             &scene.frame.depth,
                             &scene.camera,
                             gs.known(),
@@ -162,8 +216,53 @@ fn main() {
                 continue;
             };
             scene_grasped += 1;
+            by_gripper[chosen] += 1;
+            suction_grasped += usize::from(gripper.seal.is_some());
             let mut least = Real::INFINITY;
             let mut hit = false;
+            // A suction cup's target: the obstacle most of its lip's rays meet first.
+            let approach = g.pose.rotation * binpick_core::Vector3::z();
+            let mut target = None;
+            if let Some(seal) = gripper.seal {
+                let back = 0.02;
+                let mut firsts = Vec::new();
+                for q in binpick_grasp::lip_points(&seal) {
+                    let o = g.pose * q - approach * back;
+                    let ray = Ray::new(DVec3::new(o.x, o.y, o.z), DVec3::new(approach.x, approach.y, approach.z));
+                    let first = obstacles
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(k, (op, os))| os.cast_ray(&to_rapier(op), &ray, 2.0 * back, true).map(|t| (k, t)))
+                        .min_by(|a, b| a.1.total_cmp(&b.1));
+                    firsts.push(first.map(|(k, t)| (k, t - back)));
+                }
+                let mut counts = vec![0usize; obstacles.len()];
+                for (k, _) in firsts.iter().flatten() {
+                    counts[*k] += 1;
+                }
+                let best = (0..truth.len()).max_by_key(|&k| counts[k]);
+                target = best.filter(|&k| counts[k] > 0);
+                if let Some(t) = target {
+                    let on = firsts.iter().flatten().filter(|(k, d)| *k == t && d.abs() <= seal.flatness).count();
+                    if on as Real >= 0.9 * firsts.len() as Real {
+                        sealed_true += 1;
+                        let up = t_cam_bin.rotation * binpick_core::Vector3::z();
+                        let arm = ((truth[t] * com) - g.pose * binpick_core::Point3::origin()).cross(&up).norm();
+                        if gripper.force >= 1.5 * weight * (1.0 + arm / seal.radius) {
+                            held += 1;
+                        }
+                    } else if verbose {
+                        let d: Vec<Real> = firsts.iter().flatten().filter(|(k, _)| *k == t).map(|(_, d)| *d).collect();
+                        println!(
+                            "   part {p}: the lip meets the true part on {on} of {} points ({} on it, {:.1} to {:.1} mm beyond the lip)",
+                            firsts.len(),
+                            d.len(),
+                            d.iter().copied().fold(Real::INFINITY, Real::min) * 1e3,
+                            d.iter().copied().fold(Real::NEG_INFINITY, Real::max) * 1e3
+                        );
+                    }
+                }
+            }
             for gp in &gripper.parts {
                 let pose = g.pose * gp.pose_at(g.opening);
                 let (shape, pose): (SharedShape, Pose) = match gp.shape {
@@ -178,6 +277,16 @@ fn main() {
                     ),
                 };
                 for (k, (op, os)) in obstacles.iter().enumerate() {
+                    // The part a cup seals on is checked with the cup backed off by the
+                    // flatness; its clearance is not counted (it touches by design).
+                    let is_target = target == Some(k);
+                    let pose = match (is_target, gripper.seal) {
+                        (true, Some(seal)) => {
+                            let v = -approach * seal.flatness;
+                            Pose::translation(v.x, v.y, v.z) * pose
+                        }
+                        _ => pose,
+                    };
                     let (a, b) = (to_rapier(&pose), to_rapier(op));
                     let touching = intersection_test(&a, shape.as_ref(), &b, os.as_ref()).is_ok_and(|r| r.intersecting);
                     let d = if touching {
@@ -186,17 +295,42 @@ fn main() {
                         distance(&a, shape.as_ref(), &b, os.as_ref()).map_or(0.0, |r| r.distance)
                     };
                     if touching && verbose {
+                        let c = rapier3d_f64::parry::query::contact(&a, shape.as_ref(), &b, os.as_ref(), 0.0)
+                            .ok()
+                            .flatten();
+                        let at = c.map(|c| {
+                            let q = g.pose.inverse() * binpick_core::Point3::new(c.point1.x, c.point1.y, c.point1.z);
+                            format!(
+                                "{:.1} mm deep at ({:.1}, {:.1}, {:.1}) mm in the TCP frame",
+                                -c.dist * 1e3,
+                                q.x * 1e3,
+                                q.y * 1e3,
+                                q.z * 1e3
+                            )
+                        });
                         println!(
-                            "   part {p}: {} hits obstacle {k} ({}); planned penalty {:.3} cm³ (collision {:.3}, threat {:.3})",
+                            "   part {p}: {} hits obstacle {k} ({}) {}; planned penalty {:.3} cm³ (collision {:.3}, threat {:.3}), seal {:?}",
                             gp.name,
-                            if k < truth.len() { "a part" } else { "the bin" },
+                            if is_target { "the picked part" } else if k < truth.len() { "a part" } else { "the bin" },
+                            at.unwrap_or_default(),
                             g.penalty * 1e6,
                             g.volumes.collision * 1e6,
-                            g.volumes.threat * 1e6
+                            g.volumes.threat * 1e6,
+                            g.seal
                         );
                     }
                     hit |= touching;
-                    least = least.min(d);
+                    if !is_target {
+                        least = least.min(d);
+                        if verbose && !touching && d < 0.5 * gripper.margin {
+                            println!(
+                                "   part {p}: {} passes {:.2} mm from obstacle {k} ({})",
+                                gp.name,
+                                d * 1e3,
+                                if k < truth.len() { "a part" } else { "the bin" }
+                            );
+                        }
+                    }
                 }
             }
             clearances.push(least);
@@ -212,14 +346,29 @@ fn main() {
             if use_truth { "at their true poses" } else { "located" },
         );
     }
-    let half_margin = 0.5 * gripper.margin;
+    let half_margin = 0.5 * setups.iter().map(|(g, _)| g.margin).fold(Real::INFINITY, Real::min);
     let under = clearances.iter().filter(|&&c| c < half_margin).count();
     let checked = clearances.len();
     let (c05, c50) = (percentile(&mut clearances, 0.05), percentile(&mut clearances, 0.5));
     let least = clearances.first().copied().unwrap_or(Real::NAN);
+    let all_kgfs_total: usize = setups.iter().map(|(_, k)| k.len()).sum();
+    if setups.len() > 1 {
+        let names: Vec<String> = gripper_paths.iter().map(|p| p.display().to_string()).collect();
+        println!(
+            "grasped by: {}",
+            names.iter().zip(&by_gripper).map(|(n, c)| format!("{n} {c}")).collect::<Vec<_>>().join(", ")
+        );
+    }
+    if let Some((gripper, _)) = setups.iter().find(|(g, _)| g.seal.is_some()) {
+        println!(
+            "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts, {:.0} N)",
+            weight / 9.81 * 1e3,
+            gripper.force
+        );
+    }
     println!(
         "\n{} KGFs; {scenes} scenes x {count} parts{}: {planned} planned, {with_grasp} with a feasible grasp ({:.1} %), {collisions} collide; clearance to true parts and bin: least {:.2} mm, 5th percentile {:.2} mm, median {:.2} mm, {under} of {checked} under half the margin ({:.2} mm); median {:.2} ms per KGF (2 threads), known parts {} ({:.1} ms per scene)",
-        kgfs.len(),
+        all_kgfs_total,
         if use_truth { " (true poses)" } else { "" },
         100.0 * with_grasp as Real / planned.max(1) as Real,
         least * 1e3,

@@ -75,6 +75,19 @@ pub enum GraspKind {
     External,
     /// Fingers spread inside a cavity (stretch grasp).
     Internal,
+    /// A suction cup seals on a face of the part ([`Seal`]); nothing opens.
+    Suction,
+}
+
+/// A suction cup's seal: the disc of `radius` about the TCP in its z = 0 plane (the cup's lip)
+/// must lie on the part's surface, within `flatness` of a plane, for the vacuum to hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seal {
+    /// The lip's radius, metres.
+    pub radius: Real,
+    /// How far the surface under the lip may stray from a plane (what the cup's bellows take
+    /// up, with the sensor's noise), metres.
+    pub flatness: Real,
 }
 
 /// A gripper.
@@ -94,8 +107,11 @@ pub struct Gripper {
     /// localisation's error), so that a pose within the tolerance keeps clear of the real
     /// surfaces.
     pub margin: Real,
-    /// The fingers' closing force, newtons (the simulator's physical picks squeeze with it).
+    /// The fingers' closing force, newtons (the simulator's physical picks squeeze with it);
+    /// a suction cup's holding force (vacuum times the lip's area).
     pub force: Real,
+    /// A suction cup's seal (`Some` exactly when `kind` is [`GraspKind::Suction`]).
+    pub seal: Option<Seal>,
 }
 
 impl Gripper {
@@ -121,6 +137,50 @@ impl Gripper {
             threat_weight: 0.5,
             margin: 0.0015,
             force: 40.0,
+            seal: None,
+        }
+    }
+
+    /// The suction gripper of `samples/suction.toml`: a 10 mm bellows cup (5 mm lip radius,
+    /// 10 mm tall, its lip at the TCP) on an 8 mm tube 80 mm long and a 60 mm flange behind
+    /// it; 4.5 N of hold (−60 kPa on the lip's 79 mm²), a lip that takes 1.5 mm out of plane,
+    /// 1.5 mm margin.
+    pub fn sample_suction() -> Gripper {
+        let cylinder = |name: &str, radius: Real, half_height: Real, z: Real| GripperPart {
+            name: name.into(),
+            shape: Shape::Cylinder { radius, half_height },
+            pose: Pose::translation(0.0, 0.0, z),
+            finger: Finger::None,
+        };
+        Gripper {
+            parts: vec![
+                cylinder("cup", 0.005, 0.005, -0.005),
+                cylinder("tube", 0.004, 0.04, -0.05),
+                cylinder("flange", 0.03, 0.02, -0.11),
+            ],
+            opening: [0.0, 0.0],
+            kind: GraspKind::Suction,
+            tolerance: 1e-9,
+            threat_weight: 0.5,
+            margin: 0.0015,
+            force: 4.5,
+            seal: Some(Seal { radius: 0.005, flatness: 0.0015 }),
+        }
+    }
+
+    /// Where the gripper is planned relative to its grasp pose: a suction cup stands back
+    /// along its approach by the margin it is grown by and half the seal's flatness, so that
+    /// the grown cup's lip stops short of the face it seals on (that face is the target, not
+    /// an obstacle; the sensor's noise on it is well under half the flatness) while anything
+    /// rising more than that above the face within the grown cup's reach is in the way;
+    /// other grippers are planned at the grasp pose itself. (Of the gripper before
+    /// [`Gripper::grown`], which sets the margin to zero.)
+    pub fn standoff(&self) -> Pose {
+        match self.seal {
+            Some(seal) if self.kind == GraspKind::Suction => {
+                Pose::translation(0.0, 0.0, -(self.margin + 0.5 * seal.flatness))
+            }
+            _ => Pose::identity(),
         }
     }
 
@@ -231,6 +291,16 @@ impl GripperPart {
                     t1 = t1.min((-b + s) / (2.0 * a));
                 }
                 (t0 <= t1).then_some((t0, t1))
+            }
+        }
+    }
+
+    /// Whether a point in the part's own frame lies inside its solid.
+    pub fn contains(&self, p: &Point3) -> bool {
+        match self.shape {
+            Shape::Cuboid { half } => p.x.abs() <= half.x && p.y.abs() <= half.y && p.z.abs() <= half.z,
+            Shape::Cylinder { radius, half_height } => {
+                p.z.abs() <= half_height && p.x * p.x + p.y * p.y <= radius * radius
             }
         }
     }
@@ -346,11 +416,12 @@ fn finite(what: &str, v: &[Real]) -> Result<()> {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GripperFile {
-    /// `external` or `internal`.
+    /// `external`, `internal` or `suction`.
     #[serde(default)]
     pub kind: GraspKind,
-    /// [min, max] finger opening, metres.
-    pub opening: [Real; 2],
+    /// [min, max] finger opening, metres (none for a suction gripper).
+    #[serde(default)]
+    pub opening: Option<[Real; 2]>,
     /// Penalty volume that counts as free, m³.
     #[serde(default = "default_tolerance")]
     pub tolerance: Real,
@@ -360,11 +431,29 @@ pub struct GripperFile {
     /// Safety margin, metres.
     #[serde(default = "default_margin")]
     pub margin: Real,
-    /// Closing force, newtons (default 40).
+    /// Closing force, newtons (default 40); a suction cup's holding force.
     #[serde(default = "default_force")]
     pub force: Real,
+    /// A suction cup's seal (`[seal]`, required for `kind = "suction"`).
+    #[serde(default)]
+    pub seal: Option<SealFile>,
     /// The parts.
     pub parts: Vec<PartFile>,
+}
+
+/// `[seal]` of a suction gripper.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SealFile {
+    /// The cup's lip radius, metres.
+    pub radius: Real,
+    /// How far the surface under the lip may stray from a plane, metres (default 1.5 mm).
+    #[serde(default = "default_flatness")]
+    pub flatness: Real,
+}
+
+fn default_flatness() -> Real {
+    0.0015
 }
 
 fn default_tolerance() -> Real {
@@ -426,12 +515,42 @@ impl GripperFile {
         if self.parts.is_empty() {
             return Err(GraspError::invalid("parts", "a gripper needs at least one part"));
         }
-        finite("opening", &self.opening)?;
-        if !(self.opening[0] >= 0.0 && self.opening[0] <= self.opening[1] && self.opening[1] < 1.0) {
+        let opening = match (self.kind, self.opening) {
+            (GraspKind::Suction, None) => [0.0, 0.0],
+            (GraspKind::Suction, Some(o)) => {
+                return Err(GraspError::invalid("opening", format!("{o:?}: a suction gripper has no opening")))
+            }
+            (_, None) => return Err(GraspError::invalid("opening", "missing: [min, max] finger opening, metres")),
+            (_, Some(o)) => o,
+        };
+        finite("opening", &opening)?;
+        if !(opening[0] >= 0.0 && opening[0] <= opening[1] && opening[1] < 1.0) {
             return Err(GraspError::invalid(
                 "opening",
-                format!("{:?}: must be [min, max] with 0 <= min <= max < 1 m", self.opening),
+                format!("{opening:?}: must be [min, max] with 0 <= min <= max < 1 m"),
             ));
+        }
+        let seal = match (self.kind, self.seal) {
+            (GraspKind::Suction, None) => {
+                return Err(GraspError::invalid("seal", "a suction gripper needs `[seal]` with the cup's `radius`"))
+            }
+            (GraspKind::Suction, Some(s)) => {
+                if !(s.radius.is_finite() && s.radius > 0.0 && s.radius < 0.5) {
+                    return Err(GraspError::invalid("seal.radius", format!("{}: must be in (0, 0.5) m", s.radius)));
+                }
+                if !(s.flatness.is_finite() && s.flatness > 0.0 && s.flatness < s.radius) {
+                    return Err(GraspError::invalid(
+                        "seal.flatness",
+                        format!("{}: must be in (0, radius) m", s.flatness),
+                    ));
+                }
+                Some(Seal { radius: s.radius, flatness: s.flatness })
+            }
+            (_, Some(_)) => return Err(GraspError::invalid("seal", "only a suction gripper has a seal")),
+            (_, None) => None,
+        };
+        if seal.is_some() && self.parts.iter().any(|p| p.finger != Finger::None) {
+            return Err(GraspError::invalid("parts", "a suction gripper has no fingers (`finger` must be `none`)"));
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(GraspError::invalid("tolerance", format!("{}: must be >= 0 (m³)", self.tolerance)));
@@ -488,12 +607,13 @@ impl GripperFile {
         }
         Ok(Gripper {
             parts,
-            opening: self.opening,
+            opening,
             kind: self.kind,
             tolerance: self.tolerance,
             threat_weight: self.threat_weight,
             margin: self.margin,
             force: self.force,
+            seal,
         })
     }
 }
@@ -624,6 +744,35 @@ mod tests {
         let mut g = file.into_gripper().unwrap();
         g.parts.retain(|p| p.name != "flange");
         assert_eq!(g, Gripper::sample_jaws());
+    }
+
+    #[test]
+    fn the_sample_suction_cup_is_the_sample_file() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/suction.toml");
+        let file: GripperFile = binpick_io::config::read_toml(&path).unwrap();
+        assert_eq!(file.into_gripper().unwrap(), Gripper::sample_suction());
+        let g = Gripper::sample_suction();
+        // Grown by its margin, the cup's lip stops half the seal's flatness short of the face.
+        let lip = g.grown().parts[0].hull_corners(&(g.standoff() * g.parts[0].pose))[4].z;
+        assert!((lip + 0.00075).abs() < 1e-12, "{lip}");
+    }
+
+    #[test]
+    fn suction_files_are_checked() {
+        let parse = |t: &str| toml::from_str::<GripperFile>(t).unwrap().into_gripper();
+        let cup = "[[parts]]\nshape = \"cylinder\"\nradius = 0.01\nhalf_height = 0.005\n";
+        assert!(parse(&format!("kind = \"suction\"\n[seal]\nradius = 0.01\n{cup}")).is_ok());
+        for (bad, what) in [
+            (format!("kind = \"suction\"\n{cup}"), "seal"),
+            (format!("kind = \"suction\"\nopening = [0.0, 0.01]\n[seal]\nradius = 0.01\n{cup}"), "opening"),
+            (format!("kind = \"suction\"\n[seal]\nradius = -0.01\n{cup}"), "seal.radius"),
+            (format!("kind = \"suction\"\n[seal]\nradius = 0.01\nflatness = 0.02\n{cup}"), "seal.flatness"),
+            (format!("opening = [0.0, 0.05]\n[seal]\nradius = 0.01\n{cup}"), "seal"),
+            (cup.to_string(), "opening"),
+        ] {
+            let e = parse(&bad).unwrap_err().to_string();
+            assert!(e.contains(what), "{bad}: {e}");
+        }
     }
 
     #[test]

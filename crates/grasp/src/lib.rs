@@ -13,7 +13,12 @@ pub mod plan;
 pub mod propose;
 
 pub use error::{GraspError, Result};
-pub use gripper::{Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Shape};
+pub use gripper::{
+    Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Seal, SealFile, Shape,
+};
 pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
-pub use plan::{plan_grasps, plan_kgf, Grasp, GraspScene, Known, OrthoImage, PlanOptions, Volumes, KNOWN_TOLERANCE};
-pub use propose::{propose_kgfs, ProposeOptions};
+pub use plan::{
+    lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, Grasp, GraspScene, Known, OrthoImage, PlanOptions,
+    SealCheck, Volumes, KNOWN_TOLERANCE,
+};
+pub use propose::{propose_kgfs, propose_suction_kgfs, ProposeOptions};

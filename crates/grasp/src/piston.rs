@@ -212,6 +212,7 @@ impl PinGripper {
             threat_weight: 0.0,
             margin: 0.0,
             force,
+            seal: None,
         }
     }
 }

@@ -35,7 +35,7 @@ use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vecto
 use rayon::prelude::*;
 
 use crate::error::{GraspError, Result};
-use crate::gripper::{Dof, Gripper, Kgf};
+use crate::gripper::{Dof, Gripper, Kgf, Seal};
 
 /// Planning settings (the cell's `[grasp]`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
@@ -86,6 +86,11 @@ pub struct GraspScene {
 pub struct Known {
     width: u32,
     spans: Vec<(f32, f32)>,
+    /// Which known part each pixel's span belongs to (in the order they were added), or
+    /// `u32::MAX`.
+    owner: Vec<u32>,
+    /// Parts added so far.
+    parts: u32,
 }
 
 impl Known {
@@ -94,6 +99,14 @@ impl Known {
     pub fn at(&self, u: u32, v: u32) -> Option<(Real, Real)> {
         let (a, b) = *self.spans.get((v * self.width + u) as usize)?;
         a.is_finite().then_some((a as Real, b as Real))
+    }
+
+    /// The known part nearest the camera along the pixel's ray (its index among the poses
+    /// given to [`GraspScene::add_known`], in order over calls).
+    #[inline]
+    pub fn owner(&self, u: u32, v: u32) -> Option<usize> {
+        let o = *self.owner.get((v * self.width + u) as usize)?;
+        (o != u32::MAX).then_some(o as usize)
     }
 }
 
@@ -151,17 +164,21 @@ impl GraspScene {
             let known = self.known.get_or_insert_with(|| Known {
                 width: w,
                 spans: vec![(f32::INFINITY, f32::INFINITY); (w * h) as usize],
+                owner: vec![u32::MAX; (w * h) as usize],
+                parts: 0,
             });
             let rendered: Vec<Vec<(u32, f32, f32)>> =
                 poses.par_iter().map(|pose| render_span(mesh, pose, camera, w, h)).collect();
-            for list in rendered {
+            for (i, list) in rendered.into_iter().enumerate() {
                 for (k, a, b) in list {
                     let s = &mut known.spans[k as usize];
                     if a < s.0 {
                         *s = (a, b);
+                        known.owner[k as usize] = known.parts + i as u32;
                     }
                 }
             }
+            known.parts += poses.len() as u32;
         }
         Ok(added)
     }
@@ -546,6 +563,134 @@ fn nearest_around(depth: &DepthImage, u: u32, v: u32, r: u32) -> Option<Real> {
     best
 }
 
+/// How a suction cup's lip meets the scan: of its sample points (the centre and three rings),
+/// the share with a surface under it, and of those the share whose surface lies within the
+/// seal's flatness of the lip's plane.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SealCheck {
+    /// Share of the lip's points with a return under them.
+    pub seen: Real,
+    /// Share of those within the flatness of the lip's plane.
+    pub on_plane: Real,
+}
+
+impl SealCheck {
+    /// Least share of the lip seen for a seal to count.
+    pub const MIN_SEEN: Real = 0.6;
+    /// Least share of the seen lip on its plane (a few stray returns at the rim pass; a
+    /// neighbour's tooth under 8 % of the lip did at 0.9).
+    pub const MIN_ON_PLANE: Real = 0.95;
+
+    /// Whether the lip seals: enough of it seen, and nearly all of that on its plane.
+    pub fn holds(&self) -> bool {
+        self.seen >= Self::MIN_SEEN && self.on_plane >= Self::MIN_ON_PLANE
+    }
+
+    /// From each lip point's surface distance beyond the lip's plane (along the approach;
+    /// `None` unseen, infinite off the part): a point is on the face when its surface lies at
+    /// most the flatness beyond the plane (a curved face sagging away, what the bellows reach)
+    /// and at most half the flatness before it (something rising towards the lip: a
+    /// neighbour's edge that the cup would land on, which the volumes miss when it lies within
+    /// [`KNOWN_TOLERANCE`] of the picked part's known surface).
+    fn of(deviations: impl Iterator<Item = Option<Real>>, flatness: Real) -> SealCheck {
+        let (mut n, mut seen, mut on) = (0usize, 0usize, 0usize);
+        for d in deviations {
+            n += 1;
+            if let Some(d) = d {
+                seen += 1;
+                on += usize::from((-0.5 * flatness..=flatness).contains(&d));
+            }
+        }
+        SealCheck { seen: seen as Real / n.max(1) as Real, on_plane: on as Real / seen.max(1) as Real }
+    }
+}
+
+/// The lip's sample points in the TCP frame: the centre and rings at a third, two thirds and
+/// all of its radius (1 + 8 + 12 + 16 points).
+pub fn lip_points(seal: &Seal) -> Vec<Point3> {
+    let mut out = vec![Point3::origin()];
+    for (ring, n) in [(1.0 / 3.0, 8), (2.0 / 3.0, 12), (1.0, 16)] {
+        let r = seal.radius * ring;
+        out.extend((0..n).map(|k| {
+            let a = std::f64::consts::TAU * k as Real / n as Real;
+            Point3::new(r * a.cos(), r * a.sin(), 0.0)
+        }));
+    }
+    out
+}
+
+/// The seal of a cup at `t_k_tcp` (in the image's frame) on the orthographic scan image: each
+/// lip point's surface is the nearest depth at its pixel.
+pub fn seal_ortho(seal: &Seal, t_k_tcp: &Pose, img: &OrthoImage) -> SealCheck {
+    let c = Point3::from(t_k_tcp.translation.vector);
+    let n = t_k_tcp.rotation * Vector3::z();
+    SealCheck::of(
+        lip_points(seal).iter().map(|p| {
+            let q = t_k_tcp * p;
+            let (i, j) = (((q.x - img.x0) / img.px + 0.5).floor(), ((q.y - img.y0) / img.px + 0.5).floor());
+            if i < 0.0 || j < 0.0 || i as usize >= img.width || j as usize >= img.height {
+                return None;
+            }
+            let z = img.at(i as usize, j as usize);
+            z.is_finite().then(|| n.dot(&(Point3::new(q.x, q.y, z) - c)))
+        }),
+        seal.flatness,
+    )
+}
+
+/// The seal of a cup at `t_cam_tcp` on the depth image, over every pixel whose ray meets the
+/// lip's disc: its surface is the sensor's return there (a pixel without one is unseen).
+/// With the located parts known and the index of the one picked, a pixel where another
+/// located part, or none, is the nearest along the ray is off the part (the lip would
+/// straddle the gap between two parts lying level).
+pub fn seal_camera(
+    seal: &Seal,
+    t_cam_tcp: &Pose,
+    depth: &DepthImage,
+    camera: &CameraIntrinsics,
+    on: Option<(&Known, usize)>,
+) -> SealCheck {
+    let c = Point3::from(t_cam_tcp.translation.vector);
+    let n = t_cam_tcp.rotation * Vector3::z();
+    let rim: Vec<Point3> = (0..16)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as Real / 16.0;
+            t_cam_tcp * Point3::new(seal.radius * a.cos(), seal.radius * a.sin(), 0.0)
+        })
+        .collect();
+    if rim.iter().any(|q| q.z <= 1e-3) {
+        return SealCheck::default();
+    }
+    let (mut u0, mut v0, mut u1, mut v1) = (Real::INFINITY, Real::INFINITY, Real::NEG_INFINITY, Real::NEG_INFINITY);
+    for q in &rim {
+        let (u, v) = (camera.fx * q.x / q.z + camera.cx, camera.fy * q.y / q.z + camera.cy);
+        (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+    }
+    let (w, h) = (depth.width() as Real, depth.height() as Real);
+    let (u0, v0) = (u0.floor().max(0.0) as u32, v0.floor().max(0.0) as u32);
+    let (u1, v1) = (u1.ceil().min(w - 1.0).max(0.0) as u32, v1.ceil().min(h - 1.0).max(0.0) as u32);
+    let mut out = Vec::new();
+    for pv in v0..=v1 {
+        for pu in u0..=u1 {
+            let d = Vector3::new((pu as Real - camera.cx) / camera.fx, (pv as Real - camera.cy) / camera.fy, 1.0);
+            let nd = n.dot(&d);
+            if nd.abs() < 1e-9 {
+                continue;
+            }
+            // Where the pixel's ray meets the lip's plane; inside the lip or not.
+            let t = n.dot(&c.coords) / nd;
+            if (Point3::from(d * t) - c).norm() > seal.radius {
+                continue;
+            }
+            out.push(depth.get(pu, pv).map(|z| match on {
+                Some((known, part)) if known.owner(pu, pv) != Some(part) => Real::INFINITY,
+                _ => (z - t) * nd,
+            }));
+        }
+    }
+    SealCheck::of(out.into_iter(), seal.flatness)
+}
+
 /// A planned grasp.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grasp {
@@ -567,7 +712,10 @@ pub struct Grasp {
     /// DOF steps from the chosen value to the nearest infeasible one (the DOF's whole range
     /// when none is; 0 when the grasp is infeasible).
     pub clearance: usize,
-    /// Whether the penalty is within the gripper's tolerance.
+    /// A suction cup's seal at the chosen pose (checked along the camera's rays when the scan
+    /// is organised); `None` for other grippers.
+    pub seal: Option<SealCheck>,
+    /// Whether the penalty is within the gripper's tolerance (and a suction cup seals).
     pub feasible: bool,
     /// The KGF's priority.
     pub priority: i32,
@@ -609,6 +757,12 @@ pub fn plan_kgf(
     ids: (usize, usize),
     o: &PlanOptions,
 ) -> Grasp {
+    // A suction cup is planned standing back from its grasp pose (see [`Gripper::standoff`]),
+    // and must seal there.
+    let standoff = gripper.standoff();
+    // The lip is checked grown by the margin too: the face must reach past it by the
+    // localisation's error.
+    let seal = gripper.seal.map(|s| Seal { radius: s.radius + gripper.margin, ..s });
     let grown = gripper.grown();
     let gripper = &grown;
     let t_cam_k = t_cam_part * kgf.base;
@@ -624,8 +778,10 @@ pub fn plan_kgf(
     let img = OrthoImage::of_scan(scene, &t_cam_k, half, o.pixel);
     let k = gripper.threat_weight;
     let penalties: Vec<Real> =
-        grid.iter().map(|(_, _, m)| volumes_ortho(gripper, kgf.opening, m, &img).penalty(k)).collect();
-    let feasible: Vec<bool> = penalties.iter().map(|&p| p <= gripper.tolerance).collect();
+        grid.iter().map(|(_, _, m)| volumes_ortho(gripper, kgf.opening, &(m * standoff), &img).penalty(k)).collect();
+    let sealed = |m: &Pose| seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());
+    let feasible: Vec<bool> =
+        penalties.iter().zip(&grid).map(|(&p, (_, _, m))| p <= gripper.tolerance && sealed(m)).collect();
     let n0 = kgf.dofs.first().map_or(1, |d| d.steps());
     let n1 = kgf.dofs.get(1).map_or(1, |d| d.steps());
     let cyclic = |d: Option<&Dof>, n: usize| {
@@ -667,9 +823,17 @@ pub fn plan_kgf(
     // different regions of the DOF space rather than one region that the image got wrong (next
     // to a bin wall, whose steep faces the sensor loses, the image sees nothing in the way).
     let check = |i: usize| match &scene.depth {
-        Some((d, cam)) => volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2), d, cam, scene.known.as_ref()),
-        None => volumes_ortho(gripper, kgf.opening, &grid[i].2, &img),
+        Some((d, cam)) => (
+            volumes_camera(gripper, kgf.opening, &(t_cam_k * grid[i].2 * standoff), d, cam, scene.known.as_ref()),
+            seal.map(|s| seal_camera(&s, &(t_cam_k * grid[i].2), d, cam, scene.known.as_ref().map(|k| (k, ids.0)))),
+        ),
+        None => (
+            volumes_ortho(gripper, kgf.opening, &(grid[i].2 * standoff), &img),
+            seal.map(|s| seal_ortho(&s, &grid[i].2, &img)),
+        ),
     };
+    let passes =
+        |v: &(Volumes, Option<SealCheck>)| v.0.penalty(k) <= gripper.tolerance && v.1.is_none_or(|s| s.holds());
     let tries = if scene.depth.is_some() { RECHECKS } else { 1 };
     let (s0, s1) = ((n0 / 8).max(2), (n1 / 8).max(2));
     let near =
@@ -684,13 +848,13 @@ pub fn plan_kgf(
             continue;
         }
         let v = check(i);
-        if v.penalty(k) <= gripper.tolerance {
+        if passes(&v) {
             chosen = Some((i, v));
             break;
         }
         failed.push(grid[i].0);
     }
-    let (i, volumes, ok) = match chosen {
+    let (i, (volumes, seal), ok) = match chosen {
         Some((i, v)) => (i, v, true),
         None => {
             let i = order[0];
@@ -706,6 +870,7 @@ pub fn plan_kgf(
         penalty: volumes.penalty(k),
         volumes,
         clearance: if ok { rooms[i] } else { 0 },
+        seal,
         feasible: ok,
         priority: kgf.priority,
     }

@@ -10,11 +10,18 @@
 //! the jaws; any other part a slide along the jaws' faces (to find a free stretch of a long
 //! part) and a tilt of ±10° about the approach axis. Approaches along the part's shortest axis
 //! — a part lying on its largest face — come first.
+//!
+//! For a suction gripper ([`GraspKind::Suction`], [`propose_suction_kgfs`]) the frames are
+//! places on the part's faces where the cup's lip, grown by the gripper's margin, lies flat:
+//! every lip point over the face within the seal's flatness, and nothing of the part itself inside the gripper grown by its
+//! margin and standing back as it is planned. Of those, the ones nearest the part's centre of
+//! mass (the least tilting moment on the lip) come first, one per face direction before a
+//! second on any.
 
 use binpick_core::{Matrix3, Mesh, Point3, Real, UnitQuaternion, Vector3};
 
 use crate::error::{GraspError, Result};
-use crate::gripper::{DofFile, DofKind, Finger, GraspKind, GraspsFile, Gripper, KgfFile};
+use crate::gripper::{DofFile, DofKind, Finger, GraspKind, GraspsFile, Gripper, KgfFile, Seal};
 
 /// Settings of the proposal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,6 +122,9 @@ fn round6(v: Real) -> Real {
 /// A gripper without fingers or an internal one; a mesh without area; a part too wide for
 /// the gripper's opening across every axis.
 pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Result<GraspsFile> {
+    if gripper.kind == GraspKind::Suction {
+        return propose_suction_kgfs(mesh, gripper);
+    }
     if gripper.kind != GraspKind::External {
         return Err(GraspError::invalid("gripper", "grasp frames are proposed for external (closing) grippers only"));
     }
@@ -221,6 +231,180 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
     Ok(GraspsFile { grasps })
 }
 
+/// Most suction frames proposed.
+const MAX_SUCTION_FRAMES: usize = 24;
+
+/// The surface under a lip point turns from the lip's plane by at most this (cos 35°): a
+/// bellows cup seals on a pipe whose sag over the lip is within the flatness, not on the
+/// edge of a wall.
+const MIN_LIP_COS: Real = 0.819;
+
+/// The centre of mass of a closed mesh (of its solid, uniform density), or of its surface
+/// when it encloses no volume.
+fn centre_of_mass(mesh: &Mesh) -> Point3 {
+    if let Some((_, c)) = mesh.volume_and_centroid() {
+        return c;
+    }
+    let (mut area, mut sum) = (0.0, Vector3::zeros());
+    for i in 0..mesh.faces().len() {
+        let [a, b, c] = mesh.triangle(i);
+        let w = mesh.face_area(i);
+        area += w;
+        sum += (a.coords + b.coords + c.coords) * (w / 3.0);
+    }
+    Point3::from(sum / area.max(1e-300))
+}
+
+/// Proposes key grasp frames for `mesh` (part frame, metres) and a suction `gripper`: see the
+/// module's docs. Each frame's z is the approach (into the face), its origin on the face; a
+/// round cup needs no turn, and each frame slides across its face by up to 60 % of the lip's
+/// radius either way (the planner's seal check decides where it still seals).
+///
+/// # Errors
+/// A gripper without a seal; a mesh without area; no face where the lip lies flat.
+pub fn propose_suction_kgfs(mesh: &Mesh, gripper: &Gripper) -> Result<GraspsFile> {
+    let Some(seal) = gripper.seal else {
+        return Err(GraspError::invalid("gripper", "a suction gripper needs a seal (`[seal]`)"));
+    };
+    let Seal { radius, flatness } = seal;
+    // A sample per (radius / 10)² of surface: a lip point over the face has one within 1.5 of
+    // that spacing across the lip's normal but for a chance of exp(−1.5² π) ≈ 1e-3, and a lip
+    // overhanging an edge by more than 15 % of its radius finds none.
+    let n = ((mesh.area() / (0.1 * radius).powi(2)).ceil() as usize).clamp(4000, 100_000);
+    let samples = mesh.sample_surface(n, 11).map_err(|e| GraspError::invalid("part's mesh", e.to_string()))?;
+    let (pts, nrm) = (samples.points(), samples.normals());
+    let spacing = (mesh.area() / n as Real).sqrt();
+    // A lip point is over the face when a sample lies within 1.5 spacings of it across the
+    // lip's normal and within the flatness along it (a curved face sags away from the lip's
+    // plane). Samples bucketed by a cell that holds both reaches.
+    let reach = 1.5 * spacing;
+    let cell = reach + flatness;
+    let key = |p: &Point3| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64, (p.z / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64, i64), Vec<u32>> = std::collections::HashMap::new();
+    for (i, p) in pts.iter().enumerate() {
+        grid.entry(key(p)).or_default().push(i as u32);
+    }
+    let face_near = |q: &Point3, n: &Vector3| {
+        let k = key(q);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = grid.get(&(k.0 + dx, k.1 + dy, k.2 + dz)) else { continue };
+                    for &i in list {
+                        let (s, m) = (pts[i as usize], nrm[i as usize]);
+                        let d = s - q;
+                        let along = n.dot(&d);
+                        if along.abs() <= flatness && (d - n * along).norm() <= reach && m.dot(n) >= MIN_LIP_COS {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    };
+    // The face must reach past the lip by the margin (the localisation's error), as planning
+    // checks it.
+    let lip = crate::plan::lip_points(&Seal { radius: radius + gripper.margin, flatness });
+    // The gripper as planned: grown, standing back; a coarser sample of the part inside it is
+    // the part in its own way.
+    let standoff = gripper.standoff();
+    let grown = gripper.grown();
+    let solids: Vec<(crate::gripper::GripperPart, binpick_core::Pose)> = grown
+        .parts
+        .iter()
+        .map(|p| {
+            let pose = standoff * p.pose;
+            (p.clone(), pose.inverse())
+        })
+        .collect();
+    let coarse: Vec<Point3> = pts.iter().step_by((pts.len() / 6000).max(1)).copied().collect();
+    let com = centre_of_mass(mesh);
+    // Candidates: a stride through the samples, each with its normal either way (a mesh's
+    // winding may be inward; the part then lies above the face and is in the way).
+    let stride = (pts.len() / 1500).max(1);
+    let mut found: Vec<(Real, Point3, Vector3)> = Vec::new();
+    for i in (0..pts.len()).step_by(stride) {
+        for sign in [1.0, -1.0] {
+            let (c, n) = (pts[i], nrm[i] * sign);
+            // The TCP frame: z into the face.
+            let z = -n;
+            let x = z.cross(&if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+            let y = z.cross(&x);
+            let to_tcp = |p: &Point3| {
+                let d = p - c;
+                Point3::new(d.dot(&x), d.dot(&y), d.dot(&z))
+            };
+            let from_tcp = |p: &Point3| c + x * p.x + y * p.y + z * p.z;
+            if !lip.iter().all(|q| face_near(&from_tcp(q), &n)) {
+                continue;
+            }
+            let blocked = coarse.iter().any(|p| {
+                let q = to_tcp(p);
+                solids.iter().any(|(part, inv)| part.contains(&(inv * q)))
+            });
+            if blocked {
+                continue;
+            }
+            let arm = (com - c).cross(&n).norm();
+            found.push((arm, c, n));
+        }
+    }
+    if found.is_empty() {
+        return Err(GraspError::invalid(
+            "part",
+            format!("no face where a {:.1} mm lip lies within {:.1} mm of flat", 2e3 * radius, 1e3 * flatness),
+        ));
+    }
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // One per face direction (normals within 25°) before a second on any; frames of one
+    // direction at least a lip's diameter apart.
+    let mut chosen: Vec<(Real, Point3, Vector3)> = Vec::new();
+    let same = |a: &Vector3, b: &Vector3| a.dot(b) >= 25f64.to_radians().cos();
+    for round in 0..4 {
+        for f in &found {
+            if chosen.len() >= MAX_SUCTION_FRAMES {
+                break;
+            }
+            let same_dir = chosen.iter().filter(|g| same(&g.2, &f.2)).count();
+            let close = chosen.iter().any(|g| same(&g.2, &f.2) && (g.1 - f.1).norm() < 2.0 * radius);
+            if same_dir == round && !close {
+                chosen.push(*f);
+            }
+        }
+    }
+    let slide = round6(0.6 * radius);
+    let grasps = chosen
+        .iter()
+        .enumerate()
+        .map(|(k, (arm, c, n))| {
+            let z = -n;
+            let x = z.cross(&if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+            let rot = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, z.cross(&x), z]));
+            let (r, p, w) = rot.euler_angles();
+            KgfFile {
+                name: Some(format!(
+                    "suction on the face towards ({:+.2}, {:+.2}, {:+.2}), {:.1} mm from the centre of mass",
+                    n.x,
+                    n.y,
+                    n.z,
+                    arm * 1e3
+                )),
+                position: [round6(c.x), round6(c.y), round6(c.z)],
+                rpy: [round6(r), round6(p), round6(w)],
+                opening: 0.0,
+                priority: k as i32,
+                // A slide across the face, either way, by 60 % of the lip's radius: room to
+                // step off a neighbour's edge or a hole that the scan shows under the lip.
+                dofs: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+                    .map(|axis| dof(DofKind::Translation, axis, -slide, slide, slide / 2.0))
+                    .to_vec(),
+            }
+        })
+        .collect();
+    Ok(GraspsFile { grasps })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,6 +439,42 @@ mod tests {
         // Too wide for the gripper: refused by name.
         let wide = Mesh::cuboid(Vector3::repeat(0.1));
         assert!(propose_kgfs(&wide, &gripper(), &ProposeOptions::default()).is_err());
+    }
+
+    #[test]
+    fn a_suction_cup_goes_on_flat_faces_near_the_centre() {
+        let cup = Gripper::sample_suction();
+        // A 60 x 30 x 8 mm box: every face but the 8 mm-wide ends and sides (the 10 mm lip
+        // and the margin overhang them) takes the cup, first at the middles of the two large
+        // faces.
+        let block = Mesh::cuboid(Vector3::new(0.03, 0.015, 0.004));
+        let f = propose_kgfs(&block, &cup, &ProposeOptions::default()).unwrap();
+        let kgfs = f.clone().into_kgfs(&cup).unwrap();
+        assert!(kgfs.len() >= 6, "{}", kgfs.len());
+        for k in &kgfs[..2] {
+            let z = k.base.rotation * Vector3::z();
+            let c = k.base.translation.vector;
+            assert!(z.z.abs() > 0.999 && (c.z.abs() - 0.004).abs() < 1e-6 && c.xy().norm() < 3e-3, "{z:?} {c:?}");
+            // Approach into the face: z points at the box's inside.
+            assert!(z.dot(&c) < 0.0);
+        }
+        for k in &kgfs {
+            let (z, c) = (k.base.rotation * Vector3::z(), k.base.translation.vector);
+            assert!(z.z.abs() > 0.999, "no frame on the 8 mm ends and sides: {z:?} at {c:?}");
+            // The lip, grown by the 1.5 mm margin, inside the face: 6.5 mm from each edge, less
+            // the 15 % overhang allowed.
+            assert!(c.x.abs() <= 0.03 - 0.0055 && c.y.abs() <= 0.015 - 0.0055, "{c:?}");
+        }
+        // A 15 x 30 x 14 mm box: all six faces take it, the first six frames one on each.
+        let bar = Mesh::cuboid(Vector3::new(0.0075, 0.015, 0.007));
+        let faces = propose_kgfs(&bar, &cup, &ProposeOptions::default()).unwrap().into_kgfs(&cup).unwrap();
+        let dirs: Vec<Vector3> = faces[..6].iter().map(|k| k.base.rotation * Vector3::z()).collect();
+        for (i, a) in dirs.iter().enumerate() {
+            assert!(a.amax() > 0.999 && dirs[..i].iter().all(|b| a.dot(b) < 0.5), "{dirs:?}");
+        }
+        // A 8 mm rod: no face takes a 10 mm lip.
+        let rod = cylinder(0.004, 0.03, 48);
+        assert!(propose_kgfs(&rod, &cup, &ProposeOptions::default()).unwrap_err().to_string().contains("lip"));
     }
 
     fn cylinder(r: Real, h: Real, n: usize) -> Mesh {
