@@ -222,8 +222,14 @@ impl BinWorld {
             .into_iter()
             .map(|(he, p)| (p, SharedShape::new(Cuboid::new(DVec3::new(he.x, he.y, he.z)))))
             .collect();
+        // A suction cup touches the part it picks: its approach is checked backed off by the
+        // seal's flatness (what the bellows take up), and the pick finds the surface.
+        let approach = match gripper.seal {
+            Some(seal) => t_world_tcp * Pose::translation(0.0, 0.0, -seal.flatness),
+            None => *t_world_tcp,
+        };
         for gp in &gripper.parts {
-            let (pose, shape) = solid(&(t_world_tcp * gp.pose_at(opening)), &gp.shape);
+            let (pose, shape) = solid(&(approach * gp.pose_at(opening)), &gp.shape);
             for (k, p) in self.poses.iter().enumerate() {
                 if touches(&pose, &shape, p, &self.part_shape) {
                     return none(PickFailure::Collision {

@@ -21,12 +21,26 @@
 //! fell out during it; several parts in the hand are a failure too (a tangle). The held part's
 //! pose in the hand gives the grasp's accuracy against the plan; its movement in the hand
 //! during the hold is the slip. Neighbours that the fingers pushed stay where they went.
+//!
+//! A suction cup ([`GraspKind::Suction`]) is one kinematic body (cup, tube, flange). Its
+//! "closing" is the seal: the lip's points cast along the approach onto the parts must nearly
+//! all (90 %) meet one part within the seal's flatness of the lip's plane; the cup then moves
+//! onto that surface (a force-guarded approach's last millimetre) and the part is held by a
+//! fixed joint at the lip. During the lift and the hold the lip's load is checked against
+//! the gripper's holding force each step — the force the part's motion and weight ask of it,
+//! m (a − g), plus that force's moment about the lip over the lip's radius (conservative:
+//! shear and twist count in full; pushes from neighbours are not counted) — and the part
+//! drops once the load exceeds it. The pick fails at closing without a seal, at the lift or the hold when the
+//! part dropped then.
 
 use binpick_core::{Mesh, Pose, Real};
-use binpick_grasp::{Finger, GraspKind, Gripper, Shape};
+use binpick_grasp::{Finger, GraspKind, Gripper, Seal, Shape};
+use rapier3d_f64::glamx::DVec3;
+use rapier3d_f64::parry::query::Ray;
 use rapier3d_f64::prelude::{
-    ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis,
-    MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, Vector as RVector,
+    ColliderBuilder, ColliderHandle, FixedJointBuilder, Group, ImpulseJointHandle, InteractionGroups,
+    InteractionTestMode, JointAxis, MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle,
+    Vector as RVector,
 };
 use serde::Serialize;
 
@@ -262,6 +276,9 @@ pub fn play_pick(
 ) -> Result<PhysicalPick> {
     check_pick(gripper, o)?;
     let mut scene = PickScene::new(part, collider, bin, poses, o)?;
+    if let (GraspKind::Suction, Some(seal)) = (gripper.kind, gripper.seal) {
+        return Ok(scene.suck(gripper, &seal, t_world_tcp, poses, o));
+    }
     let hand = insert_hand(&mut scene.world, gripper, t_world_tcp, opening, o);
     Ok(scene.grip(&hand, t_world_tcp, poses, o))
 }
@@ -283,7 +300,11 @@ pub(crate) fn check_pick(gripper: &Gripper, o: &PickPhysics) -> Result<()> {
         return Err(SimError::param("hold_time", o.hold_time, "must be finite and >= 0"));
     }
     let sides = |f: Finger| gripper.parts.iter().any(|p| p.finger == f);
-    if !(sides(Finger::Left) && sides(Finger::Right)) {
+    if gripper.kind == GraspKind::Suction {
+        if gripper.seal.is_none() {
+            return Err(SimError::param("gripper", 0.0, "a suction gripper needs a seal for a pick"));
+        }
+    } else if !(sides(Finger::Left) && sides(Finger::Right)) {
         return Err(SimError::param("gripper", 0.0, "needs a left and a right finger for a pick"));
     }
     Ok(())
@@ -330,15 +351,19 @@ impl PickScene {
         let mut world = bin_physics(size, o.dt);
         stiffen(&mut world);
         insert_bin(&mut world, bin, size, o.friction);
-        let hull = part_collider(part, collider)?;
+        // The part's own mass (its mesh's volume), not its hull's: a pipe's hull is a solid
+        // cylinder 2.7 times as heavy, which no cup or jaw should have to carry.
+        let hull = match part.volume_and_centroid() {
+            Some((v, _)) => part_collider(part, collider)?.mass(v * PART_DENSITY),
+            None => part_collider(part, collider)?.density(PART_DENSITY),
+        };
         let (mut bodies, mut colliders) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
         for pose in poses {
             if !pose.translation.vector.iter().all(|v| v.is_finite()) {
                 return Err(SimError::param("part pose", Real::NAN, "must be finite"));
             }
             // Awake throughout: a sleeping part that a finger starts to squeeze must move.
-            let (b, c) =
-                world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction).density(PART_DENSITY));
+            let (b, c) = world.insert(part_body(pose).can_sleep(false), hull.clone().friction(o.friction));
             bodies.push(b);
             colliders.push(vec![c]);
         }
@@ -375,6 +400,118 @@ impl PickScene {
             }
             several => self.outcome(closed_at, None, Some(PickStage::Lift), several.len(), None, 0.0),
         }
+    }
+
+    /// A suction pick with the cup's lip at `t_world_tcp` (module docs).
+    fn suck(
+        &mut self,
+        gripper: &Gripper,
+        seal: &Seal,
+        t_world_tcp: &Pose,
+        poses: &[Pose],
+        o: &PickPhysics,
+    ) -> PhysicalPick {
+        let Some((k, gap)) = self.seal_on(seal, t_world_tcp) else {
+            return self.outcome(0.0, None, Some(PickStage::Closing), 0, None, 0.0);
+        };
+        // Onto the surface the lip found.
+        let at = t_world_tcp * Pose::translation(0.0, 0.0, gap);
+        let palm = self.world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&at)));
+        for p in &gripper.parts {
+            self.world.insert_collider(
+                collider_at(&p.shape, &p.pose).friction(o.friction).collision_groups(gripper_groups()),
+                Some(palm),
+            );
+        }
+        let t_part_tcp = self.pose(k).inverse() * at;
+        let joint = FixedJointBuilder::new()
+            .local_frame1(to_rapier(&Pose::identity()))
+            .local_frame2(to_rapier(&t_part_tcp))
+            .contacts_enabled(false);
+        let mut held = Some(self.world.insert_impulse_joint(palm, self.bodies[k], joint));
+        let mut dropped_at = None;
+        let lift_steps = (o.lift_time / o.dt).ceil() as usize;
+        let hold_steps = (o.hold_time / o.dt).ceil() as usize;
+        let mut in_hand_after_lift = None;
+        let mut v_prev = self.world.bodies[self.bodies[k]].linvel();
+        for step in 1..=lift_steps + hold_steps {
+            let f = (step as Real / lift_steps as Real).min(1.0);
+            let up = o.lift * f * f * (3.0 - 2.0 * f);
+            self.world.bodies[palm].set_next_kinematic_position(to_rapier(&(Pose::translation(0.0, 0.0, up) * at)));
+            self.world.step();
+            self.time += o.dt;
+            if let Some(j) = held {
+                // The lip's load: what the part's motion and weight ask of it, F = m (a − g),
+                // and that force's moment about the lip's centre.
+                let body = &self.world.bodies[self.bodies[k]];
+                let v = body.linvel();
+                let a = (v - v_prev) / o.dt;
+                v_prev = v;
+                let force = (a - DVec3::new(0.0, 0.0, -9.81)) * body.mass();
+                let lip = self.world.bodies[palm].position().translation;
+                let moment = (body.center_of_mass() - lip).cross(force);
+                let load = force.length() + moment.length() / seal.radius;
+                // The first steps carry the contact's settling; the load is judged after 20 ms.
+                if self.time > 0.02 && load > gripper.force {
+                    self.world.remove_impulse_joint(j);
+                    held = None;
+                    dropped_at = Some(if step <= lift_steps { PickStage::Lift } else { PickStage::Hold });
+                }
+            }
+            if step == lift_steps && held.is_some() {
+                in_hand_after_lift = Some(from_rapier(self.world.bodies[palm].position()).inverse() * self.pose(k));
+            }
+        }
+        let palm_pose = from_rapier(self.world.bodies[palm].position());
+        let risen = self.risen(poses, o.lift).contains(&k);
+        if let (Some(_), true) = (held, risen) {
+            let t_tcp_part = palm_pose.inverse() * self.pose(k);
+            let slip =
+                in_hand_after_lift.map_or(0.0, |b: Pose| (b.translation.vector - t_tcp_part.translation.vector).norm());
+            return self.outcome(0.0, Some(k), None, 1, Some(t_tcp_part), slip);
+        }
+        self.outcome(0.0, None, Some(dropped_at.unwrap_or(PickStage::Lift)), 0, None, 0.0)
+    }
+
+    /// The part the lip of a cup at `t_world_tcp` seals on, and how far beyond the lip's
+    /// plane its surface lies (the median of the lip's points): nearly all (90 %) of the lip's
+    /// points, cast along the approach, meet that part first within the flatness.
+    fn seal_on(&self, seal: &Seal, t_world_tcp: &Pose) -> Option<(usize, Real)> {
+        let approach = t_world_tcp.rotation * binpick_core::Vector3::z();
+        let back = 0.02;
+        let dir = DVec3::new(approach.x, approach.y, approach.z);
+        let lip = binpick_grasp::lip_points(seal);
+        let firsts: Vec<Option<(usize, Real)>> = lip
+            .iter()
+            .map(|q| {
+                let o = t_world_tcp * q - approach * back;
+                let ray = Ray::new(DVec3::new(o.x, o.y, o.z), dir);
+                (0..self.bodies.len())
+                    .filter_map(|k| {
+                        self.colliders[k]
+                            .iter()
+                            .filter_map(|c| {
+                                let c = &self.world.colliders[*c];
+                                c.shape().cast_ray(c.position(), &ray, 2.0 * back, true)
+                            })
+                            .reduce(Real::min)
+                            .map(|t| (k, t - back))
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+            })
+            .collect();
+        let mut counts = vec![0usize; self.bodies.len()];
+        for (k, _) in firsts.iter().flatten() {
+            counts[*k] += 1;
+        }
+        let k = (0..self.bodies.len()).max_by_key(|&k| counts[k])?;
+        let mut on: Vec<Real> =
+            firsts.iter().flatten().filter(|(j, d)| *j == k && d.abs() <= seal.flatness).map(|(_, d)| *d).collect();
+        if (on.len() as Real) < 0.9 * lip.len() as Real {
+            return None;
+        }
+        on.sort_by(Real::total_cmp);
+        Some((k, on[on.len() / 2]))
     }
 
     /// Moves the palm from `from` straight to `to` at `speed` (smooth start and stop), the
@@ -541,6 +678,47 @@ mod tests {
         assert!((t.translation.z + 0.005).abs() < 0.003, "{t:?}");
         assert!(r.slip < 0.001, "slip {}", r.slip);
         assert!(r.poses[0].translation.z > 0.09);
+    }
+
+    /// A `size` block (half extents) lying on the floor, the sample suction cup straight above
+    /// it with its lip on the top at `at` (x, y of the block), holding with `force`.
+    fn suction_pick(half: [Real; 3], at: [Real; 2], force: Real) -> PhysicalPick {
+        let part = Mesh::cuboid(binpick_core::Vector3::from(half));
+        let pose = Pose::translation(0.0, 0.0, half[2] + 1e-4);
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let tcp = Pose::from_parts(Translation3::new(at[0], at[1], 2.0 * half[2] + 1e-4), down);
+        let cup = Gripper { force, ..Gripper::sample_suction() };
+        play_pick(&part, &PartCollider::Hull, &BinParams::default(), &[pose], &cup, &tcp, 0.0, &PickPhysics::default())
+            .unwrap()
+    }
+
+    #[test]
+    fn a_cup_holds_a_block_it_seals_on_and_drops_it_past_its_force() {
+        // 40 x 30 x 20 mm, 65 g (0.64 N): the 4.5 N cup on the middle of its top holds it.
+        let r = suction_pick([0.02, 0.015, 0.01], [0.0, 0.0], 4.5);
+        assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
+        let t = r.t_tcp_part.unwrap();
+        // The block hangs under the lip: its centre 10 mm beyond it along the approach.
+        assert!(t.translation.vector.xy().norm() < 1e-3 && (t.translation.z - 0.01).abs() < 1e-3, "{t:?}");
+        assert!(r.slip < 1e-3 && r.poses[0].translation.z > 0.09, "{r:?}");
+        // 0.5 N does not carry it.
+        let r = suction_pick([0.02, 0.015, 0.01], [0.0, 0.0], 0.5);
+        assert_eq!(r.held, None);
+        assert!(matches!(r.failed_at, Some(PickStage::Lift | PickStage::Hold)), "{r:?}");
+        // Half the lip over the edge: no seal.
+        let r = suction_pick([0.02, 0.015, 0.01], [0.02, 0.0], 4.5);
+        assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
+    }
+
+    #[test]
+    fn a_cup_far_from_the_centre_of_mass_peels_off() {
+        // A 100 x 20 x 10 mm bar, 54 g (0.53 N), on a 1.5 N cup: held at its middle; 40 mm out
+        // its moment over the 5 mm lip (4.2 N) peels it.
+        let r = suction_pick([0.05, 0.01, 0.005], [0.0, 0.0], 1.5);
+        assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
+        let r = suction_pick([0.05, 0.01, 0.005], [0.04, 0.0], 1.5);
+        assert_eq!(r.held, None, "{r:?}");
+        assert!(matches!(r.failed_at, Some(PickStage::Lift | PickStage::Hold)), "{r:?}");
     }
 
     #[test]
