@@ -83,8 +83,10 @@ pub struct DemoPart {
     pub mesh: PathBuf,
     /// Metres per unit of the mesh file.
     pub mesh_unit: Real,
-    /// Its key grasp frames for the sample gripper.
+    /// Its key grasp frames for the gripper.
     pub grasps: PathBuf,
+    /// The gripper (`gripper.toml`); the sample parallel jaws when `None`.
+    pub gripper: Option<PathBuf>,
 }
 
 impl Default for DemoOptions {
@@ -403,9 +405,13 @@ pub fn write_demo_config(
             )
         }
     };
+    let gripper = match part.and_then(|p| p.gripper.as_ref()) {
+        Some(g) => std::fs::read_to_string(g).map_err(|e| CellError::config(format!("{}: {e}", g.display())))?,
+        None => SAMPLE_GRIPPER.to_string(),
+    };
     write_config(
         dir,
-        &[("gripper.toml", SAMPLE_GRIPPER), ("gear.grasps.toml", SAMPLE_GEAR_GRASPS)],
+        &[("gripper.toml", &gripper), ("gear.grasps.toml", SAMPLE_GEAR_GRASPS)],
         "the simulated bin",
         &format!("kind = \"sim\"\ncount = {count}\nseed = {seed}"),
         &t_base_cam,
@@ -632,6 +638,11 @@ fn check_demo(o: &DemoOptions) -> Result<binpick_core::Mesh> {
             binpick_locate::check_part_size(mesh.diameter()).map_err(|e| bad(&format!("{}: {e}", p.mesh.display())))?;
             if !p.grasps.is_file() {
                 return Err(bad(&format!("{}: no such grasps file", p.grasps.display())));
+            }
+            if let Some(g) = &p.gripper {
+                let file: binpick_grasp::GripperFile =
+                    binpick_io::config::read_toml(g).map_err(|e| bad(&format!("{}: {e}", g.display())))?;
+                file.into_gripper().map_err(|e| bad(&format!("{}: {e}", g.display())))?;
             }
             Ok(mesh)
         }

@@ -57,9 +57,12 @@ pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
         pistons: a.pistons,
         facing_forward: a.facing_forward,
         part: match (&a.part, &a.grasps) {
-            (Some(mesh), Some(grasps)) => {
-                Some(DemoPart { mesh: mesh.clone(), mesh_unit: a.mesh_unit, grasps: grasps.clone() })
-            }
+            (Some(mesh), Some(grasps)) => Some(DemoPart {
+                mesh: mesh.clone(),
+                mesh_unit: a.mesh_unit,
+                grasps: grasps.clone(),
+                gripper: a.gripper.clone(),
+            }),
             _ => None,
         },
         pile: a.pile,

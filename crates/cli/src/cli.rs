@@ -95,9 +95,14 @@ pub struct DemoArgs {
     /// The bin cell's part instead of binpick's gear: a mesh (.stl, .obj, .ply).
     #[arg(long, value_name = "FILE", requires = "grasps")]
     pub part: Option<PathBuf>,
-    /// The part's key grasp frames for the sample gripper (`*.grasps.toml`).
+    /// The part's key grasp frames for the gripper (`*.grasps.toml`; `binpick grasp-frames`
+    /// proposes some).
     #[arg(long, value_name = "FILE", requires = "part")]
     pub grasps: Option<PathBuf>,
+    /// The bin cell's gripper instead of the sample parallel jaws (`gripper.toml`; e.g.
+    /// `samples/suction.toml`, a suction cup).
+    #[arg(long, value_name = "FILE", requires = "part")]
+    pub gripper: Option<PathBuf>,
     /// Metres per unit of the part's mesh file (0.001 for millimetres).
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,

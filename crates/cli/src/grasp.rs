@@ -27,6 +27,9 @@ struct GraspJson {
     collision: Real,
     threat: Real,
     clearance: usize,
+    /// A suction cup's seal: shares of the lip seen and on its plane.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    seal: Option<[Real; 2]>,
     feasible: bool,
 }
 
@@ -114,6 +117,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
                 collision: g.volumes.collision,
                 threat: g.volumes.threat,
                 clearance: g.clearance,
+                seal: g.seal.map(|s| [s.seen, s.on_plane]),
                 feasible: g.feasible,
             })
             .collect();
@@ -125,7 +129,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
             let t = g.pose.translation.vector;
             let _ = writeln!(
                 text,
-                "{i:3}  part {:2}  {:12}  tcp ({:7.1}, {:7.1}, {:7.1}) mm  dof ({:6.3}, {:6.3})  penalty {:9.3} cm³ (collision {:.3}, threat {:.3})  clearance {}  {}",
+                "{i:3}  part {:2}  {:12}  tcp ({:7.1}, {:7.1}, {:7.1}) mm  dof ({:6.3}, {:6.3})  penalty {:9.3} cm³ (collision {:.3}, threat {:.3})  clearance {}{}  {}",
                 g.part,
                 kgfs[g.kgf].name,
                 t.x * 1e3,
@@ -137,6 +141,11 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
                 g.volumes.collision * 1e6,
                 g.volumes.threat * 1e6,
                 g.clearance,
+                g.seal.map_or(String::new(), |s| format!(
+                    "  seal {:.0} % seen, {:.0} % on plane",
+                    s.seen * 1e2,
+                    s.on_plane * 1e2
+                )),
                 if g.feasible { "feasible" } else { "blocked" }
             );
         }
