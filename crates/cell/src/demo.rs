@@ -640,8 +640,7 @@ fn check_demo(o: &DemoOptions) -> Result<binpick_core::Mesh> {
                 return Err(bad(&format!("{}: no such grasps file", p.grasps.display())));
             }
             if let Some(g) = &p.gripper {
-                let file: binpick_grasp::GripperFile =
-                    binpick_io::config::read_toml(g).map_err(|e| bad(&format!("{}: {e}", g.display())))?;
+                let file: binpick_grasp::GripperFile = binpick_io::config::read_toml(g).map_err(|e| bad(&e))?;
                 file.into_gripper().map_err(|e| bad(&format!("{}: {e}", g.display())))?;
             }
             Ok(mesh)

@@ -353,7 +353,13 @@ pub fn propose_suction_kgfs(mesh: &Mesh, gripper: &Gripper) -> Result<GraspsFile
     if found.is_empty() {
         return Err(GraspError::invalid(
             "part",
-            format!("no face where a {:.1} mm lip lies within {:.1} mm of flat", 2e3 * radius, 1e3 * flatness),
+            format!(
+                "no face where a {:.1} mm lip ({:.1} mm with the {:.1} mm margin) lies within {:.1} mm of flat",
+                2e3 * radius,
+                2e3 * (radius + gripper.margin),
+                1e3 * gripper.margin,
+                1e3 * flatness
+            ),
         ));
     }
     found.sort_by(|a, b| a.0.total_cmp(&b.0));
