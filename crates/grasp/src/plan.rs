@@ -563,14 +563,16 @@ fn nearest_around(depth: &DepthImage, u: u32, v: u32, r: u32) -> Option<Real> {
     best
 }
 
-/// How a suction cup's lip meets the scan: of its sample points (the centre and three rings),
-/// the share with a surface under it, and of those the share whose surface lies within the
-/// seal's flatness of the lip's plane.
+/// How a suction cup's lip meets the scan: of its samples (the lip's points on the
+/// orthographic image, every pixel of its disc on the depth image), the share with a surface
+/// under it, and of those the share whose surface lies on the face (see [`SealCheck::holds`]
+/// and the bounds of `SealCheck::of`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SealCheck {
     /// Share of the lip's points with a return under them.
     pub seen: Real,
-    /// Share of those within the flatness of the lip's plane.
+    /// Share of those on the face: within the flatness beyond the lip's plane, half of it
+    /// before, on the picked part.
     pub on_plane: Real,
 }
 
@@ -748,7 +750,9 @@ fn reach(gripper: &Gripper, opening: Real) -> Real {
         .fold(0.0, Real::max)
 }
 
-/// Plans one KGF of one located part (`t_cam_part`).
+/// Plans one KGF of one located part (`t_cam_part`). A suction cup's owner test takes
+/// `ids.0` as the part's index among the poses given to [`GraspScene::add_known`] (the cell
+/// and `binpick grasp` give it the located parts, in the order planned).
 pub fn plan_kgf(
     scene: &GraspScene,
     gripper: &Gripper,

@@ -23,20 +23,22 @@
 //! during the hold is the slip. Neighbours that the fingers pushed stay where they went.
 //!
 //! A suction cup ([`GraspKind::Suction`]) is one kinematic body (cup, tube, flange). Its
-//! "closing" is the seal: the lip's points cast along the approach onto the parts must nearly
-//! all (90 %) meet one part within the seal's flatness of the lip's plane; the cup then moves
+//! "closing" is the seal: the lip's points cast along the approach onto the parts' meshes (not
+//! their hulls: a lip over a hole does not seal) must nearly all (90 %) meet one part within
+//! the seal's flatness of the lip's plane; the cup then moves
 //! onto that surface (a force-guarded approach's last millimetre) and the part is held by a
 //! fixed joint at the lip. During the lift and the hold the lip's load is checked against
 //! the gripper's holding force each step — the force the part's motion and weight ask of it,
 //! m (a − g), plus that force's moment about the lip over the lip's radius (conservative:
 //! shear and twist count in full; pushes from neighbours are not counted) — and the part
-//! drops once the load exceeds it. The pick fails at closing without a seal, at the lift or the hold when the
-//! part dropped then.
+//! drops once the load exceeds it. The pick fails at closing without a seal, at the lift or
+//! the hold when the part dropped then.
 
 use binpick_core::{Mesh, Pose, Real};
 use binpick_grasp::{Finger, GraspKind, Gripper, Seal, Shape};
 use rapier3d_f64::glamx::DVec3;
-use rapier3d_f64::parry::query::Ray;
+use rapier3d_f64::parry::query::{Ray, RayCast};
+use rapier3d_f64::parry::shape::TriMesh;
 use rapier3d_f64::prelude::{
     ColliderBuilder, ColliderHandle, FixedJointBuilder, Group, ImpulseJointHandle, InteractionGroups,
     InteractionTestMode, JointAxis, MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle,
@@ -315,6 +317,9 @@ pub(crate) struct PickScene {
     world: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
     colliders: Vec<Vec<ColliderHandle>>,
+    /// The parts' own surface (their mesh, not the hull they collide as), for a suction
+    /// cup's seal: a lip over a hole does not seal.
+    surface: Option<TriMesh>,
     pub(crate) time: Real,
 }
 
@@ -343,7 +348,7 @@ impl PickScene {
     /// The parts `bodies` of `world`: a pick among them.
     pub(crate) fn around(world: PhysicsWorld, bodies: Vec<RigidBodyHandle>) -> PickScene {
         let colliders = bodies.iter().map(|b| world.bodies[*b].colliders().to_vec()).collect();
-        PickScene { world, bodies, colliders, time: 0.0 }
+        PickScene { world, bodies, colliders, surface: None, time: 0.0 }
     }
 
     fn new(part: &Mesh, collider: &PartCollider, bin: &BinParams, poses: &[Pose], o: &PickPhysics) -> Result<Self> {
@@ -367,7 +372,10 @@ impl PickScene {
             bodies.push(b);
             colliders.push(vec![c]);
         }
-        Ok(PickScene { world, bodies, colliders, time: 0.0 })
+        let surface =
+            TriMesh::new(part.vertices().iter().map(|p| DVec3::new(p.x, p.y, p.z)).collect(), part.faces().to_vec())
+                .ok();
+        Ok(PickScene { world, bodies, colliders, surface, time: 0.0 })
     }
 
     /// Grips with `hand` at `t_world_tcp`, lifts and holds (module docs: the three stages and
@@ -488,14 +496,19 @@ impl PickScene {
                 let ray = Ray::new(DVec3::new(o.x, o.y, o.z), dir);
                 (0..self.bodies.len())
                     .filter_map(|k| {
-                        self.colliders[k]
-                            .iter()
-                            .filter_map(|c| {
-                                let c = &self.world.colliders[*c];
-                                c.shape().cast_ray(c.position(), &ray, 2.0 * back, true)
-                            })
-                            .reduce(Real::min)
-                            .map(|t| (k, t - back))
+                        let hit = match &self.surface {
+                            Some(mesh) => {
+                                mesh.cast_ray(self.world.bodies[self.bodies[k]].position(), &ray, 2.0 * back, false)
+                            }
+                            None => self.colliders[k]
+                                .iter()
+                                .filter_map(|c| {
+                                    let c = &self.world.colliders[*c];
+                                    c.shape().cast_ray(c.position(), &ray, 2.0 * back, true)
+                                })
+                                .reduce(Real::min),
+                        };
+                        hit.map(|t| (k, t - back))
                     })
                     .min_by(|a, b| a.1.total_cmp(&b.1))
             })
@@ -707,6 +720,25 @@ mod tests {
         assert!(matches!(r.failed_at, Some(PickStage::Lift | PickStage::Hold)), "{r:?}");
         // Half the lip over the edge: no seal.
         let r = suction_pick([0.02, 0.015, 0.01], [0.02, 0.0], 4.5);
+        assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
+    }
+
+    #[test]
+    fn a_cup_over_a_nuts_hole_does_not_seal_though_its_hull_is_flat_there() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/corpus/hex_nut_m16.stl");
+        let nut = binpick_io::mesh::read_mesh_scaled(&path, 0.001).unwrap();
+        let b = nut.bounds().unwrap();
+        // Lying flat (its axis along z), the cup straight down on the middle of its top.
+        let pose = Pose::translation(-b.center().x, -b.center().y, -b.min.z + 1e-4);
+        let top = b.max.z - b.min.z + 1e-4;
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let play = |x: Real| {
+            let tcp = Pose::from_parts(Translation3::new(x, 0.0, top), down);
+            let o = PickPhysics::default();
+            play_pick(&nut, &PartCollider::Hull, &BinParams::default(), &[pose], &Gripper::sample_suction(), &tcp, 0.0, &o)
+                .unwrap()
+        };
+        let r = play(0.0);
         assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
     }
 
