@@ -361,7 +361,7 @@ fn main() {
     }
     if let Some((gripper, _)) = setups.iter().find(|(g, _)| g.seal.is_some()) {
         println!(
-            "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts, {:.0} N)",
+            "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts, {:.1} N)",
             weight / 9.81 * 1e3,
             gripper.force
         );

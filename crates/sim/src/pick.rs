@@ -732,13 +732,10 @@ mod tests {
         let pose = Pose::translation(-b.center().x, -b.center().y, -b.min.z + 1e-4);
         let top = b.max.z - b.min.z + 1e-4;
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
-        let play = |x: Real| {
-            let tcp = Pose::from_parts(Translation3::new(x, 0.0, top), down);
-            let o = PickPhysics::default();
-            play_pick(&nut, &PartCollider::Hull, &BinParams::default(), &[pose], &Gripper::sample_suction(), &tcp, 0.0, &o)
-                .unwrap()
-        };
-        let r = play(0.0);
+        let tcp = Pose::from_parts(Translation3::new(0.0, 0.0, top), down);
+        let cup = Gripper::sample_suction();
+        let o = PickPhysics::default();
+        let r = play_pick(&nut, &PartCollider::Hull, &BinParams::default(), &[pose], &cup, &tcp, 0.0, &o).unwrap();
         assert_eq!((r.held, r.failed_at), (None, Some(PickStage::Closing)), "{r:?}");
     }
 
