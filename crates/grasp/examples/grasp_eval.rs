@@ -52,11 +52,6 @@ fn percentile(v: &mut [Real], q: Real) -> Real {
     v[((v.len() - 1) as Real * q).round() as usize]
 }
 
-/// Whether a gripper that fits a part nowhere may be left out of several (a suction cup).
-fn setups_may_skip(gripper: &binpick_grasp::Gripper) -> bool {
-    gripper.seal.is_some()
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let scenes: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(10);
@@ -85,8 +80,8 @@ fn main() {
             let file = if auto {
                 match binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()) {
                     Ok(f) => f,
-                    // A gripper that fits the part nowhere (a cup too wide for every face).
-                    Err(e) if setups_may_skip(&gripper) => {
+                    // A cup too wide for every face of the part is left out.
+                    Err(e) if gripper.seal.is_some() => {
                         println!("no frames for a gripper: {e}");
                         return None;
                     }
@@ -224,27 +219,18 @@ fn main() {
             let approach = g.pose.rotation * binpick_core::Vector3::z();
             let mut target = None;
             if let Some(seal) = gripper.seal {
-                let back = 0.02;
-                let mut firsts = Vec::new();
-                for q in binpick_grasp::lip_points(&seal) {
-                    let o = g.pose * q - approach * back;
-                    let ray = Ray::new(DVec3::new(o.x, o.y, o.z), DVec3::new(approach.x, approach.y, approach.z));
-                    let first = obstacles
+                let contact = binpick_grasp::LipContact::cast(&seal, &g.pose, truth.len(), |o, d, reach| {
+                    let ray = Ray::new(DVec3::new(o.x, o.y, o.z), DVec3::new(d.x, d.y, d.z));
+                    obstacles
                         .iter()
                         .enumerate()
-                        .filter_map(|(k, (op, os))| os.cast_ray(&to_rapier(op), &ray, 2.0 * back, true).map(|t| (k, t)))
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    firsts.push(first.map(|(k, t)| (k, t - back)));
-                }
-                let mut counts = vec![0usize; obstacles.len()];
-                for (k, _) in firsts.iter().flatten() {
-                    counts[*k] += 1;
-                }
-                let best = (0..truth.len()).max_by_key(|&k| counts[k]);
-                target = best.filter(|&k| counts[k] > 0);
+                        .filter_map(|(k, (op, os))| os.cast_ray(&to_rapier(op), &ray, reach, true).map(|t| (k, t)))
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                });
+                target = contact.part;
                 if let Some(t) = target {
-                    let on = firsts.iter().flatten().filter(|(k, d)| *k == t && d.abs() <= seal.flatness).count();
-                    if on as Real >= 0.9 * firsts.len() as Real {
+                    let on = contact.on_part(seal.flatness).len();
+                    if contact.seals(seal.flatness) {
                         sealed_true += 1;
                         let up = t_cam_bin.rotation * binpick_core::Vector3::z();
                         let arm = ((truth[t] * com) - g.pose * binpick_core::Point3::origin()).cross(&up).norm();
@@ -252,10 +238,11 @@ fn main() {
                             held += 1;
                         }
                     } else if verbose {
-                        let d: Vec<Real> = firsts.iter().flatten().filter(|(k, _)| *k == t).map(|(_, d)| *d).collect();
+                        let d: Vec<Real> =
+                            contact.firsts.iter().flatten().filter(|(k, _)| *k == t).map(|(_, d)| *d).collect();
                         println!(
                             "   part {p}: the lip meets the true part on {on} of {} points ({} on it, {:.1} to {:.1} mm beyond the lip)",
-                            firsts.len(),
+                            contact.firsts.len(),
                             d.len(),
                             d.iter().copied().fold(Real::INFINITY, Real::min) * 1e3,
                             d.iter().copied().fold(Real::NEG_INFINITY, Real::max) * 1e3

@@ -18,7 +18,7 @@ pub use gripper::{
 };
 pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
 pub use plan::{
-    lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, Grasp, GraspScene, Known, OrthoImage, PlanOptions,
-    SealCheck, Volumes, KNOWN_TOLERANCE,
+    lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, Grasp, GraspScene, Known, LipContact, OrthoImage,
+    PlanOptions, SealCheck, Volumes, KNOWN_TOLERANCE,
 };
 pub use propose::{propose_kgfs, propose_suction_kgfs, ProposeOptions};

@@ -621,6 +621,59 @@ pub fn lip_points(seal: &Seal) -> Vec<Point3> {
     out
 }
 
+/// Where a cup's lip meets solids along its approach: each lip point's first hit
+/// ([`LipContact::firsts`]: the solid's index and the surface's distance beyond the lip's
+/// plane) and the candidate solid most of them meet first (`part`). What the simulator's
+/// suction pick and `grasp_eval`'s exact check judge a seal by on the true parts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LipContact {
+    /// Per lip point (as [`lip_points`]), the first solid hit and its distance beyond the lip.
+    pub firsts: Vec<Option<(usize, Real)>>,
+    /// Of solids `0..candidates`, the one most lip points meet first (none when no point does).
+    pub part: Option<usize>,
+}
+
+impl LipContact {
+    /// Least share of the lip's points on the part for a seal.
+    pub const MIN_SHARE: Real = 0.9;
+
+    /// The lip of a cup at `t_tcp` cast along its approach from 2 cm behind the lip (up to
+    /// 2 cm beyond it) with `cast(origin, direction, reach)`, which gives the first solid hit
+    /// and the distance to it; the part is chosen among the solids `0..candidates`.
+    pub fn cast(
+        seal: &Seal,
+        t_tcp: &Pose,
+        candidates: usize,
+        cast: impl Fn(&Point3, &Vector3, Real) -> Option<(usize, Real)>,
+    ) -> LipContact {
+        let back = 0.02;
+        let approach = t_tcp.rotation * Vector3::z();
+        let firsts: Vec<Option<(usize, Real)>> = lip_points(seal)
+            .iter()
+            .map(|q| cast(&(t_tcp * q - approach * back), &approach, 2.0 * back).map(|(k, t)| (k, t - back)))
+            .collect();
+        let mut counts = vec![0usize; candidates];
+        for (k, _) in firsts.iter().flatten() {
+            if let Some(c) = counts.get_mut(*k) {
+                *c += 1;
+            }
+        }
+        let part = (0..candidates).max_by_key(|&k| counts[k]).filter(|&k| counts[k] > 0);
+        LipContact { firsts, part }
+    }
+
+    /// The distances beyond the lip of the points that meet the part within the flatness.
+    pub fn on_part(&self, flatness: Real) -> Vec<Real> {
+        let Some(part) = self.part else { return Vec::new() };
+        self.firsts.iter().flatten().filter(|(k, d)| *k == part && d.abs() <= flatness).map(|(_, d)| *d).collect()
+    }
+
+    /// Whether the lip seals on the part: [`Self::MIN_SHARE`] of its points within the flatness.
+    pub fn seals(&self, flatness: Real) -> bool {
+        self.on_part(flatness).len() as Real >= Self::MIN_SHARE * self.firsts.len() as Real
+    }
+}
+
 /// The seal of a cup at `t_k_tcp` (in the image's frame) on the orthographic scan image: each
 /// lip point's surface is the nearest depth at its pixel.
 pub fn seal_ortho(seal: &Seal, t_k_tcp: &Pose, img: &OrthoImage) -> SealCheck {

@@ -239,6 +239,14 @@ const MAX_SUCTION_FRAMES: usize = 24;
 /// edge of a wall.
 const MIN_LIP_COS: Real = 0.819;
 
+/// A suction frame's axes on a face with outward normal `n`: z into the face, x any direction
+/// across it (the cup is round), y = z × x.
+fn suction_axes(n: &Vector3) -> [Vector3; 3] {
+    let z = -n;
+    let x = z.cross(&if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+    [x, z.cross(&x), z]
+}
+
 /// The centre of mass of a closed mesh (of its solid, uniform density), or of its surface
 /// when it encloses no volume.
 fn centre_of_mass(mesh: &Mesh) -> Point3 {
@@ -328,9 +336,7 @@ pub fn propose_suction_kgfs(mesh: &Mesh, gripper: &Gripper) -> Result<GraspsFile
         for sign in [1.0, -1.0] {
             let (c, n) = (pts[i], nrm[i] * sign);
             // The TCP frame: z into the face.
-            let z = -n;
-            let x = z.cross(&if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
-            let y = z.cross(&x);
+            let [x, y, z] = suction_axes(&n);
             let to_tcp = |p: &Point3| {
                 let d = p - c;
                 Point3::new(d.dot(&x), d.dot(&y), d.dot(&z))
@@ -384,9 +390,7 @@ pub fn propose_suction_kgfs(mesh: &Mesh, gripper: &Gripper) -> Result<GraspsFile
         .iter()
         .enumerate()
         .map(|(k, (arm, c, n))| {
-            let z = -n;
-            let x = z.cross(&if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
-            let rot = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, z.cross(&x), z]));
+            let rot = UnitQuaternion::from_matrix(&Matrix3::from_columns(&suction_axes(n)));
             let (r, p, w) = rot.euler_angles();
             KgfFile {
                 name: Some(format!(

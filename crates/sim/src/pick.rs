@@ -35,7 +35,7 @@
 //! the hold when the part dropped then.
 
 use binpick_core::{Mesh, Pose, Real};
-use binpick_grasp::{Finger, GraspKind, Gripper, Seal, Shape};
+use binpick_grasp::{Finger, GraspKind, Gripper, LipContact, Seal, Shape};
 use rapier3d_f64::glamx::DVec3;
 use rapier3d_f64::parry::query::{Ray, RayCast};
 use rapier3d_f64::parry::shape::TriMesh;
@@ -443,9 +443,8 @@ impl PickScene {
         let mut in_hand_after_lift = None;
         let mut v_prev = self.world.bodies[self.bodies[k]].linvel();
         for step in 1..=lift_steps + hold_steps {
-            let f = (step as Real / lift_steps as Real).min(1.0);
-            let up = o.lift * f * f * (3.0 - 2.0 * f);
-            self.world.bodies[palm].set_next_kinematic_position(to_rapier(&(Pose::translation(0.0, 0.0, up) * at)));
+            let target = lifted(&at, (step as Real / lift_steps as Real).min(1.0), o);
+            self.world.bodies[palm].set_next_kinematic_position(to_rapier(&target));
             self.world.step();
             self.time += o.dt;
             if let Some(j) = held {
@@ -481,50 +480,34 @@ impl PickScene {
         self.outcome(0.0, None, Some(dropped_at.unwrap_or(PickStage::Lift)), 0, None, 0.0)
     }
 
-    /// The part the lip of a cup at `t_world_tcp` seals on, and how far beyond the lip's
-    /// plane its surface lies (the median of the lip's points): nearly all (90 %) of the lip's
-    /// points, cast along the approach, meet that part first within the flatness.
+    /// The part the lip of a cup at `t_world_tcp` seals on ([`LipContact::seals`], cast onto
+    /// the parts' meshes), and how far beyond the lip's plane its surface lies (the median of
+    /// the lip's points on it).
     fn seal_on(&self, seal: &Seal, t_world_tcp: &Pose) -> Option<(usize, Real)> {
-        let approach = t_world_tcp.rotation * binpick_core::Vector3::z();
-        let back = 0.02;
-        let dir = DVec3::new(approach.x, approach.y, approach.z);
-        let lip = binpick_grasp::lip_points(seal);
-        let firsts: Vec<Option<(usize, Real)>> = lip
-            .iter()
-            .map(|q| {
-                let o = t_world_tcp * q - approach * back;
-                let ray = Ray::new(DVec3::new(o.x, o.y, o.z), dir);
-                (0..self.bodies.len())
-                    .filter_map(|k| {
-                        let hit = match &self.surface {
-                            Some(mesh) => {
-                                mesh.cast_ray(self.world.bodies[self.bodies[k]].position(), &ray, 2.0 * back, false)
-                            }
-                            None => self.colliders[k]
-                                .iter()
-                                .filter_map(|c| {
-                                    let c = &self.world.colliders[*c];
-                                    c.shape().cast_ray(c.position(), &ray, 2.0 * back, true)
-                                })
-                                .reduce(Real::min),
-                        };
-                        hit.map(|t| (k, t - back))
-                    })
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-            })
-            .collect();
-        let mut counts = vec![0usize; self.bodies.len()];
-        for (k, _) in firsts.iter().flatten() {
-            counts[*k] += 1;
-        }
-        let k = (0..self.bodies.len()).max_by_key(|&k| counts[k])?;
-        let mut on: Vec<Real> =
-            firsts.iter().flatten().filter(|(j, d)| *j == k && d.abs() <= seal.flatness).map(|(_, d)| *d).collect();
-        if (on.len() as Real) < 0.9 * lip.len() as Real {
+        let contact = LipContact::cast(seal, t_world_tcp, self.bodies.len(), |o, d, reach| {
+            let ray = Ray::new(DVec3::new(o.x, o.y, o.z), DVec3::new(d.x, d.y, d.z));
+            (0..self.bodies.len())
+                .filter_map(|k| {
+                    let hit = match &self.surface {
+                        Some(mesh) => mesh.cast_ray(self.world.bodies[self.bodies[k]].position(), &ray, reach, false),
+                        None => self.colliders[k]
+                            .iter()
+                            .filter_map(|c| {
+                                let c = &self.world.colliders[*c];
+                                c.shape().cast_ray(c.position(), &ray, reach, true)
+                            })
+                            .reduce(Real::min),
+                    };
+                    hit.map(|t| (k, t))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+        });
+        if !contact.seals(seal.flatness) {
             return None;
         }
+        let mut on = contact.on_part(seal.flatness);
         on.sort_by(Real::total_cmp);
-        Some((k, on[on.len() / 2]))
+        Some((contact.part?, on[on.len() / 2]))
     }
 
     /// Moves the palm from `from` straight to `to` at `speed` (smooth start and stop), the
@@ -584,9 +567,7 @@ impl PickScene {
     fn lift(&mut self, hand: &Hand, t_world_tcp: &Pose, o: &PickPhysics) {
         let lift_steps = (o.lift_time / o.dt).ceil() as usize;
         for step in 1..=lift_steps {
-            let f = step as Real / lift_steps as Real;
-            let up = o.lift * f * f * (3.0 - 2.0 * f);
-            let target = Pose::translation(0.0, 0.0, up) * t_world_tcp;
+            let target = lifted(t_world_tcp, step as Real / lift_steps as Real, o);
             self.world.bodies[hand.palm].set_next_kinematic_position(to_rapier(&target));
             self.step(hand, o);
         }
@@ -641,6 +622,12 @@ impl PickScene {
             time: self.time,
         }
     }
+}
+
+/// The tool at `t_world_tcp` raised along the world's +z by the share `f` of the lift, on a
+/// robot's smooth start and stop (smoothstep), not a jump to full speed.
+fn lifted(t_world_tcp: &Pose, f: Real, o: &PickPhysics) -> Pose {
+    Pose::translation(0.0, 0.0, o.lift * f * f * (3.0 - 2.0 * f)) * t_world_tcp
 }
 
 /// The centre-of-geometry distance, metres, and the rotation angle, radians, between where a
