@@ -40,6 +40,8 @@ pub struct BinPart {
     pub model: Model,
     /// Its KGFs, one list per gripper of the configuration.
     pub kgfs: Vec<Vec<Kgf>>,
+    /// What it weighs (the grasps file's `[part]`), for a suction cup's hold.
+    pub load: Option<binpick_grasp::Load>,
 }
 
 impl LoadedPart {
@@ -163,7 +165,8 @@ fn load_part(p: &PartConfig, grippers: &[LoadedGripper]) -> Result<LoadedPart> {
                 .map_err(|e| CellError::config(format!("{} with gripper `{}`: {e}", grasps.display(), g.name)))
         })
         .collect::<Result<_>>()?;
-    Ok(LoadedPart { name: p.name.clone(), kind: LoadedKind::Bin(Box::new(BinPart { mesh, model, kgfs })) })
+    let load = file.load(Some(&mesh)).map_err(|e| CellError::config(format!("{}: {e}", grasps.display())))?;
+    Ok(LoadedPart { name: p.name.clone(), kind: LoadedKind::Bin(Box::new(BinPart { mesh, model, kgfs, load })) })
 }
 
 /// Locates `part` in the scan with `locate_options` and plans the grasps of `gripper` (the
@@ -212,6 +215,10 @@ pub fn perceive(
     let mut gs = GraspScene::new(cloud.points().to_vec(), Some((scan.depth.clone(), scan.camera)));
     if let Some(bin) = &scan.bin {
         gs.fill_with_boxes(&bin.slabs());
+    }
+    if let Some(load) = part.load {
+        // Gravity points down the calibrated bin's floor normal.
+        gs.set_load(load, scan.bin.as_ref().map(|b| -(b.t_cam_bin.rotation * binpick_core::Vector3::z())));
     }
     // The located parts' own models: space they fill is known, not unseen.
     gs.add_known(&part.mesh, &poses).map_err(|e| fail_grasp("grasp", e))?;

@@ -345,6 +345,10 @@ pub struct GraspFramesArgs {
     /// Room between each jaw and the part as the gripper approaches, metres.
     #[arg(long, default_value_t = 0.005, value_name = "METRES")]
     pub clearance: f64,
+    /// The part's density: the frames file then gives its mass and centre of mass (`[part]`),
+    /// and a suction cup's grasps are checked against its weight (steel 7850, aluminium 2700).
+    #[arg(long, value_name = "KG_PER_M3")]
+    pub density: Option<f64>,
     /// Write the frames here (part.grasps.toml) instead of printing them.
     #[arg(long, short = 'o', value_name = "FILE")]
     pub out: Option<std::path::PathBuf>,

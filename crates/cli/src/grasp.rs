@@ -30,6 +30,9 @@ struct GraspJson {
     /// A suction cup's seal: shares of the lip seen and on its plane.
     #[serde(skip_serializing_if = "Option::is_none")]
     seal: Option<[Real; 2]>,
+    /// The force a suction cup must hold there (the part's weight known), newtons.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    load: Option<Real>,
     feasible: bool,
 }
 
@@ -39,7 +42,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     let gripper_file: GripperFile = binpick_io::config::read_toml(&a.gripper).map_err(bad_input)?;
     let gripper = gripper_file.into_gripper().map_err(|e| user_error(&a.gripper, e))?;
     let grasps_file: GraspsFile = binpick_io::config::read_toml(&a.grasps).map_err(bad_input)?;
-    let kgfs = grasps_file.into_kgfs(&gripper).map_err(|e| user_error(&a.grasps, e))?;
+    let kgfs = grasps_file.clone().into_kgfs(&gripper).map_err(|e| user_error(&a.grasps, e))?;
     let poses = binpick_io::json::read_poses(&a.poses).map_err(bad_input)?;
     let camera = match &a.camera {
         Some(c) => Some(binpick_io::json::read_camera(c).map_err(bad_input)?),
@@ -74,14 +77,22 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     // The overlay draws the depth as read (the bin's fill below is for planning only).
     let overlay_depth = if a.overlay.is_some() { depth.clone() } else { None };
     let mut scene = GraspScene::new(points, depth);
+    // Gravity points down the calibrated bin's floor normal.
+    let mut down = None;
     if let Some(p) = &a.bin {
         let bin = binpick_io::config::read_calibrated_bin(p).map_err(bad_input)?;
         scene.fill_with_boxes(&bin.slabs());
+        down = Some(-(bin.t_cam_bin.rotation * binpick_core::Vector3::z()));
     }
     let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
+    let mut mesh = None;
     if let Some(path) = &a.part {
-        let mesh = crate::locate::read_part(path, a.mesh_unit)?;
-        scene.add_known(&mesh, &parts).map_err(|e| user_error(path, e))?;
+        let m = crate::locate::read_part(path, a.mesh_unit)?;
+        scene.add_known(&m, &parts).map_err(|e| user_error(path, e))?;
+        mesh = Some(m);
+    }
+    if let Some(load) = grasps_file.load(mesh.as_ref()).map_err(|e| user_error(&a.grasps, e))? {
+        scene.set_load(load, down);
     }
     let o = PlanOptions { pixel: a.pixel };
     let grasps = plan_grasps(&scene, &gripper, &parts, &kgfs, &o).map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
@@ -118,6 +129,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
                 threat: g.volumes.threat,
                 clearance: g.clearance,
                 seal: g.seal.map(|s| [s.seen, s.on_plane]),
+                load: g.load,
                 feasible: g.feasible,
             })
             .collect();
@@ -129,7 +141,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
             let t = g.pose.translation.vector;
             let _ = writeln!(
                 text,
-                "{i:3}  part {:2}  {:12}  tcp ({:7.1}, {:7.1}, {:7.1}) mm  dof ({:6.3}, {:6.3})  penalty {:9.3} cm³ (collision {:.3}, threat {:.3})  clearance {}{}  {}",
+                "{i:3}  part {:2}  {:12}  tcp ({:7.1}, {:7.1}, {:7.1}) mm  dof ({:6.3}, {:6.3})  penalty {:9.3} cm³ (collision {:.3}, threat {:.3})  clearance {}{}{}  {}",
                 g.part,
                 kgfs[g.kgf].name,
                 t.x * 1e3,
@@ -146,6 +158,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
                     s.seen * 1e2,
                     s.on_plane * 1e2
                 )),
+                g.load.map_or(String::new(), |f| format!("  load {f:.2} of {:.2} N", gripper.force)),
                 if g.feasible { "feasible" } else { "blocked" }
             );
         }
@@ -188,7 +201,19 @@ pub fn run_grasp_frames(a: &GraspFramesArgs) -> anyhow::Result<()> {
     let gripper = gripper_file.into_gripper().map_err(|e| user_error(&a.gripper, e))?;
     let mesh = crate::locate::read_part(&a.part, a.mesh_unit)?;
     let o = binpick_grasp::ProposeOptions { clearance: a.clearance, ..Default::default() };
-    let frames = binpick_grasp::propose_kgfs(&mesh, &gripper, &o).map_err(|e| user_error(&a.part, e))?;
+    let mut frames = binpick_grasp::propose_kgfs(&mesh, &gripper, &o).map_err(|e| user_error(&a.part, e))?;
+    if let Some(density) = a.density {
+        if !(density.is_finite() && (1.0..=25_000.0).contains(&density)) {
+            return Err(bad_input(anyhow::anyhow!("--density {density}: must be in [1, 25000] kg/m³")));
+        }
+        let Some((volume, com)) = mesh.volume_and_centroid() else {
+            return Err(bad_input(anyhow::anyhow!(
+                "{}: --density needs a closed mesh (it encloses no volume)",
+                a.part.display()
+            )));
+        };
+        frames.part = Some(binpick_grasp::PartMassFile { mass: volume * density, com: Some(com.coords.into()) });
+    }
     // What is written must read back against the same gripper.
     frames.clone().into_kgfs(&gripper).map_err(|e| user_error(&a.part, e))?;
     match &a.out {

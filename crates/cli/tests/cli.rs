@@ -1053,6 +1053,29 @@ fn grasp_frames_are_proposed_for_a_part_and_read_back() {
     assert_eq!(first["dofs"][0]["kind"].as_str(), Some("rotation"));
     let opening = first["opening"].as_float().unwrap();
     assert!(opening > 0.030 && opening < 0.040, "{opening}");
+    assert!(v.get("part").is_none());
+    // With the part's density the file gives its mass: a steel M16 nut weighs about 30 g,
+    // its centre of mass at the nut's centre. An absurd density is refused.
+    let out = binpick()
+        .args(["grasp-frames", "--part"])
+        .arg(s.join("corpus/hex_nut_m16.stl"))
+        .args(["--mesh-unit", "0.001", "--density", "7850", "--gripper"])
+        .arg(s.join("suction.toml"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    let mass = v["part"]["mass"].as_float().unwrap();
+    assert!((0.02..0.04).contains(&mass), "{mass}");
+    let out = binpick()
+        .args(["grasp-frames", "--part"])
+        .arg(s.join("corpus/hex_nut_m16.stl"))
+        .args(["--mesh-unit", "0.001", "--density=-3", "--gripper"])
+        .arg(s.join("suction.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--density"), "{out:?}");
     // A millimetre mesh without its unit, and a missing file: exit 2 naming the problem.
     for (part, needle) in [("corpus/hex_nut_m16.stl", "--mesh-unit"), ("no-such.stl", "no-such.stl")] {
         let out = binpick()

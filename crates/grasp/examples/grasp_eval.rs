@@ -17,15 +17,18 @@
 //! `METALLIC` (shiny parts: the sensor loses some of their returns), `INCIDENCE` (the steepest
 //! face that returns, degrees from the ray; 75 by default), `TRUTH` (plan for the parts at least half visible at their true poses instead of the
 //! located ones), `KNOWN=0` (leave out the located parts' own models: space they fill counts
-//! as unseen), `VERBOSE`.
+//! as unseen), `DENSITY` (what the planner is told the parts weigh, kg/m³: 2700 by default,
+//! the simulator's; 0 plans without their weight), `VERBOSE`.
 //!
 //! A suction gripper (`GRIPPER=samples/suction.toml`) touches the part it picks: its check is
 //! against every other part and the bin at the grasp pose, and against the picked part with
 //! the cup backed off by the seal's flatness (what the bellows take up); the seal on the true
 //! part is the lip's points cast along the approach onto the true parts (nearly all on the
 //! picked one, within the flatness of the lip's plane); the hold is the statics of the part
-//! (density 2700 kg/m³) on the lip: the holding force at least 1.5 × its weight × (1 + arm /
-//! lip radius), the arm from the cup's axis to the part's centre of mass across the vertical.
+//! (density 2700 kg/m³) on the lip at its true pose: the holding force at least
+//! [`binpick_grasp::HOLD_SAFETY`] × [`binpick_grasp::suction_load`] (its weight × (1 + arm /
+//! lip radius), the arm from the cup's axis to the part's centre of mass across the vertical),
+//! the rule the planner applies to the located pose.
 
 use std::path::{Path, PathBuf};
 
@@ -98,7 +101,9 @@ fn main() {
     let model = Model::build(&mesh, &ModelOptions::default()).expect("model");
     // The part's volume and centre of mass (part frame), for the suction hold's statics.
     let (volume, com) = mesh.volume_and_centroid().expect("a closed part mesh");
-    let weight = volume * binpick_sim::physics::PART_DENSITY * 9.81;
+    // The planner knows the part's weight unless `DENSITY=0` (the simulator's density else).
+    let density = env::<Real>("DENSITY").unwrap_or(binpick_sim::physics::PART_DENSITY);
+    let load = binpick_grasp::Load { mass: volume * binpick_sim::physics::PART_DENSITY, com };
     let (mut sealed_true, mut held) = (0usize, 0usize);
     let mut by_gripper = vec![0usize; setups.len()];
     let mut suction_grasped = 0usize;
@@ -147,6 +152,10 @@ fn main() {
         let t = std::time::Instant::now();
         if use_known {
             gs.add_known(&mesh, &parts).expect("known parts");
+        }
+        if density > 0.0 {
+            let down = -(t_cam_bin.rotation * binpick_core::Vector3::z());
+            gs.set_load(binpick_grasp::Load { mass: volume * density, com }, Some(down));
         }
         known_ms.push(t.elapsed().as_secs_f64() * 1e3);
         let t = std::time::Instant::now();
@@ -232,9 +241,9 @@ fn main() {
                     let on = contact.on_part(seal.flatness).len();
                     if contact.seals(seal.flatness) {
                         sealed_true += 1;
-                        let up = t_cam_bin.rotation * binpick_core::Vector3::z();
-                        let arm = ((truth[t] * com) - g.pose * binpick_core::Point3::origin()).cross(&up).norm();
-                        if gripper.force >= 1.5 * weight * (1.0 + arm / seal.radius) {
+                        let down = -(t_cam_bin.rotation * binpick_core::Vector3::z());
+                        let need = binpick_grasp::suction_load(&load, &truth[t], &g.pose, seal.radius, Some(&down));
+                        if gripper.force >= binpick_grasp::HOLD_SAFETY * need {
                             held += 1;
                         }
                     } else if verbose {
@@ -349,7 +358,7 @@ fn main() {
     if let Some((gripper, _)) = setups.iter().find(|(g, _)| g.seal.is_some()) {
         println!(
             "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts, {:.1} N)",
-            weight / 9.81 * 1e3,
+            load.mass * 1e3,
             gripper.force
         );
     }

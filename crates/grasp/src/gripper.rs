@@ -622,8 +622,24 @@ impl GripperFile {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspsFile {
+    /// What the part weighs (`[part]`), for a suction cup's hold; without it a cup's grasps
+    /// are not checked against the part's weight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<PartMassFile>,
     /// The key grasp frames.
     pub grasps: Vec<KgfFile>,
+}
+
+/// `[part]` of a grasps file.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartMassFile {
+    /// Mass, kg.
+    pub mass: Real,
+    /// Centre of mass in the part's frame, metres (default: the centroid of the part's mesh
+    /// where the planner has the mesh, else the frame's origin).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com: Option<[Real; 3]>,
 }
 
 /// One `[[grasps]]` entry.
@@ -671,6 +687,27 @@ pub struct DofFile {
 pub const MAX_STEPS: usize = 4096;
 
 impl GraspsFile {
+    /// The part's [`Load`](crate::Load) from `[part]`, its centre of mass defaulting to the
+    /// centroid of `mesh` when given (else the part frame's origin); `None` without `[part]`.
+    ///
+    /// # Errors
+    /// [`GraspError::Invalid`] for a mass that is not a positive, finite number of at most a
+    /// tonne, or a centre of mass that is not finite.
+    pub fn load(&self, mesh: Option<&binpick_core::Mesh>) -> Result<Option<crate::Load>> {
+        let Some(part) = self.part else { return Ok(None) };
+        if !(part.mass.is_finite() && part.mass > 0.0 && part.mass <= 1000.0) {
+            return Err(GraspError::invalid("part.mass", format!("{}: must be in (0, 1000] kg", part.mass)));
+        }
+        let com = match part.com {
+            Some(c) => {
+                finite("part.com", &c)?;
+                Point3::from(c)
+            }
+            None => mesh.and_then(binpick_core::Mesh::volume_and_centroid).map_or(Point3::origin(), |(_, c)| c),
+        };
+        Ok(Some(crate::Load { mass: part.mass, com }))
+    }
+
     /// Checks and converts against the gripper (openings must be within its range).
     ///
     /// # Errors
@@ -772,6 +809,25 @@ mod tests {
         ] {
             let e = parse(&bad).unwrap_err().to_string();
             assert!(e.contains(what), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_grasps_files_part_gives_the_load_and_bad_masses_are_named() {
+        let frames = "[[grasps]]\nposition = [0, 0, 0]\nopening = 0.0\n";
+        let load = |t: &str, mesh: Option<&binpick_core::Mesh>| toml::from_str::<GraspsFile>(t).unwrap().load(mesh);
+        assert_eq!(load(frames, None).unwrap(), None);
+        // The centre of mass defaults to the mesh's centroid, else the origin.
+        let cube = binpick_core::Mesh::cuboid(Vector3::repeat(0.01)).transformed(&Pose::translation(0.0, 0.0, 0.02));
+        let part = format!("[part]\nmass = 0.2\n{frames}");
+        let l = load(&part, Some(&cube)).unwrap().unwrap();
+        assert!(l.mass == 0.2 && (l.com - Point3::new(0.0, 0.0, 0.02)).norm() < 1e-12, "{l:?}");
+        assert_eq!(load(&part, None).unwrap().unwrap().com, Point3::origin());
+        let given = format!("[part]\nmass = 0.2\ncom = [0.001, 0, 0]\n{frames}");
+        assert_eq!(load(&given, Some(&cube)).unwrap().unwrap().com, Point3::new(0.001, 0.0, 0.0));
+        for bad in ["mass = 0.0", "mass = -1.0", "mass = 2000.0", "mass = nan", "mass = 0.1\ncom = [inf, 0, 0]"] {
+            let e = load(&format!("[part]\n{bad}\n{frames}"), None).unwrap_err().to_string();
+            assert!(e.contains("part."), "{bad}: {e}");
         }
     }
 

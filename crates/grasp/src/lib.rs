@@ -14,11 +14,12 @@ pub mod propose;
 
 pub use error::{GraspError, Result};
 pub use gripper::{
-    Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, Seal, SealFile, Shape,
+    Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, PartMassFile, Seal, SealFile,
+    Shape,
 };
 pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
 pub use plan::{
-    lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, Grasp, GraspScene, Known, LipContact, OrthoImage,
-    PlanOptions, SealCheck, Volumes, KNOWN_TOLERANCE,
+    lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, suction_load, Grasp, GraspScene, Known, LipContact,
+    Load, OrthoImage, PlanOptions, SealCheck, Volumes, GRAVITY, HOLD_SAFETY, KNOWN_TOLERANCE,
 };
 pub use propose::{propose_kgfs, propose_suction_kgfs, ProposeOptions};

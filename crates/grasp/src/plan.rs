@@ -77,6 +77,37 @@ pub struct GraspScene {
     buckets: std::collections::HashMap<(i32, i32, i32), Vec<u32>>,
     depth: Option<(DepthImage, CameraIntrinsics)>,
     known: Option<Known>,
+    load: Option<(Load, Option<Vector3>)>,
+}
+
+/// What a part weighs and where, for a suction cup's hold ([`suction_load`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Load {
+    /// Mass, kg.
+    pub mass: Real,
+    /// Centre of mass in the part's frame, metres.
+    pub com: Point3,
+}
+
+/// Standard gravity, m/s².
+pub const GRAVITY: Real = 9.81;
+
+/// How many times the part's static load a suction cup's holding force must be for a grasp
+/// to count as feasible (the lift's acceleration, a lip on a slightly rough face).
+pub const HOLD_SAFETY: Real = 1.5;
+
+/// The force a cup whose lip is centred at `t_cam_tcp` (radius `radius`) must hold for a
+/// part of `load` at `t_cam_part`, safety not included: its weight, plus the weight's moment
+/// about the lip's centre over the lip's radius (a lip peels at its edge first). `down` is
+/// gravity's direction in the camera frame (a calibrated bin's floor gives it); without it
+/// the worst direction is taken (the moment arm is the whole distance to the centre of mass).
+pub fn suction_load(load: &Load, t_cam_part: &Pose, t_cam_tcp: &Pose, radius: Real, down: Option<&Vector3>) -> Real {
+    let lever = t_cam_part * load.com - Point3::from(t_cam_tcp.translation.vector);
+    let arm = match down {
+        Some(d) => lever.cross(&d.normalize()).norm(),
+        None => lever.norm(),
+    };
+    load.mass * GRAVITY * (1.0 + arm / radius.max(1e-6))
 }
 
 /// Space the scene knows along each camera ray besides what the sensor returned: where the
@@ -130,7 +161,7 @@ impl GraspScene {
                 buckets.entry(key(p, cell)).or_default().push(i as u32);
             }
         }
-        Self { points, cell, buckets, depth, known: None }
+        Self { points, cell, buckets, depth, known: None, load: None }
     }
 
     /// Adds the parts the scene knows — `mesh` (a closed surface, part frame) at each of
@@ -181,6 +212,13 @@ impl GraspScene {
             known.parts += poses.len() as u32;
         }
         Ok(added)
+    }
+
+    /// What the located parts weigh and, when known, gravity's direction in the camera frame:
+    /// a suction cup's grasp is then feasible only where its holding force is at least
+    /// [`HOLD_SAFETY`] times the part's [`suction_load`].
+    pub fn set_load(&mut self, load: Load, down: Option<Vector3>) {
+        self.load = Some((load, down.filter(|d| d.norm() > 1e-9)));
     }
 
     /// The known-space image, after [`GraspScene::add_known`] on an organised scan.
@@ -770,7 +808,11 @@ pub struct Grasp {
     /// A suction cup's seal at the chosen pose (checked along the camera's rays when the scan
     /// is organised); `None` for other grippers.
     pub seal: Option<SealCheck>,
-    /// Whether the penalty is within the gripper's tolerance (and a suction cup seals).
+    /// The force a suction cup must hold at the chosen pose, newtons, [`HOLD_SAFETY`] included
+    /// (`None` for other grippers, or when the scene has no [`Load`]).
+    pub load: Option<Real>,
+    /// Whether the penalty is within the gripper's tolerance (and a suction cup seals and
+    /// holds the part's load).
     pub feasible: bool,
     /// The KGF's priority.
     pub priority: i32,
@@ -836,7 +878,13 @@ pub fn plan_kgf(
     let k = gripper.threat_weight;
     let penalties: Vec<Real> =
         grid.iter().map(|(_, _, m)| volumes_ortho(gripper, kgf.opening, &(m * standoff), &img).penalty(k)).collect();
-    let sealed = |m: &Pose| seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());
+    // The load the cup must hold at a DOF value (with the part's weight known).
+    let load_at = |m: &Pose| -> Option<Real> {
+        let (s, (l, down)) = (gripper.seal?, scene.load.as_ref()?);
+        Some(HOLD_SAFETY * suction_load(l, t_cam_part, &(t_cam_k * m), s.radius, down.as_ref()))
+    };
+    let holds = |m: &Pose| load_at(m).is_none_or(|f| f <= gripper.force);
+    let sealed = |m: &Pose| holds(m) && seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());
     let feasible: Vec<bool> =
         penalties.iter().zip(&grid).map(|(&p, (_, _, m))| p <= gripper.tolerance && sealed(m)).collect();
     let n0 = kgf.dofs.first().map_or(1, |d| d.steps());
@@ -889,8 +937,9 @@ pub fn plan_kgf(
             seal.map(|s| seal_ortho(&s, &grid[i].2, &img)),
         ),
     };
-    let passes =
-        |v: &(Volumes, Option<SealCheck>)| v.0.penalty(k) <= gripper.tolerance && v.1.is_none_or(|s| s.holds());
+    let passes = |i: usize, v: &(Volumes, Option<SealCheck>)| {
+        v.0.penalty(k) <= gripper.tolerance && v.1.is_none_or(|s| s.holds()) && holds(&grid[i].2)
+    };
     let tries = if scene.depth.is_some() { RECHECKS } else { 1 };
     let (s0, s1) = ((n0 / 8).max(2), (n1 / 8).max(2));
     let near =
@@ -905,7 +954,7 @@ pub fn plan_kgf(
             continue;
         }
         let v = check(i);
-        if passes(&v) {
+        if passes(i, &v) {
             chosen = Some((i, v));
             break;
         }
@@ -928,6 +977,7 @@ pub fn plan_kgf(
         volumes,
         clearance: if ok { rooms[i] } else { 0 },
         seal,
+        load: load_at(&grid[i].2),
         feasible: ok,
         priority: kgf.priority,
     }

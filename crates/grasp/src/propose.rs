@@ -228,7 +228,7 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
             format!("wider than the gripper opens ({max_opening} m) across every axis, with the clearance"),
         ));
     }
-    Ok(GraspsFile { grasps })
+    Ok(GraspsFile { part: None, grasps })
 }
 
 /// Most suction frames proposed.
@@ -412,7 +412,7 @@ pub fn propose_suction_kgfs(mesh: &Mesh, gripper: &Gripper) -> Result<GraspsFile
             }
         })
         .collect();
-    Ok(GraspsFile { grasps })
+    Ok(GraspsFile { part: None, grasps })
 }
 
 #[cfg(test)]

@@ -1,7 +1,9 @@
 //! Suction grasps on scenes whose depth is known exactly: flat boxes on a floor seen from above.
 
 use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vector3};
-use binpick_grasp::{plan_grasps, propose_kgfs, Dof, DofKind, GraspScene, Gripper, Kgf, PlanOptions, ProposeOptions};
+use binpick_grasp::{
+    plan_grasps, propose_kgfs, Dof, DofKind, GraspScene, Gripper, Kgf, Load, PlanOptions, ProposeOptions, GRAVITY,
+};
 
 /// A box's top (towards the camera) as a rectangle at depth `z`: x range, y range.
 struct Top {
@@ -120,4 +122,51 @@ fn proposed_frames_plan_to_the_box_tops_they_were_made_for() {
     for g in g.iter().filter(|g| (g.pose.rotation * Vector3::z()).z < 0.5) {
         assert!(!g.feasible, "{g:?}");
     }
+}
+
+#[test]
+fn a_cup_refuses_a_part_heavier_than_it_holds_and_slides_towards_the_centre_of_mass() {
+    // The sample cup holds 4.5 N: with the 1.5 safety 3.0 N of load, about 306 g at the
+    // centre of mass under the lip.
+    let cup = Gripper::sample_suction();
+    let mesh = Mesh::cuboid(Vector3::new(0.02, 0.02, 0.005));
+    let (a, ta) = box_at(0.0, 0.0);
+    let (depth, cam, pts) = render(&[ta]);
+    let plan_with = |mass: Option<Real>, com: Point3, kgf: Kgf| {
+        let mut scene = GraspScene::new(pts.clone(), Some((depth.clone(), cam)));
+        scene.add_known(&mesh, &[a]).unwrap();
+        if let Some(mass) = mass {
+            scene.set_load(Load { mass, com }, Some(Vector3::z()));
+        }
+        plan_grasps(&scene, &cup, &[a], &[kgf], &PlanOptions::default()).unwrap()[0]
+    };
+    let centre = Point3::origin();
+    // No weight known: feasible, no load reported.
+    let g = plan_with(None, centre, on_top(0.0, 0.0, 0.0));
+    assert!(g.feasible && g.load.is_none(), "{g:?}");
+    // 250 g under the lip: 1.5 × 2.45 N = 3.7 N, held.
+    let g = plan_with(Some(0.25), centre, on_top(0.0, 0.0, 0.0));
+    let need = g.load.unwrap();
+    assert!(g.feasible && (need - 1.5 * 0.25 * GRAVITY).abs() < 1e-9, "{g:?}");
+    // 350 g: 5.2 N, refused whatever the seal.
+    let g = plan_with(Some(0.35), centre, on_top(0.0, 0.0, 0.0));
+    assert!(!g.feasible && g.seal.unwrap().holds() && g.load.unwrap() > cup.force, "{g:?}");
+    // 100 g with its centre of mass 10 mm off along x: the lip over the middle peels
+    // (1.5 × 0.98 N × (1 + 10 / 5) = 4.4 N, held just), 5 mm further out it does not
+    // (5.9 N); free to slide 12 mm it moves over the centre of mass.
+    let off = Point3::new(0.010, 0.0, 0.0);
+    let g = plan_with(Some(0.1), off, on_top(0.0, 0.0, 0.0));
+    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.1 * GRAVITY * 3.0).abs() < 1e-6, "{g:?}");
+    let g = plan_with(Some(0.1), off, on_top(-0.005, 0.0, 0.0));
+    assert!(!g.feasible, "{g:?}");
+    let g = plan_with(Some(0.1), off, on_top(-0.005, 0.0, 0.012));
+    assert!(g.feasible && g.dof_values[0] > 0.0, "{g:?}");
+    // Gravity's direction unknown: the whole distance to the centre of mass is the arm (the
+    // centre of mass 5 mm below the top counts), so a load held from above is held here too
+    // only with more to spare.
+    let mut scene = GraspScene::new(pts.clone(), Some((depth.clone(), cam)));
+    scene.add_known(&mesh, &[a]).unwrap();
+    scene.set_load(Load { mass: 0.1, com: centre }, None);
+    let g = plan_grasps(&scene, &cup, &[a], &[on_top(0.0, 0.0, 0.0)], &PlanOptions::default()).unwrap()[0];
+    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.1 * GRAVITY * 2.0).abs() < 1e-6, "{g:?}");
 }
