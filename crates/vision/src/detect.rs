@@ -312,16 +312,17 @@ impl EdgeLookup<'_> {
         self.map.is_set(x, y)
     }
 
-    /// An edge pixel whose gradient lies along `normal` (either way) to within the alignment.
-    fn aligned(&self, x: i64, y: i64, normal: (f32, f32)) -> bool {
-        self.polarity(x, y, normal) != 0
-    }
-
     /// +1 (brighter outside) or −1 (brighter inside) for an aligned edge pixel, 0 otherwise.
     fn polarity(&self, x: i64, y: i64, normal: (f32, f32)) -> i8 {
         if !self.get(x, y) {
             return 0;
         }
+        self.polarity_of_edge(x, y, normal)
+    }
+
+    /// [`Self::polarity`] of a pixel known to be an edge pixel (one `row_pixels` listed).
+    #[inline]
+    fn polarity_of_edge(&self, x: i64, y: i64, normal: (f32, f32)) -> i8 {
         let (gx, gy) = self.gradients.at(x, y);
         let dot = gx * normal.0 + gy * normal.1;
         let a = self.min_alignment;
@@ -373,6 +374,8 @@ pub struct EllipseDetector {
     options: DetectOptions,
     edges: EdgeBuffers,
     map: CurveBuffers,
+    /// Edge pixels that kept ellipses support (row-major), all false between calls.
+    claimed: Vec<bool>,
 }
 
 impl EllipseDetector {
@@ -382,7 +385,7 @@ impl EllipseDetector {
     /// [`VisionError::InvalidOption`] for an option out of range.
     pub fn new(options: DetectOptions) -> Result<Self, VisionError> {
         options.validate()?;
-        Ok(Self { options, edges: EdgeBuffers::default(), map: CurveBuffers::default() })
+        Ok(Self { options, edges: EdgeBuffers::default(), map: CurveBuffers::default(), claimed: Vec::new() })
     }
 
     /// The options.
@@ -464,7 +467,9 @@ impl EllipseDetector {
         }
         targets.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
         let mut kept: Vec<Detection> = Vec::new();
-        let mut claimed: std::collections::HashSet<(i64, i64)> = std::collections::HashSet::new();
+        // Edge pixels (in the image, as `pixels_near` finds them) that kept ellipses support.
+        self.claimed.resize(w * h, false);
+        let mut claimed_list: Vec<usize> = Vec::new();
         for (d, pixels) in targets {
             let duplicate = kept.iter().any(|k| {
                 let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
@@ -472,12 +477,20 @@ impl EllipseDetector {
             });
             // Most of its edge pixels already another's: an arc of a kept rim closed into a
             // chance ellipse by the occluder's or the clutter's edges beside it.
-            let keys = pixels.iter().map(|p| (p.x as i64, p.y as i64));
-            let taken = keys.clone().filter(|k| claimed.contains(k)).count();
+            let keys = pixels.iter().map(|p| p.y as usize * w + p.x as usize);
+            let taken = keys.clone().filter(|&k| self.claimed[k]).count();
             if !duplicate && (taken as Real) <= CLAIMED_SHARE * pixels.len() as Real {
-                claimed.extend(keys);
+                for k in keys {
+                    if !self.claimed[k] {
+                        self.claimed[k] = true;
+                        claimed_list.push(k);
+                    }
+                }
                 kept.push(d);
             }
+        }
+        for k in claimed_list {
+            self.claimed[k] = false;
         }
         out.ellipses = kept;
         out.timings.targets = t.elapsed();
@@ -742,10 +755,15 @@ fn pixels_near(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, tol: Real) 
     let (_, half_h) = bounding_half_extents(ellipse);
     let (y0, y1) = ((ellipse.cy - half_h - grow).floor() as i64, (ellipse.cy + half_h + grow).ceil() as i64);
     let mut out = Vec::new();
+    // Sampson distance within `tol` (|value| ≤ tol |gradient|, squared), the gradient reused
+    // as the normal the pixel's own gradient must follow.
+    let tol2 = tol * tol;
     let take = |y: i64, x0: i64, x1: i64, out: &mut Vec<Point2>| {
         for x in edges.map.row_pixels(y, x0, x1) {
             let q = Point2::new(x as Real, y as Real);
-            if conic.sampson_distance(&q) <= tol && edges.aligned(x, y, conic_normal(conic, &q)) {
+            let g = conic.gradient(&q);
+            let v = conic.eval(&q);
+            if v * v <= tol2 * g.norm_squared() && edges.polarity_of_edge(x, y, (g.x as f32, g.y as f32)) != 0 {
                 out.push(q);
             }
         }
