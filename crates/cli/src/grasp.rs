@@ -212,7 +212,12 @@ pub fn run_grasp_frames(a: &GraspFramesArgs) -> anyhow::Result<()> {
                 a.part.display()
             )));
         };
-        frames.part = Some(binpick_grasp::PartMassFile { mass: volume * density, com: Some(com.coords.into()) });
+        // To the milligram and the micrometre, as the frames' positions are written.
+        let round = |v: Real| (v * 1e6).round() / 1e6;
+        frames.part = Some(binpick_grasp::PartMassFile {
+            mass: round(volume * density).max(1e-6),
+            com: Some([round(com.x), round(com.y), round(com.z)]),
+        });
     }
     // What is written must read back against the same gripper.
     frames.clone().into_kgfs(&gripper).map_err(|e| user_error(&a.part, e))?;

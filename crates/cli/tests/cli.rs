@@ -682,6 +682,37 @@ fn grasp_plans_collision_free_grasps_for_located_gears() {
         .map(|g| g["part"].as_u64().unwrap())
         .collect();
     assert_eq!(from_pcd, feasible_parts);
+    // The sample cup on the gears, with frames proposed for it: gears lying flat seal. Told
+    // that the part weighs 2 kg, the cup takes none, and each grasp says the load it would
+    // have to hold.
+    let cup_frames = dir.path().join("gear.suction.grasps.toml");
+    let out = binpick()
+        .args(["grasp-frames", "--part"])
+        .arg(scene.join("part.stl"))
+        .arg("--gripper")
+        .arg(s.join("suction.toml"))
+        .arg("-o")
+        .arg(&cup_frames)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let heavy = dir.path().join("heavy.grasps.toml");
+    std::fs::write(&heavy, format!("[part]\nmass = 2.0\n{}", std::fs::read_to_string(&cup_frames).unwrap())).unwrap();
+    for (frames, weighed) in [(&cup_frames, false), (&heavy, true)] {
+        let out = grasp_with(&s.join("suction.toml"), frames, Some(&scene.join("part.stl")));
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let grasps = v["grasps"].as_array().unwrap();
+        let feasible = grasps.iter().filter(|g| g["feasible"] == true).count();
+        assert!(grasps.iter().all(|g| g["seal"].is_array()));
+        if weighed {
+            assert_eq!(feasible, 0);
+            assert!(grasps.iter().all(|g| g["load"].as_f64().unwrap() > 1.5 * 2.0 * 9.81 - 1e-9));
+        } else {
+            assert!(feasible >= 6, "{feasible} feasible cup grasps (12 measured)");
+            assert!(grasps.iter().all(|g| g.get("load").is_none()));
+        }
+    }
     // Bad gripper and grasp files: exit 2, naming the entry.
     std::fs::write(dir.path().join("bad_gripper.toml"), "opening = [0.0, 0.08]\n[[parts]]\nshape = \"sphere\"\n")
         .unwrap();

@@ -77,9 +77,13 @@ fn main() {
     };
     let auto = std::env::var("GRASPS").is_ok_and(|v| v == "auto");
     assert!(auto || grippers.len() == 1, "several grippers need GRASPS=auto");
+    // The grippers with frames for the part, and their files' names (a cup too wide for every
+    // face is left out).
+    let mut names: Vec<String> = Vec::new();
     let setups: Vec<(binpick_grasp::Gripper, Vec<binpick_grasp::Kgf>)> = grippers
         .into_iter()
-        .filter_map(|gripper| {
+        .zip(&gripper_paths)
+        .filter_map(|(gripper, gripper_path)| {
             let file = if auto {
                 match binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()) {
                     Ok(f) => f,
@@ -94,6 +98,7 @@ fn main() {
                 binpick_io::config::read_toml::<GraspsFile>(&path("GRASPS", "gear.grasps.toml")).expect("grasps")
             };
             let kgfs = file.into_kgfs(&gripper).expect("grasps");
+            names.push(gripper_path.display().to_string());
             Some((gripper, kgfs))
         })
         .collect();
@@ -242,7 +247,8 @@ fn main() {
                     if contact.seals(seal.flatness) {
                         sealed_true += 1;
                         let down = -(t_cam_bin.rotation * binpick_core::Vector3::z());
-                        let need = binpick_grasp::suction_load(&load, &truth[t], &g.pose, seal.radius, Some(&down));
+                        let need =
+                            binpick_grasp::suction_load(&load, &truth[t], &g.pose, seal.radius, Some(&down), 0.0);
                         if gripper.force >= binpick_grasp::HOLD_SAFETY * need {
                             held += 1;
                         }
@@ -349,17 +355,15 @@ fn main() {
     let least = clearances.first().copied().unwrap_or(Real::NAN);
     let all_kgfs_total: usize = setups.iter().map(|(_, k)| k.len()).sum();
     if setups.len() > 1 {
-        let names: Vec<String> = gripper_paths.iter().map(|p| p.display().to_string()).collect();
         println!(
             "grasped by: {}",
             names.iter().zip(&by_gripper).map(|(n, c)| format!("{n} {c}")).collect::<Vec<_>>().join(", ")
         );
     }
-    if let Some((gripper, _)) = setups.iter().find(|(g, _)| g.seal.is_some()) {
+    if setups.iter().any(|(g, _)| g.seal.is_some()) {
         println!(
-            "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts, {:.1} N)",
+            "suction: {sealed_true} of {suction_grasped} feasible grasps seal on the true part, {held} hold by statics ({:.0} g parts)",
             load.mass * 1e3,
-            gripper.force
         );
     }
     println!(

@@ -101,13 +101,22 @@ pub const HOLD_SAFETY: Real = 1.5;
 /// about the lip's centre over the lip's radius (a lip peels at its edge first). `down` is
 /// gravity's direction in the camera frame (a calibrated bin's floor gives it); without it
 /// the worst direction is taken (the moment arm is the whole distance to the centre of mass).
-pub fn suction_load(load: &Load, t_cam_part: &Pose, t_cam_tcp: &Pose, radius: Real, down: Option<&Vector3>) -> Real {
+/// `slack` lengthens the arm (the planner adds its margin: the located pose's error moves the
+/// centre of mass under the lip by that much).
+pub fn suction_load(
+    load: &Load,
+    t_cam_part: &Pose,
+    t_cam_tcp: &Pose,
+    radius: Real,
+    down: Option<&Vector3>,
+    slack: Real,
+) -> Real {
     let lever = t_cam_part * load.com - Point3::from(t_cam_tcp.translation.vector);
     let arm = match down {
         Some(d) => lever.cross(&d.normalize()).norm(),
         None => lever.norm(),
     };
-    load.mass * GRAVITY * (1.0 + arm / radius.max(1e-6))
+    load.mass * GRAVITY * (1.0 + (arm + slack) / radius.max(1e-6))
 }
 
 /// Space the scene knows along each camera ray besides what the sensor returned: where the
@@ -216,7 +225,8 @@ impl GraspScene {
 
     /// What the located parts weigh and, when known, gravity's direction in the camera frame:
     /// a suction cup's grasp is then feasible only where its holding force is at least
-    /// [`HOLD_SAFETY`] times the part's [`suction_load`].
+    /// [`HOLD_SAFETY`] times the part's [`suction_load`], the arm lengthened by the gripper's
+    /// margin.
     pub fn set_load(&mut self, load: Load, down: Option<Vector3>) {
         self.load = Some((load, down.filter(|d| d.norm() > 1e-9)));
     }
@@ -808,8 +818,9 @@ pub struct Grasp {
     /// A suction cup's seal at the chosen pose (checked along the camera's rays when the scan
     /// is organised); `None` for other grippers.
     pub seal: Option<SealCheck>,
-    /// The force a suction cup must hold at the chosen pose, newtons, [`HOLD_SAFETY`] included
-    /// (`None` for other grippers, or when the scene has no [`Load`]).
+    /// The force a suction cup must hold at the chosen pose, newtons: [`HOLD_SAFETY`] ×
+    /// [`suction_load`] with the arm lengthened by the gripper's margin (`None` for other
+    /// grippers, or when the scene has no [`Load`]).
     pub load: Option<Real>,
     /// Whether the penalty is within the gripper's tolerance (and a suction cup seals and
     /// holds the part's load).
@@ -862,6 +873,8 @@ pub fn plan_kgf(
     // The lip is checked grown by the margin too: the face must reach past it by the
     // localisation's error.
     let seal = gripper.seal.map(|s| Seal { radius: s.radius + gripper.margin, ..s });
+    // The lip as it is, and the margin, for the hold.
+    let (lip, margin) = (gripper.seal.map(|s| s.radius), gripper.margin);
     let grown = gripper.grown();
     let gripper = &grown;
     let t_cam_k = t_cam_part * kgf.base;
@@ -878,10 +891,11 @@ pub fn plan_kgf(
     let k = gripper.threat_weight;
     let penalties: Vec<Real> =
         grid.iter().map(|(_, _, m)| volumes_ortho(gripper, kgf.opening, &(m * standoff), &img).penalty(k)).collect();
-    // The load the cup must hold at a DOF value (with the part's weight known).
+    // The load the cup must hold at a DOF value (with the part's weight known), the arm
+    // lengthened by the margin (the pose's error).
     let load_at = |m: &Pose| -> Option<Real> {
-        let (s, (l, down)) = (gripper.seal?, scene.load.as_ref()?);
-        Some(HOLD_SAFETY * suction_load(l, t_cam_part, &(t_cam_k * m), s.radius, down.as_ref()))
+        let (radius, (l, down)) = (lip?, scene.load.as_ref()?);
+        Some(HOLD_SAFETY * suction_load(l, t_cam_part, &(t_cam_k * m), radius, down.as_ref(), margin))
     };
     let holds = |m: &Pose| load_at(m).is_none_or(|f| f <= gripper.force);
     let sealed = |m: &Pose| holds(m) && seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());

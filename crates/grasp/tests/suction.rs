@@ -126,8 +126,8 @@ fn proposed_frames_plan_to_the_box_tops_they_were_made_for() {
 
 #[test]
 fn a_cup_refuses_a_part_heavier_than_it_holds_and_slides_towards_the_centre_of_mass() {
-    // The sample cup holds 4.5 N: with the 1.5 safety 3.0 N of load, about 306 g at the
-    // centre of mass under the lip.
+    // The sample cup holds 4.5 N: with the 1.5 safety 3.0 N of load. The planner lengthens
+    // the arm by the 1.5 mm margin: a centre of mass under the lip's centre weighs 1.3 times.
     let cup = Gripper::sample_suction();
     let mesh = Mesh::cuboid(Vector3::new(0.02, 0.02, 0.005));
     let (a, ta) = box_at(0.0, 0.0);
@@ -144,22 +144,22 @@ fn a_cup_refuses_a_part_heavier_than_it_holds_and_slides_towards_the_centre_of_m
     // No weight known: feasible, no load reported.
     let g = plan_with(None, centre, on_top(0.0, 0.0, 0.0));
     assert!(g.feasible && g.load.is_none(), "{g:?}");
-    // 250 g under the lip: 1.5 × 2.45 N = 3.7 N, held.
-    let g = plan_with(Some(0.25), centre, on_top(0.0, 0.0, 0.0));
+    // 200 g under the lip: 1.5 × 1.96 N × 1.3 = 3.8 N, held.
+    let g = plan_with(Some(0.2), centre, on_top(0.0, 0.0, 0.0));
     let need = g.load.unwrap();
-    assert!(g.feasible && (need - 1.5 * 0.25 * GRAVITY).abs() < 1e-9, "{g:?}");
-    // 350 g: 5.2 N, refused whatever the seal.
-    let g = plan_with(Some(0.35), centre, on_top(0.0, 0.0, 0.0));
+    assert!(g.feasible && (need - 1.5 * 0.2 * GRAVITY * 1.3).abs() < 1e-9, "{g:?}");
+    // 250 g: 4.8 N, refused whatever the seal.
+    let g = plan_with(Some(0.25), centre, on_top(0.0, 0.0, 0.0));
     assert!(!g.feasible && g.seal.unwrap().holds() && g.load.unwrap() > cup.force, "{g:?}");
-    // 100 g with its centre of mass 10 mm off along x: the lip over the middle peels
-    // (1.5 × 0.98 N × (1 + 10 / 5) = 4.4 N, held just), 5 mm further out it does not
-    // (5.9 N); free to slide 12 mm it moves over the centre of mass.
+    // 80 g with its centre of mass 10 mm off along x: the lip over the middle holds it just
+    // (1.5 × 0.78 N × (1 + 11.5 / 5) = 3.9 N), 5 mm further out it peels (5.1 N); free to
+    // slide 12 mm it moves over the centre of mass.
     let off = Point3::new(0.010, 0.0, 0.0);
-    let g = plan_with(Some(0.1), off, on_top(0.0, 0.0, 0.0));
-    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.1 * GRAVITY * 3.0).abs() < 1e-6, "{g:?}");
-    let g = plan_with(Some(0.1), off, on_top(-0.005, 0.0, 0.0));
+    let g = plan_with(Some(0.08), off, on_top(0.0, 0.0, 0.0));
+    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.08 * GRAVITY * 3.3).abs() < 1e-6, "{g:?}");
+    let g = plan_with(Some(0.08), off, on_top(-0.005, 0.0, 0.0));
     assert!(!g.feasible, "{g:?}");
-    let g = plan_with(Some(0.1), off, on_top(-0.005, 0.0, 0.012));
+    let g = plan_with(Some(0.08), off, on_top(-0.005, 0.0, 0.012));
     assert!(g.feasible && g.dof_values[0] > 0.0, "{g:?}");
     // Gravity's direction unknown: the whole distance to the centre of mass is the arm (the
     // centre of mass 5 mm below the top counts), so a load held from above is held here too
@@ -168,5 +168,5 @@ fn a_cup_refuses_a_part_heavier_than_it_holds_and_slides_towards_the_centre_of_m
     scene.add_known(&mesh, &[a]).unwrap();
     scene.set_load(Load { mass: 0.1, com: centre }, None);
     let g = plan_grasps(&scene, &cup, &[a], &[on_top(0.0, 0.0, 0.0)], &PlanOptions::default()).unwrap()[0];
-    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.1 * GRAVITY * 2.0).abs() < 1e-6, "{g:?}");
+    assert!(g.feasible && (g.load.unwrap() - 1.5 * 0.1 * GRAVITY * 2.3).abs() < 1e-6, "{g:?}");
 }
