@@ -795,6 +795,16 @@ mod tests {
     }
 
     #[test]
+    fn the_small_sample_cup_reads_as_a_5_mm_cup() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/suction_small.toml");
+        let g = binpick_io::config::read_toml::<GripperFile>(&path).unwrap().into_gripper().unwrap();
+        let seal = g.seal.unwrap();
+        assert!(g.kind == GraspKind::Suction && seal.radius == 0.0025 && g.force < Gripper::sample_suction().force);
+        // Its lip is the cup's face: the cup's cylinder ends at the TCP.
+        assert!((g.parts[0].hull_corners(&g.parts[0].pose)[4].z).abs() < 1e-12);
+    }
+
+    #[test]
     fn suction_files_are_checked() {
         let parse = |t: &str| toml::from_str::<GripperFile>(t).unwrap().into_gripper();
         let cup = "[[parts]]\nshape = \"cylinder\"\nradius = 0.01\nhalf_height = 0.005\n";
