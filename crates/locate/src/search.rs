@@ -768,11 +768,17 @@ struct RefineEnv<'a> {
 }
 
 impl RefineEnv<'_> {
-    /// Cheap checks of the raw hypothesis (with looser bounds: ICP will still move it), ICP,
-    /// the projective in-plane refinement on organised scans, and the final scores.
     /// The pose turned half a turn about each principal axis of the part, moved along the
     /// line of sight onto the measured surface and refined: the best of these and `best`.
+    ///
+    /// A pose that passes the score and free-space bounds and fails only the edge bound is
+    /// turned only where the turned pose, before its refinement, puts more of its outline on
+    /// depth edges than the refined pose did: a part that looks alike both ways up (a
+    /// sprocket) shows much the same outline turned, and its turns were half its refinement
+    /// time (42 such poses on 3 heaps had a turn that scored more, and none of those passed);
+    /// one whose outline tells its sides apart (a snap ring's lugs) is still turned.
     fn try_turned(&self, best: Refined) -> Refined {
+        let edges_only = best.failed_bound(self.o, self.min_contacts) == Some(Bound::Edges);
         let Some((depth, camera)) = &self.scan.depth else { return best };
         let model = self.model;
         let c = model.centroid.coords;
@@ -787,15 +793,28 @@ impl RefineEnv<'_> {
                 Some((full_score(model, self.occ, &v).0, v))
             })
             .max_by_key(|(pre, _)| *pre);
+        // Failing only the edges, the turn must show an outline on the depth edges better
+        // than the refined pose's before it is refined itself.
+        let outline_better = |v: &Pose| {
+            let Some(dt) = &self.scan.edges else { return true };
+            let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, v);
+            creases.is_empty()
+                || crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1
+                    > best.edge_support
+        };
         match turned {
-            Some((pre, v)) if pre as Real >= 0.8 * best.contacts as Real => match self.refine_from(&v) {
-                Some(t) if t.contacts > best.contacts => t,
-                _ => best,
-            },
+            Some((pre, v)) if pre as Real >= 0.8 * best.contacts as Real && (!edges_only || outline_better(&v)) => {
+                match self.refine_from(&v) {
+                    Some(t) if t.contacts > best.contacts => t,
+                    _ => best,
+                }
+            }
             _ => best,
         }
     }
 
+    /// Cheap checks of the raw hypothesis (with looser bounds: ICP will still move it), ICP,
+    /// the projective in-plane refinement on organised scans, and the final scores.
     fn refine(&self, h: &Pose) -> Option<Refined> {
         let (model, scan, o) = (self.model, self.scan, self.o);
         let spacing = model.spacing;
