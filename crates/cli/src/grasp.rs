@@ -197,15 +197,15 @@ pub fn run_grasp_frames(a: &GraspFramesArgs) -> anyhow::Result<()> {
     if !(a.clearance.is_finite() && (0.0..=0.05).contains(&a.clearance)) {
         return Err(bad_input(anyhow::anyhow!("--clearance {}: must be in [0, 0.05] m", a.clearance)));
     }
+    if let Some(density) = a.density.filter(|d| !(d.is_finite() && (1.0..=25_000.0).contains(d))) {
+        return Err(bad_input(anyhow::anyhow!("--density {density}: must be in [1, 25000] kg/m³")));
+    }
     let gripper_file: GripperFile = binpick_io::config::read_toml(&a.gripper).map_err(bad_input)?;
     let gripper = gripper_file.into_gripper().map_err(|e| user_error(&a.gripper, e))?;
     let mesh = crate::locate::read_part(&a.part, a.mesh_unit)?;
     let o = binpick_grasp::ProposeOptions { clearance: a.clearance, ..Default::default() };
     let mut frames = binpick_grasp::propose_kgfs(&mesh, &gripper, &o).map_err(|e| user_error(&a.part, e))?;
     if let Some(density) = a.density {
-        if !(density.is_finite() && (1.0..=25_000.0).contains(&density)) {
-            return Err(bad_input(anyhow::anyhow!("--density {density}: must be in [1, 25000] kg/m³")));
-        }
         let Some((volume, com)) = mesh.volume_and_centroid() else {
             return Err(bad_input(anyhow::anyhow!(
                 "{}: --density needs a closed mesh (it encloses no volume)",
