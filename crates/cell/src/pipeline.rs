@@ -218,7 +218,7 @@ pub fn perceive(
     }
     if let Some(load) = part.load {
         // Gravity points down the calibrated bin's floor normal.
-        gs.set_load(load, scan.bin.as_ref().map(|b| -(b.t_cam_bin.rotation * binpick_core::Vector3::z())));
+        gs.set_load(load, scan.bin.as_ref().map(CalibratedBin::down));
     }
     // The located parts' own models: space they fill is known, not unseen.
     gs.add_known(&part.mesh, &poses).map_err(|e| fail_grasp("grasp", e))?;

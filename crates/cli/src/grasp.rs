@@ -82,7 +82,7 @@ pub fn run_grasp(a: &GraspArgs) -> anyhow::Result<()> {
     if let Some(p) = &a.bin {
         let bin = binpick_io::config::read_calibrated_bin(p).map_err(bad_input)?;
         scene.fill_with_boxes(&bin.slabs());
-        down = Some(-(bin.t_cam_bin.rotation * binpick_core::Vector3::z()));
+        down = Some(bin.down());
     }
     let parts: Vec<binpick_core::Pose> = poses.iter().map(|p| p.pose).collect();
     let mut mesh = None;

@@ -75,6 +75,11 @@ impl CalibratedBin {
         }
     }
 
+    /// Gravity's direction in the camera frame: down the floor's normal (the bin frame's −z).
+    pub fn down(&self) -> Vector3 {
+        -(self.t_cam_bin.rotation * Vector3::z())
+    }
+
     /// The floor and the four walls as boxes (half extents, pose) in the camera frame.
     pub fn slabs(&self) -> Vec<(Vector3, Pose)> {
         bin_slabs(self.length, self.width, self.height, self.wall_slope, self.wall_thickness)

@@ -131,6 +131,8 @@ fn main() {
         let scene = make_bin_scene(&so).expect("scene");
         let bp = scene.truth.bin;
         let t_cam_bin = pose_from_rows(&scene.truth.t_cam_bin).expect("pose");
+        // Gravity in the camera frame, as the cell has it from the calibrated bin.
+        let down = bp.calibrated(t_cam_bin, BIN_MARGIN).down();
         let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).expect("pose")).collect();
         let parts: Vec<Pose> = if use_truth {
             scene
@@ -159,7 +161,6 @@ fn main() {
             gs.add_known(&mesh, &parts).expect("known parts");
         }
         if density > 0.0 {
-            let down = -(t_cam_bin.rotation * binpick_core::Vector3::z());
             gs.set_load(binpick_grasp::Load { mass: volume * density, com }, Some(down));
         }
         known_ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -246,7 +247,6 @@ fn main() {
                     let on = contact.on_part(seal.flatness).len();
                     if contact.seals(seal.flatness) {
                         sealed_true += 1;
-                        let down = -(t_cam_bin.rotation * binpick_core::Vector3::z());
                         let need =
                             binpick_grasp::suction_load(&load, &truth[t], &g.pose, seal.radius, Some(&down), 0.0);
                         if gripper.force >= binpick_grasp::HOLD_SAFETY * need {

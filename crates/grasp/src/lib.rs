@@ -17,9 +17,9 @@ pub use gripper::{
     Dof, DofKind, Finger, GraspKind, GraspsFile, Gripper, GripperFile, GripperPart, Kgf, PartMassFile, Seal, SealFile,
     Shape,
 };
-pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions};
+pub use piston::{BeltPiston, ForceWindow, PinGripper, PistonAction, PistonSpec, PushOptions, GRAVITY};
 pub use plan::{
     lip_points, plan_grasps, plan_kgf, seal_camera, seal_ortho, suction_load, Grasp, GraspScene, Known, LipContact,
-    Load, OrthoImage, PlanOptions, SealCheck, Volumes, GRAVITY, HOLD_SAFETY, KNOWN_TOLERANCE,
+    Load, OrthoImage, PlanOptions, SealCheck, Volumes, HOLD_SAFETY, KNOWN_TOLERANCE,
 };
 pub use propose::{propose_kgfs, propose_suction_kgfs, ProposeOptions};

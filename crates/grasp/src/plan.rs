@@ -36,6 +36,7 @@ use rayon::prelude::*;
 
 use crate::error::{GraspError, Result};
 use crate::gripper::{Dof, Gripper, Kgf, Seal};
+use crate::piston::GRAVITY;
 
 /// Planning settings (the cell's `[grasp]`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
@@ -88,9 +89,6 @@ pub struct Load {
     /// Centre of mass in the part's frame, metres.
     pub com: Point3,
 }
-
-/// Standard gravity, m/s².
-pub const GRAVITY: Real = 9.81;
 
 /// How many times the part's static load a suction cup's holding force must be for a grasp
 /// to count as feasible (the lift's acceleration, a lip on a slightly rough face).

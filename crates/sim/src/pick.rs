@@ -454,7 +454,7 @@ impl PickScene {
                 let v = body.linvel();
                 let a = (v - v_prev) / o.dt;
                 v_prev = v;
-                let force = (a - DVec3::new(0.0, 0.0, -9.81)) * body.mass();
+                let force = (a - self.world.gravity) * body.mass();
                 let lip = self.world.bodies[palm].position().translation;
                 let moment = (body.center_of_mass() - lip).cross(force);
                 let load = force.length() + moment.length() / seal.radius;
