@@ -796,11 +796,10 @@ impl RefineEnv<'_> {
         // Failing only the edges, the turn must show an outline on the depth edges better
         // than the refined pose's before it is refined itself.
         let outline_better = |v: &Pose| {
-            let Some(dt) = &self.scan.edges else { return true };
-            let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, v);
-            creases.is_empty()
-                || crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1
-                    > best.edge_support
+            self.scan
+                .edges
+                .as_ref()
+                .is_none_or(|dt| crease_support(model, camera, dt, v).is_none_or(|s| s > best.edge_support))
         };
         match turned {
             Some((pre, v)) if pre as Real >= 0.8 * best.contacts as Real && (!edges_only || outline_better(&v)) => {
@@ -860,10 +859,9 @@ impl RefineEnv<'_> {
                 let r2 = icp(&model.points, &model.normals, self.tree, &scan.points, &scan.normals, &p2, spacing, &o2);
                 pose = r2.pose;
                 rms = r2.rms;
-                let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, &pose);
                 // No outline in this view (a part without edges): nothing to check.
-                if !creases.is_empty() {
-                    edge_support = crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1;
+                if let Some(s) = crease_support(model, camera, dt, &pose) {
+                    edge_support = s;
                 }
             }
             violations_n = violations(model, depth, camera, &pose, 1.5 * spacing);
@@ -874,6 +872,18 @@ impl RefineEnv<'_> {
         let (contacts, visible) = full_score(model, self.occ, &pose);
         Some(Refined { pose, rms, contacts, visible, violations: violations_n, edge_support })
     }
+}
+
+/// The share of the part's visible creases and outline at `pose` that lies within 1.5 px of a
+/// depth edge (the edge check's figure); `None` when none is visible from the camera.
+fn crease_support(
+    model: &Model,
+    camera: &binpick_core::CameraIntrinsics,
+    dt: &crate::edges::EdgeDistance,
+    pose: &Pose,
+) -> Option<Real> {
+    let creases = crate::edges::visible_creases(&model.edge_points, &model.edge_sides, pose);
+    (!creases.is_empty()).then(|| crate::edges::chamfer(&creases, binpick_core::Vector3::zeros(), camera, dt, 1.5).1)
 }
 
 struct Ctx<'a> {
