@@ -896,9 +896,9 @@ pub fn plan_kgf(
         Some(HOLD_SAFETY * suction_load(l, t_cam_part, &(t_cam_k * m), radius, down.as_ref(), margin))
     };
     let holds = |m: &Pose| load_at(m).is_none_or(|f| f <= gripper.force);
-    let sealed = |m: &Pose| holds(m) && seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());
+    let seals_and_holds = |m: &Pose| holds(m) && seal.is_none_or(|s| seal_ortho(&s, m, &img).holds());
     let feasible: Vec<bool> =
-        penalties.iter().zip(&grid).map(|(&p, (_, _, m))| p <= gripper.tolerance && sealed(m)).collect();
+        penalties.iter().zip(&grid).map(|(&p, (_, _, m))| p <= gripper.tolerance && seals_and_holds(m)).collect();
     let n0 = kgf.dofs.first().map_or(1, |d| d.steps());
     let n1 = kgf.dofs.get(1).map_or(1, |d| d.steps());
     let cyclic = |d: Option<&Dof>, n: usize| {
