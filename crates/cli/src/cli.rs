@@ -339,7 +339,8 @@ pub struct GraspFramesArgs {
     /// Metres per unit of the part's mesh file (0.001 for millimetres).
     #[arg(long, default_value_t = 1.0, value_name = "METRES")]
     pub mesh_unit: f64,
-    /// The gripper (gripper.toml; a parallel-jaw one that closes on the part).
+    /// The gripper (gripper.toml): parallel jaws that close on the part (`kind = "external"`) or
+    /// spread in its bore (`"internal"`), or a suction cup (`"suction"`).
     #[arg(long, value_name = "gripper.toml")]
     pub gripper: std::path::PathBuf,
     /// Room between each jaw and the part as the gripper approaches, metres.

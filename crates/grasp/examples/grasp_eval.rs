@@ -78,7 +78,7 @@ fn main() {
     let auto = std::env::var("GRASPS").is_ok_and(|v| v == "auto");
     assert!(auto || grippers.len() == 1, "several grippers need GRASPS=auto");
     // The grippers with frames for the part, and their files' names (a cup too wide for every
-    // face is left out).
+    // face, or inside jaws too wide for every bore, is left out).
     let mut names: Vec<String> = Vec::new();
     let setups: Vec<(binpick_grasp::Gripper, Vec<binpick_grasp::Kgf>)> = grippers
         .into_iter()
@@ -87,8 +87,9 @@ fn main() {
             let file = if auto {
                 match binpick_grasp::propose_kgfs(&mesh, &gripper, &binpick_grasp::ProposeOptions::default()) {
                     Ok(f) => f,
-                    // A cup too wide for every face of the part is left out.
-                    Err(e) if gripper.seal.is_some() => {
+                    // A cup too wide for every face of the part, and jaws that grip from
+                    // inside a part without a bore that takes them, are left out.
+                    Err(e) if gripper.seal.is_some() || gripper.kind == binpick_grasp::GraspKind::Internal => {
                         println!("no frames for a gripper: {e}");
                         return None;
                     }

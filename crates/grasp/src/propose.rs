@@ -11,6 +11,11 @@
 //! part) and a tilt of ±10° about the approach axis. Approaches along the part's shortest axis
 //! — a part lying on its largest face — come first.
 //!
+//! For jaws that grip from inside ([`GraspKind::Internal`]) the frames are bores: a principal
+//! axis through the centre of mass that meets no face, wide enough for the closed fingers with
+//! the margin and a millimetre to spare, the fingertips at the middle of the bore's wall and a
+//! turn about its axis.
+//!
 //! For a suction gripper ([`GraspKind::Suction`], [`propose_suction_kgfs`]) the frames are
 //! places on the part's faces where the cup's lip, grown by the gripper's margin, lies flat:
 //! every lip point over the face within the seal's flatness, and nothing of the part itself inside the gripper grown by its
@@ -116,27 +121,22 @@ fn round6(v: Real) -> Real {
     (v * 1e6).round() / 1e6 + 0.0
 }
 
-/// Proposes key grasp frames for `mesh` (part frame, metres) and a parallel-jaw `gripper`.
-///
-/// # Errors
-/// A gripper without fingers or an internal one; a mesh without area; a part too wide for
-/// the gripper's opening across every axis.
-pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Result<GraspsFile> {
-    if gripper.kind == GraspKind::Suction {
-        return propose_suction_kgfs(mesh, gripper);
-    }
-    if gripper.kind != GraspKind::External {
-        return Err(GraspError::invalid("gripper", "grasp frames are proposed for external (closing) grippers only"));
-    }
-    let Some((tip, reach, finger_half_y)) = finger_reach(gripper) else {
-        return Err(GraspError::invalid("gripper", "no finger parts (`finger = \"left\"` / `\"right\"`)"));
-    };
+/// A part's surface samples, their centroid and principal axes (by decreasing second moment,
+/// snapped: [`snapped_axes`]) with the moments.
+struct Principal {
+    pts: Vec<Point3>,
+    c: Point3,
+    axes: Vec<Vector3>,
+    moments: Vec<Real>,
+}
+
+fn principal(mesh: &Mesh, symmetry: Real) -> Result<Principal> {
     let samples = mesh.sample_surface(4000, 11).map_err(|e| GraspError::invalid("part's mesh", e.to_string()))?;
-    let pts = samples.points();
+    let pts = samples.points().to_vec();
     let n = pts.len() as Real;
     let c = Point3::from(pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
     let mut cov = Matrix3::zeros();
-    for p in pts {
+    for p in &pts {
         let d = p - c;
         cov += d * d.transpose();
     }
@@ -145,7 +145,27 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
     let moments: Vec<Real> = order.iter().map(|&k| eig.eigenvalues[k]).collect();
-    let axes = snapped_axes(order.map(|k| eig.eigenvectors.column(k).into_owned()), &moments, o.symmetry);
+    let axes = snapped_axes(order.map(|k| eig.eigenvectors.column(k).into_owned()), &moments, symmetry);
+    Ok(Principal { pts, c, axes, moments })
+}
+
+/// Proposes key grasp frames for `mesh` (part frame, metres) and a parallel-jaw `gripper`.
+///
+/// # Errors
+/// A gripper without fingers; a mesh without area; a part too wide for the gripper's opening
+/// across every axis (an internal gripper: no bore that takes the fingers).
+pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Result<GraspsFile> {
+    if gripper.kind == GraspKind::Suction {
+        return propose_suction_kgfs(mesh, gripper);
+    }
+    let Some((tip, reach, finger_half_y)) = finger_reach(gripper) else {
+        return Err(GraspError::invalid("gripper", "no finger parts (`finger = \"left\"` / `\"right\"`)"));
+    };
+    if gripper.kind == GraspKind::Internal {
+        return propose_internal_kgfs(mesh, gripper, o, (tip, reach));
+    }
+    let Principal { pts, c, axes, moments } = principal(mesh, o.symmetry)?;
+    let pts = &pts[..];
     let extent = |a: &Vector3| {
         let (lo, hi) = pts.iter().fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), p| {
             let t = (p - c).dot(a);
@@ -226,6 +246,228 @@ pub fn propose_kgfs(mesh: &Mesh, gripper: &Gripper, o: &ProposeOptions) -> Resul
         return Err(GraspError::invalid(
             "part",
             format!("wider than the gripper opens ({max_opening} m) across every axis, with the clearance"),
+        ));
+    }
+    Ok(GraspsFile { part: None, grasps })
+}
+
+/// The longest run of `true` in `v` taken as a cycle: its start and length (`None` when all
+/// are false).
+fn longest_cyclic_run(v: &[bool]) -> Option<(usize, usize)> {
+    let n = v.len();
+    if v.iter().all(|&b| b) {
+        return Some((0, n));
+    }
+    let mut best: Option<(usize, usize)> = None;
+    for start in (0..n).filter(|&k| v[k] && !v[(k + n - 1) % n]) {
+        let len = (0..n).take_while(|&d| v[(start + d) % n]).count();
+        if best.is_none_or(|(_, l)| len > l) {
+            best = Some((start, len));
+        }
+    }
+    best
+}
+
+/// Room the fingers keep from a bore's wall as they enter it, past the gripper's margin, metres.
+const BORE_ROOM: Real = 0.001;
+
+/// A triangle projected onto the plane across a line, the line at the origin.
+type Flat = [(Real, Real); 3];
+
+/// The distance from the origin to the projected triangle `q`: zero when the line passes
+/// through the triangle. (The distance to a line is the distance of the projections onto the
+/// plane across it.)
+fn line_triangle_distance(q: &Flat) -> Real {
+    let cross = |a: (Real, Real), b: (Real, Real)| a.0 * b.1 - a.1 * b.0;
+    let sub = |a: (Real, Real), b: (Real, Real)| (a.0 - b.0, a.1 - b.1);
+    // Inside: the origin on the same side of all three edges of a triangle with area.
+    let s: [Real; 3] = std::array::from_fn(|k| cross(sub(q[(k + 1) % 3], q[k]), (-q[k].0, -q[k].1)));
+    let area = cross(sub(q[1], q[0]), sub(q[2], q[0]));
+    if area.abs() > 1e-18 && (s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0)) {
+        return 0.0;
+    }
+    (0..3)
+        .map(|k| {
+            let (a, b) = (q[k], q[(k + 1) % 3]);
+            let e = sub(b, a);
+            let l2 = e.0 * e.0 + e.1 * e.1;
+            let t = if l2 > 0.0 { (-(a.0 * e.0 + a.1 * e.1) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            (a.0 + e.0 * t).hypot(a.1 + e.1 * t)
+        })
+        .fold(Real::INFINITY, Real::min)
+}
+
+/// How far the ray from the origin along the unit `d` runs before it meets a projected
+/// triangle's edge (infinite when it meets none).
+fn ray_hit(tris: &[Flat], d: (Real, Real)) -> Real {
+    let mut best = Real::INFINITY;
+    for q in tris {
+        for k in 0..3 {
+            let (a, b) = (q[k], q[(k + 1) % 3]);
+            let e = (b.0 - a.0, b.1 - a.1);
+            // Solve t·d = a + s·e.
+            let den = d.0 * (-e.1) - d.1 * (-e.0);
+            if den.abs() < 1e-18 {
+                continue;
+            }
+            let t = (a.0 * (-e.1) - a.1 * (-e.0)) / den;
+            let s = (d.0 * a.1 - d.1 * a.0) / den;
+            if t > 0.0 && (0.0..=1.0).contains(&s) {
+                best = best.min(t);
+            }
+        }
+    }
+    best
+}
+
+/// Proposes internal grasps ([`GraspKind::Internal`]: the fingers enter a bore closed and
+/// spread against its wall) for `mesh` and `gripper`: along each of the part's principal axes
+/// whose line through the centre of mass passes through no face (a ring, a flange, a tube, a nut),
+/// from either side, where the fingers at the gripper's smallest opening fit inside the bore
+/// with the margin and [`BORE_ROOM`] to spare and reach its wall when they spread. The
+/// fingertips go to the middle of the bore's wall along the axis (no deeper than the fingers
+/// reach from its near end); the jaws turn about the axis over half a turn. `(tip, reach)`
+/// are the fingertips' height above the TCP and the fingers' length ([`finger_reach`]).
+///
+/// # Errors
+/// A mesh without area; no bore that takes the fingers.
+fn propose_internal_kgfs(
+    mesh: &Mesh,
+    gripper: &Gripper,
+    o: &ProposeOptions,
+    (tip, reach): (Real, Real),
+) -> Result<GraspsFile> {
+    let Principal { axes, .. } = principal(mesh, o.symmetry)?;
+    // The bore's axis through the centre of mass (exact, not the samples' centroid: a ring's
+    // lies on its axis).
+    let c = centre_of_mass(mesh);
+    let s0 = gripper.opening[0];
+    // The fingers' reach across the approach: at the smallest opening, the farthest corner
+    // from the TCP's axis; fully open, how far along x they spread.
+    let corners = |opening: Real| -> Vec<Point3> {
+        gripper
+            .parts
+            .iter()
+            .filter(|p| p.finger != Finger::None)
+            .flat_map(|p| p.hull_corners(&p.pose_at(opening)))
+            .collect()
+    };
+    let closed = corners(s0).iter().map(|p| p.coords.xy().norm()).fold(0.0, Real::max);
+    let spread = corners(gripper.opening[1]).iter().map(|p| p.x.abs()).fold(0.0, Real::max);
+    let names = ["longest", "middle", "shortest"];
+    let mut grasps = Vec::new();
+    let mut widest: Real = 0.0;
+    for i in [2usize, 1, 0] {
+        let a = axes[i];
+        let (u, w) = (axes[(i + 1) % 3], axes[(i + 2) % 3]);
+        let tris: Vec<Flat> = (0..mesh.faces().len())
+            .map(|f| {
+                mesh.triangle(f).map(|p| {
+                    let d = p - c;
+                    (d.dot(&u), d.dot(&w))
+                })
+            })
+            .collect();
+        let d: Vec<Real> = tris.iter().map(line_triangle_distance).collect();
+        let radius = d.iter().copied().fold(Real::INFINITY, Real::min);
+        if !(radius.is_finite() && radius > 0.0) {
+            continue;
+        }
+        widest = widest.max(radius);
+        if closed + gripper.margin + BORE_ROOM > radius || spread < radius {
+            continue;
+        }
+        // The wall: the faces within 5 % (at least 0.3 mm) of the bore's radius; its extent
+        // along the axis.
+        let near = radius + (0.05 * radius).max(3e-4);
+        let (lo, hi) = d.iter().enumerate().filter(|(_, &x)| x <= near).fold(
+            (Real::INFINITY, Real::NEG_INFINITY),
+            |(lo, hi), (f, _)| {
+                mesh.triangle(f).iter().fold((lo, hi), |(lo, hi), p| {
+                    let t = (p - c).dot(&a);
+                    (lo.min(t), hi.max(t))
+                })
+            },
+        );
+        if !(hi > lo) {
+            continue;
+        }
+        // The directions the jaws can spread along: both fingers meet a face within their
+        // reach (a round bore: every direction; a slot, a U-channel, a ring with a gap: some).
+        let step = std::f64::consts::PI / TURN_STEPS as Real;
+        let hits: Vec<Real> = (0..2 * TURN_STEPS)
+            .map(|k| {
+                let t = step * k as Real;
+                ray_hit(&tris, (t.cos(), t.sin()))
+            })
+            .collect();
+        for sign in [1.0, -1.0] {
+            let z = a * sign;
+            // Along z the wall runs from `near_end` to `far_end`.
+            let (near_end, far_end) = if sign > 0.0 { (lo, hi) } else { (-hi, -lo) };
+            let depth = (0.5 * (near_end + far_end)).min(near_end + reach - 2.0 * gripper.margin);
+            if depth <= near_end {
+                continue;
+            }
+            // The frame's x is u and its y = z × u, which is w (the axes are right-handed)
+            // or −w when z = −a: the turn by k steps spreads along direction k or −k.
+            let grips: Vec<bool> = (0..TURN_STEPS)
+                .map(|k| {
+                    let j = if sign > 0.0 { k } else { (2 * TURN_STEPS - k) % (2 * TURN_STEPS) };
+                    hits[j] <= spread && hits[(j + TURN_STEPS) % (2 * TURN_STEPS)] <= spread
+                })
+                .collect();
+            let Some((start, len)) = longest_cyclic_run(&grips) else { continue };
+            let turn = if len == TURN_STEPS {
+                dof(DofKind::Rotation, [0.0, 0.0, 1.0], 0.0, step * (TURN_STEPS - 1) as Real, step)
+            } else {
+                let first = start as Real * step;
+                let first = if start + len > TURN_STEPS { first - std::f64::consts::PI } else { first };
+                dof(DofKind::Rotation, [0.0, 0.0, 1.0], round6(first), round6(first + step * (len - 1) as Real), step)
+            };
+            let tcp = c + z * (depth - tip);
+            let x = u;
+            let y = z.cross(&x);
+            let rot = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, z]));
+            let (r, p, yaw) = rot.euler_angles();
+            grasps.push(KgfFile {
+                name: Some(format!(
+                    "inside the {:.1} mm bore along the {} axis ({}){}",
+                    2e3 * radius,
+                    names[i],
+                    if sign > 0.0 { "+" } else { "-" },
+                    if len == TURN_STEPS {
+                        String::new()
+                    } else {
+                        format!(", spreading over {:.0}° of the half turn", (len as Real * step).to_degrees())
+                    }
+                )),
+                position: [round6(tcp.x), round6(tcp.y), round6(tcp.z)],
+                rpy: [round6(r), round6(p), round6(yaw)],
+                opening: s0,
+                priority: (2 - i) as i32,
+                dofs: vec![turn],
+            });
+        }
+    }
+    if grasps.is_empty() {
+        return Err(GraspError::invalid(
+            "part",
+            if widest > 0.0 {
+                format!(
+                    "no bore takes the fingers: the widest along a principal axis through the centre of mass is {:.1} mm \
+                     across; closed, the fingers need {:.1} mm with the margin and {:.1} mm of room, and spread, \
+                     they reach {:.1} mm",
+                    2e3 * widest,
+                    2e3 * (closed + gripper.margin + BORE_ROOM),
+                    1e3 * BORE_ROOM,
+                    2e3 * spread
+                )
+            } else {
+                "no bore takes the fingers: no principal axis through the centre of mass passes through the part without \
+                 meeting a face"
+                    .to_string()
+            },
         ));
     }
     Ok(GraspsFile { part: None, grasps })
