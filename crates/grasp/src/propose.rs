@@ -13,8 +13,9 @@
 //!
 //! For jaws that grip from inside ([`GraspKind::Internal`]) the frames are bores: a principal
 //! axis through the centre of mass that meets no face, wide enough for the closed fingers with
-//! the margin and a millimetre to spare, the fingertips at the middle of the bore's wall and a
-//! turn about its axis.
+//! the margin and a millimetre to spare, the fingertips at the middle of the bore's wall, and a
+//! turn about its axis over the directions in which both fingers, spread, meet the part (not
+//! towards a ring's gap or a channel's open side).
 //!
 //! For a suction gripper ([`GraspKind::Suction`], [`propose_suction_kgfs`]) the frames are
 //! places on the part's faces where the cup's lip, grown by the gripper's margin, lies flat:
