@@ -1,6 +1,8 @@
 //! Internal grasps: the jaws enter a bore closed and spread against its wall. Frames proposed
 //! for rings and tubes, planned on a ring whose depth is known exactly.
 
+mod common;
+
 use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vector3};
 use binpick_grasp::{plan_grasps, propose_kgfs, GraspKind, GraspScene, Gripper, PlanOptions, ProposeOptions};
 
@@ -103,27 +105,11 @@ fn frames_go_into_a_bore_that_takes_the_closed_fingers() {
 /// 0.99 m) and, optionally, a 40 x 40 mm plate over its middle with its top at `plate`; 1 mm
 /// per pixel at the floor; with the point cloud.
 fn render(ri: Real, ro: Real, plate: Option<Real>) -> (DepthImage, CameraIntrinsics, Vec<Point3>) {
-    let cam = CameraIntrinsics::new(1000.0, 1000.0, 200.0, 150.0, 400, 300).unwrap();
-    let mut depth = DepthImage::empty(400, 300);
-    let mut pts = Vec::new();
-    for v in 0..300 {
-        for u in 0..400 {
-            let (dx, dy) = ((u as Real - cam.cx) / cam.fx, (v as Real - cam.cy) / cam.fy);
-            let mut z: Real = 1.0;
-            let r = (dx * 0.99).hypot(dy * 0.99);
-            if (ri..=ro).contains(&r) {
-                z = 0.99;
-            }
-            if let Some(p) = plate {
-                if (dx * p).abs() <= 0.02 && (dy * p).abs() <= 0.02 {
-                    z = p;
-                }
-            }
-            depth.set(u, v, z).unwrap();
-            pts.push(Point3::new(dx * z, dy * z, z));
-        }
-    }
-    (depth, cam, pts)
+    common::render(|dx, dy| match plate {
+        Some(p) if (dx * p).abs() <= 0.02 && (dy * p).abs() <= 0.02 => p,
+        _ if (ri..=ro).contains(&(dx * 0.99).hypot(dy * 0.99)) => 0.99,
+        _ => 1.0,
+    })
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! Suction grasps on scenes whose depth is known exactly: flat boxes on a floor seen from above.
 
+mod common;
+
 use binpick_core::{CameraIntrinsics, DepthImage, Mesh, Point3, Pose, Real, Vector3};
 use binpick_grasp::{
     plan_grasps, propose_kgfs, Dof, DofKind, GraspScene, Gripper, Kgf, Load, PlanOptions, ProposeOptions, GRAVITY,
@@ -15,24 +17,16 @@ struct Top {
 /// The depth image of a floor at 1 m under boxes' tops, 1 mm per pixel at the floor, with
 /// its point cloud.
 fn render(tops: &[Top]) -> (DepthImage, CameraIntrinsics, Vec<Point3>) {
-    let cam = CameraIntrinsics::new(1000.0, 1000.0, 200.0, 150.0, 400, 300).unwrap();
-    let mut depth = DepthImage::empty(400, 300);
-    let mut pts = Vec::new();
-    for v in 0..300 {
-        for u in 0..400 {
-            let (dx, dy) = ((u as Real - cam.cx) / cam.fx, (v as Real - cam.cy) / cam.fy);
-            let mut z: Real = 1.0;
-            for t in tops {
-                let (x, y) = (dx * t.z, dy * t.z);
-                if t.z < z && (t.x.0..=t.x.1).contains(&x) && (t.y.0..=t.y.1).contains(&y) {
-                    z = t.z;
-                }
+    common::render(|dx, dy| {
+        let mut z: Real = 1.0;
+        for t in tops {
+            let (x, y) = (dx * t.z, dy * t.z);
+            if t.z < z && (t.x.0..=t.x.1).contains(&x) && (t.y.0..=t.y.1).contains(&y) {
+                z = t.z;
             }
-            depth.set(u, v, z).unwrap();
-            pts.push(Point3::new(dx * z, dy * z, z));
         }
-    }
-    (depth, cam, pts)
+        z
+    })
 }
 
 /// A 40 x 40 x 10 mm box centred at (x, y) on the floor: its pose (camera frame) and top.
