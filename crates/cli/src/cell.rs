@@ -46,11 +46,6 @@ fn cell_error(e: CellError) -> anyhow::Error {
 /// `binpick demo`.
 pub fn run_demo(a: &DemoArgs) -> anyhow::Result<()> {
     init_logging("warn");
-    if let Some(p) = &a.gripper {
-        let file: GripperFile = binpick_io::config::read_toml(p).map_err(bad_input)?;
-        let gripper = file.into_gripper().map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", p.display())))?;
-        refuse_internal_in_sim(&gripper, p)?;
-    }
     let o = DemoOptions {
         bins: a.bins,
         count: a.count,
@@ -167,21 +162,6 @@ pub fn run_serve(a: &ServeArgs) -> anyhow::Result<()> {
     })
 }
 
-/// The simulated bin's physics holds each part as its convex hull, which fills a bore: jaws
-/// that spread inside one would push against nothing real. Refused (exit 2) rather than
-/// played as picks that fail for the simulator's sake.
-fn refuse_internal_in_sim(gripper: &binpick_grasp::Gripper, path: &std::path::Path) -> anyhow::Result<()> {
-    if gripper.kind == binpick_grasp::GraspKind::Internal {
-        return Err(bad_input(anyhow::anyhow!(
-            "{}: an internal gripper (`kind = \"internal\"`): the simulated bin holds its parts as convex hulls, \
-             which fill their bores, so it cannot play a grasp from inside; plan such grasps with `binpick grasp` \
-             (grasp_eval checks them against the true parts)",
-            path.display()
-        )));
-    }
-    Ok(())
-}
-
 /// `binpick robot-sim`.
 pub fn run_robot_sim(a: &RobotSimArgs) -> anyhow::Result<()> {
     init_logging("warn");
@@ -198,9 +178,6 @@ pub fn run_robot_sim(a: &RobotSimArgs) -> anyhow::Result<()> {
         }
         None => sample_gripper().map_err(cell_error)?,
     };
-    if let Some(p) = &a.gripper {
-        refuse_internal_in_sim(&gripper, p)?;
-    }
     let mesh = binpick_sim::shapes::gear(&Default::default()).context("the built-in gear")?;
     let world = sim_world(&mesh, a.count, a.seed).map_err(cell_error)?;
     // The camera the cell must be calibrated for, and where the robot stands.

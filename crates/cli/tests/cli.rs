@@ -1127,23 +1127,6 @@ fn grasp_frames_are_proposed_for_a_part_and_read_back() {
     let out = inside("corpus/hex_nut_m16.stl");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("16.0 mm across"), "{out:?}");
-    // The simulated bin cannot play them (its parts are convex hulls): the demo refuses the
-    // gripper up front and writes nothing.
-    let report = dir.path().join("report");
-    let out = binpick()
-        .args(["demo", "--bins", "1", "--belts", "0", "--no-web", "--part"])
-        .arg(s.join("corpus/slip_on_flange_1in.stl"))
-        .args(["--mesh-unit", "0.001", "--grasps"])
-        .arg(&out_file)
-        .arg("--gripper")
-        .arg(s.join("gripper_internal.toml"))
-        .arg("--out")
-        .arg(&report)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2), "{out:?}");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("convex hulls"), "{out:?}");
-    assert!(!report.exists());
     // A millimetre mesh without its unit, and a missing file: exit 2 naming the problem.
     for (part, needle) in [("corpus/hex_nut_m16.stl", "--mesh-unit"), ("no-such.stl", "no-such.stl")] {
         let out = binpick()

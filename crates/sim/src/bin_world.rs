@@ -25,7 +25,7 @@ use rapier3d_f64::parry::shape::{Cuboid, Cylinder, SharedShape, TriMesh};
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
-use crate::physics::{resettle_in_bin, settle_in_bin, to_rapier, DropOptions};
+use crate::physics::{resettle_in_bin, settle_in_bin, to_rapier, DropOptions, PartCollider};
 use crate::pick::{grasp_error, play_pick, PickPhysics, PickStage};
 use crate::scene::{observe_bin, BinScene, BinSceneOptions};
 
@@ -242,9 +242,16 @@ impl BinWorld {
                 return none(PickFailure::Collision { gripper_part: gp.name.clone(), obstacle: "the bin".into() });
             }
         }
+        // Jaws spreading in a bore need the bore: the pick plays the parts as their convex
+        // pieces (their hulls fill it); the bin settles again as it was made.
+        let collider = if gripper.kind == binpick_grasp::GraspKind::Internal {
+            PartCollider::Pieces
+        } else {
+            self.options.collider
+        };
         let played = play_pick(
             &self.options.part,
-            &self.options.collider,
+            &collider,
             &self.options.bin,
             &self.poses,
             gripper,

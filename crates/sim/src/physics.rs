@@ -57,6 +57,46 @@ pub enum PartCollider {
         /// Height of the cylinder's centre on the part's z axis, metres.
         center_z: Real,
     },
+    /// The mesh's convex pieces (parry's approximate convex decomposition, V-HACD, on a
+    /// 128-voxel grid with a concavity of 0.1 %): bores and pockets stay open, so that jaws
+    /// spreading inside a flange's bore press on its wall (the pieces' wall stands up to a
+    /// couple of millimetres inside the true one: each is a hull over an arc). About 1.5 s to
+    /// build for a CAD part of 10k triangles, built once per mesh and kept for the process.
+    Pieces,
+}
+
+/// The convex pieces of a mesh ([`PartCollider::Pieces`]), built on first use and kept, by
+/// the mesh's vertices and faces, for the rest of the process (the pick plays every part of a
+/// bin with them, and a cell picks many bins of one part).
+pub(crate) fn pieces_of(part: &Mesh) -> rapier3d_f64::prelude::SharedShape {
+    use std::hash::{Hash, Hasher};
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<Vec<(u64, rapier3d_f64::prelude::SharedShape)>>> = OnceLock::new();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for p in part.vertices() {
+        [p.x, p.y, p.z].map(Real::to_bits).hash(&mut h);
+    }
+    part.faces().hash(&mut h);
+    let key = h.finish();
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Some(s) = cache.lock().ok().and_then(|c| c.iter().find(|(k, _)| *k == key).map(|(_, s)| s.clone())) {
+        return s;
+    }
+    let vertices: Vec<RVector> = part.vertices().iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
+    let params = rapier3d_f64::parry::transformation::vhacd::VHACDParameters {
+        resolution: 128,
+        concavity: 0.001,
+        ..Default::default()
+    };
+    let shape = rapier3d_f64::prelude::SharedShape::convex_decomposition_with_params(&vertices, part.faces(), &params);
+    if let Ok(mut c) = cache.lock() {
+        // A few meshes at most in a process; the oldest goes past eight.
+        if c.len() >= 8 {
+            c.remove(0);
+        }
+        c.push((key, shape.clone()));
+    }
+    shape
 }
 
 impl Default for DropOptions {
@@ -211,8 +251,12 @@ pub(crate) fn part_collider(part: &Mesh, collider: &PartCollider) -> Result<Coll
             )
         }
         PartCollider::Hull => ColliderBuilder::convex_hull(&pts),
+        PartCollider::Pieces => {
+            let shape = pieces_of(part);
+            shape.as_compound().is_some_and(|c| !c.shapes().is_empty()).then(|| ColliderBuilder::new(shape))
+        }
     };
-    hull.ok_or_else(|| SimError::Mesh("no convex hull (fewer than 4 non-coplanar vertices)".into()))
+    hull.ok_or_else(|| SimError::Mesh("no convex hull or pieces (fewer than 4 non-coplanar vertices)".into()))
 }
 
 /// An empty world for parts `size` across (gravity along −z, the solver settings piles need).

@@ -5,8 +5,10 @@
 //! its pose). The gripper's palm and other parts are one kinematic body at the tool pose; each
 //! finger is a dynamic body on a prismatic joint along the tool's x axis whose motor closes it
 //! at [`PickPhysics::close_speed`] with at most the gripper's force; an internal grasp
-//! ([`GraspKind::Internal`]: the piston's pins, [`crate::push::Belt::stretch_grasp`]) spreads
-//! them instead, and "closing" below means spreading. Stages:
+//! ([`GraspKind::Internal`]: the piston's pins, [`crate::push::Belt::stretch_grasp`]; jaws in
+//! a part's bore, which [`crate::bin_world::BinWorld`] plays with the parts as their convex
+//! pieces, [`PartCollider::Pieces`], since a hull fills the bore) spreads them instead, and
+//! "closing" below means spreading. Stages:
 //!
 //! 1. **closing** — until both fingers have stopped (on a part, or closed), at most
 //!    [`PickPhysics::close_time`];
@@ -678,6 +680,50 @@ mod tests {
         assert!((t.translation.z + 0.005).abs() < 0.003, "{t:?}");
         assert!(r.slip < 0.001, "slip {}", r.slip);
         assert!(r.poses[0].translation.z > 0.09);
+    }
+
+    /// A ring about z (outer radius `ro`, bore `ri`, 10 mm thick), 48 sides.
+    fn ring(ro: Real, ri: Real) -> Mesh {
+        let (n, h) = (48usize, 0.005);
+        let mut v = Vec::new();
+        for k in 0..n {
+            let a = std::f64::consts::TAU * k as Real / n as Real;
+            let (c, s) = (a.cos(), a.sin());
+            for (r, z) in [(ro, h), (ro, -h), (ri, h), (ri, -h)] {
+                v.push(binpick_core::Point3::new(r * c, r * s, z));
+            }
+        }
+        let mut f = Vec::new();
+        for k in 0..n {
+            let (a, b) = (4 * k as u32, 4 * ((k + 1) % n) as u32);
+            f.extend([[a, a + 1, b + 1], [a, b + 1, b], [a + 2, b + 3, a + 3], [a + 2, b + 2, b + 3]]);
+            f.extend([[a, b, b + 2], [a, b + 2, a + 2], [a + 1, a + 3, b + 3], [a + 1, b + 3, b + 1]]);
+        }
+        Mesh::new(v, f).unwrap()
+    }
+
+    #[test]
+    fn jaws_spread_in_a_bore_lift_the_ring_when_it_is_played_as_pieces() {
+        // A ring 60 mm across with a 30 mm bore lying on the floor; the sample jaws, gripping
+        // from inside, enter it closed, their tips at its mid-thickness. As its convex pieces
+        // the bore is open and the spread fingers lift it; as its hull (a solid disc) the
+        // fingers start inside the part and nothing is gripped.
+        let part = ring(0.03, 0.015);
+        let pose = Pose::translation(0.0, 0.0, 0.005 + 1e-4);
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let tcp = Pose::from_parts(Translation3::new(0.0, 0.0, 0.005), down);
+        let jaws = Gripper { kind: GraspKind::Internal, ..sample_gripper(40.0) };
+        let o = PickPhysics::default();
+        let bin = BinParams::default();
+        let r = play_pick(&part, &PartCollider::Pieces, &bin, &[pose], &jaws, &tcp, 0.0, &o).unwrap();
+        assert_eq!((r.held, r.failed_at), (Some(0), None), "{r:?}");
+        // The fingers (their outer faces 6 mm out from their closed centres) stopped within
+        // 2 mm of the 30 mm bore's wall: each piece is a convex hull over an arc of the ring,
+        // whose chord stands inside the bore (a spread to 18 mm would touch the true wall).
+        assert!(r.closed_at > 0.014 && r.closed_at <= 0.018, "spread to {}", r.closed_at);
+        assert!(r.poses[0].translation.z > 0.09);
+        let r = play_pick(&part, &PartCollider::Hull, &bin, &[pose], &jaws, &tcp, 0.0, &o).unwrap();
+        assert_eq!(r.held, None, "{r:?}");
     }
 
     /// A `size` block (half extents) lying on the floor, the sample suction cup straight above
