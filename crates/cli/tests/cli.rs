@@ -1127,6 +1127,19 @@ fn grasp_frames_are_proposed_for_a_part_and_read_back() {
     let out = inside("corpus/hex_nut_m16.stl");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("16.0 mm across"), "{out:?}");
+    // Two 4 mm pins (they need 13.9 mm) go into the nut's bore.
+    let out = binpick()
+        .args(["grasp-frames", "--part"])
+        .arg(s.join("corpus/hex_nut_m16.stl"))
+        .args(["--mesh-unit", "0.001", "--gripper"])
+        .arg(s.join("pins_internal.toml"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    let grasps = v["grasps"].as_array().unwrap();
+    assert!(grasps.len() == 2 && grasps[0]["name"].as_str().is_some_and(|n| n.contains("16.0 mm bore")), "{grasps:?}");
+    assert_eq!(grasps[0]["opening"].as_float(), Some(0.004));
     // A millimetre mesh without its unit, and a missing file: exit 2 naming the problem.
     for (part, needle) in [("corpus/hex_nut_m16.stl", "--mesh-unit"), ("no-such.stl", "no-such.stl")] {
         let out = binpick()
