@@ -1109,32 +1109,26 @@ fn grasp_frames_are_proposed_for_a_part_and_read_back() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--density"), "{out:?}");
     // The jaws gripping from inside: the slip-on flange's 34.5 mm bore takes them, from
     // either side; the nut's 16 mm bore does not (exit 2, saying how wide it is).
-    let inside = |part: &str| {
+    let inside = |part: &str, gripper: &str| {
         binpick()
             .args(["grasp-frames", "--part"])
             .arg(s.join(part))
             .args(["--mesh-unit", "0.001", "--gripper"])
-            .arg(s.join("gripper_internal.toml"))
+            .arg(s.join(gripper))
             .output()
             .unwrap()
     };
-    let out = inside("corpus/slip_on_flange_1in.stl");
+    let out = inside("corpus/slip_on_flange_1in.stl", "gripper_internal.toml");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
     let grasps = v["grasps"].as_array().unwrap();
     assert_eq!(grasps.len(), 2);
     assert!(grasps[0]["name"].as_str().is_some_and(|n| n.contains("34.5 mm bore")), "{grasps:?}");
-    let out = inside("corpus/hex_nut_m16.stl");
+    let out = inside("corpus/hex_nut_m16.stl", "gripper_internal.toml");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("16.0 mm across"), "{out:?}");
     // Two 4 mm pins (they need 13.9 mm) go into the nut's bore.
-    let out = binpick()
-        .args(["grasp-frames", "--part"])
-        .arg(s.join("corpus/hex_nut_m16.stl"))
-        .args(["--mesh-unit", "0.001", "--gripper"])
-        .arg(s.join("pins_internal.toml"))
-        .output()
-        .unwrap();
+    let out = inside("corpus/hex_nut_m16.stl", "pins_internal.toml");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
     let grasps = v["grasps"].as_array().unwrap();

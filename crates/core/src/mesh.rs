@@ -74,6 +74,29 @@ impl Mesh {
         Mesh { vertices, faces, normals: None }
     }
 
+    /// A ring (a washer, a flange's plate, a tube) about the z axis: outer radius `outer`, a
+    /// bore of radius `inner`, from z = −`half_height` to +`half_height`, as a prism of `sides`
+    /// sides (at least 3) with outward triangles: 4 vertices and 8 triangles per side, side k's
+    /// (its outer wall, bore, top and bottom, two each) at faces 8k to 8k + 7.
+    pub fn ring(outer: Real, inner: Real, half_height: Real, sides: usize) -> Mesh {
+        let n = sides.max(3);
+        let mut vertices = Vec::with_capacity(4 * n);
+        for k in 0..n {
+            let a = std::f64::consts::TAU * k as Real / n as Real;
+            let (c, s) = (a.cos(), a.sin());
+            for (r, z) in [(outer, half_height), (outer, -half_height), (inner, half_height), (inner, -half_height)] {
+                vertices.push(Point3::new(r * c, r * s, z));
+            }
+        }
+        let mut faces = Vec::with_capacity(8 * n);
+        for k in 0..n {
+            let (a, b) = (4 * k as u32, 4 * ((k + 1) % n) as u32);
+            faces.extend([[a, a + 1, b + 1], [a, b + 1, b], [a + 2, b + 3, a + 3], [a + 2, b + 2, b + 3]]);
+            faces.extend([[a, b, b + 2], [a, b + 2, a + 2], [a + 1, a + 3, b + 3], [a + 1, b + 3, b + 1]]);
+        }
+        Mesh { vertices, faces, normals: None }
+    }
+
     /// Attaches per-vertex normals (normalised here).
     ///
     /// # Errors
@@ -393,6 +416,17 @@ mod tests {
         // A single triangle encloses nothing.
         let tri = vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
         assert!(Mesh::new(tri, vec![[0, 1, 2]]).unwrap().volume_and_centroid().is_none());
+    }
+
+    #[test]
+    fn a_rings_volume_is_its_prisms() {
+        // 64 sides: the polygons' areas, n/2 sin(2π/n) r², over 10 mm.
+        let m = Mesh::ring(0.025, 0.015, 0.005, 64);
+        let k = 32.0 * (std::f64::consts::TAU / 64.0).sin();
+        let (v, c) = m.volume_and_centroid().unwrap();
+        assert!((v - k * (0.025f64.powi(2) - 0.015f64.powi(2)) * 0.01).abs() < 1e-12, "{v}");
+        assert!(c.coords.norm() < 1e-12, "{c:?}");
+        assert_eq!((m.vertices().len(), m.faces().len()), (256, 512));
     }
 
     #[test]

@@ -50,17 +50,22 @@ const TURN_STEPS: usize = 64;
 /// The fingers' reach: the fingertips' height above the TCP's z = 0 plane (most positive z
 /// of a finger part) and how far back the fingers reach from there, metres.
 fn finger_reach(gripper: &Gripper) -> Option<(Real, Real, Real)> {
-    let corners: Vec<Point3> = gripper
-        .parts
-        .iter()
-        .filter(|p| p.finger != Finger::None)
-        .flat_map(|p| p.hull_corners(&p.pose_at(gripper.opening[0])))
-        .collect();
+    let corners = finger_corners(gripper, gripper.opening[0]);
     let tip = corners.iter().map(|c| c.z).fold(Real::NEG_INFINITY, Real::max);
     let root = corners.iter().map(|c| c.z).fold(Real::INFINITY, Real::min);
     // Half the fingers' width across the jaws' faces (y).
     let half_y = corners.iter().map(|c| c.y.abs()).fold(0.0, Real::max);
     (tip.is_finite() && root.is_finite()).then_some((tip, tip - root, half_y))
+}
+
+/// The corners of the finger parts' boxes at `opening`, in the gripper (TCP) frame.
+fn finger_corners(gripper: &Gripper, opening: Real) -> Vec<Point3> {
+    gripper
+        .parts
+        .iter()
+        .filter(|p| p.finger != Finger::None)
+        .flat_map(|p| p.hull_corners(&p.pose_at(opening)))
+        .collect()
 }
 
 /// The mesh's own axis nearest `a` (either sign), when within 3° of it.
@@ -327,8 +332,10 @@ fn ray_hit(tris: &[Flat], d: (Real, Real)) -> Real {
 /// from either side, where the fingers at the gripper's smallest opening fit inside the bore
 /// with the margin and [`BORE_ROOM`] to spare and reach its wall when they spread. The
 /// fingertips go to the middle of the bore's wall along the axis (no deeper than the fingers
-/// reach from its near end); the jaws turn about the axis over half a turn. `(tip, reach)`
-/// are the fingertips' height above the TCP and the fingers' length ([`finger_reach`]).
+/// reach from its near end); the jaws turn about the axis over the longest run of directions,
+/// within half a turn, in which both spread fingers meet a face (all of it in a round bore).
+/// `(tip, reach)` are the fingertips' height above the TCP and the fingers' length
+/// ([`finger_reach`]).
 ///
 /// # Errors
 /// A mesh without area; no bore that takes the fingers.
@@ -345,16 +352,8 @@ fn propose_internal_kgfs(
     let s0 = gripper.opening[0];
     // The fingers' reach across the approach: at the smallest opening, the farthest corner
     // from the TCP's axis; fully open, how far along x they spread.
-    let corners = |opening: Real| -> Vec<Point3> {
-        gripper
-            .parts
-            .iter()
-            .filter(|p| p.finger != Finger::None)
-            .flat_map(|p| p.hull_corners(&p.pose_at(opening)))
-            .collect()
-    };
-    let closed = corners(s0).iter().map(|p| p.coords.xy().norm()).fold(0.0, Real::max);
-    let spread = corners(gripper.opening[1]).iter().map(|p| p.x.abs()).fold(0.0, Real::max);
+    let closed = finger_corners(gripper, s0).iter().map(|p| p.coords.xy().norm()).fold(0.0, Real::max);
+    let spread = finger_corners(gripper, gripper.opening[1]).iter().map(|p| p.x.abs()).fold(0.0, Real::max);
     let names = ["longest", "middle", "shortest"];
     let mut grasps = Vec::new();
     let mut widest: Real = 0.0;

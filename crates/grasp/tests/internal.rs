@@ -11,31 +11,6 @@ fn jaws() -> Gripper {
     Gripper { kind: GraspKind::Internal, ..Gripper::sample_jaws() }
 }
 
-/// A ring about z: outer radius `ro`, bore radius `ri`, from z = −h to h, `n` sides.
-fn annulus(ro: Real, ri: Real, h: Real, n: usize) -> Mesh {
-    let mut v = Vec::new();
-    for k in 0..n {
-        let a = std::f64::consts::TAU * k as Real / n as Real;
-        let (c, s) = (a.cos(), a.sin());
-        v.extend([
-            Point3::new(ro * c, ro * s, h),
-            Point3::new(ro * c, ro * s, -h),
-            Point3::new(ri * c, ri * s, h),
-            Point3::new(ri * c, ri * s, -h),
-        ]);
-    }
-    let mut f = Vec::new();
-    for k in 0..n {
-        let (a, b) = (4 * k as u32, 4 * ((k + 1) % n) as u32);
-        // Outer wall, bore, top, bottom.
-        f.extend([[a, a + 1, b + 1], [a, b + 1, b]]);
-        f.extend([[a + 2, b + 3, a + 3], [a + 2, b + 2, b + 3]]);
-        f.extend([[a, b, b + 2], [a, b + 2, a + 2]]);
-        f.extend([[a + 1, a + 3, b + 3], [a + 1, b + 3, b + 1]]);
-    }
-    Mesh::new(v, f).unwrap()
-}
-
 #[test]
 fn frames_go_into_a_bore_that_takes_the_closed_fingers() {
     let jaws = jaws();
@@ -43,7 +18,7 @@ fn frames_go_into_a_bore_that_takes_the_closed_fingers() {
     // 8.5 mm from the axis at their corners) fit with the 1.5 mm margin and 1 mm of room
     // (11 mm < 15 mm); entering from either side, their tips at the ring's mid-thickness,
     // turning over the half turn.
-    let ring = annulus(0.025, 0.015, 0.005, 64);
+    let ring = Mesh::ring(0.025, 0.015, 0.005, 64);
     let f = propose_kgfs(&ring, &jaws, &ProposeOptions::default()).unwrap();
     assert_eq!(f.grasps.len(), 2, "{:?}", f.grasps.iter().map(|g| &g.name).collect::<Vec<_>>());
     assert!(f.grasps[0].name.as_deref().is_some_and(|n| n.contains("30.0 mm bore")), "{:?}", f.grasps[0].name);
@@ -57,7 +32,7 @@ fn frames_go_into_a_bore_that_takes_the_closed_fingers() {
         assert!((k.dofs[0].max - k.dofs[0].min - std::f64::consts::PI).abs() < 0.1, "{:?}", k.dofs[0]);
     }
     // A 20 mm bore (the closed fingers need 22 mm): refused, saying how wide the bore is.
-    let nut = annulus(0.02, 0.01, 0.007, 64);
+    let nut = Mesh::ring(0.02, 0.01, 0.007, 64);
     let e = propose_kgfs(&nut, &jaws, &ProposeOptions::default()).unwrap_err().to_string();
     assert!(e.contains("20.0 mm across") && e.contains("22.0 mm"), "{e}");
     // A box has no bore at all.
@@ -66,14 +41,14 @@ fn frames_go_into_a_bore_that_takes_the_closed_fingers() {
     assert!(e.contains("passes through the part"), "{e}");
     // A tube 80 mm long: the fingers reach 40 mm, so the tips go 37 mm in (the reach less
     // twice the margin), not to the middle.
-    let tube = annulus(0.02, 0.015, 0.04, 64);
+    let tube = Mesh::ring(0.02, 0.015, 0.04, 64);
     let k = propose_kgfs(&tube, &jaws, &ProposeOptions::default()).unwrap().into_kgfs(&jaws).unwrap();
     let (z, c) = (k[0].base.rotation * Vector3::z(), k[0].base.translation.vector);
     assert!((c.dot(&z) - (-0.04 + 0.037)).abs() < 1e-4, "{c:?} {z:?}");
     // A ring cut open over 60°: the jaws spread only where both fingers meet the ring, so the
     // turn leaves out the directions towards the gap.
     let n = 64;
-    let mut cut = annulus(0.025, 0.015, 0.005, n);
+    let mut cut = Mesh::ring(0.025, 0.015, 0.005, n);
     let keep: Vec<[u32; 3]> = cut
         .faces()
         .iter()
@@ -115,7 +90,7 @@ fn render(ri: Real, ro: Real, plate: Option<Real>) -> (DepthImage, CameraIntrins
 #[test]
 fn a_ring_on_the_floor_is_gripped_from_above_unless_its_bore_is_covered() {
     let jaws = jaws();
-    let ring = annulus(0.025, 0.015, 0.005, 64);
+    let ring = Mesh::ring(0.025, 0.015, 0.005, 64);
     let kgfs = propose_kgfs(&ring, &jaws, &ProposeOptions::default()).unwrap().into_kgfs(&jaws).unwrap();
     // The ring lying on the floor under the camera: its frame's z along the camera's.
     let pose = Pose::translation(0.0, 0.0, 0.995);

@@ -237,7 +237,6 @@ pub fn resettle_in_bin(part: &Mesh, bin: &BinParams, poses: &[Pose], options: &D
 
 /// The collider of a part ([`PartCollider`]), centred as the mesh is.
 pub(crate) fn part_collider(part: &Mesh, collider: &PartCollider) -> Result<ColliderBuilder> {
-    let pts: Vec<RVector> = support_points(part, HULL_DIRECTIONS).iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
     let hull = match *collider {
         PartCollider::Cylinder { radius, half_height, center_z } => {
             if !(radius > 0.0 && half_height > 0.0) {
@@ -250,7 +249,11 @@ pub(crate) fn part_collider(part: &Mesh, collider: &PartCollider) -> Result<Coll
                     .position(to_rapier(&Pose::from_parts(Translation3::new(0.0, 0.0, center_z), turn))),
             )
         }
-        PartCollider::Hull => ColliderBuilder::convex_hull(&pts),
+        PartCollider::Hull => {
+            let pts: Vec<RVector> =
+                support_points(part, HULL_DIRECTIONS).iter().map(|p| RVector::new(p.x, p.y, p.z)).collect();
+            ColliderBuilder::convex_hull(&pts)
+        }
         PartCollider::Pieces => {
             let shape = pieces_of(part);
             shape.as_compound().is_some_and(|c| !c.shapes().is_empty()).then(|| ColliderBuilder::new(shape))

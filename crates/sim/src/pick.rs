@@ -682,33 +682,13 @@ mod tests {
         assert!(r.poses[0].translation.z > 0.09);
     }
 
-    /// A ring about z (outer radius `ro`, bore `ri`, 10 mm thick), 48 sides.
-    fn ring(ro: Real, ri: Real) -> Mesh {
-        let (n, h) = (48usize, 0.005);
-        let mut v = Vec::new();
-        for k in 0..n {
-            let a = std::f64::consts::TAU * k as Real / n as Real;
-            let (c, s) = (a.cos(), a.sin());
-            for (r, z) in [(ro, h), (ro, -h), (ri, h), (ri, -h)] {
-                v.push(binpick_core::Point3::new(r * c, r * s, z));
-            }
-        }
-        let mut f = Vec::new();
-        for k in 0..n {
-            let (a, b) = (4 * k as u32, 4 * ((k + 1) % n) as u32);
-            f.extend([[a, a + 1, b + 1], [a, b + 1, b], [a + 2, b + 3, a + 3], [a + 2, b + 2, b + 3]]);
-            f.extend([[a, b, b + 2], [a, b + 2, a + 2], [a + 1, a + 3, b + 3], [a + 1, b + 3, b + 1]]);
-        }
-        Mesh::new(v, f).unwrap()
-    }
-
     #[test]
     fn jaws_spread_in_a_bore_lift_the_ring_when_it_is_played_as_pieces() {
         // A ring 60 mm across with a 30 mm bore lying on the floor; the sample jaws, gripping
         // from inside, enter it closed, their tips at its mid-thickness. As its convex pieces
         // the bore is open and the spread fingers lift it; as its hull (a solid disc) the
         // fingers start inside the part and nothing is gripped.
-        let part = ring(0.03, 0.015);
+        let part = Mesh::ring(0.03, 0.015, 0.005, 48);
         let pose = Pose::translation(0.0, 0.0, 0.005 + 1e-4);
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
         let tcp = Pose::from_parts(Translation3::new(0.0, 0.0, 0.005), down);
