@@ -48,6 +48,12 @@ fn main() {
     if let Some(v) = env("DIPOLES") {
         o.dipoles = v;
     }
+    if let Some(v) = env("DIPOLES_PER_PART") {
+        o.dipoles_per_part = v;
+    }
+    if let Some(v) = env("ROUNDS") {
+        o.rounds = v;
+    }
     if let Some(v) = env("PER_CELL") {
         o.per_cell = v;
     }

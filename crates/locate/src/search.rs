@@ -1,7 +1,10 @@
 //! RANSAM search, multi-instance extraction and verification (sections II.A and III of the
 //! bin-picking paper).
 //!
-//! One **round** samples scan dipoles from the live matching points: a random point `u` and a
+//! One **round** samples scan dipoles from the live matching points — as many per part as the
+//! live points may hold ([`LocateOptions::dipoles_per_part`], at least
+//! [`LocateOptions::dipoles`]; where that is more than the least, a first round at the least
+//! gives the first pose alone) — each a random point `u` and a
 //! partner `v` drawn from the points within a part's diameter of it (a grid of
 //! diameter-sized cells lists each cell's neighbourhood). Each dipole's cell of the model's
 //! relation table holds the similar model dipoles — a *collision* — and up to
@@ -83,8 +86,17 @@ pub struct LocateOptions {
     pub mode: SearchMode,
     /// Most parts to return (default 50).
     pub max_parts: usize,
-    /// Scan dipoles sampled per round (default 10,000).
+    /// Least scan dipoles sampled per round (default 10,000).
     pub dipoles: usize,
+    /// Scan dipoles per part the round's data may hold (default 1,500): a round samples
+    /// `max(dipoles, dipoles_per_part × parts)`, where `parts` is the live scan points over the
+    /// samples one part shows the sensor (the mean over view directions of the model's
+    /// samples that face it and that the part does not hide), at most the parts still to be
+    /// returned. A heap of many small parts thus gets as many dipoles on each part as a few
+    /// large ones do: at 10,000 a round, a heap of 30 U-channels (74 parts' worth of points)
+    /// had 135 dipoles per part and a sparse first round let a pose that straddles two
+    /// channels win their place.
+    pub dipoles_per_part: Real,
     /// Model dipoles tried per collision (default 3).
     pub per_cell: usize,
     /// Most rounds (default 8).
@@ -139,6 +151,7 @@ impl Default for LocateOptions {
             mode: SearchMode::Dipole,
             max_parts: 50,
             dipoles: 10_000,
+            dipoles_per_part: 1_500.0,
             per_cell: 3,
             rounds: 8,
             contact: 0.7,
@@ -171,6 +184,9 @@ impl LocateOptions {
         }
         if !(1..=10_000_000).contains(&self.dipoles) {
             return Err(p("dipoles", self.dipoles as f64, "must be in 1..=10^7"));
+        }
+        if !(self.dipoles_per_part.is_finite() && (0.0..=1e6).contains(&self.dipoles_per_part)) {
+            return Err(p("dipoles_per_part", self.dipoles_per_part, "must be in [0, 10^6]"));
         }
         if !(1..=1000).contains(&self.per_cell) {
             return Err(p("per_cell", self.per_cell as f64, "must be in 1..=1000"));
@@ -339,13 +355,28 @@ pub fn locate(model: &Model, scan: &Scan, o: &LocateOptions) -> Result<LocateRep
         return Ok(report);
     }
     let mut search = Search::new(model, scan, o, start, report)?;
-    for round in 0..o.rounds {
+    // Where the data hold many parts' worth of points, a first round at the least dipoles
+    // gives the first pose alone, so that a robot can start while the dense rounds look for
+    // the rest. The best-supported place of a sparse round is seldom wrong; the wrong poses
+    // that dense rounds avoid lie further down (on 20 heaps of every corpus part: 197 wrong
+    // with this first round, 184 with every round dense, 275 with every round sparse).
+    let mut first = 0;
+    if search.dipoles() > o.dipoles && o.rounds > 1 {
+        if let Some(cands) = search.hypothesise(0, o.dipoles) {
+            let t1 = Instant::now();
+            search.verify(&cands, 1);
+            search.report.timings.refine += t1.elapsed();
+            first = 1;
+        }
+    }
+    for round in first..o.rounds {
         if search.report.poses.len() >= o.max_parts || o.time_budget.is_some_and(|b| start.elapsed() > b) {
             break;
         }
-        let Some(cands) = search.hypothesise(round) else { break };
+        let dipoles = search.dipoles();
+        let Some(cands) = search.hypothesise(round, dipoles) else { break };
         let t1 = Instant::now();
-        let accepted = search.verify(&cands);
+        let accepted = search.verify(&cands, usize::MAX);
         search.report.timings.refine += t1.elapsed();
         if accepted == 0 {
             break;
@@ -369,6 +400,8 @@ struct Search<'a> {
     /// The visiting order of the forecast, per view direction: the samples that may face a
     /// sensor in that direction and that the part does not hide from it.
     order: Vec<Vec<u32>>,
+    /// Samples one part shows the sensor, the mean over view directions of `order`.
+    seen_per_part: Real,
     tree: kiddo::ImmutableKdTree<Real, 3>,
     /// Dense points bucketed by half-diameter cells, for the removal of explained points.
     bucket: Real,
@@ -402,6 +435,7 @@ impl<'a> Search<'a> {
             }
             views_of(model, &v)
         };
+        let seen_per_part = (order.iter().map(Vec::len).sum::<usize>() as Real / order.len().max(1) as Real).max(1.0);
         let tree = tree_of(&scan.points);
         let bucket = model.diameter / 2.0;
         let mut dense_buckets: CellMap<Vec<u32>> = CellMap::default();
@@ -419,6 +453,7 @@ impl<'a> Search<'a> {
             min_contacts,
             occ,
             order,
+            seen_per_part,
             tree,
             bucket,
             dense_buckets,
@@ -433,8 +468,21 @@ impl<'a> Search<'a> {
         Ok(s)
     }
 
-    /// One round's hypotheses, best first, one per place (none when too few points are left).
-    fn hypothesise(&mut self, round: usize) -> Option<Vec<(u64, Hypothesis)>> {
+    /// The dipoles of the next round: [`LocateOptions::dipoles_per_part`] times the parts the
+    /// live data may hold, at least [`LocateOptions::dipoles`].
+    fn dipoles(&self) -> usize {
+        let o = self.o;
+        // The parts the live data may hold, by surface points (also in the tripole search),
+        // but no more than are still to be returned: a large scan of clutter (a real scene
+        // around a small part) is not searched as if it were all parts.
+        let live_points = self.alive.iter().filter(|&&a| a).count() as Real;
+        let parts = (live_points / self.seen_per_part).min(o.max_parts.saturating_sub(self.report.poses.len()) as Real);
+        (o.dipoles as Real).max(o.dipoles_per_part * parts) as usize
+    }
+
+    /// One round's hypotheses from `dipoles` scan dipoles, best first, one per place (none
+    /// when too few points are left).
+    fn hypothesise(&mut self, round: usize, dipoles: usize) -> Option<Vec<(u64, Hypothesis)>> {
         let (model, scan, o) = (self.model, self.scan, self.o);
         let (source, source_alive) = match o.mode {
             SearchMode::Dipole => (&scan.points, &self.alive),
@@ -448,7 +496,7 @@ impl<'a> Search<'a> {
         let t0 = Instant::now();
         let sampler = PairSampler::new(source, &live, model.diameter);
         let ctx = Ctx { model, occ: &self.occ, order: &self.order, min_contacts: self.min_contacts };
-        let per_chunk = o.dipoles.div_ceil(CHUNKS);
+        let per_chunk = dipoles.div_ceil(CHUNKS);
         let results: Vec<(CellMap<Hypothesis>, u64, u64)> = (0..CHUNKS)
             .into_par_iter()
             .map(|c| {
@@ -478,15 +526,16 @@ impl<'a> Search<'a> {
 
     /// Greedy, best first. The candidates near the best remaining one (other orientations at
     /// the same place: a part turned over shows much the same faces) compete: each is refined,
-    /// and the one that explains most goes on to verification. Returns the poses accepted.
-    fn verify(&mut self, cands: &[(u64, Hypothesis)]) -> usize {
+    /// and the one that explains most goes on to verification. Accepts at most `limit` poses;
+    /// returns the poses accepted.
+    fn verify(&mut self, cands: &[(u64, Hypothesis)], limit: usize) -> usize {
         let (model, o, place) = (self.model, self.o, self.place);
         let mut accepted_here = 0;
         let mut consumed = vec![false; cands.len()];
         let centres: Vec<Point3> = cands.iter().map(|(_, h)| h.pose * model.centre).collect();
         let mut misses = 0;
         for c0 in 0..cands.len() {
-            if self.report.poses.len() >= o.max_parts || misses >= o.max_misses {
+            if self.report.poses.len() >= o.max_parts || misses >= o.max_misses || accepted_here >= limit {
                 break;
             }
             if consumed[c0] {

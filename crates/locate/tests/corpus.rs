@@ -13,7 +13,7 @@ use binpick_sim::shapes::{gear, GearParams};
 
 /// The bent sheet-metal parts (the paper's Fig. 3 case), held to their own floors: edge-on
 /// views and planar ambiguity leave them well below the other parts (README).
-/// Measured: 14 of 22 found (0.64), 1 wrong pose.
+/// Measured: 15 of 22 found (0.68), 1 wrong pose.
 const SHEET_FLOOR: Real = 0.5;
 const SHEET_WRONG: usize = 3;
 const SHEET_METAL: [&str; 3] = ["bracket_fr12_h101", "bracket_fr13_s102", "u_channel_4in"];
@@ -43,11 +43,16 @@ fn scaled(m: &Mesh, s: Real) -> Mesh {
 /// A small pile of `count` parts in a bin sized to the part (as `locate_eval`'s `PILE`), and
 /// what the defaults locate in it: (top pose right, found of ≥ 50 % visible, eligible, wrong).
 fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
+    pile_with(mesh, model, count, seed, &LocateOptions::default())
+}
+
+/// [`pile`] with other options (their seed is the scene's).
+fn pile_with(mesh: &Mesh, model: &Model, count: usize, seed: u64, o: &LocateOptions) -> (bool, usize, usize, usize) {
     let scene = make_bin_scene(&BinSceneOptions::pile_for(mesh.clone(), count, seed)).unwrap();
     let b = scene.truth.bin;
     let bin = model.bin_for_part(&b.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN));
     let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap();
-    let r = locate(model, &scan, &LocateOptions { seed, ..Default::default() }).unwrap();
+    let r = locate(model, &scan, &LocateOptions { seed, ..*o }).unwrap();
     let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
     let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
     let m = match_poses(model, &poses, &truth, 0.1 * mesh.diameter());
@@ -92,7 +97,7 @@ fn every_corpus_part_is_located_in_a_small_pile() {
     }
     // Every part's top pose is right (measured: all of them).
     assert!(failures.is_empty(), "top pose wrong for {failures:?}");
-    // Measured (the other 17): found 103 of 113 (0.91), 1 wrong pose (the riser plate). The README's corpus
+    // Measured (the other 17): found 102 of 113 (0.90), 2 wrong poses. The README's corpus
     // table has the heaps of 30.
     let recall = found as Real / eligible.max(1) as Real;
     eprintln!("corpus: top {returned_top}/{}, found {found}/{eligible} ({recall:.3}), wrong {wrong}", parts.len());
@@ -104,6 +109,34 @@ fn every_corpus_part_is_located_in_a_small_pile() {
         "sheet metal found {sheet_found}/{sheet_eligible}"
     );
     assert!(sheet_wrong <= SHEET_WRONG, "sheet metal: {sheet_wrong} wrong poses");
+}
+
+/// A heap of 30 L brackets (20 mm legs) holds about 22 parts' worth of scan points: at a fixed
+/// 10,000 dipoles a round, the dense first round drew about 450 per part, and a bracket turned
+/// by a quarter turn about its bend, or laid across two neighbours, won the place of a true
+/// one. With the dipoles scaled to the parts the data may hold
+/// (`LocateOptions::dipoles_per_part`), fewer poses are wrong and more brackets are found.
+#[test]
+fn a_heap_of_many_parts_gets_dipoles_for_each() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/corpus/l_bracket.stl");
+    let mesh = binpick_io::mesh::read_mesh_scaled(&path, 0.001).unwrap();
+    let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
+    let fixed = LocateOptions { dipoles_per_part: 0.0, ..Default::default() };
+    let (mut found, mut wrong, mut found_fixed, mut wrong_fixed, mut eligible) = (0, 0, 0, 0, 0);
+    for seed in 100..103 {
+        let (_, f, e, w) = pile(&mesh, &model, 30, seed);
+        let (_, g, _, v) = pile_with(&mesh, &model, 30, seed, &fixed);
+        eprintln!("seed {seed}: found {f}/{e}, wrong {w}; at a fixed 10,000 dipoles {g}, wrong {v}");
+        (found, wrong, eligible) = (found + f, wrong + w, eligible + e);
+        (found_fixed, wrong_fixed) = (found_fixed + g, wrong_fixed + v);
+    }
+    // Measured: found 61 of 85 (0.72), 5 wrong by default; 56 and 11 wrong at a fixed 10,000.
+    assert!(found as Real >= 0.65 * eligible as Real, "found {found}/{eligible}");
+    assert!(wrong <= 8, "{wrong} wrong poses");
+    assert!(
+        found >= found_fixed && wrong + 3 <= wrong_fixed,
+        "found {found}, wrong {wrong} against {found_fixed}, {wrong_fixed} at a fixed 10,000 dipoles"
+    );
 }
 
 #[test]
