@@ -273,19 +273,57 @@ impl DepthImage {
         out.points.clear();
         out.normals.clear();
         out.index.clear();
+        self.rows_into(rays, options, 0..self.height as usize, out);
+        Ok(())
+    }
+
+    /// As [`Self::to_oriented_cloud_into`] for the pixel rows `rows` only (their neighbours
+    /// outside still give the normals), appending to `out`: the same points, normals and
+    /// pixel indices, in the same order, as those rows of the whole image give. Bands of rows
+    /// can be converted in parallel and their buffers joined in order.
+    ///
+    /// # Errors
+    /// As [`Self::to_oriented_cloud`]; rows beyond the image are
+    /// [`CoreError::InvalidParameter`].
+    pub fn to_oriented_cloud_rows_into(
+        &self,
+        rays: &RayTable,
+        options: &GridNormalOptions,
+        rows: std::ops::Range<usize>,
+        out: &mut CloudBuffers,
+    ) -> Result<()> {
+        self.check_rays(rays)?;
+        options.validate()?;
+        if rows.end > self.height as usize {
+            return Err(CoreError::InvalidParameter {
+                name: "rows",
+                value: rows.end as Real,
+                reason: "must end within the image's height",
+            });
+        }
+        self.rows_into(rays, options, rows, out);
+        Ok(())
+    }
+
+    fn rows_into(
+        &self,
+        rays: &RayTable,
+        options: &GridNormalOptions,
+        rows: std::ops::Range<usize>,
+        out: &mut CloudBuffers,
+    ) {
         out.width = self.width;
         out.height = self.height;
         match &rays.rays {
-            Rays::Separable { xs, ys } => grid_normals(self, options, out, |u, v| (xs[u], ys[v])),
+            Rays::Separable { xs, ys } => grid_normals(self, options, out, rows, |u, v| (xs[u], ys[v])),
             Rays::PerPixel(r) => {
                 let w = self.width as usize;
-                grid_normals(self, options, out, |u, v| {
+                grid_normals(self, options, out, rows, |u, v| {
                     let [x, y] = r[v * w + u];
                     (x, y)
                 })
             }
         }
-        Ok(())
     }
 }
 
@@ -300,20 +338,22 @@ fn grid_normals<R: Fn(usize, usize) -> (Real, Real)>(
     depth: &DepthImage,
     options: &GridNormalOptions,
     out: &mut CloudBuffers,
+    rows: std::ops::Range<usize>,
     ray: R,
 ) {
     let (w, h) = (depth.width as usize, depth.height as usize);
     let jump = options.max_depth_jump as f32;
     let d = &depth.data;
-    out.points.reserve(d.len());
-    out.normals.reserve(d.len());
-    out.index.reserve(d.len());
+    let n = rows.len() * w;
+    out.points.reserve(n);
+    out.normals.reserve(n);
+    out.index.reserve(n);
     let pt = |u: usize, v: usize, z: f32| {
         let (x, y) = ray(u, v);
         let z = z as Real;
         Vector3::new(x * z, y * z, z)
     };
-    for v in 0..h {
+    for v in rows {
         let row = v * w;
         for u in 0..w {
             let z = d[row + u];
@@ -546,6 +586,35 @@ mod tests {
         }
         let grid = cloud.grid().unwrap();
         assert_eq!(grid.pixel(65), (1, 1));
+    }
+
+    #[test]
+    fn bands_of_rows_joined_are_the_whole_image() {
+        // A tilted plane with a step and holes: band borders cut through edges and holes.
+        let c = cam(40, 30);
+        let mut img = plane_depth(&c, Vector3::new(0.1, 0.3, -1.0).normalize(), -0.9);
+        for v in 0..30 {
+            for u in 0..40 {
+                if u > 25 {
+                    let z = img.get(u, v).unwrap();
+                    img.set(u, v, z + 0.2).unwrap();
+                }
+                if (u * 7 + v * 3) % 11 == 0 {
+                    img.set(u, v, 0.0).unwrap();
+                }
+            }
+        }
+        let (rays, o) = (RayTable::new(&c), GridNormalOptions::default());
+        let whole = img.to_oriented_cloud(&rays, &o).unwrap();
+        let mut joined = CloudBuffers::default();
+        for rows in [0..7, 7..8, 8..20, 20..30] {
+            img.to_oriented_cloud_rows_into(&rays, &o, rows, &mut joined).unwrap();
+        }
+        let joined = joined.take();
+        assert_eq!(joined.points(), whole.points());
+        assert_eq!(joined.normals(), whole.normals());
+        assert_eq!(joined.grid().unwrap().index, whole.grid().unwrap().index);
+        assert!(img.to_oriented_cloud_rows_into(&rays, &o, 20..31, &mut CloudBuffers::default()).is_err());
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub use bin::{BinBackground, CalibratedBin};
 pub use bvh::MeshBvh;
 pub use camera::{BrownConrady, CameraIntrinsics};
 pub use cloud::{Aabb, OrientedCloud, PointCloud};
-pub use depth::{depth_from_organised, DepthImage, GridNormalOptions, RayTable};
+pub use depth::{depth_from_organised, CloudBuffers, DepthImage, GridNormalOptions, RayTable};
 pub use ellipse::{circle_image, Conic, Ellipse};
 pub use error::CoreError;
 pub use homography::Homography;

@@ -18,10 +18,11 @@
 //! sensor at the origin.
 
 use binpick_core::{
-    CalibratedBin, CameraIntrinsics, DepthImage, GridNormalOptions, Matrix3, Point3, PointCloud, RayTable, Real,
-    Vector3,
+    CalibratedBin, CameraIntrinsics, CloudBuffers, DepthImage, GridNormalOptions, Matrix3, Point3, PointCloud,
+    RayTable, Real, Vector3,
 };
 use kiddo::SquaredEuclidean;
+use rayon::prelude::*;
 
 use crate::error::{LocateError, Result};
 use crate::model::tree_of;
@@ -87,6 +88,17 @@ pub struct Scan {
     pub(crate) edge_points: Vec<Point3>,
 }
 
+/// Rows of a depth image per band of [`Scan::from_depth`]'s parallel conversion (fixed, so
+/// that the voxel sums add up in the same order on any number of threads).
+const BAND_ROWS: usize = 48;
+
+/// One band's points of [`Scan::from_depth`].
+struct Band {
+    dense: Vec<Point3>,
+    background: Vec<Point3>,
+    thin: crate::voxel::MeanThinning,
+}
+
 fn check_spacing(spacing: Real) -> Result<()> {
     // The sample spacings of parts from 1 mm to 3 m across (crate::model::PART_SIZE).
     if !(spacing.is_finite() && (1e-5..=0.5).contains(&spacing)) {
@@ -112,22 +124,49 @@ impl Scan {
             b.validate()?;
         }
         let rays = RayTable::new(camera);
-        let cloud = depth.to_oriented_cloud(&rays, &GridNormalOptions::default())?;
-        // One pass: background or matching point; matching points feed the voxel means.
-        let (mut dense, mut background) = (Vec::with_capacity(cloud.len()), Vec::new());
-        let mut thin = crate::voxel::MeanThinning::new(spacing);
         let test = bin.map(CalibratedBin::background);
-        for (p, n) in cloud.points().iter().zip(cloud.normals()) {
-            if test.as_ref().is_some_and(|t| t.contains(p)) {
-                background.push(*p);
-            } else {
-                dense.push(*p);
-                thin.add(p, n);
+        // Bands of rows in parallel, joined in order (the same points on any number of
+        // threads), beside the depth edges: per band, the oriented points, then background or
+        // matching point, the matching points feeding the band's voxel means.
+        let band = |rows: std::ops::Range<usize>| -> Result<Band> {
+            let mut buf = CloudBuffers::default();
+            depth.to_oriented_cloud_rows_into(&rays, &GridNormalOptions::default(), rows, &mut buf)?;
+            let mut b = Band {
+                dense: Vec::with_capacity(buf.points.len()),
+                background: Vec::new(),
+                thin: crate::voxel::MeanThinning::new(spacing),
+            };
+            for (p, n) in buf.points.iter().zip(&buf.normals) {
+                if test.as_ref().is_some_and(|t| t.contains(p)) {
+                    b.background.push(*p);
+                } else {
+                    b.dense.push(*p);
+                    b.thin.add(p, n);
+                }
             }
+            Ok(b)
+        };
+        let h = depth.height() as usize;
+        let (bands, edges) = rayon::join(
+            || {
+                (0..h.div_ceil(BAND_ROWS))
+                    .into_par_iter()
+                    .map(|k| band(k * BAND_ROWS..((k + 1) * BAND_ROWS).min(h)))
+                    .collect::<Result<Vec<Band>>>()
+            },
+            // Depth edges: jumps well above the noise and below a part's thickness.
+            || crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)),
+        );
+        let bands = bands?;
+        let (mut dense, mut background) = (Vec::with_capacity(bands.iter().map(|b| b.dense.len()).sum()), Vec::new());
+        let mut thin = crate::voxel::MeanThinning::new(spacing);
+        for b in bands {
+            dense.extend_from_slice(&b.dense);
+            background.extend_from_slice(&b.background);
+            thin.append(b.thin);
         }
         let (points, normals, _) = thin.finish();
-        // Depth edges: jumps well above the noise and below a part's thickness.
-        let edges = Some(crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)));
+        let edges = Some(edges);
         // A pixel's footprint at the median depth.
         let dense_spacing = median_depth(&dense).map_or(0.0, |z| z / camera.fx.min(camera.fy));
         let edge_points = edge_points_of(depth, camera, edges.as_ref(), bin, spacing);

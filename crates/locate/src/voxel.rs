@@ -94,6 +94,8 @@ pub struct MeanThinning {
     sum_n: Vec<Vector3>,
     count: Vec<u32>,
     first: Vec<usize>,
+    /// Each voxel's key, for [`MeanThinning::append`].
+    keys: Vec<u64>,
     seen: usize,
     last: (u64, u32),
 }
@@ -108,6 +110,7 @@ impl MeanThinning {
             sum_n: Vec::new(),
             count: Vec::new(),
             first: Vec::new(),
+            keys: Vec::new(),
             seen: 0,
             last: (u64::MAX, 0),
         }
@@ -131,11 +134,35 @@ impl MeanThinning {
             self.sum_n.push(Vector3::zeros());
             self.count.push(0);
             self.first.push(self.seen);
+            self.keys.push(key);
         }
         self.sum_p[s] += p.coords;
         self.sum_n[s] += n;
         self.count[s] += 1;
         self.seen += 1;
+    }
+
+    /// Adds the sums of `other`, whose points were added after this one's (a later band of
+    /// the same data): the voxels keep the order of their first points, and each voxel's sums
+    /// are this one's plus `other`'s.
+    pub fn append(&mut self, other: MeanThinning) {
+        for s in 0..other.sum_p.len() {
+            let key = other.keys[s];
+            let next = self.sum_p.len() as u32;
+            let t = *self.slot.entry(key).or_insert(next) as usize;
+            if t == self.sum_p.len() {
+                self.sum_p.push(Vector3::zeros());
+                self.sum_n.push(Vector3::zeros());
+                self.count.push(0);
+                self.first.push(self.seen + other.first[s]);
+                self.keys.push(key);
+            }
+            self.sum_p[t] += other.sum_p[s];
+            self.sum_n[t] += other.sum_n[s];
+            self.count[t] += other.count[s];
+        }
+        self.seen += other.seen;
+        self.last = (u64::MAX, 0);
     }
 
     /// The voxel means, their normals and the index (in order of addition) of each voxel's
@@ -158,6 +185,35 @@ impl MeanThinning {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn thinning_in_parts_appended_is_thinning_at_once() {
+        let pts: Vec<Point3> = (0..2000)
+            .map(|i| Point3::new((i % 37) as Real * 0.0007, (i / 37) as Real * 0.0009, 0.001 * (i % 5) as Real))
+            .collect();
+        let normals: Vec<Vector3> = (0..2000).map(|i| Vector3::new(0.01 * (i % 7) as Real, 0.0, 1.0)).collect();
+        let mut whole = MeanThinning::new(0.0025);
+        for (p, n) in pts.iter().zip(&normals) {
+            whole.add(p, n);
+        }
+        let mut joined = MeanThinning::new(0.0025);
+        for part in [0..333, 333..1000, 1000..1001, 1001..2000] {
+            let mut t = MeanThinning::new(0.0025);
+            for k in part {
+                t.add(&pts[k], &normals[k]);
+            }
+            joined.append(t);
+        }
+        let (a, b) = (whole.finish(), joined.finish());
+        assert_eq!(a.0.len(), b.0.len());
+        assert_eq!(a.2, b.2, "the same voxels in the same order, first points alike");
+        for (p, q) in a.0.iter().zip(&b.0) {
+            assert!((p - q).norm() < 1e-15);
+        }
+        for (m, n) in a.1.iter().zip(&b.1) {
+            assert!((m - n).norm() < 1e-12);
+        }
+    }
 
     #[test]
     fn thinning_keeps_one_point_per_voxel() {
