@@ -86,7 +86,9 @@ pub struct LocateOptions {
     pub mode: SearchMode,
     /// Most parts to return (default 50).
     pub max_parts: usize,
-    /// Least scan dipoles sampled per round (default 10,000).
+    /// Least scan dipoles sampled per round (default 10,000), and those of the first round,
+    /// which gives the first pose alone, where [`LocateOptions::dipoles_per_part`] asks for
+    /// more.
     pub dipoles: usize,
     /// Scan dipoles per part the round's data may hold (default 1,500): a round samples
     /// `max(dipoles, dipoles_per_part × parts)`, where `parts` is the live scan points over the
@@ -94,8 +96,8 @@ pub struct LocateOptions {
     /// samples that face it and that the part does not hide), at most the parts still to be
     /// returned. A heap of many small parts thus gets as many dipoles on each part as a few
     /// large ones do: at 10,000 a round, a heap of 30 U-channels (74 parts' worth of points)
-    /// had 135 dipoles per part and a sparse first round let a pose that straddles two
-    /// channels win their place.
+    /// had 135 dipoles per part, and poses straddling two channels won their places. 0 keeps
+    /// every round at [`LocateOptions::dipoles`].
     pub dipoles_per_part: Real,
     /// Model dipoles tried per collision (default 3).
     pub per_cell: usize,
