@@ -97,6 +97,29 @@ impl Mesh {
         Mesh { vertices, faces, normals: None }
     }
 
+    /// A 64-bit FNV-1a fingerprint of the vertices (their bits) and faces: a cache built from
+    /// another mesh is told apart from one built from this mesh (the `.bpm` model files and
+    /// the simulator's convex pieces keep it).
+    pub fn fingerprint(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |bytes: &[u8]| {
+            for &b in bytes {
+                h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+            }
+        };
+        for p in &self.vertices {
+            for v in p.coords.iter() {
+                eat(&v.to_bits().to_le_bytes());
+            }
+        }
+        for f in &self.faces {
+            for k in f {
+                eat(&k.to_le_bytes());
+            }
+        }
+        h
+    }
+
     /// Attaches per-vertex normals (normalised here).
     ///
     /// # Errors

@@ -162,26 +162,10 @@ impl std::fmt::Debug for Model {
     }
 }
 
-/// A 64-bit FNV-1a fingerprint of a mesh's vertices and faces: a cache built from another
-/// mesh is told apart from one built from this mesh.
+/// A 64-bit FNV-1a fingerprint of a mesh's vertices and faces ([`Mesh::fingerprint`]): a
+/// cache built from another mesh is told apart from one built from this mesh.
 pub fn mesh_fingerprint(mesh: &Mesh) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
-        }
-    };
-    for p in mesh.vertices() {
-        for v in p.coords.iter() {
-            eat(&v.to_bits().to_le_bytes());
-        }
-    }
-    for f in mesh.faces() {
-        for k in f {
-            eat(&k.to_le_bytes());
-        }
-    }
-    h
+    mesh.fingerprint()
 }
 
 impl Model {

@@ -69,15 +69,9 @@ pub enum PartCollider {
 /// the mesh's vertices and faces, for the rest of the process (the pick plays every part of a
 /// bin with them, and a cell picks many bins of one part).
 pub(crate) fn pieces_of(part: &Mesh) -> rapier3d_f64::prelude::SharedShape {
-    use std::hash::{Hash, Hasher};
     use std::sync::{Mutex, OnceLock};
     static CACHE: OnceLock<Mutex<Vec<(u64, rapier3d_f64::prelude::SharedShape)>>> = OnceLock::new();
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    for p in part.vertices() {
-        [p.x, p.y, p.z].map(Real::to_bits).hash(&mut h);
-    }
-    part.faces().hash(&mut h);
-    let key = h.finish();
+    let key = part.fingerprint();
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
     if let Some(s) = cache.lock().ok().and_then(|c| c.iter().find(|(k, _)| *k == key).map(|(_, s)| s.clone())) {
         return s;
