@@ -30,7 +30,8 @@
 //! directions and at least [`DetectOptions::min_integrity`] of the ellipse (eq. 5); a single
 //! near-complete curve is the paper's "direct" candidate, a group of one.
 //!
-//! **Targets.** Each candidate is refitted on every aligned edge pixel within 3 px of it, then
+//! **Targets.** Each candidate is refitted on every aligned edge pixel within 3 px of it (less a
+//! concentric rim of the other contrast that the wide band reaches: a ring's other edge), then
 //! within 1.5 px of the refit (junction pixels and short curves included: "the best matched
 //! target of each edge pixel"),
 //! then validated: its **support** is the fraction of its perimeter (one sample a pixel) with an
@@ -40,7 +41,9 @@
 //! distance of those pixels. Targets with support of at least [`DetectOptions::min_support`]
 //! and a residual within [`DetectOptions::max_residual`] (and, if asked, a contrast of one
 //! sign along at least [`DetectOptions::min_polarity`] of the support) are kept, scored
-//! `support / (1 + residual²)`, grown by the smoothing's inward shift of a curved edge (about
+//! `support / (1 + residual²)`, moved back from a concentric rim of the other contrast a few
+//! pixels away (a printed ring's other edge, which smoothing pushes it from), grown by the
+//! smoothing's inward shift of a curved edge (about
 //! σ²/(2R) for a disc of radius R and the gradient's σ 1.4: 0.35 px at 2.8 px, 0.05 px at
 //! 20 px; without it a small dot's fit falls short of its rim) and checked against
 //! [`DetectOptions::min_axis`] (until then the size test allows half a pixel), and
@@ -52,6 +55,7 @@
 //! merges all concentric ellipses, which are one piston; the ellipse detector keeps concentric
 //! rims apart and the piston stage, [`crate::pistons`], joins them.)
 
+use std::f64::consts::FRAC_PI_2;
 use std::time::{Duration, Instant};
 
 use binpick_core::{Conic, Ellipse, Point2, Real};
@@ -463,6 +467,8 @@ impl EllipseDetector {
         let mut targets: Vec<(Detection, Vec<Point2>)> = Vec::new();
         for (ellipse, n_curves) in &candidates {
             let d = refine_target(ellipse, *n_curves, &lookup, options, &plausible);
+            // The size test without slack, once a band's rims are where they belong (a ring's
+            // hole of 3.2 px semi-minor axis is found at 2.7 beside its outer rim).
             targets.extend(d.filter(|(d, _)| strict(&d.ellipse)));
         }
         targets.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
@@ -688,9 +694,12 @@ fn refine_target(
     let mut ellipse = *candidate;
     // A wide band first lets a candidate fitted to part of its rim (the direct fit of an arc
     // shrinks towards its chord) reach the rest of it; the narrow one then drops strays.
-    for tol in [3.0, 1.5] {
+    for tol in [3.0, NARROW_BAND] {
         let conic = ellipse.to_conic();
-        let pixels = pixels_near(&ellipse, &conic, edges, tol);
+        let mut pixels = pixels_near(&ellipse, &conic, edges, tol);
+        if tol > NARROW_BAND {
+            drop_a_concentric_rim_of_the_other_contrast(&mut pixels, &ellipse, &conic, edges);
+        }
         if pixels.len() < 6 {
             return None;
         }
@@ -720,7 +729,7 @@ fn refine_target(
     let hit = brighter_out + brighter_in;
     let support = hit as Real / n as Real;
     let polarity = brighter_out.max(brighter_in) as Real / hit.max(1) as Real;
-    let pixels = pixels_near(&ellipse, &conic, edges, 1.5);
+    let pixels = pixels_near(&ellipse, &conic, edges, NARROW_BAND);
     let residual = rms_residual(&conic, &pixels);
     if support < o.min_support || !(residual <= o.max_residual) || polarity < o.min_polarity {
         return None;
@@ -735,11 +744,141 @@ fn refine_target(
     // R blurred by a Gaussian of σ lies about σ²/(2R) inside it (0.35 px for a dot of 2.8 px,
     // 0.05 px at 20 px). The ellipse found is grown by that, as for a disc of its area.
     let grow = 1.0 + SMOOTHING_SIGMA * SMOOTHING_SIGMA / (2.0 * ellipse.a * ellipse.b);
-    let ellipse = Ellipse { a: ellipse.a * grow, b: ellipse.b * grow, ..ellipse };
+    // And a rim beside a concentric one of the other contrast is moved back from it.
+    let contrast = if brighter_out >= brighter_in { 1 } else { -1 };
+    let (da, db) =
+        if ellipse.b < BAND_SHIFT_AXIS { band_partner_shift(&ellipse, &conic, edges, contrast) } else { (0.0, 0.0) };
+    let ellipse =
+        Ellipse::new(ellipse.cx, ellipse.cy, (ellipse.a + da) * grow, (ellipse.b + db) * grow, ellipse.angle).ok()?;
     Some((
         Detection { ellipse, score: support / (1.0 + residual * residual), support, residual, polarity, curves },
         pixels,
     ))
+}
+
+/// Concentric rims of opposite contrast a few pixels apart — the two edges of a printed ring,
+/// a bright band round a dark hole — are found too close together: smoothing two steps of
+/// opposite sign `g` apart puts the steepest points `δ` further out each, where
+/// `δ G(δ) = (g + δ) G(g + δ)` for the Gaussian `G` of the gradient's σ (0.53 px each at
+/// g = 2 px, 0.23 px at 3 px, 0.01 px at 5 px), which alone costs a hole of 4 px semi-minor
+/// axis IoU 0.8 with its rim. A target whose edge pixels of the other contrast, beyond the
+/// narrow band and on one side within [`BAND_GAPS`], fit a concentric ellipse of their own
+/// (six pixels or more, RMS within 1 px, centred within a tenth of the larger semi-minor
+/// axis: a hole of 2 px has few pixels, and its fit's centre wanders) has such a partner, found or not (a ring's hole under the least axis still has
+/// edges): the shift `(Δa, Δb)` that moves it back, axis by axis, solved from the measured gap
+/// (`g + 2δ(g)`, which rises from 2σ at g = 0); `(0, 0)` without a partner.
+fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, contrast: i8) -> (Real, Real) {
+    let sigma = SMOOTHING_SIGMA;
+    let reach = BAND_GAPS.1 * sigma + NARROW_BAND;
+    let sign = |p: &Point2| {
+        let g = conic.gradient(p);
+        edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
+    };
+    let others: Vec<Point2> = pixels_near(ellipse, conic, edges, reach)
+        .into_iter()
+        .filter(|p| conic.sampson_distance(p) > NARROW_BAND && sign(p) == -contrast)
+        .collect();
+    let mut best: Option<(Real, Real, Real)> = None;
+    for inside in [true, false] {
+        let side: Vec<Point2> = others.iter().filter(|p| ellipse.contains(p) == inside).copied().collect();
+        if side.len() < 6 {
+            continue;
+        }
+        let Ok(fit) = fit_conic_direct(&side) else { continue };
+        let Ok(f) = fit.to_ellipse() else { continue };
+        let concentric = (f.cx - ellipse.cx).hypot(f.cy - ellipse.cy) <= 0.1 * f.b.max(ellipse.b);
+        if !concentric || !(rms_residual(&fit, &side) <= 1.0) || (f.b < ellipse.b) != inside {
+            continue;
+        }
+        // The partner's radii along this rim's axes (a near-circle's angle is arbitrary, so
+        // its axes do not pair up with these by name).
+        let radius = |phi: Real| {
+            let (s, c) = (phi - f.angle).sin_cos();
+            1.0 / ((c / f.a).powi(2) + (s / f.b).powi(2)).sqrt()
+        };
+        let (ga, gb) =
+            ((radius(ellipse.angle) - ellipse.a).abs(), (radius(ellipse.angle + FRAC_PI_2) - ellipse.b).abs());
+        // Pushed away from the partner: back towards it.
+        let toward = if inside { -1.0 } else { 1.0 };
+        let shift = (toward * band_edge_shift(ga, sigma), toward * band_edge_shift(gb, sigma));
+        if best.is_none_or(|(g, _, _)| gb < g) {
+            best = Some((gb, shift.0, shift.1));
+        }
+    }
+    best.map_or((0.0, 0.0), |(_, da, db)| (da, db))
+}
+
+/// The measured gaps between a band's rims, in the smoothing's σ, that
+/// [`band_partner_shift`] corrects: from where the correction is steady (2.2σ, a true
+/// gap of 2 px) to where it is below a hundredth of a pixel (5σ).
+const BAND_GAPS: (Real, Real) = (2.2, 5.0);
+
+/// How far each of two opposite steps `measured` pixels apart after smoothing (σ) lies from
+/// where it was before: `δ(g)` of [`band_partner_shift`] with `g + 2δ(g) = measured`;
+/// 0 where the measured gap is outside [`BAND_GAPS`] (in σ).
+fn band_edge_shift(measured: Real, sigma: Real) -> Real {
+    if !(measured >= BAND_GAPS.0 * sigma && measured <= BAND_GAPS.1 * sigma) {
+        return 0.0;
+    }
+    // x G(x), G unnormalised; with g = measured − 2δ the steps' equation is
+    // δ G(δ) = (measured − δ) G(measured − δ), whose root other than measured / 2 lies in
+    // (0, σ): negative at 0, and x G(x) is largest at σ.
+    let xg = |x: Real| x * (-x * x / (2.0 * sigma * sigma)).exp();
+    let (mut lo, mut hi) = (0.0, sigma);
+    for _ in 0..32 {
+        let mid = 0.5 * (lo + hi);
+        if xg(mid) - xg(measured - mid) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Rims with a semi-minor axis under this, pixels, look for a partner of the other contrast
+/// ([`band_partner_shift`]): its shift, at most half a pixel, changes a larger ellipse's area by
+/// under a tenth and leaves its centre where it is, so larger rims skip the search.
+const BAND_SHIFT_AXIS: Real = 12.0;
+
+/// The band, pixels (Sampson distance), of a target's refit and validation.
+const NARROW_BAND: Real = 1.5;
+
+/// Of the wide band's pixels, drops those beyond [`NARROW_BAND`] that are a concentric rim of
+/// the other contrast: the wide band lets a candidate fitted to part of its rim reach the rest,
+/// but around a small rim it reaches a ring's other edge as well (2–4 px away, brighter on the
+/// other side), and a fit pulled between the two follows neither. They are dropped only when
+/// they are such a rim — the band's pixels of that contrast beyond the narrow band, at least
+/// six, fitting an ellipse of their own (RMS within 1 px) centred within a quarter of the
+/// candidate's semi-minor axis — so that clutter of both contrasts round a
+/// chance blob still spoils its refit as before. Pixels within the narrow band keep either
+/// contrast: a rim whose background turns from darker to brighter than the part has both.
+fn drop_a_concentric_rim_of_the_other_contrast(
+    pixels: &mut Vec<Point2>,
+    ellipse: &Ellipse,
+    conic: &Conic,
+    edges: &EdgeLookup,
+) {
+    let sign = |p: &Point2| {
+        let g = conic.gradient(p);
+        edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
+    };
+    let near = |p: &Point2| conic.sampson_distance(p) <= NARROW_BAND;
+    let balance: i64 = pixels.iter().filter(|p| near(p)).map(|p| i64::from(sign(p))).sum();
+    if balance == 0 {
+        return;
+    }
+    let other = -(balance.signum() as i8);
+    let rim: Vec<Point2> = pixels.iter().filter(|p| !near(p) && sign(p) == other).copied().collect();
+    if rim.len() < 6 {
+        return;
+    }
+    let Ok(fit) = fit_conic_direct(&rim) else { return };
+    let Ok(e) = fit.to_ellipse() else { return };
+    let concentric = (e.cx - ellipse.cx).hypot(e.cy - ellipse.cy) <= 0.25 * ellipse.b;
+    if concentric && rms_residual(&fit, &rim) <= 1.0 {
+        pixels.retain(|p| near(p) || sign(p) != other);
+    }
 }
 
 /// Edge pixels within `tol` (Sampson distance) of an ellipse whose gradient runs across it,
@@ -817,6 +956,62 @@ mod tests {
             assert!(best > 0.95, "{truth:?}: best IoU {best}");
         }
         assert!(found.ellipses.iter().all(|d| d.support > 0.9 && d.residual < 0.6), "{:?}", found.ellipses);
+    }
+
+    #[test]
+    fn both_rims_of_small_oblique_rings_are_found() {
+        // A row of printed rings seen obliquely: a bright band 3 px wide between a dark hole of
+        // 3.5-4.5 px semi-minor axis and the dark board. Drawn at 4x and averaged down, then
+        // blurred, as a lens would; the wide band around the hole's rim reaches the ring's outer
+        // rim (opposite contrast), which is what lost the holes.
+        let (w, h, s) = (240u32, 60u32, 4u32);
+        let mut big = GrayImage::from_pixel(w * s, h * s, image::Luma([40]));
+        let mut truth = Vec::new();
+        for (k, b) in [3.5, 4.0, 4.5, 3.7, 4.2].into_iter().enumerate() {
+            let (cx, cy, angle) = (24.0 + 45.0 * k as Real, 30.0 + (k % 2) as Real, 0.4 + 0.3 * k as Real);
+            let (a_in, b_in) = (b / 0.55, b);
+            let (a_out, b_out) = (a_in + 3.0 / 0.55, b_in + 3.0);
+            let scaled = |a: Real, b: Real| {
+                let c = |v: Real| (v + 0.5) * s as Real - 0.5;
+                Ellipse::new(c(cx), c(cy), a * s as Real, b * s as Real, angle).unwrap()
+            };
+            draw_filled(&mut big, &scaled(a_out, b_out), 200);
+            draw_filled(&mut big, &scaled(a_in, b_in), 40);
+            truth.push(Ellipse::new(cx, cy, a_in, b_in, angle).unwrap());
+            truth.push(Ellipse::new(cx, cy, a_out, b_out, angle).unwrap());
+        }
+        let small = image::imageops::resize(&big, w, h, image::imageops::FilterType::Triangle);
+        let img = image::imageops::blur(&small, 0.8);
+        let found = detect_ellipses(&img, &DetectOptions::default()).unwrap();
+        for t in &truth {
+            let best = found.ellipses.iter().map(|d| d.ellipse.iou(t)).fold(0.0, Real::max);
+            assert!(best >= 0.8, "{t:?}: best IoU {best}; found {:?}", found.ellipses);
+        }
+        assert_eq!(found.ellipses.len(), truth.len(), "{:?}", found.ellipses);
+    }
+
+    #[test]
+    fn a_bands_rims_move_back_to_where_the_steps_were() {
+        // Two opposite unit steps g apart, smoothed by a Gaussian of σ: the profile's gradient
+        // G(x) − G(x − g) peaks δ outside each step. Find the peak on a fine grid and check that
+        // the shift recovered from the measured gap (g + 2δ) is δ.
+        let sigma = SMOOTHING_SIGMA;
+        let gauss = |x: Real| (-x * x / (2.0 * sigma * sigma)).exp();
+        for g in [2.0, 2.5, 3.0, 4.0, 6.0] {
+            let peak = (0..=40_000)
+                .map(|k| -3.0 * sigma + k as Real * 1e-4 * sigma)
+                .filter(|&x| x <= g / 2.0)
+                .max_by(|&x, &y| (gauss(x) - gauss(x - g)).total_cmp(&(gauss(y) - gauss(y - g))))
+                .unwrap();
+            let delta = -peak;
+            let measured = g + 2.0 * delta;
+            let want = if measured >= BAND_GAPS.0 * sigma && measured <= BAND_GAPS.1 * sigma { delta } else { 0.0 };
+            let got = band_edge_shift(measured, sigma);
+            assert!((got - want).abs() < 2e-3, "g {g}: measured {measured}, shift {got}, want {want}");
+        }
+        // Beyond the corrected gaps nothing moves; at 3 px the steps lie 0.23 px further apart.
+        assert_eq!(band_edge_shift(2.0 * sigma, sigma), 0.0);
+        assert!((band_edge_shift(3.458, sigma) - 0.229).abs() < 2e-3);
     }
 
     #[test]

@@ -56,9 +56,10 @@ fn coins_a_cup_sweets_a_desk_and_calibration_dots() {
         all.false_negatives,
         all.f_score()
     );
-    // Measured: F 0.933 (111 of 112 found, 15 false: since the least semi-minor axis went
+    // Measured: F 0.929 (111 of 112 found, 16 false: since the least semi-minor axis went
     // from 6 to 3 px, six are the highlights on the sweets and three small spots on the cup
-    // and the patterns' cardboard); the floor leaves room for two more false ellipses.
+    // and the patterns' cardboard; since the rims of printed rings, a "33" on the tape
+    // measure); the floor leaves room for two more false ellipses.
     assert!(all.f_score() >= 0.92, "F {:.3}", all.f_score());
 }
 
