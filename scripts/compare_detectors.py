@@ -40,7 +40,8 @@ import cv2
 import numpy as np
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-BINPICK = os.path.join(ROOT, "target", "release", "binpick")
+# The binpick binary scored (BINPICK=PATH to score another build beside this one).
+BINPICK = os.environ.get("BINPICK", os.path.join(ROOT, "target", "release", "binpick"))
 REAL = os.path.join(ROOT, "crates", "vision", "tests", "fixtures", "real")
 # The real photographs (scripts/real_truth.py).
 REAL_PHOTOS = ("coins", "coffee", "smarties", "stuff", "dualCircles")
