@@ -478,8 +478,20 @@ impl EllipseDetector {
         let mut claimed_list: Vec<usize> = Vec::new();
         for (d, pixels) in targets {
             let duplicate = kept.iter().any(|k| {
-                let field = Ellipse { a: k.ellipse.a * options.field, b: k.ellipse.b * options.field, ..k.ellipse };
-                field.contains(&d.ellipse.center()) && k.ellipse.iou(&d.ellipse) >= options.duplicate_iou
+                // The field lies within its semi-major axis of the centre: most kept ellipses
+                // are rejected by that before the field's own test (a sine and cosine each).
+                let (e, c) = (&k.ellipse, d.ellipse.center());
+                if (c.x - e.cx).hypot(c.y - e.cy) > e.a * options.field {
+                    return false;
+                }
+                // IoU is at most the smaller area over the larger: a ring's two rims (areas a
+                // third apart) need no intersection (a numerical integration) to be told apart.
+                let (a1, a2) = (e.area(), d.ellipse.area());
+                if a1.min(a2) < options.duplicate_iou * a1.max(a2) {
+                    return false;
+                }
+                let field = Ellipse { a: e.a * options.field, b: e.b * options.field, ..*e };
+                field.contains(&c) && e.iou(&d.ellipse) >= options.duplicate_iou
             });
             // Most of its edge pixels already another's: an arc of a kept rim closed into a
             // chance ellipse by the occluder's or the clutter's edges beside it.
@@ -774,13 +786,18 @@ fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, cont
         let g = conic.gradient(p);
         edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
     };
-    let others: Vec<Point2> = pixels_near(ellipse, conic, edges, reach)
+    let others: Vec<Point2> = pixels_near_within(ellipse, conic, edges, reach, 2.0 * (reach + 1.0))
         .into_iter()
         .filter(|p| conic.sampson_distance(p) > NARROW_BAND && sign(p) == -contrast)
         .collect();
     let mut best: Option<(Real, Real, Real)> = None;
+    let (s, c) = ellipse.angle.sin_cos();
+    let within = |p: &Point2| {
+        let (dx, dy) = (p.x - ellipse.cx, p.y - ellipse.cy);
+        ((c * dx + s * dy) / ellipse.a).powi(2) + ((-s * dx + c * dy) / ellipse.b).powi(2) <= 1.0
+    };
     for inside in [true, false] {
-        let side: Vec<Point2> = others.iter().filter(|p| ellipse.contains(p) == inside).copied().collect();
+        let side: Vec<Point2> = others.iter().filter(|p| within(p) == inside).copied().collect();
         if side.len() < 6 {
             continue;
         }
@@ -888,7 +905,11 @@ fn drop_a_concentric_rim_of_the_other_contrast(
 /// change for the aspect ratios the detector keeps, so the band lies well inside), which skips
 /// the texture inside a rim.
 fn pixels_near(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, tol: Real) -> Vec<Point2> {
-    let grow = 2.0 * (tol + 1.0);
+    pixels_near_within(ellipse, conic, edges, tol, 2.0 * (tol + 1.0))
+}
+
+/// [`pixels_near`] searching only between the ellipses shrunk and grown by `grow`.
+fn pixels_near_within(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, tol: Real, grow: Real) -> Vec<Point2> {
     let outer = Ellipse { a: ellipse.a + grow, b: ellipse.b + grow, ..*ellipse }.to_conic();
     let inner = (ellipse.b > grow).then(|| Ellipse { a: ellipse.a - grow, b: ellipse.b - grow, ..*ellipse }.to_conic());
     let (_, half_h) = bounding_half_extents(ellipse);
