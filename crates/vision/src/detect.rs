@@ -786,7 +786,9 @@ fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, cont
         let g = conic.gradient(p);
         edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
     };
-    let others: Vec<Point2> = pixels_near_within(ellipse, conic, edges, reach, 2.0 * (reach + 1.0))
+    // A partner lies within BAND_GAPS.1 σ (7 px) along the normal: the search need not reach
+    // the 19 px that `pixels_near` allows for this band.
+    let others: Vec<Point2> = pixels_near_within(ellipse, conic, edges, reach, BAND_GAPS.1 * sigma + 2.0)
         .into_iter()
         .filter(|p| conic.sampson_distance(p) > NARROW_BAND && sign(p) == -contrast)
         .collect();
