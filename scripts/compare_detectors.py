@@ -142,6 +142,25 @@ class BandScore:
         return f"{head}\n  {sizes}\n  {shapes}"
 
 
+def score_image(stats, truth, found):
+    """Adds each detector's `(ellipses, ms)` of one image to its BandScore in `stats`: the
+    image's line ("name TP .. FP .. FN .. ms; ...") and {name: (tp, fp, fn)}."""
+    counts, line = {}, []
+    for d, (ells, ms) in found.items():
+        counts[d] = stats[d].add(truth, ells, ms)
+        tp, fp, fn = counts[d]
+        line.append(f"{d} TP {tp} FP {fp} FN {fn} {ms:.2f} ms")
+    return "; ".join(line), counts
+
+
+def print_summaries(stats, n_images, what):
+    """The totals line and each detector's summary."""
+    n_true = stats["binpick"].tp + stats["binpick"].fn
+    print(f"{n_images} {what}, {n_true} counting ellipses")
+    for d, s in stats.items():
+        print(s.summary(d))
+
+
 def binpick(path, extra=()):
     """binpick's ellipses on an image (`extra`: more `detect ellipses` arguments) and its time."""
     out = subprocess.run([BINPICK, "detect", "ellipses", "--json", "--timings", "--repeat", str(REPEAT), *extra, path],

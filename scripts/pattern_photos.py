@@ -197,19 +197,14 @@ def main():
             found = {"binpick": cd.binpick(path, cd.EXTRA)}
             if "EdgeDrawing" in detectors:
                 found["EdgeDrawing"] = cd.edge_drawing(image)
-            line = []
-            for d, (ells, ms) in found.items():
-                tp, fp, fn = stats[d].add(truth, ells, ms)
-                by_kind.setdefault((d, kind, dark), [0, 0, 0])
-                for k, v in enumerate((tp, fp, fn)):
-                    by_kind[(d, kind, dark)][k] += v
-                line.append(f"{d} TP {tp} FP {fp} FN {fn} {ms:.2f} ms")
+            line, counts = cd.score_image(stats, truth, found)
+            for d, tp_fp_fn in counts.items():
+                total = by_kind.setdefault((d, kind, dark), [0, 0, 0])
+                for k, v in enumerate(tp_fp_fn):
+                    total[k] += v
             if args.per_image:
-                print(f"{n:02} {kind} {'dark' if dark else 'light'}: {sum(c for _, c in truth)} true; " + "; ".join(line))
-    n_true = stats["binpick"].tp + stats["binpick"].fn
-    print(f"{args.count} images, {n_true} counting ellipses")
-    for d, s in stats.items():
-        print(s.summary(d))
+                print(f"{n:02} {kind} {'dark' if dark else 'light'}: {sum(c for _, c in truth)} true; {line}")
+    cd.print_summaries(stats, args.count, "images")
     for (d, kind, dark), (tp, fp, fn) in sorted(by_kind.items()):
         print(f"  {d} {kind} {'dark' if dark else 'light'}: TP {tp} FP {fp} FN {fn}")
 

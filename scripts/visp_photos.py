@@ -270,16 +270,10 @@ def main():
                 keep = lambda e: not (x0 <= e[0] <= x1 and y0 <= e[1] <= y1)  # noqa: E731
                 found = {d: ([e for e in ells if keep(e)], ms) for d, (ells, ms) in found.items()}
                 truth = [(e, c and keep(e)) for e, c in truth]
-            line = []
-            for d, (ells, ms) in found.items():
-                tp, fp, fn = stats[d].add(truth, ells, ms)
-                line.append(f"{d} TP {tp} FP {fp} FN {fn} {ms:.2f} ms")
+            line, _ = cd.score_image(stats, truth, found)
             if args.per_image:
-                print(f"{rel}: {sum(c for _, c in truth)} true; " + "; ".join(line))
-    n_true = stats["binpick"].tp + stats["binpick"].fn
-    print(f"{len(IMAGES)} photographs, {n_true} counting ellipses")
-    for d, s in stats.items():
-        print(s.summary(d))
+                print(f"{rel}: {sum(c for _, c in truth)} true; {line}")
+    cd.print_summaries(stats, len(IMAGES), "photographs")
 
 
 if __name__ == "__main__":
