@@ -484,8 +484,9 @@ impl EllipseDetector {
                 if (c.x - e.cx).hypot(c.y - e.cy) > e.a * options.field {
                     return false;
                 }
-                // IoU is at most the smaller area over the larger: a ring's two rims (areas a
-                // third apart) need no intersection (a numerical integration) to be told apart.
+                // IoU is at most the smaller area over the larger: a ring's two rims (the hole a
+                // fifth to a half of the outer rim's area) need no intersection (a numerical
+                // integration) to be told apart.
                 let (a1, a2) = (e.area(), d.ellipse.area());
                 if a1.min(a2) < options.duplicate_iou * a1.max(a2) {
                     return false;
@@ -776,9 +777,10 @@ fn refine_target(
 /// axis IoU 0.8 with its rim. A target whose edge pixels of the other contrast, beyond the
 /// narrow band and on one side within [`BAND_GAPS`], fit a concentric ellipse of their own
 /// (six pixels or more, RMS within 1 px, centred within a tenth of the larger semi-minor
-/// axis: a hole of 2 px has few pixels, and its fit's centre wanders) has such a partner, found or not (a ring's hole under the least axis still has
-/// edges): the shift `(Δa, Δb)` that moves it back, axis by axis, solved from the measured gap
-/// (`g + 2δ(g)`, which rises from 2σ at g = 0); `(0, 0)` without a partner.
+/// axis: a hole of 2 px has few pixels, and its fit's centre wanders) has such a partner,
+/// found or not (a ring's hole under the least axis still has edges): the shift `(Δa, Δb)`
+/// that moves it back, axis by axis, solved from the measured gap (`g + 2δ(g)`, which rises
+/// from 2σ at g = 0); `(0, 0)` without a partner.
 fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, contrast: i8) -> (Real, Real) {
     let sigma = SMOOTHING_SIGMA;
     let reach = BAND_GAPS.1 * sigma + NARROW_BAND;
