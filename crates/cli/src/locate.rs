@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use binpick_core::{CameraIntrinsics, DepthImage, Real};
 use binpick_io::json::PoseRecord;
-use binpick_locate::{locate, mesh_fingerprint, LocateError, LocateOptions, Model, ModelOptions, Scan, SearchMode};
+use binpick_locate::{locate, LocateError, LocateOptions, Model, ModelOptions, Scan, SearchMode};
 use image::{Rgb, RgbImage};
 
 use crate::cli::{LocateArgs, LocateMode, ModelBuildArgs};
@@ -69,7 +69,7 @@ pub(crate) fn load_model(path: &Path, unit: f64) -> anyhow::Result<Model> {
         let bytes = binpick_io::write::read_all(path).map_err(bad_input)?;
         let beside = ["stl", "obj", "ply"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
         let expected = match &beside {
-            Some(m) => Some(mesh_fingerprint(&read_part(m, unit)?)),
+            Some(m) => Some(read_part(m, unit)?.fingerprint()),
             None => None,
         };
         Model::from_bytes(&bytes, expected).map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))

@@ -26,6 +26,6 @@ pub mod voxel;
 
 pub use error::{LocateError, Result};
 pub use icp::{IcpOptions, IcpResult};
-pub use model::{check_part_size, mesh_fingerprint, Model, ModelOptions};
+pub use model::{check_part_size, Model, ModelOptions};
 pub use scan::Scan;
 pub use search::{check_pose, locate, LocateOptions, LocateReport, LocateTimings, Located, PoseCheck, SearchMode};

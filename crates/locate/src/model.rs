@@ -162,12 +162,6 @@ impl std::fmt::Debug for Model {
     }
 }
 
-/// A 64-bit FNV-1a fingerprint of a mesh's vertices and faces ([`Mesh::fingerprint`]): a
-/// cache built from another mesh is told apart from one built from this mesh.
-pub fn mesh_fingerprint(mesh: &Mesh) -> u64 {
-    mesh.fingerprint()
-}
-
 impl Model {
     /// The derived parts: search trees, the ICP subset, principal axes.
     #[allow(clippy::too_many_arguments)]
@@ -280,7 +274,7 @@ impl Model {
         let wall = bvh.wall_thickness(even.points(), even.normals()).unwrap_or(spacing);
         Ok(Model::assemble(
             *options,
-            mesh_fingerprint(mesh),
+            mesh.fingerprint(),
             diameter,
             spacing,
             centre,
@@ -330,7 +324,7 @@ impl Model {
         &self.options
     }
 
-    /// The fingerprint of the mesh it was built from ([`mesh_fingerprint`]).
+    /// The fingerprint of the mesh it was built from ([`Mesh::fingerprint`]).
     pub fn fingerprint(&self) -> u64 {
         self.fingerprint
     }
@@ -802,7 +796,7 @@ mod tests {
         let mesh = cube();
         let m = Model::build(&mesh, &ModelOptions { sampling: 0.1, ..Default::default() }).unwrap();
         let bytes = m.to_bytes();
-        let back = Model::from_bytes(&bytes, Some(mesh_fingerprint(&mesh))).unwrap();
+        let back = Model::from_bytes(&bytes, Some(mesh.fingerprint())).unwrap();
         assert_eq!(back.points, m.points);
         assert_eq!(back.pairs, m.pairs);
         assert_eq!(back.starts, m.starts);

@@ -324,6 +324,12 @@ impl EdgeLookup<'_> {
         self.polarity_of_edge(x, y, normal)
     }
 
+    /// [`Self::polarity_of_edge`] against a conic's normal at the pixel.
+    fn polarity_across(&self, conic: &Conic, p: &Point2) -> i8 {
+        let g = conic.gradient(p);
+        self.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
+    }
+
     /// [`Self::polarity`] of a pixel known to be an edge pixel (one `row_pixels` listed).
     #[inline]
     fn polarity_of_edge(&self, x: i64, y: i64, normal: (f32, f32)) -> i8 {
@@ -784,10 +790,7 @@ fn refine_target(
 fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, contrast: i8) -> (Real, Real) {
     let sigma = SMOOTHING_SIGMA;
     let reach = BAND_GAPS.1 * sigma + NARROW_BAND;
-    let sign = |p: &Point2| {
-        let g = conic.gradient(p);
-        edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
-    };
+    let sign = |p: &Point2| edges.polarity_across(conic, p);
     // A partner lies within BAND_GAPS.1 σ (7 px) along the normal: the search need not reach
     // the 19 px that `pixels_near` allows for this band.
     let others: Vec<Point2> = pixels_near_within(ellipse, conic, edges, reach, BAND_GAPS.1 * sigma + 2.0)
@@ -795,20 +798,11 @@ fn band_partner_shift(ellipse: &Ellipse, conic: &Conic, edges: &EdgeLookup, cont
         .filter(|p| conic.sampson_distance(p) > NARROW_BAND && sign(p) == -contrast)
         .collect();
     let mut best: Option<(Real, Real, Real)> = None;
-    let (s, c) = ellipse.angle.sin_cos();
-    let within = |p: &Point2| {
-        let (dx, dy) = (p.x - ellipse.cx, p.y - ellipse.cy);
-        ((c * dx + s * dy) / ellipse.a).powi(2) + ((-s * dx + c * dy) / ellipse.b).powi(2) <= 1.0
-    };
     for inside in [true, false] {
-        let side: Vec<Point2> = others.iter().filter(|p| within(p) == inside).copied().collect();
-        if side.len() < 6 {
-            continue;
-        }
-        let Ok(fit) = fit_conic_direct(&side) else { continue };
-        let Ok(f) = fit.to_ellipse() else { continue };
-        let concentric = (f.cx - ellipse.cx).hypot(f.cy - ellipse.cy) <= 0.1 * f.b.max(ellipse.b);
-        if !concentric || !(rms_residual(&fit, &side) <= 1.0) || (f.b < ellipse.b) != inside {
+        // The conic is negative inside the ellipse.
+        let side: Vec<Point2> = others.iter().filter(|p| (conic.eval(p) <= 0.0) == inside).copied().collect();
+        let Some((f, offset)) = own_rim(&side, ellipse) else { continue };
+        if offset > 0.1 * f.b.max(ellipse.b) || (f.b < ellipse.b) != inside {
             continue;
         }
         // The partner's radii along this rim's axes (a near-circle's angle is arbitrary, so
@@ -880,10 +874,7 @@ fn drop_a_concentric_rim_of_the_other_contrast(
     conic: &Conic,
     edges: &EdgeLookup,
 ) {
-    let sign = |p: &Point2| {
-        let g = conic.gradient(p);
-        edges.polarity_of_edge(p.x as i64, p.y as i64, (g.x as f32, g.y as f32))
-    };
+    let sign = |p: &Point2| edges.polarity_across(conic, p);
     let near = |p: &Point2| conic.sampson_distance(p) <= NARROW_BAND;
     let balance: i64 = pixels.iter().filter(|p| near(p)).map(|p| i64::from(sign(p))).sum();
     if balance == 0 {
@@ -891,15 +882,20 @@ fn drop_a_concentric_rim_of_the_other_contrast(
     }
     let other = -(balance.signum() as i8);
     let rim: Vec<Point2> = pixels.iter().filter(|p| !near(p) && sign(p) == other).copied().collect();
-    if rim.len() < 6 {
-        return;
-    }
-    let Ok(fit) = fit_conic_direct(&rim) else { return };
-    let Ok(e) = fit.to_ellipse() else { return };
-    let concentric = (e.cx - ellipse.cx).hypot(e.cy - ellipse.cy) <= 0.25 * ellipse.b;
-    if concentric && rms_residual(&fit, &rim) <= 1.0 {
+    if own_rim(&rim, ellipse).is_some_and(|(_, offset)| offset <= 0.25 * ellipse.b) {
         pixels.retain(|p| near(p) || sign(p) != other);
     }
+}
+
+/// The ellipse that `points` follow as a rim of their own — six or more, fitted to 1 px RMS —
+/// and its centre's distance from `ellipse`'s; `None` when they do not.
+fn own_rim(points: &[Point2], ellipse: &Ellipse) -> Option<(Ellipse, Real)> {
+    if points.len() < 6 {
+        return None;
+    }
+    let fit = fit_conic_direct(points).ok()?;
+    let e = fit.to_ellipse().ok()?;
+    (rms_residual(&fit, points) <= 1.0).then(|| (e, (e.cx - ellipse.cx).hypot(e.cy - ellipse.cy)))
 }
 
 /// Edge pixels within `tol` (Sampson distance) of an ellipse whose gradient runs across it,
