@@ -142,6 +142,12 @@ class BandScore:
         return f"{head}\n  {sizes}\n  {shapes}"
 
 
+def half_extents(e):
+    """Half the width and height of the ellipse's bounding box."""
+    c, s = math.cos(e[4]), math.sin(e[4])
+    return math.hypot(e[2] * c, e[3] * s), math.hypot(e[2] * s, e[3] * c)
+
+
 def score_image(stats, truth, found):
     """Adds each detector's `(ellipses, ms)` of one image to its BandScore in `stats`: the
     image's line ("name TP .. FP .. FN .. ms; ...") and {name: (tp, fp, fn)}."""

@@ -23,6 +23,7 @@ of b (px) and of b/a; time: median of 15 runs per image, one thread.
 """
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -98,7 +99,7 @@ def render(rng, circles, pitch, dark, hom):
         if e is None:
             rows, cols = slice(None), slice(None)
         else:
-            hx, hy = half_extents(e)
+            hx, hy = cd.half_extents(e)
             lo = lambda c, h: max(0, int(math.floor((c - h - 2 + 0.5) * ss)))  # noqa: E731
             hi = lambda c, h, n: min(n, int(math.ceil((c + h + 2 + 0.5) * ss)))  # noqa: E731
             rows, cols = slice(lo(e[1], hy), hi(e[1], hy, H * ss)), slice(lo(e[0], hx), hi(e[0], hx, W * ss))
@@ -150,7 +151,7 @@ def truth_of(circles, hom):
             e = conic_to_ellipse(inv.T @ circle_conic(x, y, r) @ inv)
             if e is None:
                 continue
-            hx, hy = half_extents(e)
+            hx, hy = cd.half_extents(e)
             inside = e[0] - hx >= 1 and e[0] + hx <= W - 2 and e[1] - hy >= 1 and e[1] + hy <= H - 2
             out.append((e, inside and e[3] >= 2.0))
     return out
@@ -158,11 +159,6 @@ def truth_of(circles, hom):
 
 def circle_conic(x, y, r):
     return np.array([[1, 0, -x], [0, 1, -y], [-x, -y, x * x + y * y - r * r]])
-
-
-def half_extents(e):
-    co, si = math.cos(e[4]), math.sin(e[4])
-    return math.hypot(e[2] * co, e[3] * si), math.hypot(e[2] * si, e[3] * co)
 
 
 def main():
@@ -189,8 +185,6 @@ def main():
             path = os.path.join(out_dir, f"pattern_{args.seed}_{n:02}.png")
             cv2.imwrite(path, image)
             if args.keep:
-                import json
-
                 with open(path[:-4] + ".json", "w") as f:
                     json.dump([{"cx": e[0], "cy": e[1], "a": e[2], "b": e[3], "angle": e[4], "score": int(c)}
                                for e, c in truth], f)

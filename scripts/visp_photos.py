@@ -159,12 +159,6 @@ def refine(image, e, polarity):
     return e, contrast, spread
 
 
-def half_extents(e):
-    """Half the width and height of the ellipse's bounding box."""
-    c, s = math.cos(e[4]), math.sin(e[4])
-    return math.hypot(e[2] * c, e[3] * s), math.hypot(e[2] * s, e[3] * c)
-
-
 def make_truth(image, box=None):
     out = []
     h, w = image.shape
@@ -173,7 +167,7 @@ def make_truth(image, box=None):
         if got is None:
             continue
         f, contrast, spread = got
-        hx, hy = half_extents(f)
+        hx, hy = cd.half_extents(f)
         inside = f[0] - hx >= 1 and f[1] - hy >= 1 and f[0] + hx <= w - 2 and f[1] + hy <= h - 2
         counts = inside and contrast >= 40 and spread < 0.25 * contrast and f[3] >= 1.5
         if box is not None:
