@@ -192,7 +192,7 @@ pub fn perceive(
         &scan.depth,
         &scan.camera,
         scan.bin.as_ref().map(|b| part.model.bin_for_part(b)).as_ref(),
-        part.model.spacing(),
+        &part.model,
     )
     .map_err(|e| fail_locate("scan", e))?;
     let scan_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -229,7 +229,7 @@ fn run_target(
 ) -> anyhow::Result<(Scored, Real)> {
     let img = sc.image(t.im_id).map_err(bad_input)?;
     let start = Instant::now();
-    let mut scan = Scan::from_depth(&img.depth, &img.camera, None, obj.model.spacing())
+    let mut scan = Scan::from_depth(&img.depth, &img.camera, None, &obj.model)
         .map_err(|e| anyhow::anyhow!("scene {} image {}: {e}", t.scene_id, t.im_id))?;
     scan.remove_support_planes(obj.model.diameter(), a.seed, 6);
     let options = LocateOptions { max_parts: t.inst_count.max(1) as usize, seed: a.seed, ..Default::default() };

@@ -124,11 +124,11 @@ pub(crate) fn bop_models_dir(split: &Path) -> PathBuf {
 fn load_scan(
     a: &LocateArgs,
     inp: &Inputs,
-    spacing: Real,
+    scale: binpick_locate::ScanScale,
     bin: Option<&binpick_core::CalibratedBin>,
 ) -> anyhow::Result<LoadedScan> {
     if let Some(img) = &inp.bop {
-        let scan = Scan::from_depth(&img.depth, &img.camera, bin, spacing).map_err(user_error)?;
+        let scan = Scan::from_depth(&img.depth, &img.camera, bin, scale).map_err(user_error)?;
         return Ok(LoadedScan { scan, camera: Some(img.camera), depth: Some(img.depth.clone()) });
     }
     let path = &inp.scan;
@@ -146,10 +146,10 @@ fn load_scan(
         // An organised cloud on a pinhole grid is its sensor's depth image: read it as one,
         // with the camera the grid gives, for grid normals and depth edges.
         if let Some((depth, cam)) = binpick_core::depth_from_organised(&cloud, 0.05) {
-            let scan = Scan::from_depth(&depth, &cam, bin, spacing).map_err(user_error)?;
+            let scan = Scan::from_depth(&depth, &cam, bin, scale).map_err(user_error)?;
             return Ok(LoadedScan { scan, camera: Some(cam), depth: Some(depth) });
         }
-        let scan = Scan::from_cloud(&cloud, bin, spacing, 12).map_err(user_error)?;
+        let scan = Scan::from_cloud(&cloud, bin, scale, 12).map_err(user_error)?;
         return Ok(LoadedScan { scan, camera: camera.map(|c| c.intrinsics), depth: None });
     }
     let Some(cam) = camera else {
@@ -159,7 +159,7 @@ fn load_scan(
         )));
     };
     let depth = read_depth_scan(path, &cam, a.camera.as_deref())?;
-    let scan = Scan::from_depth(&depth, &cam.intrinsics, bin, spacing).map_err(user_error)?;
+    let scan = Scan::from_depth(&depth, &cam.intrinsics, bin, scale).map_err(user_error)?;
     Ok(LoadedScan { scan, camera: Some(cam.intrinsics), depth: Some(depth) })
 }
 
@@ -210,7 +210,7 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let t1 = Instant::now();
-    let mut loaded = load_scan(a, &inp, model.spacing(), bin.as_ref())?;
+    let mut loaded = load_scan(a, &inp, (&model).into(), bin.as_ref())?;
     if a.remove_plane {
         // Tolerance: a third of the sample spacing, at least 2 mm (sensor noise).
         let tol = (model.spacing() / 3.0).max(0.002);
@@ -252,6 +252,15 @@ pub fn run_locate(a: &LocateArgs) -> anyhow::Result<()> {
         }
         eprintln!("  total      {:8.1} ms (scan + search)", ms(t_scan + t.total));
         eprintln!("  rejected: {:?}", report.rejected);
+        let (jump, noise) = (loaded.scan.edge_jump(), loaded.scan.depth_noise());
+        if jump.is_finite() {
+            eprintln!(
+                "  depth edges: steps over {:.2} mm (the part's wall {:.2} mm, depth noise σ {:.3} mm)",
+                jump * 1e3,
+                model.wall() * 1e3,
+                noise * 1e3
+            );
+        }
     }
     if let Some(out) = &a.overlay {
         write_overlay(out, &model, &loaded, &report.poses)?;

@@ -146,7 +146,7 @@ fn main() {
                 .collect()
         } else {
             let bin = model.bin_for_part(&bp.calibrated(t_cam_bin, BIN_MARGIN));
-            let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
+            let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), &model).expect("scan");
             let found = locate(&model, &scan, &LocateOptions { seed, ..Default::default() }).expect("locate");
             found.poses.iter().map(|l| l.pose).collect()
         };

@@ -29,9 +29,9 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("locate 13 gears");
     g.sample_size(10);
     g.bench_function("scan from depth", |b| {
-        b.iter(|| Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap())
+        b.iter(|| Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), &model).unwrap())
     });
-    let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap();
+    let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), &model).unwrap();
     g.bench_function("first pose", |b| {
         b.iter(|| locate(&model, &scan, &LocateOptions { max_parts: 1, ..Default::default() }).unwrap())
     });

@@ -111,7 +111,7 @@ fn main() {
         let bp = scene.truth.bin;
         let bin = model.bin_for_part(&bp.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN));
         let t0 = Instant::now();
-        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).expect("scan");
+        let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), &model).expect("scan");
         let prep = t0.elapsed();
         o.seed = seed;
         let r = locate(&model, &scan, &o).expect("locate");
@@ -219,7 +219,12 @@ fn main() {
                 r.icp_runs,
                 ms(r.timings.removal)
             );
-            println!("   rejected {:?}", r.rejected);
+            println!(
+                "   rejected {:?}; depth noise {:.3} mm, edge step {:.2} mm",
+                r.rejected,
+                scan.depth_noise() * 1e3,
+                scan.edge_jump() * 1e3
+            );
             for (k, inst) in scene.truth.instances.iter().enumerate() {
                 if inst.visible_fraction >= 0.5 && !m.matched.contains(&Some(k)) {
                     let c = truth[k] * model.centre();

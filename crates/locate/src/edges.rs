@@ -128,10 +128,71 @@ pub struct EdgeDistance {
 /// The cap of the distance transform, pixels.
 pub const EDGE_CAP: f32 = 12.0;
 
+/// Rows of a depth image between those that [`DepthNoise::of`] reads (a 1032x772 image still
+/// gives it some 100,000 differences).
+const NOISE_ROWS: usize = 8;
+
+/// The noise of a depth image: the sensor's σ and the depth file's step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthNoise {
+    /// σ, metres: from the second differences along every eighth row,
+    /// `z(u−1) − 2 z(u) + z(u+1)`, which vanish on any plane and carry √6 σ of noise —
+    /// 1.4826 × their median absolute value over √6, so that edges and curvature (a minority
+    /// of the pixels) do not count.
+    pub sigma: Real,
+    /// The depth quantum, metres: the 5th percentile of the nonzero steps between
+    /// neighbours (a 16-bit file's 0.1 mm unit, or the terraces of a sensor that measures
+    /// disparity, whose steps grow with depth and whose σ by the median can be 0).
+    pub quantum: Real,
+}
+
+impl DepthNoise {
+    /// Measures `depth`; zeros for an image with too few valid pixels.
+    pub fn of(depth: &DepthImage) -> DepthNoise {
+        let (w, h) = (depth.width() as usize, depth.height() as usize);
+        let d = depth.data();
+        let (mut second, mut first): (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
+        for v in (0..h).step_by(NOISE_ROWS) {
+            let row = &d[v * w..(v + 1) * w];
+            for t in row.windows(3) {
+                if t.iter().all(|&z| z > 0.0) {
+                    second.push((t[0] - 2.0 * t[1] + t[2]).abs());
+                    let step = (t[1] - t[0]).abs();
+                    if step > 0.0 {
+                        first.push(step);
+                    }
+                }
+            }
+        }
+        let quantile = |v: &mut Vec<f32>, q: f64| -> Real {
+            if v.len() < 100 {
+                return 0.0;
+            }
+            let k = ((v.len() - 1) as f64 * q) as usize;
+            *v.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1 as Real
+        };
+        DepthNoise { sigma: 1.4826 * quantile(&mut second, 0.5) / 6f64.sqrt(), quantum: quantile(&mut first, 0.05) }
+    }
+}
+
+/// The depth step that makes an edge for a part of sample `spacing` and wall thickness
+/// `wall` in a scan of `noise` ([`DepthNoise`]): half the wall (a plate lying on another
+/// steps down by its thickness), at most 1.5 spacings, but at least 7 σ (5 σ of the
+/// difference of two pixels: one false edge in millions on a flat face) and 2.5 depth
+/// quanta (a terrace's step of one or two quanta is no edge).
+pub fn edge_jump(noise: &DepthNoise, spacing: Real, wall: Real) -> Real {
+    (0.5 * wall).min(1.5 * spacing).max(7.0 * noise.sigma).max(2.5 * noise.quantum)
+}
+
 impl EdgeDistance {
-    /// Edge pixels: valid pixels with a 4-neighbour that has no return or lies more than
-    /// `jump` metres farther (the near side of a discontinuity); then a two-pass 3-4 chamfer
-    /// distance transform.
+    /// Edge pixels: valid pixels with a 4-neighbour that has no return, or that lies more
+    /// than `jump` metres farther both than the pixel and than the pixel's surface continued
+    /// (the near side of a discontinuity); then a two-pass 3-4 chamfer distance transform.
+    ///
+    /// The continuation is the depth step from the pixel's other neighbour, where that one
+    /// recedes too: a face seen at a steep angle steps in depth from pixel to pixel (2.8 mm at
+    /// 75° and 0.8 mm pixels), and with a jump below a thin part's wall such a face would be
+    /// all edge. A step onto a surface behind is the same size whatever the slope before it.
     pub fn new(depth: &DepthImage, jump: Real) -> EdgeDistance {
         let (w, h) = (depth.width() as usize, depth.height() as usize);
         let d = depth.data();
@@ -140,17 +201,36 @@ impl EdgeDistance {
         if w < 3 || h < 3 {
             return EdgeDistance { width: w as u32, height: h as u32, dist };
         }
+        // The neighbour at `zn` lies beyond a discontinuity from `z`, whose other neighbour
+        // (on the opposite side) is `zb` (0 outside the image or without a return).
+        let far = |z: f32, zn: f32, zb: f32| {
+            let slope = if zb > 0.0 { (z - zb).max(0.0) } else { 0.0 };
+            zn <= 0.0 || (zn > z + jump && zn > z + slope + jump)
+        };
+        let at = |u: usize, v: usize| d[v * w + u];
         for v in 0..h {
             for u in 0..w {
-                let z = d[v * w + u];
+                let z = at(u, v);
                 if z <= 0.0 {
                     continue;
                 }
-                let far = |zn: f32| zn <= 0.0 || zn > z + jump;
-                let edge = (u > 0 && far(d[v * w + u - 1]))
-                    || (u + 1 < w && far(d[v * w + u + 1]))
-                    || (v > 0 && far(d[(v - 1) * w + u]))
-                    || (v + 1 < h && far(d[(v + 1) * w + u]));
+                let left = if u > 0 { at(u - 1, v) } else { z };
+                let right = if u + 1 < w { at(u + 1, v) } else { z };
+                let up = if v > 0 { at(u, v - 1) } else { z };
+                let down = if v + 1 < h { at(u, v + 1) } else { z };
+                // Most pixels have no neighbour missing or a step beyond: done.
+                let (lo, hi) = (left.min(right).min(up).min(down), left.max(right).max(up).max(down));
+                if lo > 0.0 && hi <= z + jump {
+                    continue;
+                }
+                // Outside the image counts as neither a step nor a slope.
+                let side = |inside: bool, zn: f32| if inside { zn } else { 0.0 };
+                let (l, r) = (side(u > 0, left), side(u + 1 < w, right));
+                let (t, b) = (side(v > 0, up), side(v + 1 < h, down));
+                let edge = (u > 0 && far(z, l, r))
+                    || (u + 1 < w && far(z, r, l))
+                    || (v > 0 && far(z, t, b))
+                    || (v + 1 < h && far(z, b, t));
                 if edge {
                     dist[v * w + u] = 0.0;
                 }
@@ -341,5 +421,65 @@ mod tests {
         assert!((dt.at(20.0, 14.0) - 4.0).abs() < 0.01);
         // Outside the square the lower plane is not an edge (the jump is towards the camera).
         assert!((dt.at(5.0, 15.0) - 5.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_steep_face_is_no_edge_but_a_step_behind_it_is() {
+        // Columns 0..20: a face receding 2.8 mm a pixel (75° at 0.8 mm pixels); then a plane
+        // 1.5 mm behind where the face would have gone on to.
+        let (w, h) = (40u32, 10u32);
+        let mut data = vec![0.0f32; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let z = if u < 20 { 0.8 + 0.0028 * u as f32 } else { 0.8 + 0.0028 * 20.0 + 0.0015 };
+                data[(v * w + u) as usize] = z;
+            }
+        }
+        let d = DepthImage::new(w, h, data).unwrap();
+        let dt = EdgeDistance::new(&d, 0.001);
+        // Inside the face no pixel is an edge (each steps 2.8 mm from its neighbour, but in
+        // line with the one before): the nearest edge is the step, 19 − u pixels away. (The
+        // first column, with no pixel before it to continue, is one.)
+        for u in 10..18 {
+            assert!((dt.at(u as Real, 5.0) - (19 - u) as f32).abs() < 0.01, "u {u}: {}", dt.at(u as Real, 5.0));
+        }
+        // The face's last pixel is the near side of a 2.8 + 1.5 mm step: an edge.
+        assert_eq!(dt.at(19.0, 5.0), 0.0);
+        // The plane behind is not (its neighbour towards the face is nearer).
+        assert!(dt.at(25.0, 5.0) > 5.0);
+    }
+
+    #[test]
+    fn the_noise_of_a_depth_image_is_measured_and_sets_the_step() {
+        use rand::{RngExt, SeedableRng};
+        // A tilted plane with σ = 0.4 mm of noise (Box–Muller) and a few ridges' edges.
+        let (w, h) = (200u32, 150u32);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut gauss = || {
+            let (a, b): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        let data: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (u, v) = (i % w, i / w);
+                let z = 0.8 + 0.001 * u as f64 + 0.0005 * v as f64 + 0.0004 * gauss();
+                (if u % 50 == 0 { z + 0.05 } else { z }) as f32
+            })
+            .collect();
+        let d = DepthImage::new(w, h, data).unwrap();
+        let n = DepthNoise::of(&d);
+        assert!((n.sigma - 0.0004).abs() < 0.00003, "σ {}", n.sigma);
+        // A 2 mm sheet: half its wall, above 7 σ of a quiet sensor; a noisy sensor's 7 σ.
+        let quiet = DepthNoise { sigma: 0.0001, quantum: 0.0001 };
+        assert!((edge_jump(&quiet, 0.002, 0.002) - 0.001).abs() < 1e-12);
+        assert!((edge_jump(&n, 0.002, 0.002) - 7.0 * n.sigma).abs() < 1e-12);
+        // A thick part: 1.5 spacings.
+        assert!((edge_jump(&quiet, 0.004, 0.04) - 0.006).abs() < 1e-12);
+        // Terraces 2.5 mm apart, 8 pixels wide, no noise: σ by the median is 0, the step
+        // is the quantum's.
+        let data: Vec<f32> = (0..w * h).map(|i| 0.8 + 0.0025 * ((i % w) / 8) as f32).collect();
+        let t = DepthNoise::of(&DepthImage::new(w, h, data).unwrap());
+        assert!(t.sigma < 1e-5 && (t.quantum - 0.0025).abs() < 1e-5, "{t:?}");
+        assert!((edge_jump(&t, 0.002, 0.002) - 2.5 * t.quantum).abs() < 1e-12);
     }
 }

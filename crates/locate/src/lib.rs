@@ -27,5 +27,5 @@ pub mod voxel;
 pub use error::{LocateError, Result};
 pub use icp::{IcpOptions, IcpResult};
 pub use model::{check_part_size, Model, ModelOptions};
-pub use scan::Scan;
+pub use scan::{Scan, ScanScale};
 pub use search::{check_pose, locate, LocateOptions, LocateReport, LocateTimings, Located, PoseCheck, SearchMode};

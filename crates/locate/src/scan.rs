@@ -86,6 +86,10 @@ pub struct Scan {
     pub(crate) dense_spacing: Real,
     /// Points on depth edges (near side), thinned to the spacing: the tripole search's data.
     pub(crate) edge_points: Vec<Point3>,
+    /// The depth step of a depth edge, metres (NaN without a depth image).
+    pub(crate) edge_jump: Real,
+    /// The depth noise measured on the depth image (σ, metres; NaN without one).
+    pub(crate) noise: Real,
 }
 
 /// Rows of a depth image per band of [`Scan::from_depth`]'s parallel conversion (fixed, so
@@ -99,27 +103,69 @@ struct Band {
     thin: crate::voxel::MeanThinning,
 }
 
-fn check_spacing(spacing: Real) -> Result<()> {
-    // The sample spacings of parts from 1 mm to 3 m across (crate::model::PART_SIZE).
-    if !(spacing.is_finite() && (1e-5..=0.5).contains(&spacing)) {
-        return Err(LocateError::param("spacing", spacing, "must be in [10 µm, 50 cm]"));
+/// What a scan is prepared for: the part's sample spacing (the thinning voxel) and its wall
+/// thickness (below which the depth step of an edge must lie, [`crate::edges::edge_jump`]).
+/// `From<&Model>` takes both from the model; `From<Real>` is a spacing alone, for a part of
+/// walls at least three spacings thick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScanScale {
+    /// Thinning voxel, metres: the model's sample spacing.
+    pub spacing: Real,
+    /// The part's wall thickness, metres ([`Model::wall`](crate::Model::wall)).
+    pub wall: Real,
+}
+
+impl From<Real> for ScanScale {
+    fn from(spacing: Real) -> Self {
+        ScanScale { spacing, wall: 3.0 * spacing }
     }
-    Ok(())
+}
+
+impl From<&crate::Model> for ScanScale {
+    fn from(model: &crate::Model) -> Self {
+        ScanScale { spacing: model.spacing(), wall: model.wall() }
+    }
+}
+
+impl ScanScale {
+    fn check(&self) -> Result<()> {
+        // The sample spacings of parts from 1 mm to 3 m across (crate::model::PART_SIZE).
+        if !(self.spacing.is_finite() && (1e-5..=0.5).contains(&self.spacing)) {
+            return Err(LocateError::param("spacing", self.spacing, "must be in [10 µm, 50 cm]"));
+        }
+        if !(self.wall.is_finite() && self.wall > 0.0) {
+            return Err(LocateError::param("wall", self.wall, "must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Depth edges of `depth` for a part of `scale`, with the step they were found at and the
+/// noise that set it.
+fn depth_edges(depth: &DepthImage, scale: &ScanScale) -> (crate::edges::EdgeDistance, Real, Real) {
+    let noise = crate::edges::DepthNoise::of(depth);
+    let jump = crate::edges::edge_jump(&noise, scale.spacing, scale.wall);
+    (crate::edges::EdgeDistance::new(depth, jump), jump, noise.sigma)
 }
 
 impl Scan {
     /// A scan from an organised depth image: normals from the pixel grid, bin points (when a
-    /// bin is given) moved to the background, the rest thinned to `spacing`.
+    /// bin is given) moved to the background, the rest thinned to the part's spacing; depth
+    /// edges where the depth steps by more than [`crate::edges::edge_jump`] of the part's
+    /// wall and the noise measured on the image. `scale` is the model (`&model`) or a spacing
+    /// alone ([`ScanScale`]).
     ///
     /// # Errors
-    /// A bad spacing or camera, a camera that does not fit the image.
+    /// A bad spacing or wall, a bad camera, a camera that does not fit the image.
     pub fn from_depth(
         depth: &DepthImage,
         camera: &CameraIntrinsics,
         bin: Option<&CalibratedBin>,
-        spacing: Real,
+        scale: impl Into<ScanScale>,
     ) -> Result<Scan> {
-        check_spacing(spacing)?;
+        let scale = scale.into();
+        scale.check()?;
+        let spacing = scale.spacing;
         if let Some(b) = bin {
             b.validate()?;
         }
@@ -154,9 +200,10 @@ impl Scan {
                     .map(|k| band(k * BAND_ROWS..((k + 1) * BAND_ROWS).min(h)))
                     .collect::<Result<Vec<Band>>>()
             },
-            // Depth edges: jumps well above the noise and below a part's thickness.
-            || crate::edges::EdgeDistance::new(depth, (1.5 * spacing).max(0.003)),
+            // Depth edges: jumps well above the noise and below the part's wall.
+            || depth_edges(depth, &scale),
         );
+        let (edges, edge_jump, noise) = edges;
         let bands = bands?;
         let (mut dense, mut background) = (Vec::with_capacity(bands.iter().map(|b| b.dense.len()).sum()), Vec::new());
         let mut thin = crate::voxel::MeanThinning::new(spacing);
@@ -180,16 +227,26 @@ impl Scan {
             edges,
             spacing,
             dense_spacing,
+            edge_jump,
+            noise,
         })
     }
 
     /// A scan from an unorganised cloud with the sensor at the origin: its normals when it has
-    /// them, else principal axes of the `knn` nearest thinned neighbours.
+    /// them, else principal axes of the `knn` nearest thinned neighbours; depth edges as in
+    /// [`Scan::from_depth`], on the cloud's z-buffer.
     ///
     /// # Errors
-    /// A bad spacing or `knn`, non-finite points.
-    pub fn from_cloud(cloud: &PointCloud, bin: Option<&CalibratedBin>, spacing: Real, knn: usize) -> Result<Scan> {
-        check_spacing(spacing)?;
+    /// A bad spacing, wall or `knn`, non-finite points.
+    pub fn from_cloud(
+        cloud: &PointCloud,
+        bin: Option<&CalibratedBin>,
+        scale: impl Into<ScanScale>,
+        knn: usize,
+    ) -> Result<Scan> {
+        let scale = scale.into();
+        scale.check()?;
+        let spacing = scale.spacing;
         if !(3..=200).contains(&knn) {
             return Err(LocateError::param("knn", knn as f64, "must be in 3..=200"));
         }
@@ -215,13 +272,27 @@ impl Scan {
         // A single-view cloud is a depth image in disguise: its z-buffer, seen from the
         // sensor at the origin, gives the free-space and depth-edge checks.
         let depth = virtual_depth(cloud.points(), spacing);
-        let edges = depth.as_ref().map(|(d, _)| crate::edges::EdgeDistance::new(d, (1.5 * spacing).max(0.003)));
+        let found = depth.as_ref().map(|(d, _)| depth_edges(d, &scale));
+        let (edge_jump, noise) = found.as_ref().map_or((Real::NAN, Real::NAN), |f| (f.1, f.2));
+        let edges = found.map(|f| f.0);
         let dense_spacing = nearest_spacing(&dense);
         let edge_points = match &depth {
             Some((d, cam)) => edge_points_of(d, cam, edges.as_ref(), bin, spacing),
             None => Vec::new(),
         };
-        Ok(Scan { dense, points, normals, background, depth, edges, spacing, dense_spacing, edge_points })
+        Ok(Scan {
+            dense,
+            points,
+            normals,
+            background,
+            depth,
+            edges,
+            spacing,
+            dense_spacing,
+            edge_points,
+            edge_jump,
+            noise,
+        })
     }
 
     /// Moves the largest plane of the scan (a floor, a table, a bin's bottom when no bin pose
@@ -410,6 +481,18 @@ impl Scan {
     /// The thinning spacing, metres.
     pub fn spacing(&self) -> Real {
         self.spacing
+    }
+
+    /// The depth step that made a depth edge, metres ([`crate::edges::edge_jump`]; NaN for
+    /// a cloud that gave no depth image).
+    pub fn edge_jump(&self) -> Real {
+        self.edge_jump
+    }
+
+    /// The depth noise measured on the scan's depth image (σ, metres,
+    /// [`crate::edges::DepthNoise`]; NaN for a cloud that gave no depth image).
+    pub fn depth_noise(&self) -> Real {
+        self.noise
     }
 }
 

@@ -60,7 +60,7 @@ fn run(model: &Model, scene: &BinScene, scan: &Scan, seed: u64) -> Outcome {
 }
 
 fn depth_scan(model: &Model, scene: &BinScene) -> Scan {
-    Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin_of(scene)), model.spacing()).unwrap()
+    Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin_of(scene)), model).unwrap()
 }
 
 fn mean(v: &[Real]) -> Real {
@@ -132,8 +132,7 @@ fn unorganised_clouds_are_located_too() {
     let rays = binpick_core::RayTable::new(&scene.camera);
     // Points only: the normals come from the cloud itself (kNN PCA).
     let cloud = scene.frame.depth.to_cloud(&rays).unwrap();
-    let scan = Scan::from_cloud(&PointCloud::new(cloud.points().to_vec()), Some(&bin_of(&scene)), model.spacing(), 12)
-        .unwrap();
+    let scan = Scan::from_cloud(&PointCloud::new(cloud.points().to_vec()), Some(&bin_of(&scene)), &model, 12).unwrap();
     let r = run(&model, &scene, &scan, 7);
     assert!(r.top1);
     assert!(r.found as Real >= 0.8 * r.eligible as Real, "found {} of {}", r.found, r.eligible);
@@ -160,7 +159,7 @@ fn empty_and_partless_scans_give_no_poses() {
             }
         }
     }
-    let scan = Scan::from_depth(&depth, &scene.camera, Some(&bin_of(&scene)), model.spacing()).unwrap();
+    let scan = Scan::from_depth(&depth, &scene.camera, Some(&bin_of(&scene)), &model).unwrap();
     let r = locate(&model, &scan, &LocateOptions::default()).unwrap();
     assert!(r.poses.is_empty(), "{} poses in an empty bin", r.poses.len());
     // A plane alone (no bin given) matches nothing either: a gear is not a plane.
@@ -240,6 +239,7 @@ fn the_top_pose_is_the_same_part_for_every_seed() {
                 top.and_then(|p| match_poses(&model, &[p], &t, 0.1 * model.diameter()).matched[0])
             })
             .collect();
+        eprintln!("scene {scene_seed}: top poses {tops:?}");
         assert!(tops.iter().all(|t| t.is_some()), "scene {scene_seed}: a top pose is wrong: {tops:?}");
         stable += tops.iter().all(|t| *t == tops[0]) as usize;
     }

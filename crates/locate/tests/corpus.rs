@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use binpick_core::{bin::BIN_MARGIN, pose_from_rows, Mesh, Point3, Pose, Real, Vector3};
 use binpick_locate::eval::match_poses;
 use binpick_locate::model::{MAX_SAMPLES, MIN_SAMPLES};
-use binpick_locate::{locate, LocateError, LocateOptions, Model, ModelOptions, Scan};
+use binpick_locate::{locate, LocateError, LocateOptions, Model, ModelOptions, Scan, ScanScale};
 use binpick_sim::scene::{make_bin_scene, BinSceneOptions};
 use binpick_sim::shapes::{gear, GearParams};
 
@@ -43,15 +43,22 @@ fn scaled(m: &Mesh, s: Real) -> Mesh {
 /// A small pile of `count` parts in a bin sized to the part (as `locate_eval`'s `PILE`), and
 /// what the defaults locate in it: (top pose right, found of ≥ 50 % visible, eligible, wrong).
 fn pile(mesh: &Mesh, model: &Model, count: usize, seed: u64) -> (bool, usize, usize, usize) {
-    pile_with(mesh, model, count, seed, &LocateOptions::default())
+    pile_with(mesh, model, count, seed, &LocateOptions::default(), model.into())
 }
 
-/// [`pile`] with other options (their seed is the scene's).
-fn pile_with(mesh: &Mesh, model: &Model, count: usize, seed: u64, o: &LocateOptions) -> (bool, usize, usize, usize) {
+/// [`pile`] with other options (their seed is the scene's) and the scan prepared for `scale`.
+fn pile_with(
+    mesh: &Mesh,
+    model: &Model,
+    count: usize,
+    seed: u64,
+    o: &LocateOptions,
+    scale: ScanScale,
+) -> (bool, usize, usize, usize) {
     let scene = make_bin_scene(&BinSceneOptions::pile_for(mesh.clone(), count, seed)).unwrap();
     let b = scene.truth.bin;
     let bin = model.bin_for_part(&b.calibrated(pose_from_rows(&scene.truth.t_cam_bin).unwrap(), BIN_MARGIN));
-    let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), model.spacing()).unwrap();
+    let scan = Scan::from_depth(&scene.frame.depth, &scene.camera, Some(&bin), scale).unwrap();
     let r = locate(model, &scan, &LocateOptions { seed, ..*o }).unwrap();
     let poses: Vec<Pose> = r.poses.iter().map(|l| l.pose).collect();
     let truth: Vec<Pose> = scene.truth.instances.iter().map(|i| pose_from_rows(&i.pose).unwrap()).collect();
@@ -97,11 +104,11 @@ fn every_corpus_part_is_located_in_a_small_pile() {
     }
     // Every part's top pose is right (measured: all of them).
     assert!(failures.is_empty(), "top pose wrong for {failures:?}");
-    // Measured (the other 17): found 102 of 113 (0.90), 2 wrong poses. The README's corpus
+    // Measured (the other 17): found 108 of 113 (0.96), 1 wrong pose. The README's corpus
     // table has the heaps of 30.
     let recall = found as Real / eligible.max(1) as Real;
     eprintln!("corpus: top {returned_top}/{}, found {found}/{eligible} ({recall:.3}), wrong {wrong}", parts.len());
-    assert!(recall > 0.85, "recall {recall}");
+    assert!(recall > 0.9, "recall {recall}");
     assert!(wrong <= 3, "{wrong} wrong poses");
     eprintln!("sheet metal: found {sheet_found}/{sheet_eligible}, wrong {sheet_wrong}");
     assert!(
@@ -125,18 +132,42 @@ fn a_heap_of_many_parts_gets_dipoles_for_each() {
     let (mut found, mut wrong, mut found_fixed, mut wrong_fixed, mut eligible) = (0, 0, 0, 0, 0);
     for seed in 100..103 {
         let (_, f, e, w) = pile(&mesh, &model, 30, seed);
-        let (_, g, _, v) = pile_with(&mesh, &model, 30, seed, &fixed);
+        let (_, g, _, v) = pile_with(&mesh, &model, 30, seed, &fixed, (&model).into());
         eprintln!("seed {seed}: found {f}/{e}, wrong {w}; at a fixed 10,000 dipoles {g}, wrong {v}");
         (found, wrong, eligible) = (found + f, wrong + w, eligible + e);
         (found_fixed, wrong_fixed) = (found_fixed + g, wrong_fixed + v);
     }
-    // Measured: found 61 of 85 (0.72), 5 wrong by default; 56 and 11 wrong at a fixed 10,000.
+    // Measured: found 65 of 85 (0.76), 2 wrong by default; 54 and 10 wrong at a fixed 10,000.
     assert!(found as Real >= 0.65 * eligible as Real, "found {found}/{eligible}");
     assert!(wrong <= 8, "{wrong} wrong poses");
     assert!(
         found >= found_fixed && wrong + 3 <= wrong_fixed,
         "found {found}, wrong {wrong} against {found_fixed}, {wrong_fixed} at a fixed 10,000 dipoles"
     );
+}
+
+/// Snap rings (40 mm, 1.75 mm thick) lying flat on one another: their outline steps down by
+/// their thickness, so a depth edge must be a smaller step than that. At 1.5 sample spacings
+/// (2.8 mm, the step for a part of thick walls) the outlines vanish and the edge check fails
+/// true poses.
+#[test]
+fn thin_parts_lying_on_one_another_show_their_outline() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../samples/corpus/snap_ring_40.stl");
+    let mesh = binpick_io::mesh::read_mesh_scaled(&path, 0.001).unwrap();
+    let model = Model::build(&mesh, &ModelOptions::default()).unwrap();
+    let thick = ScanScale::from(model.spacing());
+    let o = LocateOptions::default();
+    let (mut found, mut wrong, mut found_thick, mut eligible) = (0, 0, 0, 0);
+    for seed in 100..102 {
+        let (_, f, e, w) = pile(&mesh, &model, 30, seed);
+        let (_, g, _, _) = pile_with(&mesh, &model, 30, seed, &o, thick);
+        eprintln!("seed {seed}: found {f}/{e}, wrong {w}; with the step of thick walls {g}");
+        (found, wrong, eligible, found_thick) = (found + f, wrong + w, eligible + e, found_thick + g);
+    }
+    // Measured: 50 of 55 found (0.91), none wrong; 43 with the step of thick walls.
+    assert!(found as Real >= 0.8 * eligible as Real, "found {found}/{eligible}");
+    assert!(wrong <= 1, "{wrong} wrong poses");
+    assert!(found >= found_thick + 6, "found {found} against {found_thick} with the step of thick walls");
 }
 
 #[test]
