@@ -818,6 +818,14 @@ struct RefineEnv<'a> {
     min_contacts: u32,
 }
 
+/// A turned pose is refined only where, moved onto the measured surface and before its own
+/// refinement, it already has this share of the refined pose's contacts. A gear lying hub down
+/// and located hub up (416 contacts, 8 mm too deep) turned to 318 (0.76) and refined to 501;
+/// turning a right pose instead scores about 0.55 (277 of 498). At 0.8 that gear stayed
+/// turned over; at 0.7 it is found the right way up. On 20 heaps of each corpus part the
+/// counts are the same within a few (found 8557 → 8554 of 9502, wrong 176 → 177).
+const TURN_GATE: Real = 0.7;
+
 impl RefineEnv<'_> {
     /// The pose turned half a turn about each principal axis of the part, moved along the
     /// line of sight onto the measured surface and refined: the best of these and `best`.
@@ -853,7 +861,9 @@ impl RefineEnv<'_> {
                 .is_none_or(|dt| crease_support(model, camera, dt, v).is_none_or(|s| s > best.edge_support))
         };
         match turned {
-            Some((pre, v)) if pre as Real >= 0.8 * best.contacts as Real && (!edges_only || outline_better(&v)) => {
+            Some((pre, v))
+                if pre as Real >= TURN_GATE * best.contacts as Real && (!edges_only || outline_better(&v)) =>
+            {
                 match self.refine_from(&v) {
                     Some(t) if t.contacts > best.contacts => t,
                     _ => best,
